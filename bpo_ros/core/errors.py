@@ -1,0 +1,26 @@
+"""
+Exceptions of the planning core.
+
+Each names what was wrong, the value and what was expected. Nodes map them to the
+error codes of their services and actions in one place.
+"""
+
+
+class BpoError(Exception):
+    """Base of every error the core raises on purpose."""
+
+
+class ConfigurationError(BpoError, ValueError):
+    """An option or a configuration file is out of range, of the wrong type or missing."""
+
+
+class RobotDescriptionError(BpoError, ValueError):
+    """A robot description (URDF or robot.yaml) cannot be used."""
+
+
+class ReachabilityMapError(BpoError, ValueError):
+    """A reachability map file is missing, corrupt, or made for another robot or format."""
+
+
+class InputError(BpoError, ValueError):
+    """Query or planning input (poses, discs, clouds) is malformed: NaN, wrong shape, ..."""

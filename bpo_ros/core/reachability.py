@@ -1,0 +1,897 @@
+"""
+The offline reachability map (RM) of the paper's section III-C: build, save, load, query.
+
+Build: the arm's joint space is sampled, forward kinematics gives every configuration's
+tool point, approach vector and manipulability, self-colliding configurations are removed
+with coal, and configurations are stored under a key: a cell of the arm mount frame and a
+bin of approach directions.
+
+Two choices differ from the paper, both for accuracy per byte:
+
+- The map is symmetric about the first arm joint's axis (turning joint 1 turns the whole
+  map), so joint 1 is not sampled: cells are (radial distance, height) rings about that
+  axis, and a query recovers joint 1 exactly from the disc's azimuth. Sampling it (the
+  paper's 20 values, 18 degrees apart) would leave gaps of up to 0.25 m at full reach.
+- Instead of K-means clusters of a voxel's configurations by approach angle, each
+  (cell, approach bin) keeps its best few configurations whose approach lies within the
+  cone of that bin (the cone widened by the bin's own radius, so no configuration that
+  can serve a query in the bin is missed). A query checks the exact angle between the
+  kept configurations and the disc's inward normal, then collisions, best manipulability
+  first: the cone acceptance is exact, and a lookup costs one binary search.
+
+Collisions: pairs of arm links, and arm links against lift-carried geometry that is round
+about joint 1's axis, are checked at build time (they do not depend on joint 1 or the
+lift). The rest of the robot (the base) and the environment are checked at query time.
+"""
+
+from dataclasses import asdict, dataclass
+import hashlib
+import json
+import math
+import multiprocessing
+import os
+from pathlib import Path
+import tempfile
+import time
+import zipfile
+
+from bpo_ros.core.errors import ConfigurationError, InputError, ReachabilityMapError
+from bpo_ros.core.errors import RobotDescriptionError
+from bpo_ros.core.kinematics import arm_chain, ArmChain, forward_kinematics, manipulability
+from bpo_ros.core.robot import load_robot, Robot
+import numpy as np
+import pinocchio as pin
+
+FORMAT_VERSION = 1
+_CHUNK = 32768
+
+
+@dataclass(frozen=True)
+class MapOptions:
+    """Build parameters of a reachability map (see config/reachability_map.yaml)."""
+
+    #: Cell edge in radial distance and height, in the arm mount frame [m].
+    resolution_m: float = 0.03
+    #: Samples of each sampled joint over its range, or one turn if the range is wider.
+    samples_per_joint: int = 24
+    #: Widest approach cone queries may ask for [deg].
+    approach_cone_deg: float = 20.0
+    #: Approach bins per cube face edge: 6 * n^2 bins over the sphere.
+    direction_bins_per_face: int = 12
+    #: Configurations kept per (cell, approach bin), best manipulability first.
+    configurations_per_bin: int = 4
+
+    def __post_init__(self):
+        checks = [
+            ('resolution_m', self.resolution_m, 0.001, 1.0),
+            ('samples_per_joint', self.samples_per_joint, 2, 200),
+            ('approach_cone_deg', self.approach_cone_deg, 0.5, 90.0),
+            ('direction_bins_per_face', self.direction_bins_per_face, 1, 64),
+            ('configurations_per_bin', self.configurations_per_bin, 1, 32),
+        ]
+        for name, value, low, high in checks:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                    not math.isfinite(value) or not low <= value <= high:
+                raise ConfigurationError(
+                    f'reachability map option {name} = {value!r}; expected a number in '
+                    f'[{low}, {high}]')
+        for name in ('samples_per_joint', 'direction_bins_per_face', 'configurations_per_bin'):
+            if not isinstance(getattr(self, name), int):
+                raise ConfigurationError(
+                    f'reachability map option {name} = {getattr(self, name)!r}; '
+                    'expected a whole number')
+
+    @classmethod
+    def from_mapping(cls, values: dict, source: str = 'options') -> 'MapOptions':
+        """Make options from a mapping, refusing unknown keys."""
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ConfigurationError(
+                f'{source}: unknown reachability map option(s) {unknown}; known: {sorted(known)}')
+        return cls(**values)
+
+
+# --- approach direction bins: a cube map over the unit sphere ---------------------------
+
+def direction_bin(directions: np.ndarray, per_face: int) -> np.ndarray:
+    """Index of the cube-map bin of each unit direction, (...,) int64."""
+    d = np.asarray(directions, dtype=float)
+    magnitude = np.abs(d)
+    axis = np.argmax(magnitude, axis=-1)
+    major = np.take_along_axis(d, axis[..., None], axis=-1)[..., 0]
+    face = 2 * axis + (major < 0)
+    u_axis, v_axis = (axis + 1) % 3, (axis + 2) % 3
+    scale = np.abs(major)
+    u = np.take_along_axis(d, u_axis[..., None], axis=-1)[..., 0] / scale
+    v = np.take_along_axis(d, v_axis[..., None], axis=-1)[..., 0] / scale
+    iu = np.clip(np.floor((u + 1.0) * 0.5 * per_face), 0, per_face - 1).astype(np.int64)
+    iv = np.clip(np.floor((v + 1.0) * 0.5 * per_face), 0, per_face - 1).astype(np.int64)
+    return (face * per_face + iu) * per_face + iv
+
+
+def direction_bin_geometry(per_face: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return each bin's centre direction (B, 3) and angular radius (B,) [rad]."""
+    edges = np.linspace(-1.0, 1.0, per_face + 1)
+    mids = 0.5 * (edges[1:] + edges[:-1])
+    centres, radii = [], []
+    for face in range(6):
+        axis, sign = face // 2, (-1.0 if face % 2 else 1.0)
+        u_axis, v_axis = (axis + 1) % 3, (axis + 2) % 3
+        for iu in range(per_face):
+            for iv in range(per_face):
+                def point(u, v):
+                    p = np.zeros(3)
+                    p[axis], p[u_axis], p[v_axis] = sign, u, v
+                    return p / np.linalg.norm(p)
+                centre = point(mids[iu], mids[iv])
+                corners = [point(edges[iu + a], edges[iv + b]) for a in (0, 1) for b in (0, 1)]
+                centres.append(centre)
+                radii.append(max(math.acos(min(1.0, float(centre @ c))) for c in corners))
+    return np.array(centres), np.array(radii)
+
+
+# --- the parts of the robot the build checks, and those left to queries ------------------
+
+def _round_about_axis(geometry: pin.GeometryObject, mount_T_geometry: np.ndarray) -> bool:
+    """Tell whether turning the geometry about the mount's z axis leaves it unchanged."""
+    shape = type(geometry.geometry).__name__
+    centre = mount_T_geometry[:3, 3]
+    on_axis = np.hypot(centre[0], centre[1]) < 1e-9
+    if shape == 'Sphere':
+        return on_axis
+    if shape in ('Cylinder', 'Capsule', 'Cone'):
+        return on_axis and abs(abs(mount_T_geometry[2, 2]) - 1.0) < 1e-9
+    return False
+
+
+def _lowest_point(geometry, mount_T_geometry: np.ndarray) -> np.ndarray:
+    """Lowest z of a collision primitive for a batch of poses (N, 4, 4) -> (N,) [m]."""
+    shape = type(geometry).__name__
+    rows = mount_T_geometry[:, 2, :3]   # z component of each local axis
+    centre = mount_T_geometry[:, 2, 3]
+    if shape == 'Sphere':
+        return centre - geometry.radius
+    if shape in ('Cylinder', 'Cone'):
+        axial = np.abs(rows[:, 2])
+        return centre - geometry.halfLength * axial - \
+            geometry.radius * np.sqrt(np.clip(1.0 - axial ** 2, 0.0, None))
+    if shape == 'Capsule':
+        return centre - geometry.halfLength * np.abs(rows[:, 2]) - geometry.radius
+    if shape == 'Box':
+        return centre - np.abs(rows) @ np.asarray(geometry.halfSide)
+    geometry.computeLocalAABB()
+    return centre - float(geometry.aabb_radius)
+
+
+def _highest_point(geometry, mount_T_geometry: np.ndarray) -> np.ndarray:
+    mirrored = mount_T_geometry.copy()
+    mirrored[:, 2, :] *= -1.0
+    return -_lowest_point(geometry, mirrored)
+
+
+@dataclass
+class _CollisionSplit:
+    """Which robot collision pairs the build checks, and which are left to queries."""
+
+    #: Arm vs. arm and arm vs. lift-carried geometry round about joint 1's axis.
+    build_model: pin.GeometryModel
+    #: Arm vs. everything else (the base, non-round carried parts).
+    query_model: pin.GeometryModel
+    #: (geometry index, arm joint index) of each arm geometry.
+    arm_geometries: list[tuple[int, int]]
+    #: Highest point in the mount frame of the query-time geometries that stay on the base
+    #: (with the lift at its lower limit) and of those the lift carries [m]; -inf: none.
+    stationary_top_m: float
+    carried_top_m: float
+
+
+def _split_collisions(robot: Robot) -> _CollisionSplit:
+    model = robot.model
+    arm_ids = [model.getJointId(j) for j in robot.arm_joints]
+    mount = model.frames[model.getFrameId(robot.arm_mount_link)]
+    data = model.createData()
+    pin.framesForwardKinematics(
+        model, data, robot.configuration(np.zeros(len(arm_ids)), robot.lift_limits_m[0]))
+    mount_T_base = data.oMf[model.getFrameId(robot.arm_mount_link)].inverse()
+
+    objects = robot.collision_model.geometryObjects
+    kinds, arm_geometries = {}, []
+    tops = {'stationary': -np.inf, 'carried': -np.inf}
+    for index, geometry in enumerate(objects):
+        if geometry.parentJoint in arm_ids:
+            kinds[index] = 'arm'
+            arm_geometries.append((index, arm_ids.index(geometry.parentJoint)))
+            continue
+        mount_T_geometry = (mount_T_base * data.oMi[geometry.parentJoint] *
+                            geometry.placement).homogeneous
+        if geometry.parentJoint == mount.parentJoint and \
+                _round_about_axis(geometry, mount_T_geometry):
+            kinds[index] = 'round'
+            continue
+        kinds[index] = 'other'
+        group = 'carried' if geometry.parentJoint == mount.parentJoint else 'stationary'
+        tops[group] = max(tops[group],
+                          float(_highest_point(geometry.geometry, mount_T_geometry[None])[0]))
+    build_model = robot.collision_model.copy()
+    query_model = robot.collision_model.copy()
+    build_model.removeAllCollisionPairs()
+    query_model.removeAllCollisionPairs()
+    for pair in robot.collision_model.collisionPairs:
+        first, second = kinds[pair.first], kinds[pair.second]
+        if 'arm' not in (first, second):
+            continue
+        target = build_model if 'other' not in (first, second) else query_model
+        target.addCollisionPair(pin.CollisionPair(pair.first, pair.second))
+    return _CollisionSplit(build_model, query_model, arm_geometries, tops['stationary'],
+                           tops['carried'])
+
+
+# --- building ------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Sampling:
+    """Which arm joints the build samples, at which values."""
+
+    values: list[np.ndarray]        # per sampled joint
+    sampled: np.ndarray             # indices of sampled arm joints
+    fixed: dict[int, float]         # arm joint index -> held value [rad or m]
+
+    @property
+    def count(self) -> int:
+        return int(np.prod([len(v) for v in self.values]))
+
+    def configurations(self, start: int, stop: int, dof: int) -> np.ndarray:
+        flat = np.arange(start, stop)
+        indices = np.unravel_index(flat, [len(v) for v in self.values])
+        q = np.zeros((len(flat), dof))
+        for joint, value in self.fixed.items():
+            q[:, joint] = value
+        for column, joint in enumerate(self.sampled):
+            q[:, joint] = self.values[column][indices[column]]
+        return q
+
+
+def _check_symmetric_first_joint(robot: Robot, chain: ArmChain):
+    placement = chain.placements[0]
+    if not (chain.revolute[0] and np.allclose(chain.axes[0], [0, 0, 1]) and
+            np.allclose(placement[:2, 3], 0.0) and np.allclose(placement[:3, 2], [0, 0, 1])):
+        raise RobotDescriptionError(
+            f'{robot.description_path}: the reachability map needs the first arm joint '
+            f'{robot.arm_joints[0]!r} to turn about the z axis of arm_mount_link '
+            f'{robot.arm_mount_link!r} (choose the mount frame so that it does)')
+
+
+def _last_joint_is_idle(chain: ArmChain) -> bool:
+    """Tell whether the last joint moves neither the tool point nor the approach axis."""
+    if not chain.revolute[-1]:
+        return False
+    axis = chain.axes[-1]
+    tool_point = chain.last_T_tool[:3, 3]
+    approach = chain.last_T_tool[:3, :3] @ chain.approach_axis
+    return bool(np.linalg.norm(np.cross(axis, tool_point)) < 1e-9 and
+                np.linalg.norm(np.cross(axis, approach)) < 1e-9)
+
+
+def _sampling(robot: Robot, chain: ArmChain, samples: int) -> _Sampling:
+    limits = robot.arm_joint_limits
+
+    def held(joint: int) -> float:
+        return float(np.clip(0.0, limits[joint, 0], limits[joint, 1]))
+
+    fixed = {0: held(0)}
+    if _last_joint_is_idle(chain):
+        fixed[chain.dof - 1] = held(chain.dof - 1)
+    sampled = np.array([j for j in range(chain.dof) if j not in fixed])
+    values = []
+    for joint in sampled:
+        low, high = limits[joint]
+        if chain.revolute[joint] and high - low >= 2.0 * math.pi - 1e-9:
+            # A full turn: samples of one period, the end left out (it is the start).
+            values.append(low + 2.0 * math.pi * np.arange(samples) / samples)
+        else:
+            values.append(np.linspace(low, high, samples))
+    return _Sampling(values=values, sampled=sampled, fixed=fixed)
+
+
+@dataclass
+class _Samples:
+    """Collision-free configurations of one chunk of the joint grid."""
+
+    q: np.ndarray
+    radius: np.ndarray
+    height: np.ndarray
+    azimuth: np.ndarray
+    approach: np.ndarray       # in the frame turned by -azimuth about z
+    manipulability: np.ndarray
+    skeleton: np.ndarray
+    lowest: np.ndarray
+
+
+_worker_state: dict = {}
+
+
+def _worker_init(description_path: str, samples: int):
+    robot = load_robot(description_path)
+    chain = arm_chain(robot)
+    split = _split_collisions(robot)
+    _worker_state.update(
+        robot=robot, chain=chain, split=split, sampling=_sampling(robot, chain, samples),
+        data=robot.model.createData(), geometry_data=pin.GeometryData(split.build_model))
+
+
+def _evaluate_chunk(bounds: tuple[int, int]) -> _Samples:
+    robot, chain, split = _worker_state['robot'], _worker_state['chain'], _worker_state['split']
+    q = _worker_state['sampling'].configurations(bounds[0], bounds[1], chain.dof)
+    model, data, geometry_data = robot.model, _worker_state['data'], _worker_state['geometry_data']
+    full = np.tile(robot.configuration(np.zeros(chain.dof), robot.lift_limits_m[0]),
+                   (len(q), 1))
+    full[:, robot.arm_q_indices] = q
+    free = np.ones(len(q), dtype=bool)
+    if len(split.build_model.collisionPairs):
+        for i in range(len(q)):
+            free[i] = not pin.computeCollisions(model, data, split.build_model, geometry_data,
+                                                full[i], True)
+    q = q[free]
+    fk = forward_kinematics(chain, q, with_joint_poses=True)
+    position = fk.tool_positions
+    azimuth = np.arctan2(position[:, 1], position[:, 0])
+    cos_a, sin_a = np.cos(azimuth), np.sin(azimuth)
+    approach = np.stack([cos_a * fk.approach[:, 0] + sin_a * fk.approach[:, 1],
+                         -sin_a * fk.approach[:, 0] + cos_a * fk.approach[:, 1],
+                         fk.approach[:, 2]], axis=1)
+    lowest = np.full(len(q), np.inf)
+    for geometry_index, joint in split.arm_geometries:
+        geometry = split.build_model.geometryObjects[geometry_index]
+        poses = fk.joint_poses[:, joint] @ geometry.placement.homogeneous
+        lowest = np.minimum(lowest, _lowest_point(geometry.geometry, poses))
+    return _Samples(q=q, radius=np.hypot(position[:, 0], position[:, 1]),
+                    height=position[:, 2], azimuth=azimuth, approach=approach,
+                    manipulability=manipulability(fk.jacobian), skeleton=fk.skeleton,
+                    lowest=lowest)
+
+
+def _progress(done: int, total: int, started: float, stream):
+    if stream is None:
+        return
+    width = 30
+    filled = int(width * done / max(total, 1))
+    stream.write(f'\r[{"#" * filled}{"." * (width - filled)}] {100 * done / max(total, 1):5.1f} % '
+                 f'{done}/{total} configurations, {time.monotonic() - started:6.1f} s')
+    if done >= total:
+        stream.write('\n')
+    stream.flush()
+
+
+def _top_k(keys: np.ndarray, scores: np.ndarray, k: int) -> np.ndarray:
+    """Return the indices of the k best scores of each key, grouped by ascending key."""
+    order = np.lexsort((-scores, keys))
+    sorted_keys = keys[order]
+    starts = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
+    rank = np.arange(len(order)) - np.repeat(starts, np.diff(np.r_[starts, len(order)]))
+    return order[rank < k]
+
+
+class ReachabilityMap:
+    """
+    Where the arm's tool can be, in which approach directions, with which manipulability.
+
+    Build with :meth:`build` (or the ``build_reachability_map`` command), keep with
+    :meth:`save`, get back with :meth:`load`, ask with :meth:`query`.
+    """
+
+    def __init__(self, arrays: dict[str, np.ndarray], metadata: dict):
+        self._arrays = arrays
+        self.metadata = metadata
+        self.resolution_m = float(metadata['options']['resolution_m'])
+        self.per_face = int(metadata['options']['direction_bins_per_face'])
+        self.cone_deg = float(metadata['options']['approach_cone_deg'])
+        self.bins = 6 * self.per_face ** 2
+        self.radial_cells = int(metadata['radial_cells'])
+        self.lowest_height_cell = int(metadata['lowest_height_cell'])
+        self.keys = arrays['keys']
+        self.candidates = arrays['candidates']
+
+    # -- building --------------------------------------------------------------------------
+
+    @classmethod
+    def build(cls, robot: Robot, options: MapOptions = MapOptions(), jobs: int = 1,
+              progress=None) -> 'ReachabilityMap':
+        """
+        Build the map of ``robot``'s arm.
+
+        :param jobs: worker processes evaluating the joint grid (1 = this process).
+        :param progress: a text stream for a progress bar (e.g. ``sys.stderr``), or None.
+        """
+        if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+            raise ConfigurationError(f'jobs = {jobs!r}; expected a whole number >= 1')
+        started = time.monotonic()
+        chain = arm_chain(robot)
+        _check_symmetric_first_joint(robot, chain)
+        sampling = _sampling(robot, chain, options.samples_per_joint)
+        split = _split_collisions(robot)
+        total = sampling.count
+        bounds = [(start, min(start + _CHUNK, total)) for start in range(0, total, _CHUNK)]
+        chunks, done = [], 0
+        _progress(0, total, started, progress)
+        if jobs == 1:
+            _worker_init(str(robot.description_path), options.samples_per_joint)
+            results = map(_evaluate_chunk, bounds)
+            pool = None
+        else:
+            context = multiprocessing.get_context('spawn')
+            pool = context.Pool(jobs, initializer=_worker_init,
+                                initargs=(str(robot.description_path),
+                                          options.samples_per_joint))
+            results = pool.imap(_evaluate_chunk, bounds)
+        try:
+            for (start, stop), chunk in zip(bounds, results):
+                chunks.append(chunk)
+                done += stop - start
+                _progress(done, total, started, progress)
+        finally:
+            if pool is not None:
+                pool.close()
+                pool.join()
+            _worker_state.clear()
+        samples = _Samples(**{name: np.concatenate([getattr(c, name) for c in chunks])
+                              for name in _Samples.__dataclass_fields__})
+        return cls._from_samples(robot, options, chain, sampling, split, samples,
+                                 total, time.monotonic() - started)
+
+    @classmethod
+    def _from_samples(cls, robot, options, chain, sampling, split, samples: _Samples,
+                      sampled_count: int, seconds: float) -> 'ReachabilityMap':
+        resolution = options.resolution_m
+        per_face = options.direction_bins_per_face
+        bins = 6 * per_face ** 2
+        radial_cell = np.floor(samples.radius / resolution).astype(np.int64)
+        height_cell = np.floor(samples.height / resolution).astype(np.int64)
+        radial_cells = int(radial_cell.max()) + 1 if len(radial_cell) else 1
+        lowest_height = int(height_cell.min()) if len(height_cell) else 0
+        cell = (height_cell - lowest_height) * radial_cells + radial_cell
+        own_bin = direction_bin(samples.approach, per_face)
+        k = options.configurations_per_bin
+        # Keep the best k of each (cell, own bin) before spreading over the cone: a
+        # configuration beaten k times in its own bin is beaten in every bin it reaches.
+        kept = _top_k(cell * bins + own_bin, samples.manipulability, k)
+        centres, radii = direction_bin_geometry(per_face)
+        cone = math.radians(options.approach_cone_deg)
+        threshold = np.cos(np.minimum(cone + radii, math.pi))
+        pair_config, pair_bin = [], []
+        for start in range(0, len(kept), _CHUNK):
+            block = kept[start:start + _CHUNK]
+            rows, columns = np.nonzero(samples.approach[block] @ centres.T >= threshold)
+            pair_config.append(block[rows])
+            pair_bin.append(columns)
+        pair_config = np.concatenate(pair_config) if pair_config else np.empty(0, np.int64)
+        pair_bin = np.concatenate(pair_bin) if pair_bin else np.empty(0, np.int64)
+        pair_key = cell[pair_config] * bins + pair_bin
+        best = _top_k(pair_key, samples.manipulability[pair_config], k)
+        best_key, best_config = pair_key[best], pair_config[best]
+        keys, first = np.unique(best_key, return_index=True)
+        slot = np.arange(len(best_key)) - np.repeat(first, np.diff(np.r_[first, len(best_key)]))
+        row = np.repeat(np.arange(len(keys)), np.diff(np.r_[first, len(best_key)]))
+        used, compact = np.unique(best_config, return_inverse=True)
+        candidates = np.full((len(keys), k), -1, dtype=np.int32)
+        candidates[row, slot] = compact
+        arrays = {
+            'keys': keys.astype(np.int64),
+            'candidates': candidates,
+            'config_q': samples.q[used].astype(np.float32),
+            'config_azimuth': samples.azimuth[used].astype(np.float32),
+            'config_approach': samples.approach[used].astype(np.float32),
+            'config_manipulability': samples.manipulability[used].astype(np.float32),
+            'config_skeleton': samples.skeleton[used].astype(np.float16),
+            'config_lowest_m': samples.lowest[used].astype(np.float32),
+            'segment_radii': chain.segment_radii.astype(np.float32),
+        }
+        digest = hashlib.sha256()
+        for name in sorted(arrays):
+            digest.update(name.encode())
+            digest.update(np.ascontiguousarray(arrays[name]).tobytes())
+        metadata = {
+            'format_version': FORMAT_VERSION,
+            'robot_name': robot.name,
+            'robot_hash': robot.description_hash,
+            'arm_mount_link': robot.arm_mount_link,
+            'tool_link': robot.tool_link,
+            'arm_joints': list(robot.arm_joints),
+            'options': asdict(options),
+            'sampled_joints': [robot.arm_joints[j] for j in sampling.sampled],
+            'held_joints': {robot.arm_joints[j]: v for j, v in sampling.fixed.items()},
+            'symmetry': f'about the axis of {robot.arm_joints[0]} (not sampled; recovered '
+                        'from the disc azimuth at query time)',
+            'manipulability': 'sqrt(det(J J^T)), J: 6 x n geometric Jacobian of the tool '
+                              'point in the mount frame (3 linear + 3 angular rows)',
+            'joint_limits': robot.arm_joint_limits.tolist(),
+            # None: no such geometry (JSON has no infinity).
+            'stationary_top_m': _finite_or_none(split.stationary_top_m),
+            'carried_top_m': _finite_or_none(split.carried_top_m),
+            'lift_limits_m': list(robot.lift_limits_m),
+            'radial_cells': radial_cells,
+            'lowest_height_cell': lowest_height,
+            'sampled_configurations': sampled_count,
+            'collision_free_configurations': int(len(samples.q)),
+            'stored_configurations': int(len(used)),
+            'keys': int(len(keys)),
+            'build_seconds': round(seconds, 3),
+            'built_at': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
+            'content_hash': digest.hexdigest(),
+        }
+        return cls(arrays, metadata)
+
+    # -- file ------------------------------------------------------------------------------
+
+    @property
+    def content_hash(self) -> str:
+        """SHA-256 of the map's arrays."""
+        return self.metadata['content_hash']
+
+    def save(self, path: str | Path) -> Path:
+        """Write the map to ``path`` (.npz) atomically: a temporary file, then a rename."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name,
+                                                 suffix='.partial')
+        try:
+            with os.fdopen(descriptor, 'wb') as stream:
+                np.savez(stream, metadata=np.frombuffer(
+                    json.dumps(self.metadata).encode(), dtype=np.uint8), **self._arrays)
+            os.replace(temporary, path)
+        except BaseException:
+            Path(temporary).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path, robot: Robot | None = None) -> 'ReachabilityMap':
+        """
+        Read a map written by :meth:`save`.
+
+        :param robot: if given, the map must have been built for exactly this robot
+            description (URDF and robot.yaml).
+        :raises ReachabilityMapError: missing, truncated or corrupt file, another format
+            version, or another robot.
+        """
+        path = Path(path)
+        rebuild = f'rebuild it with: build_reachability_map --output {path}'
+        if not path.is_file():
+            raise ReachabilityMapError(f'reachability map {path} does not exist; {rebuild}')
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                metadata = json.loads(archive['metadata'].tobytes().decode())
+                version = metadata.get('format_version')
+                if version != FORMAT_VERSION:
+                    raise ReachabilityMapError(
+                        f'reachability map {path} has format version {version}; this '
+                        f'bpo_ros reads version {FORMAT_VERSION}; {rebuild}')
+                arrays = {name: archive[name] for name in archive.files if name != 'metadata'}
+        except ReachabilityMapError:
+            raise
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile,
+                UnicodeDecodeError) as error:
+            raise ReachabilityMapError(
+                f'reachability map {path} is truncated or corrupt ({error}); {rebuild}') from None
+        expected = {'keys', 'candidates', 'config_q', 'config_azimuth', 'config_approach',
+                    'config_manipulability', 'config_skeleton', 'config_lowest_m',
+                    'segment_radii'}
+        if set(arrays) != expected:
+            raise ReachabilityMapError(
+                f'reachability map {path} holds arrays {sorted(arrays)}; expected '
+                f'{sorted(expected)}; {rebuild}')
+        if robot is not None and metadata.get('robot_hash') != robot.description_hash:
+            raise ReachabilityMapError(
+                f'reachability map {path} was built for robot {metadata.get("robot_name")!r} '
+                f'with description hash {metadata.get("robot_hash")}, not for '
+                f'{robot.description_path} (hash {robot.description_hash}); rebuild it with: '
+                f'build_reachability_map --robot {robot.description_path} --output {path}')
+        return cls(arrays, metadata)
+
+    # -- query -----------------------------------------------------------------------------
+
+    def joint_configuration(self, config_index: int, first_joint_rad: float) -> np.ndarray:
+        """Arm joint values of a stored configuration with the first joint at a value."""
+        q = self._arrays['config_q'][config_index].astype(float)
+        q[0] = first_joint_rad
+        return q
+
+    def query(self, robot: Robot, base_poses: np.ndarray, disc_centres: np.ndarray,
+              disc_normals: np.ndarray, lift_heights_m: np.ndarray | float | None = None,
+              occupancy: 'Occupancy | None' = None,
+              approach_cone_deg: float | None = None) -> 'QueryResult':
+        """
+        Answer, for every (base pose, disc) pair, whether and how the tool reaches the disc.
+
+        :param robot: the robot the map was built for (the lift, base geometry and joint
+            limits are taken from it).
+        :param base_poses: (N, 3) rows of x [m], y [m], yaw [rad] of base_link in the world.
+        :param disc_centres: (M, 3) disc centres in the world [m].
+        :param disc_normals: (M, 3) disc normals in the world, pointing out of the surface
+            (the tool approaches along -normal); normalised here.
+        :param lift_heights_m: lift position per base pose (N,), one for all, or None for
+            the lift's lower limit [m].
+        :param occupancy: world voxels the arm must keep out of (environment collision).
+        :param approach_cone_deg: acceptance cone about -normal [deg]; default and
+            maximum: the cone the map was built for.
+        """
+        if robot.description_hash != self.metadata['robot_hash']:
+            raise ReachabilityMapError(
+                f'this map was built for robot hash {self.metadata["robot_hash"]}; '
+                f'{robot.description_path} has hash {robot.description_hash}')
+        bases = _finite_array('base_poses', base_poses, (None, 3))
+        centres = _finite_array('disc_centres', disc_centres, (None, 3))
+        normals = _finite_array('disc_normals', disc_normals, (len(centres), 3))
+        length = np.linalg.norm(normals, axis=1)
+        if np.any(length < 1e-9):
+            raise InputError(f'disc_normals row {int(np.argmax(length < 1e-9))} has zero length')
+        normals = normals / length[:, None]
+        lifts = self._lift_heights(robot, lift_heights_m, len(bases))
+        cone = self.cone_deg if approach_cone_deg is None else float(approach_cone_deg)
+        if not 0.0 < cone <= self.cone_deg + 1e-9:
+            raise InputError(
+                f'approach_cone_deg = {approach_cone_deg}; expected in (0, {self.cone_deg}] '
+                '(the cone the map was built for)')
+
+        world_T_mount = _world_T_base(bases) @ robot.base_T_mount(lifts)
+        rotation_t = np.swapaxes(world_T_mount[:, :3, :3], 1, 2)          # mount_R_world
+        offset = centres[None, :, :] - world_T_mount[:, None, :3, 3]
+        point = np.einsum('nij,nmj->nmi', rotation_t, offset)              # (N, M, 3)
+        inward = -np.einsum('nij,mj->nmi', rotation_t, normals)
+        azimuth = np.arctan2(point[..., 1], point[..., 0])
+        cos_a, sin_a = np.cos(azimuth), np.sin(azimuth)
+        desired = np.stack([cos_a * inward[..., 0] + sin_a * inward[..., 1],
+                            -sin_a * inward[..., 0] + cos_a * inward[..., 1],
+                            inward[..., 2]], axis=-1)
+        radial_cell = np.floor(np.hypot(point[..., 0], point[..., 1]) / self.resolution_m)
+        height_cell = np.floor(point[..., 2] / self.resolution_m) - self.lowest_height_cell
+        inside = (radial_cell < self.radial_cells) & (height_cell >= 0)
+        cell = height_cell * self.radial_cells + radial_cell
+        key = np.where(inside, cell, -1).astype(np.int64) * self.bins + \
+            direction_bin(desired, self.per_face)
+        row = np.clip(np.searchsorted(self.keys, key), 0, len(self.keys) - 1)
+        found = inside & (self.keys[row] == key)
+
+        shape = found.shape
+        reachable = np.zeros(shape, dtype=bool)
+        chosen = np.full(shape, -1, dtype=np.int64)
+        first_joint = np.zeros(shape)
+        angle = np.full(shape, np.nan)
+        cos_cone = math.cos(math.radians(cone))
+        limits = np.asarray(self.metadata['joint_limits'])[0]
+        held_first = float(self.metadata['held_joints'][robot.arm_joints[0]])
+        for slot in range(self.candidates.shape[1]):
+            open_pairs = np.flatnonzero(found & ~reachable)
+            if not len(open_pairs):
+                break
+            config = self.candidates[row.ravel()[open_pairs], slot].astype(np.int64)
+            has = config >= 0
+            open_pairs, config = open_pairs[has], config[has]
+            cosine = np.einsum('ij,ij->i', self._arrays['config_approach'][config],
+                               desired.reshape(-1, 3)[open_pairs])
+            ok = cosine >= cos_cone
+            q1 = held_first + azimuth.ravel()[open_pairs] - self._arrays['config_azimuth'][config]
+            q1 = limits[0] + np.mod(q1 - limits[0], 2.0 * math.pi)
+            ok &= q1 <= limits[1] + 1e-9
+            base_index = open_pairs // shape[1]
+            ok[ok] = self._collision_free(robot, config[ok], q1[ok], base_index[ok],
+                                          world_T_mount, lifts, occupancy)
+            accepted = open_pairs[ok]
+            reachable.ravel()[accepted] = True
+            chosen.ravel()[accepted] = config[ok]
+            first_joint.ravel()[accepted] = q1[ok]
+            angle.ravel()[accepted] = np.degrees(np.arccos(np.clip(cosine[ok], -1.0, 1.0)))
+        manip = np.zeros(shape)
+        manip[reachable] = self._arrays['config_manipulability'][chosen[reachable]]
+        return QueryResult(self, reachable, manip, chosen, first_joint, angle)
+
+    def _lift_heights(self, robot: Robot, lift, count: int) -> np.ndarray:
+        low, high = robot.lift_limits_m
+        if lift is None:
+            return np.full(count, low)
+        lifts = np.broadcast_to(np.asarray(lift, dtype=float), (count,)).copy() \
+            if np.ndim(lift) == 0 else _finite_array('lift_heights_m', lift, (count,))
+        if not np.all(np.isfinite(lifts)) or np.any(lifts < low - 1e-9) or \
+                np.any(lifts > high + 1e-9):
+            raise InputError(f'lift_heights_m {lift!r} outside the lift range [{low}, {high}] m')
+        return lifts
+
+    def _collision_free(self, robot: Robot, config: np.ndarray, q1: np.ndarray,
+                        base_index: np.ndarray, world_T_mount: np.ndarray, lifts: np.ndarray,
+                        occupancy: 'Occupancy | None') -> np.ndarray:
+        """Check candidate configurations against the robot's base and the environment."""
+        free = np.ones(len(config), dtype=bool)
+        if not len(config):
+            return free
+        # The base: only configurations reaching below its top can touch it. Raising the
+        # lift lowers the base in the mount frame; lift-carried parts stay put.
+        lift_rise = (lifts[base_index] - robot.lift_limits_m[0]) * \
+            float(robot.lift_axis_in_base @ robot.base_T_mount_at_zero_lift[:3, 2])
+        stationary = self.metadata['stationary_top_m']
+        carried = self.metadata['carried_top_m']
+        top = np.maximum(-np.inf if stationary is None else stationary - lift_rise,
+                         -np.inf if carried is None else carried)
+        low = self._arrays['config_lowest_m'][config] <= top
+        if np.any(low):
+            free[low] = self._free_of_robot(robot, config[low], q1[low], lifts[base_index[low]])
+        if occupancy is not None and np.any(free):
+            check = np.flatnonzero(free)
+            free[check] = ~occupancy.collides(self._skeleton_in_world(
+                config[check], q1[check], world_T_mount[base_index[check]]),
+                self._arrays['segment_radii'])
+        return free
+
+    def _free_of_robot(self, robot: Robot, config, q1, lifts) -> np.ndarray:
+        state = self.__dict__.setdefault('_query_collision', {})
+        if state.get('robot_hash') != robot.description_hash:
+            split = _split_collisions(robot)
+            state.update(robot_hash=robot.description_hash, model=split.query_model,
+                         data=robot.model.createData(),
+                         geometry_data=pin.GeometryData(split.query_model))
+        free = np.ones(len(config), dtype=bool)
+        if not len(state['model'].collisionPairs):
+            return free
+        for i in range(len(config)):
+            q = robot.configuration(self.joint_configuration(int(config[i]), float(q1[i])),
+                                    float(lifts[i]))
+            free[i] = not pin.computeCollisions(robot.model, state['data'], state['model'],
+                                                state['geometry_data'], q, True)
+        return free
+
+    def _skeleton_in_world(self, config, q1, world_T_mount) -> np.ndarray:
+        """Skeleton points of configurations turned to q1, in the world (P, S, 3)."""
+        held = float(next(iter(self.metadata['held_joints'].values())))
+        turn = q1 - held
+        skeleton = self._arrays['config_skeleton'][config].astype(float)
+        cos_t, sin_t = np.cos(turn)[:, None], np.sin(turn)[:, None]
+        turned = np.stack([cos_t * skeleton[..., 0] - sin_t * skeleton[..., 1],
+                           sin_t * skeleton[..., 0] + cos_t * skeleton[..., 1],
+                           skeleton[..., 2]], axis=-1)
+        return np.einsum('pij,psj->psi', world_T_mount[:, :3, :3], turned) + \
+            world_T_mount[:, None, :3, 3]
+
+
+@dataclass(frozen=True)
+class QueryResult:
+    """The answer of :meth:`ReachabilityMap.query` for N base poses x M discs."""
+
+    reachability_map: ReachabilityMap
+    #: (N, M) bool: the tool reaches the disc within the cone, collision-free.
+    reachable: np.ndarray
+    #: (N, M) manipulability of the chosen configuration (0 where unreachable).
+    manipulability: np.ndarray
+    #: (N, M) index of the chosen stored configuration (-1 where unreachable).
+    config_index: np.ndarray
+    #: (N, M) value of the first arm joint for the chosen configuration [rad].
+    first_joint_rad: np.ndarray
+    #: (N, M) angle between the tool's approach and the disc's inward normal [deg].
+    approach_angle_deg: np.ndarray
+
+    def joint_configuration(self, base: int, disc: int) -> np.ndarray:
+        """Arm joint values [rad] that reach disc ``disc`` from base pose ``base``."""
+        if not self.reachable[base, disc]:
+            raise InputError(f'disc {disc} is not reachable from base pose {base}')
+        return self.reachability_map.joint_configuration(
+            int(self.config_index[base, disc]), float(self.first_joint_rad[base, disc]))
+
+
+class Occupancy:
+    """
+    World voxels the arm must stay out of, e.g. from the fixture's point cloud.
+
+    A link collides when a point of its skeleton segment lies within the link's radius of
+    an occupied voxel (tested on the grid dilated by the widest link radius).
+    """
+
+    def __init__(self, points: np.ndarray, resolution_m: float = 0.02):
+        points = _finite_array('occupancy points', points, (None, 3))
+        if not resolution_m > 0:
+            raise InputError(f'occupancy resolution_m = {resolution_m}; expected > 0')
+        self.resolution_m = float(resolution_m)
+        self.points = points
+        self._dilated: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def _grid(self, radius: float):
+        key = round(radius, 4)
+        if key not in self._dilated:
+            res = self.resolution_m
+            steps = int(math.ceil(radius / res))
+            offsets = np.array([(i, j, k) for i in range(-steps, steps + 1)
+                                for j in range(-steps, steps + 1)
+                                for k in range(-steps, steps + 1)
+                                if (max(abs(i), abs(j), abs(k)) == 0 or
+                                    (np.linalg.norm((i, j, k)) - math.sqrt(3)) * res <= radius)])
+            cells = np.unique(np.floor(self.points / res).astype(np.int64), axis=0)
+            if len(cells) == 0:
+                self._dilated[key] = (np.zeros(3, np.int64), np.zeros((1, 1, 1), bool))
+            else:
+                dilated = (cells[:, None, :] + offsets[None]).reshape(-1, 3)
+                origin = dilated.min(axis=0)
+                size = dilated.max(axis=0) - origin + 1
+                grid = np.zeros(size, dtype=bool)
+                index = dilated - origin
+                grid[index[:, 0], index[:, 1], index[:, 2]] = True
+                self._dilated[key] = (origin, grid)
+        return self._dilated[key]
+
+    def collides(self, skeletons: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """(P,) bool: which skeletons (P, n + 1, 3) have a checked segment in the grid."""
+        collides = np.zeros(len(skeletons), dtype=bool)
+        checked = np.flatnonzero(radii > 0)
+        if not len(checked) or not len(self.points):
+            return collides
+        origin, grid = self._grid(float(radii.max()))
+        step = self.resolution_m / 2.0
+        for k in checked:
+            start, end = skeletons[:, k], skeletons[:, k + 1]
+            length = float(np.max(np.linalg.norm(end - start, axis=1), initial=0.0))
+            fractions = np.linspace(0.0, 1.0, max(2, int(math.ceil(length / step)) + 1))
+            samples = start[:, None] + fractions[None, :, None] * (end - start)[:, None]
+            index = np.floor(samples / self.resolution_m).astype(np.int64) - origin
+            inside = np.all((index >= 0) & (index < grid.shape), axis=-1)
+            hit = np.zeros(inside.shape, dtype=bool)
+            hit[inside] = grid[index[inside][:, 0], index[inside][:, 1], index[inside][:, 2]]
+            collides |= hit.any(axis=1)
+        return collides
+
+
+def _finite_array(name: str, value, shape: tuple) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f'{name} must be numbers; got {type(value).__name__}') from None
+    if array.ndim != len(shape) or any(s is not None and a != s
+                                       for a, s in zip(array.shape, shape)):
+        expected = ' x '.join('N' if s is None else str(s) for s in shape)
+        raise InputError(f'{name} has shape {array.shape}; expected {expected}')
+    if not np.all(np.isfinite(array)):
+        bad = np.argwhere(~np.isfinite(array))[0]
+        raise InputError(f'{name} has a non-finite value {array[tuple(bad)]} at index '
+                         f'{tuple(int(i) for i in bad)}')
+    return array
+
+
+def _finite_or_none(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
+
+
+def _world_T_base(bases: np.ndarray) -> np.ndarray:
+    poses = np.zeros((len(bases), 4, 4))
+    cos_y, sin_y = np.cos(bases[:, 2]), np.sin(bases[:, 2])
+    poses[:, 0, 0], poses[:, 0, 1] = cos_y, -sin_y
+    poses[:, 1, 0], poses[:, 1, 1] = sin_y, cos_y
+    poses[:, 2, 2] = poses[:, 3, 3] = 1.0
+    poses[:, 0, 3], poses[:, 1, 3] = bases[:, 0], bases[:, 1]
+    return poses
+
+
+def default_map_path(robot: Robot, options: MapOptions = MapOptions()) -> Path:
+    """
+    Where the map of ``robot`` built with ``options`` is cached.
+
+    ``$BPO_ROS_CACHE`` (default ``$XDG_CACHE_HOME/bpo_ros``, ``~/.cache/bpo_ros``) /
+    ``maps/<robot name>-<hash of robot, options and format>.npz``: another robot or other
+    build parameters get another file.
+    """
+    root = os.environ.get('BPO_ROS_CACHE') or os.path.join(
+        os.environ.get('XDG_CACHE_HOME') or os.path.expanduser('~/.cache'), 'bpo_ros')
+    key = hashlib.sha256(json.dumps([FORMAT_VERSION, robot.description_hash, asdict(options)],
+                                    sort_keys=True).encode()).hexdigest()[:16]
+    return Path(root) / 'maps' / f'{robot.name}-{key}.npz'
+
+
+def load_map_options(path: str | Path) -> MapOptions:
+    """Read the ``reachability_map`` section of a YAML file into :class:`MapOptions`."""
+    import yaml
+    path = Path(path)
+    try:
+        content = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise ConfigurationError(f'cannot read reachability map options {path}: {error}') from None
+    if not isinstance(content, dict) or not isinstance(content.get('reachability_map'), dict):
+        raise ConfigurationError(f'{path}: expected a mapping under key reachability_map')
+    return MapOptions.from_mapping(content['reachability_map'], str(path))
+
+
+__all__ = ['MapOptions', 'ReachabilityMap', 'QueryResult', 'Occupancy', 'default_map_path',
+           'load_map_options', 'direction_bin', 'direction_bin_geometry', 'FORMAT_VERSION']
