@@ -40,7 +40,7 @@ def test_messages_nest():
     assert ExecuteBasePlacements.Feedback.STAGE_CLEANING == 'cleaning'
 
 
-SERVER = textwrap.dedent('''
+SERVER = textwrap.dedent("""
     import rclpy
     from bpo_interfaces.srv import ComputeBasePlacements
 
@@ -57,7 +57,7 @@ SERVER = textwrap.dedent('''
         rclpy.spin(node)
     except KeyboardInterrupt:
         pass
-''')
+""")
 
 
 @pytest.mark.ros

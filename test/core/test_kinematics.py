@@ -1,9 +1,8 @@
 """Batched forward kinematics against pinocchio."""
 
+from bpo_ros.core.kinematics import arm_chain, forward_kinematics, manipulability
 import numpy as np
 import pinocchio as pin
-
-from bpo_ros.core.kinematics import arm_chain, forward_kinematics, manipulability
 
 
 def test_batch_fk_and_manipulability_match_pinocchio(reference_robot):

@@ -1,11 +1,10 @@
 """The reference robot and robot descriptions."""
 
+from bpo_ros.core.errors import RobotDescriptionError
+from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 import numpy as np
 import pinocchio as pin
 import pytest
-
-from bpo_ros.core.errors import RobotDescriptionError
-from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 
 # UR5e standard DH parameters, as published by Universal Robots.
 UR5E_D = [0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996]
