@@ -8,7 +8,7 @@ reachability_map:
   # The paper samples 20 per joint; the first joint is not sampled (the map is symmetric
   # about its axis) and neither is a last joint that moves neither the tool point nor
   # the approach axis.
-  samples_per_joint: 24
+  samples_per_joint: 32
   # Widest approach cone the map answers: angle between the tool's approach axis and
   # the disc's inward normal (-normal) [deg]. Queries may ask for narrower cones.
   approach_cone_deg: 20.0
@@ -17,3 +17,5 @@ reachability_map:
   # Configurations kept per (cell, approach bin), best manipulability first: the
   # alternatives tried when the best one collides with the environment.
   configurations_per_bin: 4
+  # Clearance the arm keeps from the rest of the robot [m]: closer counts as colliding.
+  collision_margin_m: 0.02

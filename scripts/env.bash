@@ -6,9 +6,11 @@
 _bpo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 export BPO_ROS_ROOT="${_bpo_root}"
 export VIRTUAL_ENV="${_bpo_root}/.venv"
+# .venv/lib/bpo_ros holds the console entry points (where `ros2 run bpo_ros ...` looks on
+# a ROS install; setup.cfg puts them there).
 case ":${PATH}:" in
   *":${VIRTUAL_ENV}/bin:"*) ;;
-  *) export PATH="${VIRTUAL_ENV}/bin:${PATH}" ;;
+  *) export PATH="${VIRTUAL_ENV}/lib/bpo_ros:${VIRTUAL_ENV}/bin:${PATH}" ;;
 esac
 _bpo_site="${_bpo_root}/install/lib/python3.11/site-packages"
 case ":${PYTHONPATH:-}:" in

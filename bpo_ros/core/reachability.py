@@ -53,13 +53,17 @@ class MapOptions:
     #: Cell edge in radial distance and height, in the arm mount frame [m].
     resolution_m: float = 0.03
     #: Samples of each sampled joint over its range, or one turn if the range is wider.
-    samples_per_joint: int = 24
+    samples_per_joint: int = 32
     #: Widest approach cone queries may ask for [deg].
     approach_cone_deg: float = 20.0
     #: Approach bins per cube face edge: 6 * n^2 bins over the sphere.
     direction_bins_per_face: int = 12
     #: Configurations kept per (cell, approach bin), best manipulability first.
     configurations_per_bin: int = 4
+    #: Clearance the arm keeps from the rest of the robot: configurations closer than this
+    #: count as self-colliding [m]. A margin keeps near-contact poses, which a controller
+    #: cannot hold, out of the map.
+    collision_margin_m: float = 0.02
 
     def __post_init__(self):
         checks = [
@@ -68,6 +72,7 @@ class MapOptions:
             ('approach_cone_deg', self.approach_cone_deg, 0.5, 90.0),
             ('direction_bins_per_face', self.direction_bins_per_face, 1, 64),
             ('configurations_per_bin', self.configurations_per_bin, 1, 32),
+            ('collision_margin_m', self.collision_margin_m, 0.0, 0.2),
         ]
         for name, value, low, high in checks:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or \
@@ -241,14 +246,18 @@ class _Sampling:
     def count(self) -> int:
         return int(np.prod([len(v) for v in self.values]))
 
-    def configurations(self, start: int, stop: int, dof: int) -> np.ndarray:
-        flat = np.arange(start, stop)
-        indices = np.unravel_index(flat, [len(v) for v in self.values])
-        q = np.zeros((len(flat), dof))
+    def grid_indices(self, start: int, stop: int) -> np.ndarray:
+        """Grid index of each sampled joint for flat indices start..stop, (N, s)."""
+        return np.stack(np.unravel_index(np.arange(start, stop),
+                                         [len(v) for v in self.values]), axis=1)
+
+    def configurations(self, grid_index: np.ndarray, dof: int) -> np.ndarray:
+        """Arm joint values [rad or m] of grid indices (N, s), (N, dof)."""
+        q = np.zeros((len(grid_index), dof))
         for joint, value in self.fixed.items():
             q[:, joint] = value
         for column, joint in enumerate(self.sampled):
-            q[:, joint] = self.values[column][indices[column]]
+            q[:, joint] = self.values[column][grid_index[:, column]]
         return q
 
 
@@ -298,31 +307,41 @@ def _sampling(robot: Robot, chain: ArmChain, samples: int) -> _Sampling:
 class _Samples:
     """Collision-free configurations of one chunk of the joint grid."""
 
+    grid_index: np.ndarray     # index of each sampled joint's value in the grid
     q: np.ndarray
     radius: np.ndarray
     height: np.ndarray
     azimuth: np.ndarray
     approach: np.ndarray       # in the frame turned by -azimuth about z
     manipulability: np.ndarray
-    skeleton: np.ndarray
     lowest: np.ndarray
 
 
 _worker_state: dict = {}
 
 
-def _worker_init(description_path: str, samples: int):
+def _geometry_data(geometry_model: pin.GeometryModel, margin_m: float) -> pin.GeometryData:
+    data = pin.GeometryData(geometry_model)
+    for request in data.collisionRequests:
+        request.security_margin = margin_m
+    return data
+
+
+def _worker_init(description_path: str, samples: int, margin_m: float):
     robot = load_robot(description_path)
     chain = arm_chain(robot)
     split = _split_collisions(robot)
     _worker_state.update(
         robot=robot, chain=chain, split=split, sampling=_sampling(robot, chain, samples),
-        data=robot.model.createData(), geometry_data=pin.GeometryData(split.build_model))
+        data=robot.model.createData(),
+        geometry_data=_geometry_data(split.build_model, margin_m))
 
 
 def _evaluate_chunk(bounds: tuple[int, int]) -> _Samples:
     robot, chain, split = _worker_state['robot'], _worker_state['chain'], _worker_state['split']
-    q = _worker_state['sampling'].configurations(bounds[0], bounds[1], chain.dof)
+    sampling = _worker_state['sampling']
+    grid_index = sampling.grid_indices(bounds[0], bounds[1])
+    q = sampling.configurations(grid_index, chain.dof)
     model, data, geometry_data = robot.model, _worker_state['data'], _worker_state['geometry_data']
     full = np.tile(robot.configuration(np.zeros(chain.dof), robot.lift_limits_m[0]),
                    (len(q), 1))
@@ -332,7 +351,7 @@ def _evaluate_chunk(bounds: tuple[int, int]) -> _Samples:
         for i in range(len(q)):
             free[i] = not pin.computeCollisions(model, data, split.build_model, geometry_data,
                                                 full[i], True)
-    q = q[free]
+    q, grid_index = q[free], grid_index[free]
     fk = forward_kinematics(chain, q, with_joint_poses=True)
     position = fk.tool_positions
     azimuth = np.arctan2(position[:, 1], position[:, 0])
@@ -345,10 +364,9 @@ def _evaluate_chunk(bounds: tuple[int, int]) -> _Samples:
         geometry = split.build_model.geometryObjects[geometry_index]
         poses = fk.joint_poses[:, joint] @ geometry.placement.homogeneous
         lowest = np.minimum(lowest, _lowest_point(geometry.geometry, poses))
-    return _Samples(q=q, radius=np.hypot(position[:, 0], position[:, 1]),
+    return _Samples(grid_index=grid_index, q=q, radius=np.hypot(position[:, 0], position[:, 1]),
                     height=position[:, 2], azimuth=azimuth, approach=approach,
-                    manipulability=manipulability(fk.jacobian), skeleton=fk.skeleton,
-                    lowest=lowest)
+                    manipulability=manipulability(fk.jacobian), lowest=lowest)
 
 
 def _progress(done: int, total: int, started: float, stream):
@@ -383,6 +401,10 @@ class ReachabilityMap:
     def __init__(self, arrays: dict[str, np.ndarray], metadata: dict):
         self._arrays = arrays
         self.metadata = metadata
+        arm_joints = metadata['arm_joints']
+        self._sampled_columns = [arm_joints.index(j) for j in metadata['sampled_joints']]
+        self._held = {arm_joints.index(j): v for j, v in metadata['held_joints'].items()}
+        self._grid = [np.asarray(v) for v in metadata['joint_grid']]
         self.resolution_m = float(metadata['options']['resolution_m'])
         self.per_face = int(metadata['options']['direction_bins_per_face'])
         self.cone_deg = float(metadata['options']['approach_cone_deg'])
@@ -415,14 +437,16 @@ class ReachabilityMap:
         chunks, done = [], 0
         _progress(0, total, started, progress)
         if jobs == 1:
-            _worker_init(str(robot.description_path), options.samples_per_joint)
+            _worker_init(str(robot.description_path), options.samples_per_joint,
+                         options.collision_margin_m)
             results = map(_evaluate_chunk, bounds)
             pool = None
         else:
             context = multiprocessing.get_context('spawn')
             pool = context.Pool(jobs, initializer=_worker_init,
                                 initargs=(str(robot.description_path),
-                                          options.samples_per_joint))
+                                          options.samples_per_joint,
+                                          options.collision_margin_m))
             results = pool.imap(_evaluate_chunk, bounds)
         try:
             for (start, stop), chunk in zip(bounds, results):
@@ -436,12 +460,15 @@ class ReachabilityMap:
             _worker_state.clear()
         samples = _Samples(**{name: np.concatenate([getattr(c, name) for c in chunks])
                               for name in _Samples.__dataclass_fields__})
-        return cls._from_samples(robot, options, chain, sampling, split, samples,
-                                 total, time.monotonic() - started)
+        if progress is not None:
+            progress.write(f'binning {len(samples.q)} collision-free configurations\n')
+        built = cls._from_samples(robot, options, chain, sampling, split, samples, total)
+        built.metadata['build_seconds'] = round(time.monotonic() - started, 3)
+        return built
 
     @classmethod
     def _from_samples(cls, robot, options, chain, sampling, split, samples: _Samples,
-                      sampled_count: int, seconds: float) -> 'ReachabilityMap':
+                      sampled_count: int) -> 'ReachabilityMap':
         resolution = options.resolution_m
         per_face = options.direction_bins_per_face
         bins = 6 * per_face ** 2
@@ -457,17 +484,23 @@ class ReachabilityMap:
         kept = _top_k(cell * bins + own_bin, samples.manipulability, k)
         centres, radii = direction_bin_geometry(per_face)
         cone = math.radians(options.approach_cone_deg)
-        threshold = np.cos(np.minimum(cone + radii, math.pi))
-        pair_config, pair_bin = [], []
+        reaches = np.cos(np.minimum(cone + radii, math.pi))
+        serves_all = np.cos(np.maximum(cone - radii, 0.0))
+        pair_config, pair_bin, pair_sure = [], [], []
         for start in range(0, len(kept), _CHUNK):
             block = kept[start:start + _CHUNK]
-            rows, columns = np.nonzero(samples.approach[block] @ centres.T >= threshold)
+            cosine = samples.approach[block] @ centres.T
+            rows, columns = np.nonzero(cosine >= reaches)
             pair_config.append(block[rows])
             pair_bin.append(columns)
+            pair_sure.append(cosine[rows, columns] >= serves_all[columns])
         pair_config = np.concatenate(pair_config) if pair_config else np.empty(0, np.int64)
         pair_bin = np.concatenate(pair_bin) if pair_bin else np.empty(0, np.int64)
+        pair_sure = np.concatenate(pair_sure) if pair_sure else np.empty(0, bool)
         pair_key = cell[pair_config] * bins + pair_bin
-        best = _top_k(pair_key, samples.manipulability[pair_config], k)
+        # Configurations inside the cone of every direction of the bin come first: one of
+        # them answers any query in the bin. Those inside for only part of the bin follow.
+        best = _top_k(pair_key, samples.manipulability[pair_config] + 1e6 * pair_sure, k)
         best_key, best_config = pair_key[best], pair_config[best]
         keys, first = np.unique(best_key, return_index=True)
         slot = np.arange(len(best_key)) - np.repeat(first, np.diff(np.r_[first, len(best_key)]))
@@ -475,16 +508,18 @@ class ReachabilityMap:
         used, compact = np.unique(best_config, return_inverse=True)
         candidates = np.full((len(keys), k), -1, dtype=np.int32)
         candidates[row, slot] = compact
+        grid_sizes = [len(v) for v in sampling.values]
         arrays = {
-            'keys': keys.astype(np.int64),
+            'keys': keys.astype(np.int32 if bins * (cell.max(initial=0) + 1) < 2 ** 31
+                                else np.int64),
             'candidates': candidates,
-            'config_q': samples.q[used].astype(np.float32),
+            # Joint values are stored as indices into the sampled grid (exact, 1 byte each).
+            'config_grid_index': samples.grid_index[used].astype(
+                np.uint8 if max(grid_sizes) <= 256 else np.uint16),
             'config_azimuth': samples.azimuth[used].astype(np.float32),
-            'config_approach': samples.approach[used].astype(np.float32),
+            'config_approach': samples.approach[used].astype(np.float16),
             'config_manipulability': samples.manipulability[used].astype(np.float32),
-            'config_skeleton': samples.skeleton[used].astype(np.float16),
-            'config_lowest_m': samples.lowest[used].astype(np.float32),
-            'segment_radii': chain.segment_radii.astype(np.float32),
+            'config_lowest_m': samples.lowest[used].astype(np.float16),
         }
         digest = hashlib.sha256()
         for name in sorted(arrays):
@@ -499,6 +534,7 @@ class ReachabilityMap:
             'arm_joints': list(robot.arm_joints),
             'options': asdict(options),
             'sampled_joints': [robot.arm_joints[j] for j in sampling.sampled],
+            'joint_grid': [v.tolist() for v in sampling.values],
             'held_joints': {robot.arm_joints[j]: v for j, v in sampling.fixed.items()},
             'symmetry': f'about the axis of {robot.arm_joints[0]} (not sampled; recovered '
                         'from the disc azimuth at query time)',
@@ -515,7 +551,7 @@ class ReachabilityMap:
             'collision_free_configurations': int(len(samples.q)),
             'stored_configurations': int(len(used)),
             'keys': int(len(keys)),
-            'build_seconds': round(seconds, 3),
+            'build_seconds': None,
             'built_at': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
             'content_hash': digest.hexdigest(),
         }
@@ -573,9 +609,8 @@ class ReachabilityMap:
                 UnicodeDecodeError) as error:
             raise ReachabilityMapError(
                 f'reachability map {path} is truncated or corrupt ({error}); {rebuild}') from None
-        expected = {'keys', 'candidates', 'config_q', 'config_azimuth', 'config_approach',
-                    'config_manipulability', 'config_skeleton', 'config_lowest_m',
-                    'segment_radii'}
+        expected = {'keys', 'candidates', 'config_grid_index', 'config_azimuth',
+                    'config_approach', 'config_manipulability', 'config_lowest_m'}
         if set(arrays) != expected:
             raise ReachabilityMapError(
                 f'reachability map {path} holds arrays {sorted(arrays)}; expected '
@@ -590,11 +625,22 @@ class ReachabilityMap:
 
     # -- query -----------------------------------------------------------------------------
 
-    def joint_configuration(self, config_index: int, first_joint_rad: float) -> np.ndarray:
-        """Arm joint values of a stored configuration with the first joint at a value."""
-        q = self._arrays['config_q'][config_index].astype(float)
-        q[0] = first_joint_rad
+    def joint_configurations(self, config_index: np.ndarray,
+                             first_joint_rad: np.ndarray) -> np.ndarray:
+        """Arm joint values (P, n) of stored configurations with the first joint set."""
+        config_index = np.asarray(config_index, dtype=np.int64)
+        grid_index = self._arrays['config_grid_index'][config_index]
+        q = np.zeros((len(config_index), len(self.metadata['arm_joints'])))
+        for joint, value in self._held.items():
+            q[:, joint] = value
+        for column, joint in enumerate(self._sampled_columns):
+            q[:, joint] = self._grid[column][grid_index[:, column]]
+        q[:, 0] = first_joint_rad
         return q
+
+    def joint_configuration(self, config_index: int, first_joint_rad: float) -> np.ndarray:
+        """Arm joint values [rad] of a stored configuration with the first joint set."""
+        return self.joint_configurations([config_index], [first_joint_rad])[0]
 
     def query(self, robot: Robot, base_poses: np.ndarray, disc_centres: np.ndarray,
               disc_normals: np.ndarray, lift_heights_m: np.ndarray | float | None = None,
@@ -657,30 +703,39 @@ class ReachabilityMap:
         chosen = np.full(shape, -1, dtype=np.int64)
         first_joint = np.zeros(shape)
         angle = np.full(shape, np.nan)
-        cos_cone = math.cos(math.radians(cone))
+        pairs = np.flatnonzero(found)
+        # Every kept candidate of each pair: exact cone and joint 1's limits first (cheap),
+        # then collisions, best manipulability first.
+        config = self.candidates[row.ravel()[pairs]].astype(np.int64)           # (P, K)
+        present = config >= 0
+        config_safe = np.where(present, config, 0)
+        cosine = np.einsum('pkj,pj->pk', self._arrays['config_approach'][config_safe].astype(
+            float), desired.reshape(-1, 3)[pairs])
         limits = np.asarray(self.metadata['joint_limits'])[0]
         held_first = float(self.metadata['held_joints'][robot.arm_joints[0]])
-        for slot in range(self.candidates.shape[1]):
-            open_pairs = np.flatnonzero(found & ~reachable)
-            if not len(open_pairs):
+        q1 = held_first + azimuth.ravel()[pairs, None] - self._arrays['config_azimuth'][config_safe]
+        q1 = limits[0] + np.mod(q1 - limits[0], 2.0 * math.pi)
+        valid = present & (cosine >= math.cos(math.radians(cone))) & (q1 <= limits[1] + 1e-9)
+        score = np.where(valid, self._arrays['config_manipulability'][config_safe], -np.inf)
+        order = np.argsort(-score, axis=1, kind='stable')
+        accepted_slot = np.full(len(pairs), -1)
+        for rank in range(config.shape[1]):
+            slot = order[:, rank]
+            trying = np.flatnonzero((accepted_slot < 0) & valid[np.arange(len(pairs)), slot])
+            if not len(trying):
                 break
-            config = self.candidates[row.ravel()[open_pairs], slot].astype(np.int64)
-            has = config >= 0
-            open_pairs, config = open_pairs[has], config[has]
-            cosine = np.einsum('ij,ij->i', self._arrays['config_approach'][config],
-                               desired.reshape(-1, 3)[open_pairs])
-            ok = cosine >= cos_cone
-            q1 = held_first + azimuth.ravel()[open_pairs] - self._arrays['config_azimuth'][config]
-            q1 = limits[0] + np.mod(q1 - limits[0], 2.0 * math.pi)
-            ok &= q1 <= limits[1] + 1e-9
-            base_index = open_pairs // shape[1]
-            ok[ok] = self._collision_free(robot, config[ok], q1[ok], base_index[ok],
-                                          world_T_mount, lifts, occupancy)
-            accepted = open_pairs[ok]
-            reachable.ravel()[accepted] = True
-            chosen.ravel()[accepted] = config[ok]
-            first_joint.ravel()[accepted] = q1[ok]
-            angle.ravel()[accepted] = np.degrees(np.arccos(np.clip(cosine[ok], -1.0, 1.0)))
+            slot = slot[trying]
+            base_index = pairs[trying] // shape[1]
+            ok = self._collision_free(robot, config[trying, slot], q1[trying, slot], base_index,
+                                      world_T_mount, lifts, occupancy)
+            accepted_slot[trying[ok]] = slot[ok]
+        done = np.flatnonzero(accepted_slot >= 0)
+        slot = accepted_slot[done]
+        flat = pairs[done]
+        reachable.ravel()[flat] = True
+        chosen.ravel()[flat] = config[done, slot]
+        first_joint.ravel()[flat] = q1[done, slot]
+        angle.ravel()[flat] = np.degrees(np.arccos(np.clip(cosine[done, slot], -1.0, 1.0)))
         manip = np.zeros(shape)
         manip[reachable] = self._arrays['config_manipulability'][chosen[reachable]]
         return QueryResult(self, reachable, manip, chosen, first_joint, angle)
@@ -711,15 +766,27 @@ class ReachabilityMap:
         carried = self.metadata['carried_top_m']
         top = np.maximum(-np.inf if stationary is None else stationary - lift_rise,
                          -np.inf if carried is None else carried)
-        low = self._arrays['config_lowest_m'][config] <= top
+        margin = self.metadata['options']['collision_margin_m']
+        low = self._arrays['config_lowest_m'][config].astype(float) <= top + margin + 0.002
         if np.any(low):
             free[low] = self._free_of_robot(robot, config[low], q1[low], lifts[base_index[low]])
         if occupancy is not None and np.any(free):
             check = np.flatnonzero(free)
-            free[check] = ~occupancy.collides(self._skeleton_in_world(
-                config[check], q1[check], world_T_mount[base_index[check]]),
-                self._arrays['segment_radii'])
+            chain = self._chain(robot)
+            skeleton = forward_kinematics(
+                chain, self.joint_configurations(config[check], q1[check])).skeleton
+            world = world_T_mount[base_index[check]]
+            skeleton = np.einsum('pij,psj->psi', world[:, :3, :3], skeleton) + \
+                world[:, None, :3, 3]
+            free[check] = ~occupancy.collides(skeleton, chain.segment_radii)
         return free
+
+    def _chain(self, robot: Robot) -> ArmChain:
+        cached = self.__dict__.get('_cached_chain')
+        if cached is None or cached[0] != robot.description_hash:
+            cached = (robot.description_hash, arm_chain(robot))
+            self.__dict__['_cached_chain'] = cached
+        return cached[1]
 
     def _free_of_robot(self, robot: Robot, config, q1, lifts) -> np.ndarray:
         state = self.__dict__.setdefault('_query_collision', {})
@@ -727,7 +794,8 @@ class ReachabilityMap:
             split = _split_collisions(robot)
             state.update(robot_hash=robot.description_hash, model=split.query_model,
                          data=robot.model.createData(),
-                         geometry_data=pin.GeometryData(split.query_model))
+                         geometry_data=_geometry_data(
+                             split.query_model, self.metadata['options']['collision_margin_m']))
         free = np.ones(len(config), dtype=bool)
         if not len(state['model'].collisionPairs):
             return free
@@ -737,18 +805,6 @@ class ReachabilityMap:
             free[i] = not pin.computeCollisions(robot.model, state['data'], state['model'],
                                                 state['geometry_data'], q, True)
         return free
-
-    def _skeleton_in_world(self, config, q1, world_T_mount) -> np.ndarray:
-        """Skeleton points of configurations turned to q1, in the world (P, S, 3)."""
-        held = float(next(iter(self.metadata['held_joints'].values())))
-        turn = q1 - held
-        skeleton = self._arrays['config_skeleton'][config].astype(float)
-        cos_t, sin_t = np.cos(turn)[:, None], np.sin(turn)[:, None]
-        turned = np.stack([cos_t * skeleton[..., 0] - sin_t * skeleton[..., 1],
-                           sin_t * skeleton[..., 0] + cos_t * skeleton[..., 1],
-                           skeleton[..., 2]], axis=-1)
-        return np.einsum('pij,psj->psi', world_T_mount[:, :3, :3], turned) + \
-            world_T_mount[:, None, :3, 3]
 
 
 @dataclass(frozen=True)
@@ -818,20 +874,22 @@ class Occupancy:
         """(P,) bool: which skeletons (P, n + 1, 3) have a checked segment in the grid."""
         collides = np.zeros(len(skeletons), dtype=bool)
         checked = np.flatnonzero(radii > 0)
-        if not len(checked) or not len(self.points):
+        if not len(checked) or not len(self.points) or not len(skeletons):
             return collides
+        # The grid is dilated by the widest link radius, so sampling each segment at the
+        # voxel size finds every voxel its capsule can touch.
         origin, grid = self._grid(float(radii.max()))
-        step = self.resolution_m / 2.0
+        flat_grid = grid.ravel()
         for k in checked:
             start, end = skeletons[:, k], skeletons[:, k + 1]
-            length = float(np.max(np.linalg.norm(end - start, axis=1), initial=0.0))
-            fractions = np.linspace(0.0, 1.0, max(2, int(math.ceil(length / step)) + 1))
+            length = float(np.max(np.linalg.norm(end - start, axis=-1)))
+            fractions = np.linspace(0.0, 1.0, max(2, int(math.ceil(length / self.resolution_m)) + 1))
             samples = start[:, None] + fractions[None, :, None] * (end - start)[:, None]
-            index = np.floor(samples / self.resolution_m).astype(np.int64) - origin
+            index = np.floor(samples.reshape(-1, 3) / self.resolution_m).astype(np.int64) - origin
             inside = np.all((index >= 0) & (index < grid.shape), axis=-1)
-            hit = np.zeros(inside.shape, dtype=bool)
-            hit[inside] = grid[index[inside][:, 0], index[inside][:, 1], index[inside][:, 2]]
-            collides |= hit.any(axis=1)
+            hit = np.zeros(len(index), dtype=bool)
+            hit[inside] = flat_grid[np.ravel_multi_index(index[inside].T, grid.shape)]
+            collides |= hit.reshape(len(skeletons), -1).any(axis=1)
         return collides
 
 

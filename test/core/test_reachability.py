@@ -1,0 +1,303 @@
+"""The reachability map: closed-form and brute-force oracles, the file, bad input."""
+
+import json
+import math
+
+from bpo_ros.core.errors import ConfigurationError, InputError, ReachabilityMapError
+from bpo_ros.core.kinematics import arm_chain, forward_kinematics
+from bpo_ros.core.reachability import direction_bin, direction_bin_geometry, MapOptions
+from bpo_ros.core.reachability import Occupancy, ReachabilityMap
+from bpo_ros.core.robot import load_robot
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ..conftest import DATA
+
+
+@pytest.fixture(scope='module')
+def planar_robot():
+    return load_robot(DATA / 'planar_robot.yaml')
+
+
+@pytest.fixture(scope='module')
+def planar_map(planar_robot):
+    return ReachabilityMap.build(planar_robot, MapOptions(
+        resolution_m=0.01, samples_per_joint=180, approach_cone_deg=90.0,
+        direction_bins_per_face=8, configurations_per_bin=4))
+
+
+@pytest.fixture(scope='module')
+def small_map(reference_robot):
+    return ReachabilityMap.build(reference_robot, MapOptions(
+        samples_per_joint=10, configurations_per_bin=32, resolution_m=0.05))
+
+
+def test_direction_bins_round_trip():
+    for per_face in (1, 4, 12):
+        centres, radii = direction_bin_geometry(per_face)
+        assert len(centres) == 6 * per_face ** 2
+        assert np.array_equal(direction_bin(centres, per_face), np.arange(len(centres)))
+        directions = np.random.default_rng(per_face).normal(size=(5000, 3))
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        bins = direction_bin(directions, per_face)
+        angle = np.arccos(np.clip(np.einsum('ij,ij->i', directions, centres[bins]), -1, 1))
+        assert np.all(angle <= radii[bins] + 1e-9)
+
+
+def planar_expected(points_in_mount, directions):
+    """Closed form for the planar test arm: links 0.3 and 0.2 m, shoulder 0.1 m up."""
+    l1, l2 = 0.3, 0.2
+    rho = np.hypot(points_in_mount[:, 0], points_in_mount[:, 1])
+    height = points_in_mount[:, 2] - 0.1
+    distance = np.hypot(rho, height)
+    reachable_position = (distance >= l1 - l2) & (distance <= l1 + l2)
+    best = np.full(len(rho), -np.inf)
+    azimuth = np.arctan2(points_in_mount[:, 1], points_in_mount[:, 0])
+    along = np.stack([np.cos(azimuth), np.sin(azimuth)], axis=1)
+    cos_elbow = np.clip((distance ** 2 + l1 ** 2 - l2 ** 2) / (2 * l1 * distance), -1, 1)
+    for sign in (1.0, -1.0):    # elbow up and elbow down
+        angle = np.arctan2(height, rho) + sign * np.arccos(cos_elbow)
+        elbow = np.stack([l1 * np.cos(angle), l1 * np.sin(angle)], axis=1)
+        link = (np.stack([rho, height], axis=1) - elbow) / l2
+        tool_direction = np.concatenate([link[:, :1] * along, link[:, 1:]], axis=1)
+        best = np.maximum(best, np.einsum('ij,ij->i', tool_direction, directions))
+    return reachable_position, distance, best
+
+
+def test_planar_arm_matches_its_closed_form(planar_robot, planar_map):
+    rng = np.random.default_rng(0)
+    count = 4000
+    mount = planar_robot.base_T_mount(0.0)
+    points = rng.uniform([-0.6, -0.6, -0.5], [0.6, 0.6, 0.7], (count, 3))
+    directions = rng.normal(size=(count, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    position_ok, distance, best_cosine = planar_expected(points, directions)
+    expected = position_ok & (best_cosine >= 0.0)
+    # Leave out what sampling cannot decide: near the workspace's edges or the cone's.
+    clear = (np.abs(distance - 0.5) > 0.03) & (np.abs(distance - 0.1) > 0.03) & \
+        (np.abs(best_cosine) > 0.2)
+    world = points + mount[:3, 3]
+    result = planar_map.query(planar_robot, np.zeros((1, 3)), world, -directions)
+    got = result.reachable[0]
+    assert expected[clear].sum() > 300 and (~expected[clear]).sum() > 300
+    agreement = np.mean(got[clear] == expected[clear])
+    assert agreement >= 0.98, f'agreement with the closed form {agreement:.3f}'
+    # A cell holds reachable and unreachable points near the workspace's edge; beyond a
+    # cell's diagonal the map never claims a point.
+    far = (distance > 0.5 + 0.015) | (distance < 0.1 - 0.015)
+    assert not np.any(got & far), 'claims a point out of the arm\'s reach'
+    # The claimed configurations are inside the cone.
+    assert np.all(result.approach_angle_deg[0][got] <= 90.0 + 1e-3)
+
+
+def brute_force(reachability_map, robot, base, lift, centres, normals, cone_deg):
+    """Scan every stored configuration: same cell, inside the cone, best manipulability."""
+    arrays = reachability_map._arrays
+    count = len(arrays['config_azimuth'])
+    q = reachability_map.joint_configurations(np.arange(count), np.zeros(count))
+    tool = forward_kinematics(arm_chain(robot), q).tool_positions
+    resolution = reachability_map.resolution_m
+    config_cell = np.stack([np.floor(np.hypot(tool[:, 0], tool[:, 1]) / resolution),
+                            np.floor(tool[:, 2] / resolution)], axis=1)
+    world_T_mount = np.eye(4)
+    world_T_mount[:2, :2] = [[math.cos(base[2]), -math.sin(base[2])],
+                             [math.sin(base[2]), math.cos(base[2])]]
+    world_T_mount[:2, 3] = base[:2]
+    world_T_mount = world_T_mount @ robot.base_T_mount(lift)
+    reachable = np.zeros(len(centres), dtype=bool)
+    best = np.zeros(len(centres))
+    for j in range(len(centres)):
+        point = world_T_mount[:3, :3].T @ (centres[j] - world_T_mount[:3, 3])
+        inward = -world_T_mount[:3, :3].T @ normals[j]
+        azimuth = math.atan2(point[1], point[0])
+        cell = [math.floor(math.hypot(point[0], point[1]) / resolution),
+                math.floor(point[2] / resolution)]
+        for c in np.flatnonzero(np.all(config_cell == cell, axis=1)):
+            turn = azimuth - float(arrays['config_azimuth'][c])
+            rotation = np.array([[math.cos(turn), -math.sin(turn), 0],
+                                 [math.sin(turn), math.cos(turn), 0], [0, 0, 1]])
+            approach = rotation @ _approach_at_zero(robot, q[c])
+            if approach @ inward >= math.cos(math.radians(cone_deg)) - 1e-4:
+                reachable[j] = True
+                best[j] = max(best[j], float(arrays['config_manipulability'][c]))
+    return reachable, best
+
+
+def _approach_at_zero(robot, q):
+    return forward_kinematics(arm_chain(robot), q[None]).approach[0]
+
+
+def test_query_agrees_with_a_brute_force_scan(reference_robot, small_map):
+    rng = np.random.default_rng(1)
+    base, lift = np.array([0.3, -0.2, 0.7]), 0.3
+    mount = np.array([0.3, -0.2, 0.0]) + [0.15 * math.cos(0.7), 0.15 * math.sin(0.7), 0.83]
+    # Discs above the mount: the base below cannot be hit, so only the lookup is tested.
+    centres = mount + rng.uniform([-0.8, -0.8, 0.15], [0.8, 0.8, 0.8], (150, 3))
+    normals = rng.normal(size=(150, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    result = small_map.query(reference_robot, base[None], centres, normals, lift)
+    expected, best = brute_force(small_map, reference_robot, base, lift, centres, normals, 20.0)
+    assert expected.sum() > 20
+    assert np.array_equal(result.reachable[0], expected)
+    manip = result.manipulability[0]
+    assert np.all(manip <= best + 1e-5)
+    assert np.mean(np.isclose(manip[expected], best[expected], rtol=1e-5)) >= 0.9
+    angle = result.approach_angle_deg[0][expected]
+    assert np.all(angle <= 20.0 + 1e-3)
+
+
+def test_joint_configurations_of_a_query_reach_the_disc_cell(reference_robot, small_map):
+    rng = np.random.default_rng(2)
+    base, lift = np.array([0.0, 0.0, 0.0]), 0.1
+    centres = rng.uniform([-0.5, -0.9, 0.7], [1.0, 0.9, 1.3], (150, 3))
+    normals = rng.normal(size=(150, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    result = small_map.query(reference_robot, base[None], centres, normals, lift)
+    assert result.reachable.sum() > 10
+    for j in np.flatnonzero(result.reachable[0]):
+        q = result.joint_configuration(0, j)
+        tool = reference_robot.frame_pose(reference_robot.configuration(q, lift), 'tool0')
+        mount_point = np.linalg.inv(reference_robot.base_T_mount(lift)) @ \
+            np.r_[tool[:3, 3], 1.0]
+        disc = np.linalg.inv(reference_robot.base_T_mount(lift)) @ np.r_[centres[j], 1.0]
+        cell = small_map.resolution_m
+        assert math.floor(math.hypot(*mount_point[:2]) / cell) == \
+            math.floor(math.hypot(*disc[:2]) / cell)
+        assert math.floor(mount_point[2] / cell) == math.floor(disc[2] / cell)
+        assert math.degrees(math.acos(np.clip(-tool[:3, 2] @ normals[j], -1, 1))) <= 20.001
+    with pytest.raises(InputError, match='not reachable'):
+        result.joint_configuration(0, int(np.flatnonzero(~result.reachable[0])[0]))
+
+
+def test_self_colliding_configurations_are_removed(reference_robot):
+    # Two samples per joint: the elbow takes -pi (folded back) and 0.
+    built = ReachabilityMap.build(reference_robot, MapOptions(samples_per_joint=2,
+                                                              collision_margin_m=0.0))
+    grid = built.metadata['joint_grid']
+    assert grid[1] == [-math.pi, 0.0]
+    data = reference_robot.model.createData()
+    from bpo_ros.core.reachability import _split_collisions
+    split = _split_collisions(reference_robot)
+    geometry_data = pin.GeometryData(split.build_model)
+    colliding = 0
+    for index in np.ndindex(2, 2, 2, 2):
+        q = np.array([0.0] + [grid[k][i] for k, i in enumerate(index)] + [0.0])
+        colliding += pin.computeCollisions(reference_robot.model, data, split.build_model,
+                                           geometry_data, reference_robot.configuration(q), True)
+    assert colliding > 0
+    assert built.metadata['collision_free_configurations'] == 16 - colliding
+
+
+def test_save_and_load_round_trip(tmp_path, reference_robot, small_map):
+    path = small_map.save(tmp_path / 'map.npz')
+    loaded = ReachabilityMap.load(path, reference_robot)
+    assert loaded.metadata == json.loads(json.dumps(small_map.metadata))
+    for name, array in small_map._arrays.items():
+        assert np.array_equal(loaded._arrays[name], array)
+        assert loaded._arrays[name].dtype == array.dtype
+    assert list(tmp_path.iterdir()) == [path]          # no temporary file left behind
+
+
+def test_a_map_of_another_robot_is_refused(tmp_path, reference_robot, planar_robot, planar_map):
+    path = planar_map.save(tmp_path / 'planar.npz')
+    with pytest.raises(ReachabilityMapError) as error:
+        ReachabilityMap.load(path, reference_robot)
+    message = str(error.value)
+    assert planar_robot.description_hash in message
+    assert reference_robot.description_hash in message
+    assert 'build_reachability_map' in message
+    with pytest.raises(ReachabilityMapError, match='built for robot hash'):
+        planar_map.query(reference_robot, np.zeros((1, 3)), np.zeros((1, 3)), [[0, 0, 1]])
+
+
+def test_another_format_version_is_refused(tmp_path, small_map):
+    metadata = dict(small_map.metadata, format_version=999)
+    path = tmp_path / 'future.npz'
+    np.savez(path, metadata=np.frombuffer(json.dumps(metadata).encode(), np.uint8),
+             **small_map._arrays)
+    with pytest.raises(ReachabilityMapError, match='format version 999'):
+        ReachabilityMap.load(path)
+
+
+@pytest.mark.parametrize('damage', ['truncate', 'garbage', 'missing'])
+def test_damaged_files_give_a_clear_error(tmp_path, small_map, damage):
+    path = small_map.save(tmp_path / 'map.npz')
+    if damage == 'truncate':
+        path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+        match = 'truncated or corrupt'
+    elif damage == 'garbage':
+        path.write_bytes(b'not a map' * 100)
+        match = 'truncated or corrupt'
+    else:
+        path.unlink()
+        match = 'does not exist'
+    with pytest.raises(ReachabilityMapError, match=match):
+        ReachabilityMap.load(path)
+
+
+def test_occupied_voxels_keep_the_arm_out(reference_robot, small_map):
+    rng = np.random.default_rng(4)
+    centres = rng.uniform([-0.2, -0.8, 0.7], [1.0, 0.8, 1.3], (200, 3))
+    normals = rng.normal(size=(200, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    bases = np.array([[0.0, 0.0, 0.0], [0.1, 0.1, 0.3]])
+    free = small_map.query(reference_robot, bases, centres, normals, 0.2)
+    # A column of points standing up beside the robot, through the arm's working space.
+    wall = np.stack(np.meshgrid(np.linspace(0.3, 0.5, 11), np.linspace(-0.3, 0.3, 31),
+                                np.linspace(0.5, 1.6, 56)), axis=-1).reshape(-1, 3)
+    occupancy = Occupancy(wall, resolution_m=0.02)
+    blocked = small_map.query(reference_robot, bases, centres, normals, 0.2, occupancy=occupancy)
+    assert blocked.reachable.sum() < free.reachable.sum()
+    chain = arm_chain(reference_robot)
+    for i, j in zip(*np.nonzero(blocked.reachable)):
+        q = blocked.joint_configuration(i, j)
+        skeleton = forward_kinematics(chain, q[None]).skeleton[0]
+        world_T_mount = np.eye(4)
+        c, s = math.cos(bases[i, 2]), math.sin(bases[i, 2])
+        world_T_mount[:2, :2] = [[c, -s], [s, c]]
+        world_T_mount[:2, 3] = bases[i, :2]
+        world_T_mount = world_T_mount @ reference_robot.base_T_mount(0.2)
+        points = skeleton @ world_T_mount[:3, :3].T + world_T_mount[:3, 3]
+        for k in np.flatnonzero(chain.segment_radii > 0):
+            along = np.linspace(0, 1, 40)[:, None]
+            segment = points[k] + along * (points[k + 1] - points[k])
+            gap = np.min(np.linalg.norm(segment[:, None] - wall[None], axis=-1))
+            assert gap > chain.segment_radii[k]
+
+
+@pytest.mark.parametrize('bases, centres, normals, message', [
+    ([[0, 0, np.nan]], [[1, 0, 1]], [[0, 0, 1]], 'base_poses has a non-finite value'),
+    ([[0, 0, 0]], [[1, 0, np.inf]], [[0, 0, 1]], 'disc_centres has a non-finite value'),
+    ([[0, 0, 0]], [[1, 0, 1]], [[0, 0, 0]], 'disc_normals row 0 has zero length'),
+    ([[0, 0]], [[1, 0, 1]], [[0, 0, 1]], 'base_poses has shape'),
+    ([[0, 0, 0]], [[1, 0, 1]], [[0, 0, 1], [0, 0, 1]], 'disc_normals has shape'),
+])
+def test_bad_query_input_is_named(reference_robot, small_map, bases, centres, normals, message):
+    with pytest.raises(InputError, match=message):
+        small_map.query(reference_robot, bases, centres, normals)
+
+
+def test_bad_lift_and_cone_are_named(reference_robot, small_map):
+    one = ([[0, 0, 0]], [[1, 0, 1]], [[0, 0, 1]])
+    with pytest.raises(InputError, match='outside the lift range'):
+        small_map.query(reference_robot, *one, lift_heights_m=0.9)
+    with pytest.raises(InputError, match='approach_cone_deg = 30'):
+        small_map.query(reference_robot, *one, approach_cone_deg=30)
+
+
+@pytest.mark.parametrize('options, message', [
+    ({'resolution_m': 0.0}, 'resolution_m = 0.0'),
+    ({'resolution_m': -0.03}, 'resolution_m = -0.03'),
+    ({'samples_per_joint': 1}, 'samples_per_joint = 1'),
+    ({'samples_per_joint': 2.5}, 'samples_per_joint = 2.5'),
+    ({'approach_cone_deg': float('nan')}, 'approach_cone_deg = nan'),
+])
+def test_bad_build_options_are_named(options, message):
+    with pytest.raises(ConfigurationError, match=message):
+        MapOptions(**options)
+
+
+def test_unknown_option_is_named():
+    with pytest.raises(ConfigurationError, match="unknown reachability map option"):
+        MapOptions.from_mapping({'voxel': 0.03})
