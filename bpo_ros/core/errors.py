@@ -24,3 +24,19 @@ class ReachabilityMapError(BpoError, ValueError):
 
 class InputError(BpoError, ValueError):
     """Query or planning input (poses, discs, clouds) is malformed: NaN, wrong shape, ..."""
+
+
+class CloudError(InputError):
+    """The point cloud cannot be made into a surface: empty, NaN only, degenerate, ..."""
+
+
+class NoFavouredPlacementError(InputError):
+    """No candidate placement is collision-free and within reach of the surface."""
+
+
+class InfeasibleRequestError(InputError):
+    """The request cannot be met, e.g. more placements than there are favoured placements."""
+
+
+class PlanningCancelled(BpoError):
+    """The caller asked the planning to stop."""

@@ -102,16 +102,19 @@ class MapOptions:
 def direction_bin(directions: np.ndarray, per_face: int) -> np.ndarray:
     """Index of the cube-map bin of each unit direction, (...,) int64."""
     d = np.asarray(directions, dtype=float)
-    magnitude = np.abs(d)
-    axis = np.argmax(magnitude, axis=-1)
-    major = np.take_along_axis(d, axis[..., None], axis=-1)[..., 0]
+    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    ax, ay, az = np.abs(x), np.abs(y), np.abs(z)
+    on_x = (ax >= ay) & (ax >= az)
+    on_y = ~on_x & (ay >= az)
+    # Face axis k, then the two other coordinates in cyclic order (k+1, k+2).
+    major = np.where(on_x, x, np.where(on_y, y, z))
+    u = np.where(on_x, y, np.where(on_y, z, x))
+    v = np.where(on_x, z, np.where(on_y, x, y))
+    axis = np.where(on_x, 0, np.where(on_y, 1, 2))
     face = 2 * axis + (major < 0)
-    u_axis, v_axis = (axis + 1) % 3, (axis + 2) % 3
-    scale = np.abs(major)
-    u = np.take_along_axis(d, u_axis[..., None], axis=-1)[..., 0] / scale
-    v = np.take_along_axis(d, v_axis[..., None], axis=-1)[..., 0] / scale
-    iu = np.clip(np.floor((u + 1.0) * 0.5 * per_face), 0, per_face - 1).astype(np.int64)
-    iv = np.clip(np.floor((v + 1.0) * 0.5 * per_face), 0, per_face - 1).astype(np.int64)
+    scale = 0.5 * per_face / np.abs(major)
+    iu = np.clip(np.floor((u + np.abs(major)) * scale), 0, per_face - 1).astype(np.int64)
+    iv = np.clip(np.floor((v + np.abs(major)) * scale), 0, per_face - 1).astype(np.int64)
     return (face * per_face + iu) * per_face + iv
 
 
@@ -413,6 +416,12 @@ class ReachabilityMap:
         self.lowest_height_cell = int(metadata['lowest_height_cell'])
         self.keys = arrays['keys']
         self.candidates = arrays['candidates']
+        # Dense (cell, bin) -> row table: one index per pair instead of a binary search.
+        cells = self.radial_cells * (int(metadata.get('height_cells', 0)) or
+                                     (int(self.keys.max(initial=0)) // self.bins //
+                                      self.radial_cells + 1))
+        self._row_of_key = np.full(cells * self.bins, -1, dtype=np.int32)
+        self._row_of_key[self.keys] = np.arange(len(self.keys), dtype=np.int32)
 
     # -- building --------------------------------------------------------------------------
 
@@ -680,23 +689,30 @@ class ReachabilityMap:
                 '(the cone the map was built for)')
 
         world_T_mount = _world_T_base(bases) @ robot.base_T_mount(lifts)
-        rotation_t = np.swapaxes(world_T_mount[:, :3, :3], 1, 2)          # mount_R_world
-        offset = centres[None, :, :] - world_T_mount[:, None, :3, 3]
-        point = np.einsum('nij,nmj->nmi', rotation_t, offset)              # (N, M, 3)
-        inward = -np.einsum('nij,mj->nmi', rotation_t, normals)
-        azimuth = np.arctan2(point[..., 1], point[..., 0])
-        cos_a, sin_a = np.cos(azimuth), np.sin(azimuth)
+        # float32 from here: the pair arrays are the query's whole cost, and their error
+        # (~1e-7 m) is far below a cell.
+        rotation = world_T_mount[:, :3, :3].astype(np.float32)             # world_R_mount
+        offset = (centres[None, :, :] - world_T_mount[:, None, :3, 3]).astype(np.float32)
+        point = offset @ rotation                          # (N, M, 3): mount_R_world @ offset
+        inward = -(normals.astype(np.float32) @ rotation)
+        px, py = point[..., 0], point[..., 1]
+        radius = np.hypot(px, py)
+        # Turn each pair by minus the disc's azimuth (cos, sin without trigonometry).
+        on_axis = radius < 1e-9
+        cos_a = np.where(on_axis, 1.0, px / np.where(on_axis, 1.0, radius)).astype(np.float32)
+        sin_a = np.where(on_axis, 0.0, py / np.where(on_axis, 1.0, radius)).astype(np.float32)
         desired = np.stack([cos_a * inward[..., 0] + sin_a * inward[..., 1],
                             -sin_a * inward[..., 0] + cos_a * inward[..., 1],
                             inward[..., 2]], axis=-1)
-        radial_cell = np.floor(np.hypot(point[..., 0], point[..., 1]) / self.resolution_m)
+        radial_cell = np.floor(radius / self.resolution_m)
         height_cell = np.floor(point[..., 2] / self.resolution_m) - self.lowest_height_cell
         inside = (radial_cell < self.radial_cells) & (height_cell >= 0)
         cell = height_cell * self.radial_cells + radial_cell
-        key = np.where(inside, cell, -1).astype(np.int64) * self.bins + \
+        flat_key = np.where(inside, cell, 0).astype(np.int64) * self.bins + \
             direction_bin(desired, self.per_face)
-        row = np.clip(np.searchsorted(self.keys, key), 0, len(self.keys) - 1)
-        found = inside & (self.keys[row] == key)
+        row = np.where(inside, self._row_of_key[np.minimum(flat_key, len(self._row_of_key) - 1)],
+                       -1)
+        found = row >= 0
 
         shape = found.shape
         reachable = np.zeros(shape, dtype=bool)
@@ -713,7 +729,8 @@ class ReachabilityMap:
             float), desired.reshape(-1, 3)[pairs])
         limits = np.asarray(self.metadata['joint_limits'])[0]
         held_first = float(self.metadata['held_joints'][robot.arm_joints[0]])
-        q1 = held_first + azimuth.ravel()[pairs, None] - self._arrays['config_azimuth'][config_safe]
+        azimuth = np.arctan2(py.ravel()[pairs], px.ravel()[pairs]).astype(float)
+        q1 = held_first + azimuth[:, None] - self._arrays['config_azimuth'][config_safe]
         q1 = limits[0] + np.mod(q1 - limits[0], 2.0 * math.pi)
         valid = present & (cosine >= math.cos(math.radians(cone))) & (q1 <= limits[1] + 1e-9)
         score = np.where(valid, self._arrays['config_manipulability'][config_safe], -np.inf)

@@ -1,0 +1,149 @@
+"""
+The three objectives of the paper's section III-C for sets of base placements.
+
+- f1, coverage: the share of the surface (disc area) reachable from the set, each disc
+  counted once.
+- f2, time: for each placement, its tour through the discs it cleans over the arm's
+  Cartesian speed, plus driving between the placements, in the best visiting order, at
+  the base speed (the paper's constant (m - 1) t is the special case of equal distances).
+- f3, manipulability: the sum over covered discs of the manipulability they are cleaned
+  with.
+
+Partition (the paper's future work): each covered disc is cleaned from exactly one
+placement, the one that reaches it with the best manipulability. That maximises f3 for
+the set, and because manipulability varies smoothly over the surface, each placement gets
+a contiguous patch, so the tours stay short.
+
+Inside the optimiser a tour is estimated as (n - 1) * disc pitch (within a few percent of
+the optimal open path over grid-like disc centres); the final front gets real tours.
+"""
+
+from dataclasses import dataclass
+from itertools import permutations
+
+from bpo_ros.core.tour import open_tour
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PlacementProblem:
+    """What the optimiser needs: favoured placements x discs, and the robot's speeds."""
+
+    #: (F, 3) favoured placements: x [m], y [m], yaw [rad].
+    poses: np.ndarray
+    #: (F, M) the map's answer: reachable, and with which manipulability.
+    reachable: np.ndarray
+    manipulability: np.ndarray
+    #: (M, 3) disc centres [m], (M,) disc areas [m^2].
+    centres: np.ndarray
+    areas: np.ndarray
+    #: Spacing of neighbouring disc centres [m].
+    pitch_m: float
+    arm_speed_mps: float
+    base_speed_mps: float
+
+    @property
+    def total_area(self) -> float:
+        return float(self.areas.sum())
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Objectives of P sets of placements (genes: favoured indices, -1 = none)."""
+
+    coverage: np.ndarray        # (P,) [0..1]
+    time_s: np.ndarray          # (P,) [s]
+    manipulability: np.ndarray  # (P,)
+    #: (P, M) which gene cleans each disc (-1: not covered).
+    owner: np.ndarray
+    #: (P,) driving time in the best visiting order [s], and that order (P, m) of genes.
+    driving_s: np.ndarray
+    visiting_order: np.ndarray
+
+
+def _driving(problem: PlacementProblem, genes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Shortest open drive through each set's active placements, by enumeration (m <= 6)."""
+    count, m = genes.shape
+    active = genes >= 0
+    positions = problem.poses[np.where(active, genes, 0), :2]                 # (P, m, 2)
+    gap = np.linalg.norm(positions[:, :, None] - positions[:, None, :], axis=-1)
+    orders = np.array(list(permutations(range(m)))) if m > 1 else np.zeros((1, 1), int)
+    best = np.full(count, np.inf)
+    best_order = np.tile(np.arange(m), (count, 1))
+    for order in orders:
+        on = active[:, order]
+        # Inactive genes must trail the active ones, so each set is counted once.
+        valid = np.all(on[:, :-1] | ~on[:, 1:], axis=1)
+        legs = gap[:, order[:-1], order[1:]] * (on[:, :-1] & on[:, 1:])
+        length = np.where(valid, legs.sum(axis=1), np.inf)
+        better = length < best - 1e-12
+        best[better] = length[better]
+        best_order[better] = order
+    best[~np.isfinite(best)] = 0.0
+    return best / problem.base_speed_mps, np.take_along_axis(genes, best_order, axis=1)
+
+
+def evaluate(problem: PlacementProblem, genes: np.ndarray) -> Evaluation:
+    """Objectives with the in-loop tour estimate, for a batch of gene vectors (P, m)."""
+    genes = np.atleast_2d(np.asarray(genes, dtype=np.int64))
+    active = genes >= 0
+    safe = np.where(active, genes, 0)
+    reach = problem.reachable[safe] & active[:, :, None]                      # (P, m, M)
+    score = np.where(reach, problem.manipulability[safe], -1.0)
+    best_gene = np.argmax(score, axis=1)                                      # (P, M)
+    covered = reach.any(axis=1)
+    owner = np.where(covered, best_gene, -1)
+    coverage = (covered * problem.areas).sum(axis=1) / problem.total_area
+    manipulability = np.where(covered, np.take_along_axis(score, best_gene[:, None], 1)[:, 0],
+                              0.0).sum(axis=1)
+    counts = np.stack([(owner == k).sum(axis=1) for k in range(genes.shape[1])], axis=1)
+    tours = np.maximum(counts - 1, 0) * problem.pitch_m
+    driving, order = _driving(problem, genes)
+    time_s = tours.sum(axis=1) / problem.arm_speed_mps + driving
+    return Evaluation(coverage=coverage, time_s=time_s, manipulability=manipulability,
+                      owner=owner, driving_s=driving, visiting_order=order)
+
+
+@dataclass(frozen=True)
+class PlacementTour:
+    """One placement of a plan: its discs in cleaning order and the tour's length."""
+
+    favoured_index: int
+    disc_indices: np.ndarray
+    tour_length_m: float
+    cleaning_time_s: float
+    manipulability: float
+
+
+class TourCache:
+    """
+    Real tours per (placement, disc set): front members share most of them.
+
+    :param polish: also run Or-opt (slower, a little shorter): for the chosen plan.
+    """
+
+    def __init__(self, problem: PlacementProblem, polish: bool = False):
+        self.problem = problem
+        self.polish = polish
+        self._tours: dict[tuple[int, bytes], tuple[float, np.ndarray]] = {}
+
+    def tour(self, favoured_index: int, discs: np.ndarray) -> tuple[float, np.ndarray]:
+        key = (int(favoured_index), np.sort(discs).astype(np.int32).tobytes())
+        if key not in self._tours:
+            length, order = open_tour(self.problem.centres[discs], polish=self.polish)
+            self._tours[key] = (length, np.asarray(discs)[order])
+        return self._tours[key]
+
+    def placement_tours(self, genes: np.ndarray, owner: np.ndarray) -> list[PlacementTour]:
+        """Tours of one set (genes (m,), owner (M,)), in visiting order of the genes given."""
+        result = []
+        for slot, gene in enumerate(genes):
+            if gene < 0:
+                continue
+            discs = np.flatnonzero(owner == slot)
+            length, ordered = self.tour(gene, discs)
+            result.append(PlacementTour(
+                favoured_index=int(gene), disc_indices=ordered, tour_length_m=length,
+                cleaning_time_s=length / self.problem.arm_speed_mps,
+                manipulability=float(self.problem.manipulability[gene, discs].sum())))
+        return result

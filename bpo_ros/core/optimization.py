@@ -1,0 +1,319 @@
+"""
+NSGA-II over sets of favoured base placements (the paper's section III-D), with DEAP.
+
+A chromosome has m genes; a gene is a favoured placement's index + 1, or 0 for "no
+placement" (so a run with m genes also finds sets of fewer placements). Genes of one
+chromosome are distinct and at least ``min_spacing_m`` apart, when created and when
+mutated. Mating: tournaments of ``tournament_size`` by crowded comparison (Pareto rank,
+then crowding distance); uniform crossover; mutation of ``mutated_genes`` genes with
+probability ``mutation_probability``; environmental selection: DEAP's ``selNSGA2``.
+Objectives (DEAP weights): coverage (max), time (min), manipulability (max).
+
+The initial population is seeded with greedy set-cover solutions (greedy + 1-swap local
+search is near-optimal in coverage, measured here, and costs milliseconds), the rest
+random. Randomness comes from one ``random.Random(seed)``: DEAP's own operators, which
+draw from the global ``random``, are not used, so runs are reproducible and independent.
+"""
+
+from dataclasses import dataclass, field
+import math
+import random
+
+from bpo_ros.core.errors import ConfigurationError, InfeasibleRequestError, InputError
+from bpo_ros.core.errors import PlanningCancelled
+from bpo_ros.core.objectives import evaluate, PlacementProblem
+from deap import base, creator, tools
+import numpy as np
+
+# DEAP's creator registers classes in its module namespace: once per process.
+if not hasattr(creator, 'BpoFitness'):
+    creator.create('BpoFitness', base.Fitness, weights=(1.0, -1.0, 1.0))
+if not hasattr(creator, 'BpoIndividual'):
+    creator.create('BpoIndividual', list, fitness=creator.BpoFitness)
+
+
+@dataclass(frozen=True)
+class NsgaOptions:
+    """NSGA-II settings (defaults: the paper's Table I)."""
+
+    population_size: int = 40
+    generations: int = 80
+    mutation_probability: float = 0.6
+    mutated_genes: int = 1
+    crossover_probability: float = 0.9
+    tournament_size: int = 20
+    #: Least distance between two placements of one set [m].
+    min_spacing_m: float = 0.3
+    #: Greedy set-cover seeds in the initial population (0 = all random).
+    greedy_seeds: int = 4
+
+    def __post_init__(self):
+        checks = [('population_size', 4, 10000), ('generations', 0, 100000),
+                  ('mutated_genes', 1, 16), ('tournament_size', 1, 10000),
+                  ('greedy_seeds', 0, 10000)]
+        for name, low, high in checks:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+                raise ConfigurationError(
+                    f'{name} = {value!r}; expected a whole number in [{low}, {high}]')
+        for name in ('mutation_probability', 'crossover_probability'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0.0 <= value <= 1.0):
+                raise ConfigurationError(f'{name} = {value!r}; expected a number in [0, 1]')
+        if not (math.isfinite(self.min_spacing_m) and self.min_spacing_m >= 0):
+            raise ConfigurationError(f'min_spacing_m = {self.min_spacing_m!r}; expected >= 0')
+
+
+@dataclass
+class GenerationStats:
+    """Mean, standard deviation and best of each objective over one generation."""
+
+    generation: int
+    coverage: tuple[float, float, float]
+    time_s: tuple[float, float, float]
+    manipulability: tuple[float, float, float]
+    front_size: int
+
+
+@dataclass
+class NsgaResult:
+    """The final population's non-dominated sets and the history of one run."""
+
+    #: (K, m) genes as favoured indices (-1 = none), one row per front member.
+    front: np.ndarray
+    history: list[GenerationStats] = field(default_factory=list)
+    evaluations: int = 0
+
+
+def greedy_cover(problem: PlacementProblem, m: int, allowed: np.ndarray,
+                 min_spacing_m: float, first: int | None = None) -> list[int]:
+    """
+    Greedy maximum coverage with m placements (area-weighted), then 1-swap improvement.
+
+    :param allowed: (F,) bool: placements it may use.
+    :param first: start from this placement instead of the best single one.
+    """
+    reach = problem.reachable
+    areas = problem.areas
+    positions = problem.poses[:, :2]
+    chosen: list[int] = []
+    covered = np.zeros(reach.shape[1], dtype=bool)
+
+    def spaced(candidates: np.ndarray, others: list[int]) -> np.ndarray:
+        if not others:
+            return candidates
+        gap = np.linalg.norm(positions[:, None] - positions[others][None], axis=-1).min(axis=1)
+        return candidates & (gap >= min_spacing_m)
+
+    for step in range(m):
+        ok = spaced(allowed.copy(), chosen)
+        ok[chosen] = False
+        if not ok.any():
+            break
+        if step == 0 and first is not None:
+            pick = first
+        else:
+            gain = (reach & ~covered) @ areas
+            gain[~ok] = -1.0
+            pick = int(np.argmax(gain))
+            if gain[pick] <= 0:
+                break
+        chosen.append(pick)
+        covered |= reach[pick]
+
+    def covered_area(selection):
+        return float(areas[reach[selection].any(axis=0)].sum()) if selection else 0.0
+
+    improved = True
+    while improved and chosen:
+        improved = False
+        for slot in range(len(chosen)):
+            others = chosen[:slot] + chosen[slot + 1:]
+            rest = reach[others].any(axis=0) if others else np.zeros(reach.shape[1], bool)
+            gain = (reach & ~rest) @ areas
+            ok = spaced(allowed.copy(), others)
+            ok[others] = False
+            gain[~ok] = -1.0
+            pick = int(np.argmax(gain))
+            if gain[pick] > covered_area(chosen) - covered_area(others) + 1e-12:
+                chosen[slot] = pick
+                improved = True
+    return chosen
+
+
+class _Run:
+    """One NSGA-II run with m genes."""
+
+    def __init__(self, problem: PlacementProblem, m: int, options: NsgaOptions,
+                 rng: random.Random):
+        self.problem, self.m, self.options, self.rng = problem, m, options, rng
+        self.count = len(problem.poses)
+        self.positions = problem.poses[:, :2]
+        self.evaluations = 0
+
+    # -- genes -------------------------------------------------------------------------
+
+    def _spaced_choice(self, taken: list[int]) -> int:
+        """A random favoured index (0-based) at least min_spacing from ``taken``."""
+        for _ in range(50):
+            pick = self.rng.randrange(self.count)
+            if pick in taken:
+                continue
+            if not taken or np.min(np.linalg.norm(
+                    self.positions[taken] - self.positions[pick], axis=1)) >= \
+                    self.options.min_spacing_m:
+                return pick
+        if taken:
+            gap = np.linalg.norm(self.positions[:, None] - self.positions[taken][None],
+                                 axis=-1).min(axis=1)
+            allowed = np.flatnonzero(gap >= self.options.min_spacing_m)
+            allowed = allowed[~np.isin(allowed, taken)]
+            if len(allowed):
+                return int(allowed[self.rng.randrange(len(allowed))])
+        return -1
+
+    def _individual(self, genes) -> 'creator.BpoIndividual':
+        return creator.BpoIndividual(int(g) + 1 for g in genes)
+
+    def random_individual(self):
+        genes: list[int] = []
+        for _ in range(self.m):
+            pick = self._spaced_choice(genes)
+            if pick >= 0:
+                genes.append(pick)
+        return self._individual(genes + [-1] * (self.m - len(genes)))
+
+    def repair(self, individual):
+        """Drop duplicate and too-close genes (to 0, 'no placement'); keep one at least."""
+        kept: list[int] = []
+        for slot, gene in enumerate(individual):
+            index = gene - 1
+            if index < 0:
+                continue
+            if index in kept or (kept and np.min(np.linalg.norm(
+                    self.positions[kept] - self.positions[index], axis=1)) <
+                    self.options.min_spacing_m):
+                individual[slot] = 0
+                continue
+            kept.append(index)
+        if not kept:
+            individual[self.rng.randrange(self.m)] = self.rng.randrange(self.count) + 1
+        return individual
+
+    def mutate(self, individual):
+        for _ in range(self.options.mutated_genes):
+            slot = self.rng.randrange(self.m)
+            others = [g - 1 for s, g in enumerate(individual) if s != slot and g > 0]
+            # Now and then a gene switches off: how the run finds smaller sets.
+            if others and self.rng.random() < 0.1:
+                individual[slot] = 0
+            else:
+                individual[slot] = self._spaced_choice(others) + 1
+        return self.repair(individual)
+
+    def crossover(self, first, second):
+        for slot in range(self.m):
+            if self.rng.random() < 0.5:
+                first[slot], second[slot] = second[slot], first[slot]
+        return self.repair(first), self.repair(second)
+
+    # -- evaluation and selection --------------------------------------------------------
+
+    def assign_fitness(self, individuals):
+        fresh = [ind for ind in individuals if not ind.fitness.valid]
+        if not fresh:
+            return
+        genes = np.array([[g - 1 for g in ind] for ind in fresh])
+        result = evaluate(self.problem, genes)
+        for ind, c, t, w in zip(fresh, result.coverage, result.time_s, result.manipulability):
+            ind.fitness.values = (float(c), float(t), float(w))
+        self.evaluations += len(fresh)
+
+    def rank(self, population):
+        """Pareto rank and crowding distance on every individual (for mating)."""
+        fronts = tools.sortLogNondominated(population, len(population))
+        for rank, front in enumerate(fronts):
+            tools.emo.assignCrowdingDist(front)
+            for ind in front:
+                ind.rank = rank
+        return fronts
+
+    def tournament(self, population):
+        size = min(self.options.tournament_size, len(population))
+        contenders = self.rng.sample(population, size)
+        return min(contenders, key=lambda ind: (ind.rank, -ind.fitness.crowding_dist))
+
+    def clone(self, individual):
+        copy = creator.BpoIndividual(individual)
+        if individual.fitness.valid:
+            copy.fitness.values = individual.fitness.values
+        return copy
+
+
+def _stats(generation: int, population, front_size: int) -> GenerationStats:
+    values = np.array([ind.fitness.values for ind in population])
+
+    def summary(column, best):
+        return (float(values[:, column].mean()), float(values[:, column].std()),
+                float(best(values[:, column])))
+    return GenerationStats(generation, summary(0, np.max), summary(1, np.min),
+                           summary(2, np.max), front_size)
+
+
+def nsga2(problem: PlacementProblem, m: int, options: NsgaOptions, seed: int,
+          progress=None, cancelled=None) -> NsgaResult:
+    """
+    One NSGA-II run with m genes.
+
+    :param progress: called after each generation with its :class:`GenerationStats`.
+    :param cancelled: called between generations; if it returns True the run stops with
+        :class:`PlanningCancelled`.
+    """
+    if m < 1:
+        raise InputError(f'number of placements m = {m}; expected >= 1')
+    if m > len(problem.poses):
+        raise InfeasibleRequestError(f'{m} placements asked for, but there are only {len(problem.poses)} '
+                         'favoured placements')
+    rng = random.Random(seed)
+    run = _Run(problem, m, options, rng)
+    population = []
+    allowed = np.ones(len(problem.poses), dtype=bool)
+    best_single = problem.reachable @ problem.areas
+    starts = [None] + [int(i) for i in np.argsort(-best_single)[1:options.greedy_seeds]]
+    for first in starts[:options.greedy_seeds]:
+        genes = greedy_cover(problem, m, allowed, options.min_spacing_m, first)
+        population.append(run.repair(run._individual(genes + [-1] * (m - len(genes)))))
+    while len(population) < options.population_size:
+        population.append(run.random_individual())
+    run.assign_fitness(population)
+    history = [_stats(0, population, len(run.rank(population)[0]))]
+    if progress:
+        progress(history[-1])
+    for generation in range(1, options.generations + 1):
+        if cancelled is not None and cancelled():
+            raise PlanningCancelled(f'cancelled at generation {generation} of m = {m}')
+        run.rank(population)
+        offspring = []
+        while len(offspring) < options.population_size:
+            first, second = run.clone(run.tournament(population)), \
+                run.clone(run.tournament(population))
+            if rng.random() < options.crossover_probability:
+                first, second = run.crossover(first, second)
+                del first.fitness.values, second.fitness.values
+            for child in (first, second):
+                if rng.random() < options.mutation_probability:
+                    run.mutate(child)
+                    if child.fitness.valid:
+                        del child.fitness.values
+            offspring.extend([first, second])
+        offspring = offspring[:options.population_size]
+        run.assign_fitness(offspring)
+        population = tools.selNSGA2(population + offspring, options.population_size, nd='log')
+        front = tools.sortLogNondominated(population, len(population), first_front_only=True)
+        history.append(_stats(generation, population, len(front)))
+        if progress:
+            progress(history[-1])
+    front = tools.sortLogNondominated(population, len(population), first_front_only=True)
+    unique = sorted({tuple(sorted(ind)) for ind in front})
+    genes = np.array([[g - 1 for g in ind] for ind in unique], dtype=np.int64)
+    return NsgaResult(front=genes, history=history, evaluations=run.evaluations)

@@ -1,0 +1,364 @@
+"""
+The whole plan: cloud -> discs -> favoured placements -> NSGA-II -> choice -> fine-tuning.
+
+:func:`plan` runs the paper's steps in order and returns a :class:`Plan`: placements in
+visiting order with their lift heights, the discs each one cleans (every covered disc
+exactly once) in tour order, the three objectives, the Pareto front, IK verification,
+per-stage timings and provenance (seed, map and robot hashes, options).
+"""
+
+from dataclasses import asdict, dataclass, field, fields, replace
+import math
+import time
+
+from bpo_ros.core.errors import ConfigurationError, InfeasibleRequestError, PlanningCancelled
+from bpo_ros.core.objectives import evaluate, PlacementProblem, TourCache
+from bpo_ros.core.optimization import nsga2, NsgaOptions
+from bpo_ros.core.placements import favoured_placements, FloorFootprint, PlacementOptions
+from bpo_ros.core.placements import validate_keep_out
+from bpo_ros.core.reachability import Occupancy
+from bpo_ros.core.refinement import refine, RefinementOptions
+from bpo_ros.core.surface import fit_slds, fixture_points as obstacle_points, SurfaceDiscs
+from bpo_ros.core.surface import SurfaceOptions
+from bpo_ros.core.verification import verify_assignment
+import numpy as np
+import yaml
+
+SELECTION_POLICIES = ('max_coverage', 'min_time', 'knee')
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """Every setting of the planner; see config/planner.yaml for units and defaults."""
+
+    surface: SurfaceOptions = SurfaceOptions()
+    placements: PlacementOptions = PlacementOptions()
+    optimization: NsgaOptions = NsgaOptions()
+    refinement: RefinementOptions = RefinementOptions()
+    #: NSGA-II runs with m genes for m in [min_placements, max_placements].
+    min_placements: int = 2
+    max_placements: int = 4
+    #: Which front member to take: 'max_coverage' (the paper's; ties -> lower time),
+    #: 'min_time' (fastest with coverage >= target_coverage), or 'knee'.
+    selection_policy: str = 'max_coverage'
+    target_coverage: float = 0.95
+    fine_tune: bool = True
+    #: Confirm the chosen plan's discs with inverse kinematics.
+    verify_with_ik: bool = True
+    #: Keep the arm out of the fixture's own voxels in the chosen plan (fine-tuning and
+    #: final answer; the candidates are screened without it, for speed).
+    environment_collision: bool = True
+    occupancy_resolution_m: float = 0.02
+    #: Lift height during the search [m]; None = the level reaching most (candidate,
+    #: disc) pairs. Fine-tuning then sets each placement's own lift.
+    search_lift_m: float | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.min_placements, int) or not isinstance(self.max_placements, int) \
+                or self.min_placements < 1 or self.max_placements > 6:
+            raise ConfigurationError(
+                f'min_placements = {self.min_placements!r}, max_placements = '
+                f'{self.max_placements!r}; expected whole numbers in [1, 6]')
+        if self.min_placements > self.max_placements:
+            raise ConfigurationError(
+                f'min_placements = {self.min_placements} > max_placements = '
+                f'{self.max_placements}')
+        if self.selection_policy not in SELECTION_POLICIES:
+            raise ConfigurationError(
+                f'selection_policy = {self.selection_policy!r}; expected one of '
+                f'{", ".join(SELECTION_POLICIES)}')
+        if not (isinstance(self.target_coverage, (int, float)) and
+                0.0 < self.target_coverage <= 1.0):
+            raise ConfigurationError(
+                f'target_coverage = {self.target_coverage!r}; expected a number in (0, 1]')
+        if not (self.occupancy_resolution_m > 0):
+            raise ConfigurationError(
+                f'occupancy_resolution_m = {self.occupancy_resolution_m!r}; expected > 0')
+
+    @classmethod
+    def from_mapping(cls, values: dict, source: str = 'options') -> 'PlannerOptions':
+        """Build options from nested mappings (the YAML's layout); unknown keys refused."""
+        sections = {'surface': SurfaceOptions, 'placements': PlacementOptions,
+                    'optimization': NsgaOptions, 'refinement': RefinementOptions}
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ConfigurationError(f'{source}: unknown planner option(s) {unknown}; '
+                                     f'known: {sorted(known)}')
+        arguments = {}
+        for name, value in values.items():
+            if name in sections:
+                section = sections[name]
+                if not isinstance(value, dict):
+                    raise ConfigurationError(f'{source}: {name} must be a mapping, got {value!r}')
+                allowed = {f.name for f in fields(section)}
+                bad = sorted(set(value) - allowed)
+                if bad:
+                    raise ConfigurationError(f'{source}: unknown {name} option(s) {bad}; '
+                                             f'known: {sorted(allowed)}')
+                arguments[name] = section(**{k: _tuples(v) for k, v in value.items()})
+            else:
+                arguments[name] = value
+        try:
+            return cls(**arguments)
+        except TypeError as error:
+            raise ConfigurationError(f'{source}: {error}') from None
+
+    def to_mapping(self) -> dict:
+        """Plain nested mapping (for YAML provenance)."""
+        return _plain(asdict(self))
+
+
+def _tuples(value):
+    """YAML lists -> tuples, so options stay hashable and frozen."""
+    if isinstance(value, list):
+        return tuple(_tuples(v) for v in value)
+    return value
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+@dataclass
+class PlannedPlacement:
+    """One base placement of a plan."""
+
+    #: x [m], y [m], yaw [rad] of base_link in the planning frame.
+    pose: np.ndarray
+    lift_m: float
+    #: Discs cleaned from here, in tour order.
+    disc_indices: np.ndarray
+    manipulability: float
+    tour_length_m: float
+    cleaning_time_s: float
+    #: (n, 6) arm joints per disc from IK (NaN rows: not verified); None if not verified.
+    joint_solutions: np.ndarray | None = None
+
+
+@dataclass
+class Plan:
+    """A set of placements covering a surface, with its objectives."""
+
+    placements: list[PlannedPlacement]
+    coverage: float
+    #: Share confirmed by IK; None when not verified (front members).
+    verified_coverage: float | None
+    time_s: float
+    driving_time_s: float
+    manipulability: float
+    uncovered: np.ndarray
+    unverified: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+
+@dataclass
+class PlanningResult:
+    """The chosen plan, the front it came from, and how it was made."""
+
+    plan: Plan
+    front: list[Plan]
+    discs: SurfaceDiscs
+    favoured_poses: np.ndarray
+    timings: dict
+    stats: dict
+    provenance: dict
+    history: dict
+
+    def summary(self) -> dict:
+        """Readable summary (what `plan` prints and the node's ~/summary carries)."""
+        plan = self.plan
+        return {
+            'coverage': round(plan.coverage, 4),
+            'verified_coverage': None if plan.verified_coverage is None
+            else round(plan.verified_coverage, 4),
+            'time_s': round(plan.time_s, 1), 'driving_time_s': round(plan.driving_time_s, 1),
+            'manipulability': round(plan.manipulability, 3),
+            'discs': len(self.discs), 'uncovered': [int(i) for i in plan.uncovered],
+            'unverified': [int(i) for i in plan.unverified],
+            'placements': [{
+                'x_m': round(float(p.pose[0]), 3), 'y_m': round(float(p.pose[1]), 3),
+                'yaw_deg': round(math.degrees(float(p.pose[2])), 1),
+                'lift_m': round(p.lift_m, 3), 'discs': int(len(p.disc_indices)),
+                'tour_length_m': round(p.tour_length_m, 2),
+                'cleaning_time_s': round(p.cleaning_time_s, 1)} for p in plan.placements],
+            'front_size': len(self.front),
+            'counts': self.stats,
+            'timings_s': {k: round(v, 3) for k, v in self.timings.items()},
+            'seed': self.provenance['seed'],
+        }
+
+
+def _non_dominated(values: np.ndarray) -> np.ndarray:
+    """Rows of (coverage max, time min, manipulability max) no other row dominates."""
+    better_or_equal = (values[None, :, 0] >= values[:, None, 0]) & \
+        (values[None, :, 1] <= values[:, None, 1]) & (values[None, :, 2] >= values[:, None, 2])
+    strictly = (values[None, :, 0] > values[:, None, 0]) | \
+        (values[None, :, 1] < values[:, None, 1]) | (values[None, :, 2] > values[:, None, 2])
+    dominated = (better_or_equal & strictly).any(axis=1)
+    return ~dominated
+
+
+def select(front: list[Plan], policy: str, target_coverage: float) -> int:
+    """Index of the front member a policy chooses."""
+    coverage = np.array([p.coverage for p in front])
+    time_s = np.array([p.time_s for p in front])
+    if policy == 'min_time':
+        eligible = np.flatnonzero(coverage >= target_coverage - 1e-9)
+        if len(eligible):
+            return int(eligible[np.argmin(time_s[eligible])])
+        policy = 'max_coverage'
+    if policy == 'knee':
+        span_c = max(coverage.max() - coverage.min(), 1e-9)
+        span_t = max(time_s.max() - time_s.min(), 1e-9)
+        distance = np.hypot((coverage.max() - coverage) / span_c, (time_s - time_s.min()) / span_t)
+        return int(np.argmin(distance))
+    best = coverage.max()
+    ties = np.flatnonzero(coverage >= best - 1e-6)
+    return int(ties[np.argmin(time_s[ties])])
+
+
+def _plan_of_set(problem: PlacementProblem, tours: TourCache, genes: np.ndarray,
+                 lifts: np.ndarray, poses: np.ndarray) -> Plan:
+    """Objectives with real tours for one set (genes index ``problem``'s rows)."""
+    ordered = evaluate(problem, genes[None]).visiting_order[0]
+    evaluation = evaluate(problem, ordered[None])
+    owner = evaluation.owner[0]
+    placements = []
+    for slot, placement in zip(np.flatnonzero(ordered >= 0),
+                               tours.placement_tours(ordered, owner)):
+        if not len(placement.disc_indices):
+            continue
+        gene = ordered[slot]
+        placements.append(PlannedPlacement(
+            pose=poses[gene].copy(), lift_m=float(lifts[gene]),
+            disc_indices=placement.disc_indices, manipulability=placement.manipulability,
+            tour_length_m=placement.tour_length_m, cleaning_time_s=placement.cleaning_time_s))
+    positions = np.array([p.pose[:2] for p in placements])
+    driving = float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()) / \
+        problem.base_speed_mps if len(positions) > 1 else 0.0
+    cleaning = sum(p.cleaning_time_s for p in placements)
+    return Plan(placements=placements, coverage=float(evaluation.coverage[0]),
+                verified_coverage=None, time_s=cleaning + driving, driving_time_s=driving,
+                manipulability=float(evaluation.manipulability[0]),
+                uncovered=np.flatnonzero(owner < 0))
+
+
+def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = PlannerOptions(),
+         seed: int = 0, keep_out=(), progress=None, cancelled=None) -> PlanningResult:
+    """
+    Plan base placements that cover the surface sampled by ``points``.
+
+    :param points: (N, 3) cloud of the fixture in the planning frame [m].
+    :param keep_out: floor polygons (K, 2) [m] the base must stay out of.
+    :param progress: ``progress(stage, info)`` after each stage and NSGA-II generation.
+    :param cancelled: returns True to stop; the planning then raises PlanningCancelled.
+    :raises BpoError: subclasses name what is wrong (cloud, placements, request).
+    """
+    started = time.perf_counter()
+    timings, stats = {}, {}
+
+    def stage(name, since):
+        timings[name] = time.perf_counter() - since
+        if progress:
+            progress(name, {})
+        if cancelled is not None and cancelled():
+            raise PlanningCancelled(f'cancelled after stage {name}')
+        return time.perf_counter()
+
+    keep_out = validate_keep_out(keep_out)
+    now = time.perf_counter()
+    discs = fit_slds(points, options.surface)
+    fixture_points = obstacle_points(points, options.surface)
+    stats['discs'] = len(discs)
+    now = stage('surface_discs', now)
+
+    placement_options = options.placements
+    favoured, answer = favoured_placements(robot, reachability_map, discs, fixture_points,
+                                           placement_options, keep_out,
+                                           lift_m=options.search_lift_m)
+    lift = favoured.stats['search_lift_m']
+    stats.update(favoured.stats)
+    now = stage('favoured_placements', now)
+
+    if options.min_placements > len(favoured):
+        raise InfeasibleRequestError(
+            f'min_placements = {options.min_placements} but only {len(favoured)} favoured '
+            'placements exist')
+    problem = PlacementProblem(
+        poses=favoured.poses, reachable=answer.reachable, manipulability=answer.manipulability,
+        centres=discs.centres, areas=discs.areas, pitch_m=discs.pitch_m,
+        arm_speed_mps=robot.arm_cartesian_speed_mps, base_speed_mps=robot.base_speed_mps)
+    runs = list(range(options.min_placements, min(options.max_placements, len(favoured)) + 1))
+    all_sets, history = [], {}
+    for m in runs:
+        def generation_done(statistics, m=m):
+            if progress:
+                progress('optimization', {
+                    'placements': m, 'generation': statistics.generation,
+                    'generations': options.optimization.generations,
+                    'best_coverage': statistics.coverage[2],
+                    'front_size': statistics.front_size})
+        result = nsga2(problem, m, options.optimization, seed=seed * 1009 + m,
+                       progress=generation_done, cancelled=cancelled)
+        history[m] = [asdict(h) for h in result.history]
+        padded = np.full((len(result.front), options.max_placements), -1, dtype=np.int64)
+        padded[:, :m] = result.front
+        all_sets.append(padded)
+    now = stage('optimization', now)
+
+    sets = np.unique(np.sort(np.vstack(all_sets), axis=1), axis=0)
+    tours = TourCache(problem)
+    lifts = np.full(len(favoured), lift)
+    front = [_plan_of_set(problem, tours, genes, lifts, favoured.poses) for genes in sets]
+    values = np.array([[p.coverage, p.time_s, p.manipulability] for p in front])
+    keep = _non_dominated(values)
+    front = [p for p, k in zip(front, keep) if k]
+    front.sort(key=lambda p: p.time_s)
+    chosen = front[select(front, options.selection_policy, options.target_coverage)]
+    stats['front_size'] = len(front)
+    now = stage('tours', now)
+
+    fixture = FloorFootprint(fixture_points, placement_options.footprint_resolution_m,
+                             placement_options.clearance_m)
+    occupancy = Occupancy(fixture_points, options.occupancy_resolution_m) \
+        if options.environment_collision else None
+    refined = refine(robot, reachability_map, discs,
+                     np.array([p.pose for p in chosen.placements]),
+                     np.array([p.lift_m for p in chosen.placements]), fixture, keep_out,
+                     problem, options.refinement, occupancy=occupancy,
+                     fine_tune=options.fine_tune)
+    stats['fine_tuning_moves'] = refined.moves
+    final_problem = replace(problem, poses=refined.poses, reachable=refined.reachable,
+                            manipulability=refined.manipulability)
+    final = _plan_of_set(final_problem, TourCache(final_problem, polish=True),
+                         np.arange(len(refined.poses)), refined.lifts_m, refined.poses)
+    now = stage('fine_tuning' if options.fine_tune else 'final_check', now)
+
+    if options.verify_with_ik:
+        index_of = {tuple(np.round(p, 9)): k for k, p in enumerate(refined.poses)}
+        rows = [index_of[tuple(np.round(p.pose, 9))] for p in final.placements]
+        verified, solutions = verify_assignment(
+            robot, reachability_map, discs, refined.poses[rows], refined.lifts_m[rows],
+            [p.disc_indices for p in final.placements], refined.config_index[rows],
+            refined.first_joint_rad[rows], reachability_map.cone_deg)
+        for placement, joints in zip(final.placements, solutions):
+            placement.joint_solutions = joints
+        covered = np.setdiff1d(np.arange(len(discs)), final.uncovered)
+        final.verified_coverage = float(discs.areas[verified].sum() / discs.areas.sum())
+        final.unverified = covered[~verified[covered]]
+        now = stage('ik_verification', now)
+
+    timings['total'] = time.perf_counter() - started
+    provenance = {
+        'seed': int(seed), 'reachability_map_hash': reachability_map.content_hash,
+        'robot_hash': robot.description_hash, 'robot': robot.name,
+        'options_yaml': yaml.safe_dump(options.to_mapping(), sort_keys=False),
+    }
+    return PlanningResult(plan=final, front=front, discs=discs, favoured_poses=favoured.poses,
+                          timings=timings, stats=stats, provenance=provenance, history=history)

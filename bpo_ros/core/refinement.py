@@ -1,0 +1,145 @@
+"""
+Local fine-tuning of chosen base placements (the paper's local base placement search).
+
+Each placement in turn moves on a finer grid than the candidates' (``step_xy_m``,
+``step_yaw_deg``) and over the lift's travel, keeping the others fixed: a move is kept if
+it raises the set's coverage, or keeps it and lowers the (estimated) time. The robot's
+footprint never enters the fixture's footprint or a keep-out polygon. Repeats until no
+placement moves or ``max_rounds`` is reached.
+"""
+
+from dataclasses import dataclass
+import math
+
+from bpo_ros.core.errors import ConfigurationError
+from bpo_ros.core.objectives import evaluate, PlacementProblem
+from bpo_ros.core.placements import collision_free
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RefinementOptions:
+    """Step sizes and extent of the local search."""
+
+    step_xy_m: float = 0.01
+    step_yaw_deg: float = 5.0
+    #: Moves tried per axis on each side of the current pose, per round.
+    steps: int = 1
+    #: Lift positions tried over the lift's travel.
+    lift_levels: int = 11
+    max_rounds: int = 8
+
+    def __post_init__(self):
+        for name in ('step_xy_m', 'step_yaw_deg'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigurationError(f'{name} = {value!r}; expected a number > 0')
+        for name, low in (('steps', 1), ('lift_levels', 1), ('max_rounds', 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ConfigurationError(f'{name} = {value!r}; expected a whole number >= {low}')
+
+
+@dataclass
+class RefinedSet:
+    """Placements after fine-tuning, with the map's rows for them."""
+
+    poses: np.ndarray           # (k, 3)
+    lifts_m: np.ndarray         # (k,)
+    reachable: np.ndarray       # (k, M)
+    manipulability: np.ndarray  # (k, M)
+    config_index: np.ndarray    # (k, M)
+    first_joint_rad: np.ndarray  # (k, M)
+    moves: int = 0
+
+
+def _better(candidate: tuple[float, float], current: tuple[float, float]) -> bool:
+    """Coverage first (to a part in a million), then time."""
+    if candidate[0] > current[0] + 1e-6:
+        return True
+    return abs(candidate[0] - current[0]) <= 1e-6 and candidate[1] < current[1] - 1e-6
+
+
+def _scores_replacing(problem: PlacementProblem, poses, reachable, manipulability, slot,
+                      candidate_poses, candidate_reachable, candidate_manipulability):
+    """(coverage, time) of the set with placement ``slot`` replaced by each candidate."""
+    others = [k for k in range(len(poses)) if k != slot]
+    count = len(candidate_poses)
+    local = PlacementProblem(
+        poses=np.vstack([poses[others], candidate_poses]),
+        reachable=np.vstack([reachable[others], candidate_reachable]),
+        manipulability=np.vstack([manipulability[others], candidate_manipulability]),
+        centres=problem.centres, areas=problem.areas, pitch_m=problem.pitch_m,
+        arm_speed_mps=problem.arm_speed_mps, base_speed_mps=problem.base_speed_mps)
+    genes = np.column_stack([np.tile(np.arange(len(others)), (count, 1)),
+                             len(others) + np.arange(count)])
+    evaluation = evaluate(local, genes)
+    return evaluation.coverage, evaluation.time_s
+
+
+def _neighbours(pose, lift, stage, robot, options):
+    """Poses and lifts to try around one placement: its lift sweep, or its pose grid."""
+    if stage == 'lift':
+        low, high = robot.lift_limits_m
+        if high <= low:
+            return np.empty((0, 3)), np.empty(0)
+        levels = np.linspace(low, high, options.lift_levels)
+        return np.tile(pose, (len(levels), 1)), levels
+    steps = np.arange(-options.steps, options.steps + 1)
+    dx, dy, dyaw = np.meshgrid(steps * options.step_xy_m, steps * options.step_xy_m,
+                               steps * math.radians(options.step_yaw_deg), indexing='ij')
+    poses = pose + np.stack([dx.ravel(), dy.ravel(), dyaw.ravel()], axis=1)
+    poses[:, 2] = np.arctan2(np.sin(poses[:, 2]), np.cos(poses[:, 2]))
+    return poses, np.full(len(poses), lift)
+
+
+def refine(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarray,
+           fixture, keep_out, problem: PlacementProblem, options: RefinementOptions,
+           occupancy=None, fine_tune: bool = True) -> RefinedSet:
+    """
+    Fine-tune a set of placements; with ``fine_tune`` False only query them.
+
+    :param problem: gives the speeds and disc data for the objectives.
+    :param fixture: the :class:`~bpo_ros.core.placements.FloorFootprint` to keep clear of.
+    """
+    poses = np.array(poses, dtype=float)
+    lifts = np.array(lifts_m, dtype=float)
+    names = ('reachable', 'manipulability', 'config_index', 'first_joint_rad')
+
+    def query(candidate_poses, candidate_lifts):
+        return reachability_map.query(robot, candidate_poses, discs.centres, discs.normals,
+                                      lift_heights_m=candidate_lifts, occupancy=occupancy)
+
+    current = query(poses, lifts)
+    rows = {name: getattr(current, name).copy() for name in names}
+    moves = 0
+    for _ in range(options.max_rounds if fine_tune else 0):
+        moved = False
+        for slot in range(len(poses)):
+            for stage in ('lift', 'pose'):
+                candidates, candidate_lifts = _neighbours(poses[slot], lifts[slot], stage,
+                                                          robot, options)
+                free = collision_free(candidates, robot.footprint, fixture, keep_out)
+                candidates, candidate_lifts = candidates[free], candidate_lifts[free]
+                if not len(candidates):
+                    continue
+                result = query(candidates, candidate_lifts)
+                coverage, time_s = _scores_replacing(
+                    problem, poses, rows['reachable'], rows['manipulability'], slot,
+                    candidates, result.reachable, result.manipulability)
+                now_coverage, now_time = _scores_replacing(
+                    problem, poses, rows['reachable'], rows['manipulability'], slot,
+                    poses[slot:slot + 1], rows['reachable'][slot:slot + 1],
+                    rows['manipulability'][slot:slot + 1])
+                best = int(np.lexsort((time_s, -np.round(coverage, 6)))[0])
+                if _better((coverage[best], time_s[best]), (now_coverage[0], now_time[0])):
+                    poses[slot], lifts[slot] = candidates[best], candidate_lifts[best]
+                    for name in names:
+                        rows[name][slot] = getattr(result, name)[best]
+                    moves += 1
+                    moved = True
+        if not moved:
+            break
+    return RefinedSet(poses=poses, lifts_m=lifts, reachable=rows['reachable'],
+                      manipulability=rows['manipulability'], config_index=rows['config_index'],
+                      first_joint_rad=rows['first_joint_rad'], moves=moves)
