@@ -154,7 +154,7 @@ class _Run:
     # -- genes -------------------------------------------------------------------------
 
     def _spaced_choice(self, taken: list[int]) -> int:
-        """A random favoured index (0-based) at least min_spacing from ``taken``."""
+        """Pick a random favoured index (0-based) at least min_spacing from ``taken``."""
         for _ in range(50):
             pick = self.rng.randrange(self.count)
             if pick in taken:
@@ -272,8 +272,9 @@ def nsga2(problem: PlacementProblem, m: int, options: NsgaOptions, seed: int,
     if m < 1:
         raise InputError(f'number of placements m = {m}; expected >= 1')
     if m > len(problem.poses):
-        raise InfeasibleRequestError(f'{m} placements asked for, but there are only {len(problem.poses)} '
-                         'favoured placements')
+        raise InfeasibleRequestError(
+            f'{m} placements asked for, but there are only {len(problem.poses)} favoured '
+            'placements')
     rng = random.Random(seed)
     run = _Run(problem, m, options, rng)
     population = []

@@ -171,7 +171,7 @@ class PlanningResult:
     history: dict
 
     def summary(self) -> dict:
-        """Readable summary (what `plan` prints and the node's ~/summary carries)."""
+        """Return a readable summary: what the plan command prints and ~/summary carries."""
         plan = self.plan
         return {
             'coverage': round(plan.coverage, 4),

@@ -60,7 +60,7 @@ class FavouredPlacements:
 
 
 def candidate_placements(region, options: PlacementOptions) -> np.ndarray:
-    """The (x, y, yaw) grid over ``region`` [[xmin, ymin], [xmax, ymax]], (C, 3)."""
+    """Lay the (x, y, yaw) grid over ``region`` [[xmin, ymin], [xmax, ymax]]: (C, 3)."""
     (x0, y0), (x1, y1) = np.asarray(region, dtype=float)
     xs = np.arange(x0, x1 + 1e-9, options.step_x_m)
     ys = np.arange(y0, y1 + 1e-9, options.step_y_m)
@@ -71,7 +71,7 @@ def candidate_placements(region, options: PlacementOptions) -> np.ndarray:
 
 
 def transform_polygon(polygon: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """A base-frame polygon (K, 2) placed at each pose (N, 3): (N, K, 2) in the world."""
+    """Place a base-frame polygon (K, 2) at each pose (N, 3): (N, K, 2) in the world."""
     cos_y, sin_y = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
     x = cos_y * polygon[None, :, 0] - sin_y * polygon[None, :, 1] + poses[:, None, 0]
     y = sin_y * polygon[None, :, 0] + cos_y * polygon[None, :, 1] + poses[:, None, 1]
@@ -91,7 +91,7 @@ def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
 
 
 def _segments_cross(a0, a1, b0, b1) -> np.ndarray:
-    """Do segments a0-a1 and b0-b1 intersect (broadcast over leading axes)?"""
+    """Tell whether segments a0-a1 and b0-b1 intersect (broadcast over leading axes)."""
     def orientation(p, q, r):
         return np.sign((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) -
                        (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
@@ -198,7 +198,7 @@ def validate_keep_out(polygons) -> list[np.ndarray]:
 
 
 def default_region(fixture_points: np.ndarray, reach_m: float) -> tuple:
-    """The fixture's floor bounding box grown by the arm's horizontal reach."""
+    """Grow the fixture's floor bounding box by the arm's horizontal reach."""
     low, high = fixture_points[:, :2].min(axis=0), fixture_points[:, :2].max(axis=0)
     return (tuple(low - reach_m), tuple(high + reach_m))
 

@@ -900,7 +900,8 @@ class Occupancy:
         for k in checked:
             start, end = skeletons[:, k], skeletons[:, k + 1]
             length = float(np.max(np.linalg.norm(end - start, axis=-1)))
-            fractions = np.linspace(0.0, 1.0, max(2, int(math.ceil(length / self.resolution_m)) + 1))
+            count = max(2, int(math.ceil(length / self.resolution_m)) + 1)
+            fractions = np.linspace(0.0, 1.0, count)
             samples = start[:, None] + fractions[None, :, None] * (end - start)[:, None]
             index = np.floor(samples.reshape(-1, 3) / self.resolution_m).astype(np.int64) - origin
             inside = np.all((index >= 0) & (index < grid.shape), axis=-1)

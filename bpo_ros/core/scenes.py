@@ -42,7 +42,7 @@ def _grid(x_range, y_range, spacing):
 
 def washbasin(seed: int = 0, spacing: float = 0.01, noise_m: float = 0.003) -> Scene:
     """
-    The paper's washbasin: a 1.8 m x 0.42 m counter, top at 0.85 m, with three basins.
+    Make the paper's washbasin: a 1.8 m x 0.42 m counter, top at 0.85 m, with three basins.
 
     The counter spans x in [-0.9, 0.9], y in [-0.21, 0.21] (a wall behind it at y = 0.21,
     the robot's side is y < -0.21). Three elliptic basins, 0.40 m x 0.28 m, centred at
@@ -84,7 +84,7 @@ def washbasin(seed: int = 0, spacing: float = 0.01, noise_m: float = 0.003) -> S
 
 
 def table(seed: int = 0, spacing: float = 0.01, noise_m: float = 0.003) -> Scene:
-    """A 1.2 m x 0.8 m table top at 0.75 m, free on all four sides."""
+    """Make a 1.2 m x 0.8 m table top at 0.75 m, free on all four sides."""
     rng = np.random.default_rng(seed)
     xy = _grid((-0.6, 0.6), (-0.4, 0.4), spacing)
     points = _jitter(np.column_stack([xy, np.full(len(xy), 0.75)]), rng, spacing, noise_m)
@@ -94,7 +94,7 @@ def table(seed: int = 0, spacing: float = 0.01, noise_m: float = 0.003) -> Scene
 
 
 def l_counter(seed: int = 0, spacing: float = 0.01, noise_m: float = 0.003) -> Scene:
-    """An L-shaped kitchen counter in a corner: 1.8 m and 1.4 m legs, 0.6 m deep, at 0.9 m."""
+    """Make an L-shaped kitchen counter in a corner: 1.8 m and 1.4 m legs, 0.6 m deep, 0.9 m up."""
     rng = np.random.default_rng(seed)
     leg_a = _grid((0.0, 1.8), (0.0, 0.6), spacing)
     leg_b = _grid((0.0, 0.6), (0.6, 2.0), spacing)

@@ -198,7 +198,7 @@ def _nearest(centres: np.ndarray, points: np.ndarray) -> np.ndarray:
 
 def fixture_points(points: np.ndarray, options: SurfaceOptions = SurfaceOptions()) -> np.ndarray:
     """
-    The whole fixture as obstacle points: finite, thinned, outliers removed.
+    Return the whole fixture as obstacle points: finite, thinned, outliers removed.
 
     Unlike the surface to cover, nothing is left out by region or exclusion box: the
     insides of basins are still part of the fixture the robot must not hit.

@@ -46,7 +46,7 @@ def test_direction_bins_round_trip():
 
 
 def planar_expected(points_in_mount, directions):
-    """Closed form for the planar test arm: links 0.3 and 0.2 m, shoulder 0.1 m up."""
+    """Answer in closed form for the planar test arm: links 0.3, 0.2 m; shoulder 0.1 m up."""
     l1, l2 = 0.3, 0.2
     rho = np.hypot(points_in_mount[:, 0], points_in_mount[:, 1])
     height = points_in_mount[:, 2] - 0.1
@@ -86,7 +86,7 @@ def test_planar_arm_matches_its_closed_form(planar_robot, planar_map):
     # A cell holds reachable and unreachable points near the workspace's edge; beyond a
     # cell's diagonal the map never claims a point.
     far = (distance > 0.5 + 0.015) | (distance < 0.1 - 0.015)
-    assert not np.any(got & far), 'claims a point out of the arm\'s reach'
+    assert not np.any(got & far), "claims a point out of the arm's reach"
     # The claimed configurations are inside the cone.
     assert np.all(result.approach_angle_deg[0][got] <= 90.0 + 1e-3)
 
@@ -299,5 +299,5 @@ def test_bad_build_options_are_named(options, message):
 
 
 def test_unknown_option_is_named():
-    with pytest.raises(ConfigurationError, match="unknown reachability map option"):
+    with pytest.raises(ConfigurationError, match='unknown reachability map option'):
         MapOptions.from_mapping({'voxel': 0.03})
