@@ -8,7 +8,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
-    package_data={package_name: ['robots/*/*.urdf', 'robots/*/*.yaml']},
+    package_data={package_name: ['robots/*/*.urdf', 'robots/*/*.yaml', 'data/*.ply']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -24,6 +24,7 @@ setup(
     entry_points={
         'console_scripts': [
             'build_reachability_map = bpo_ros.cli.build_reachability_map:main',
+            'plan = bpo_ros.cli.plan:main',
         ],
     },
 )

@@ -24,6 +24,7 @@ from bpo_ros.core.errors import PlanningCancelled
 from bpo_ros.core.objectives import evaluate, PlacementProblem
 from deap import base, creator, tools
 import numpy as np
+import open3d as o3d
 
 # DEAP's creator registers classes in its module namespace: once per process.
 if not hasattr(creator, 'BpoFitness'):
@@ -150,6 +151,7 @@ class _Run:
         self.count = len(problem.poses)
         self.positions = problem.poses[:, :2]
         self.evaluations = 0
+        self.neighbours = _neighbours(problem.poses, 12)
 
     # -- genes -------------------------------------------------------------------------
 
@@ -205,8 +207,13 @@ class _Run:
             slot = self.rng.randrange(self.m)
             others = [g - 1 for s, g in enumerate(individual) if s != slot and g > 0]
             # Now and then a gene switches off: how the run finds smaller sets.
-            if others and self.rng.random() < 0.1:
+            current = individual[slot] - 1
+            draw = self.rng.random()
+            if others and draw < 0.1:
                 individual[slot] = 0
+            elif current >= 0 and draw < 0.55 and self.neighbours.shape[1]:
+                row = self.neighbours[current]
+                individual[slot] = int(row[self.rng.randrange(len(row))]) + 1
             else:
                 individual[slot] = self._spaced_choice(others) + 1
         return self.repair(individual)
@@ -248,6 +255,25 @@ class _Run:
         if individual.fitness.valid:
             copy.fitness.values = individual.fitness.values
         return copy
+
+
+def _neighbours(poses: np.ndarray, count: int) -> np.ndarray:
+    """
+    Each placement's nearest others in (x, y, yaw), yaw weighted 0.3 m per radian.
+
+    Half of all mutations move a gene to one of them: a local step that a uniform draw
+    over thousands of placements rarely makes.
+    """
+    count = min(count, len(poses) - 1)
+    if count < 1:
+        return np.zeros((len(poses), 0), dtype=np.int64)
+    embedded = np.column_stack([poses[:, :2], 0.3 * np.cos(poses[:, 2]),
+                                0.3 * np.sin(poses[:, 2])])
+    tree = o3d.geometry.KDTreeFlann(embedded.T.copy())
+    found = np.empty((len(poses), count), dtype=np.int64)
+    for i, point in enumerate(embedded):
+        found[i] = np.asarray(tree.search_knn_vector_xd(point, count + 1)[1])[1:count + 1]
+    return found
 
 
 def _stats(generation: int, population, front_size: int) -> GenerationStats:

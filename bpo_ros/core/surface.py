@@ -141,7 +141,9 @@ def fit_slds(points: np.ndarray, options: SurfaceOptions = SurfaceOptions()) -> 
     """
     kept, stats = clean_cloud(points, options)
     radius = options.disc_radius_m
-    extent = np.linalg.svd(kept - kept.mean(axis=0), compute_uv=False) / math.sqrt(len(kept))
+    centroid = kept.mean(axis=0)
+    _, singular, axes = np.linalg.svd(kept - centroid, full_matrices=False)
+    extent = singular / math.sqrt(len(kept))
     if extent[1] < 0.25 * radius:
         raise CloudError(
             f'the surface is degenerate: it spreads {extent[0]:.3f} m one way but only '
@@ -150,7 +152,10 @@ def fit_slds(points: np.ndarray, options: SurfaceOptions = SurfaceOptions()) -> 
 
     pitch = radius * math.sqrt(2.0)
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(kept))
-    centres = np.asarray(cloud.voxel_down_sample(pitch).points)
+    # The grid is laid in the cloud's principal axes: on a tilted plane, axis-aligned
+    # voxels would cut a staircase and hold a third more discs than the surface needs.
+    aligned = o3d.geometry.PointCloud(o3d.utility.Vector3dVector((kept - centroid) @ axes.T))
+    centres = np.asarray(aligned.voxel_down_sample(pitch).points) @ axes + centroid
     tree = o3d.geometry.KDTreeFlann(cloud)
 
     # Snap each centre to the nearest surface point (a voxel average can float off a
@@ -205,3 +210,29 @@ def fixture_points(points: np.ndarray, options: SurfaceOptions = SurfaceOptions(
     """
     return clean_cloud(points, replace(options, region_of_interest=None, exclusion_boxes=(),
                                        min_points=3))[0]
+
+
+def load_cloud(path) -> np.ndarray:
+    """
+    Read a point cloud file: .ply or .pcd (open3d) or .npy (an N x 3 array) -> (N, 3).
+
+    :raises CloudError: missing file, unknown format, or no points in it.
+    """
+    from pathlib import Path
+    path = Path(path)
+    if not path.is_file():
+        raise CloudError(f'cloud file {path} does not exist')
+    suffix = path.suffix.lower()
+    if suffix == '.npy':
+        try:
+            points = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as error:
+            raise CloudError(f'cloud file {path} cannot be read: {error}') from None
+    elif suffix in ('.ply', '.pcd'):
+        points = np.asarray(o3d.io.read_point_cloud(str(path)).points)
+    else:
+        raise CloudError(f'cloud file {path}: unknown format {suffix!r}; expected .ply, .pcd '
+                         'or .npy')
+    if points.ndim != 2 or points.shape[1] < 3 or len(points) == 0:
+        raise CloudError(f'cloud file {path} holds no N x 3 points (shape {points.shape})')
+    return np.asarray(points[:, :3], dtype=np.float64)

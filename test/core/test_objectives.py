@@ -1,0 +1,116 @@
+"""Objectives by hand on a three-disc case; NSGA-II against brute force; selection."""
+
+from itertools import combinations
+
+from bpo_ros.core.errors import InfeasibleRequestError, PlanningCancelled
+from bpo_ros.core.objectives import evaluate, PlacementProblem, TourCache
+from bpo_ros.core.optimization import greedy_cover, nsga2, NsgaOptions
+from bpo_ros.core.pipeline import Plan, select
+import numpy as np
+import pytest
+
+
+def three_disc_problem():
+    # Discs on a line 0.1 m apart; placement 0 reaches discs 0, 1; placement 1 reaches 1, 2
+    # (better at 1); placement 2 reaches nothing. Placements 0 and 1 are 3 m apart.
+    return PlacementProblem(
+        poses=np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [0.0, 4.0, 0.0]]),
+        reachable=np.array([[1, 1, 0], [0, 1, 1], [0, 0, 0]], dtype=bool),
+        manipulability=np.array([[0.05, 0.02, 0.0], [0.0, 0.04, 0.06], [0.0, 0.0, 0.0]]),
+        centres=np.array([[0.0, 0.0, 0.8], [0.1, 0.0, 0.8], [0.2, 0.0, 0.8]]),
+        areas=np.array([1.0, 1.0, 2.0]), pitch_m=0.1, arm_speed_mps=0.1, base_speed_mps=0.2)
+
+
+def test_objectives_by_hand():
+    problem = three_disc_problem()
+    result = evaluate(problem, np.array([[0, 1], [0, -1], [2, -1], [0, 2]]))
+    # {0, 1}: all area; disc 1 goes to placement 1 (0.04 > 0.02): discs {0} and {1, 2}.
+    assert np.allclose(result.coverage, [1.0, 0.5, 0.0, 0.5])
+    assert list(result.owner[0]) == [0, 1, 1]
+    assert np.isclose(result.manipulability[0], 0.05 + 0.04 + 0.06)
+    # Tours (estimate): 0 and (2 - 1) x 0.1 m at 0.1 m/s = 1 s; driving 3 m at 0.2 m/s.
+    assert np.isclose(result.time_s[0], 1.0 + 15.0)
+    assert np.isclose(result.driving_s[3], 4.0 / 0.2)
+    assert np.isclose(result.time_s[1], 1.0)
+
+
+def test_real_tours_of_a_set():
+    problem = three_disc_problem()
+    owner = evaluate(problem, np.array([[0, 1]])).owner[0]
+    tours = TourCache(problem).placement_tours(np.array([0, 1]), owner)
+    assert [list(t.disc_indices) for t in tours] == [[0], [1, 2]] or \
+        [list(t.disc_indices) for t in tours] == [[0], [2, 1]]
+    assert np.isclose(tours[1].tour_length_m, 0.1)
+    assert np.isclose(tours[1].cleaning_time_s, 1.0)
+
+
+def random_problem(seed, placements=40, discs=30):
+    rng = np.random.default_rng(seed)
+    poses = np.column_stack([rng.uniform(0, 4, placements), rng.uniform(0, 2, placements),
+                             np.zeros(placements)])
+    centres = np.column_stack([rng.uniform(0, 4, discs), rng.uniform(0, 2, discs),
+                               np.full(discs, 0.8)])
+    gap = np.linalg.norm(poses[:, None, :2] - centres[None, :, :2], axis=-1)
+    reachable = gap < 1.0
+    manipulability = np.where(reachable, 0.1 - 0.05 * gap, 0.0)
+    return PlacementProblem(poses, reachable, manipulability, centres,
+                            rng.uniform(0.5, 1.5, discs), 0.05, 0.1, 0.2)
+
+
+def best_coverage(problem, m):
+    best = 0.0
+    for combo in combinations(range(len(problem.poses)), m):
+        best = max(best, problem.areas[problem.reachable[list(combo)].any(axis=0)].sum())
+    return best / problem.total_area
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_nsga2_finds_the_brute_force_optimum(seed):
+    problem = random_problem(seed)
+    options = NsgaOptions(min_spacing_m=0.0, greedy_seeds=0, generations=60)
+    result = nsga2(problem, 2, options, seed=seed)
+    found = evaluate(problem, result.front).coverage.max()
+    assert found >= best_coverage(problem, 2) - 1e-9
+
+
+def test_greedy_cover_respects_spacing():
+    problem = random_problem(3)
+    chosen = greedy_cover(problem, 3, np.ones(40, bool), min_spacing_m=1.0)
+    positions = problem.poses[chosen, :2]
+    gaps = [np.linalg.norm(a - b) for a, b in combinations(positions, 2)]
+    assert len(chosen) == 3 and min(gaps) >= 1.0
+
+
+def test_same_seed_same_front_and_spacing_kept():
+    problem = random_problem(4)
+    options = NsgaOptions(generations=20, min_spacing_m=0.5)
+    first = nsga2(problem, 3, options, seed=11)
+    second = nsga2(problem, 3, options, seed=11)
+    assert np.array_equal(first.front, second.front)
+    assert [h.coverage for h in first.history] == [h.coverage for h in second.history]
+    for genes in first.front:
+        positions = problem.poses[genes[genes >= 0], :2]
+        for a, b in combinations(positions, 2):
+            assert np.linalg.norm(a - b) >= 0.5 - 1e-9
+        assert len(set(genes[genes >= 0])) == len(genes[genes >= 0])
+    assert len(first.history) == 21
+
+
+def test_cancel_and_infeasible():
+    problem = random_problem(5)
+    with pytest.raises(PlanningCancelled):
+        nsga2(problem, 2, NsgaOptions(), seed=0, cancelled=lambda: True)
+    with pytest.raises(InfeasibleRequestError, match='only 40 favoured'):
+        nsga2(problem, 41, NsgaOptions(), seed=0)
+
+
+def test_selection_policies():
+    def plan(coverage, time_s):
+        return Plan([], coverage, None, time_s, 0.0, 0.0, np.zeros(0, int))
+    front = [plan(0.80, 50), plan(0.95, 70), plan(0.97, 120), plan(0.97, 110), plan(0.99, 300)]
+    assert select(front, 'max_coverage', 0.95) == 4
+    assert select(front, 'min_time', 0.95) == 1
+    assert select(front, 'min_time', 0.999) == 4        # unreachable target: max coverage
+    assert select(front, 'knee', 0.95) == 1
+    front[4] = plan(0.97, 100)
+    assert select(front, 'max_coverage', 0.95) == 4     # ties on coverage: the faster

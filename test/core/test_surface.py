@@ -1,0 +1,114 @@
+"""Surface discs on synthetic clouds of known geometry."""
+
+import math
+import subprocess
+import sys
+
+from bpo_ros.core.errors import CloudError, ConfigurationError
+from bpo_ros.core.surface import fit_slds, load_cloud, SurfaceOptions
+import numpy as np
+import pytest
+
+
+def plane(width, depth, spacing=0.01, tilt_deg=0.0, noise=0.002, seed=0):
+    """A rectangle in the xy plane turned by ``tilt_deg`` about x, with range noise."""
+    rng = np.random.default_rng(seed)
+    xs, ys = np.meshgrid(np.arange(0, width, spacing), np.arange(0, depth, spacing))
+    points = np.column_stack([xs.ravel(), ys.ravel(), rng.normal(0, noise, xs.size)])
+    tilt = math.radians(tilt_deg)
+    rotation = np.array([[1, 0, 0], [0, math.cos(tilt), -math.sin(tilt)],
+                         [0, math.sin(tilt), math.cos(tilt)]])
+    return points @ rotation.T + [0.0, 0.0, 0.8], rotation[:, 2]
+
+
+@pytest.mark.parametrize('tilt_deg', [0.0, 30.0, 60.0])
+def test_discs_cover_a_plane_with_its_normal(tilt_deg):
+    points, normal = plane(1.0, 0.6, tilt_deg=tilt_deg)
+    discs = fit_slds(points, SurfaceOptions(disc_radius_m=0.04, normal_hint=(0, -0.3, 1)))
+    pitch = 0.04 * math.sqrt(2)
+    expected = math.ceil(1.0 / pitch) * math.ceil(0.6 / pitch)
+    assert 0.85 * expected <= len(discs) <= 1.25 * expected
+    angles = np.degrees(np.arccos(np.clip(discs.normals @ normal, -1, 1)))
+    assert np.percentile(angles, 95) < 5.0
+    assert abs(discs.areas.sum() - 0.6) < 0.1
+    # Coverage: every surface point lies within a disc radius of some centre.
+    gaps = np.min(np.linalg.norm(points[::7, None] - discs.centres[None], axis=-1), axis=1)
+    assert np.percentile(gaps, 99) <= 0.045
+
+
+def test_region_of_interest_and_exclusion_boxes():
+    points, _ = plane(1.0, 1.0)
+    everything = fit_slds(points)
+    roi = fit_slds(points, SurfaceOptions(region_of_interest=((0, 0, 0), (0.5, 1.0, 1.0))))
+    hole = fit_slds(points, SurfaceOptions(exclusion_boxes=(((0.3, 0.3, 0), (0.7, 0.7, 1)),)))
+    assert np.all(roi.centres[:, 0] <= 0.5) and len(roi) < 0.6 * len(everything)
+    inside = np.all((hole.centres[:, :2] > 0.32) & (hole.centres[:, :2] < 0.68), axis=1)
+    assert not inside.any() and len(hole) < len(everything)
+
+
+def test_outliers_are_removed():
+    points, _ = plane(0.6, 0.6)
+    speckle = np.random.default_rng(1).uniform([0, 0, 1.2], [0.6, 0.6, 1.6], (30, 3))
+    discs = fit_slds(np.vstack([points, speckle]))
+    assert discs.centres[:, 2].max() < 0.82
+
+
+def test_nan_points_are_dropped_and_counted():
+    points, _ = plane(0.5, 0.5)
+    points[::10] = np.nan
+    discs = fit_slds(points)
+    assert discs.stats['finite_points'] == len(points) - len(points[::10])
+    assert len(discs) > 20
+
+
+@pytest.mark.parametrize('points, message', [
+    (np.empty((0, 3)), 'the cloud is empty'),
+    (np.full((100, 3), np.nan), 'no finite point'),
+    (np.random.default_rng(0).uniform(0, 1, (20, 3)), 'usable points after cleaning'),
+    (np.column_stack([np.linspace(0, 1, 500), np.zeros(500), np.zeros(500)]), 'degenerate'),
+    (np.zeros((10, 2)), 'expected N x 3'),
+])
+def test_bad_clouds_are_named(points, message):
+    with pytest.raises(CloudError, match=message):
+        fit_slds(points)
+
+
+@pytest.mark.parametrize('options, message', [
+    ({'disc_radius_m': 0.0}, 'disc_radius_m = 0.0'),
+    ({'normal_hint': (0, 0, 0)}, 'normal_hint'),
+    ({'exclusion_boxes': (((1, 0, 0), (0, 1, 1)),)}, 'exclusion_boxes box'),
+])
+def test_bad_options_are_named(options, message):
+    with pytest.raises(ConfigurationError, match=message):
+        SurfaceOptions(**options)
+
+
+def test_cloud_files_round_trip(tmp_path):
+    points, _ = plane(0.3, 0.3)
+    np.save(tmp_path / 'cloud.npy', points)
+    assert np.allclose(load_cloud(tmp_path / 'cloud.npy'), points)
+    with pytest.raises(CloudError, match='unknown format'):
+        (tmp_path / 'cloud.txt').write_text('1 2 3')
+        load_cloud(tmp_path / 'cloud.txt')
+    with pytest.raises(CloudError, match='does not exist'):
+        load_cloud(tmp_path / 'missing.ply')
+
+
+HUGE = """
+import resource, numpy as np
+from bpo_ros.core.surface import fit_slds
+rng = np.random.default_rng(0)
+points = np.column_stack([rng.uniform(0, 2, 10_000_000), rng.uniform(0, 1, 10_000_000),
+                          rng.normal(0.8, 0.002, 10_000_000)])
+discs = fit_slds(points)
+print(len(discs), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+
+
+@pytest.mark.slow
+def test_a_ten_million_point_cloud_is_thinned_within_two_gigabytes():
+    out = subprocess.run([sys.executable, '-c', HUGE], check=True, capture_output=True,
+                         text=True).stdout.split()
+    discs, peak_kib = int(out[0]), int(out[1])
+    assert 500 < discs < 800          # 2 m x 1 m at a 5.7 cm pitch: about 36 x 18
+    assert peak_kib < 2 * 1024 * 1024, f'peak memory {peak_kib / 1024:.0f} MiB'
