@@ -45,7 +45,7 @@ def reference_robot():
 
 @pytest.fixture(scope='session')
 def coarse_map(reference_robot):
-    """A small, quick map of the reference robot (seconds to build; tests only)."""
+    """Build a small, quick map of the reference robot (seconds; tests only)."""
     from bpo_ros.core.reachability import MapOptions, ReachabilityMap
     return ReachabilityMap.build(reference_robot, MapOptions(samples_per_joint=14,
                                                              resolution_m=0.05))

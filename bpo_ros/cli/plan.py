@@ -1,8 +1,8 @@
 """
 plan: compute base placements for a point cloud, without ROS.
 
-    plan --cloud package://bpo_ros/data/washbasin.ply --params config/planner.yaml \\
-         --params config/washbasin.yaml --json plan.json --plot plan.png
+    plan --params config/planner.yaml --params config/washbasin.yaml \
+         --json plan.json --plot plan.png --export-problem problem.npz
 
 Prints a summary table; ``--json`` writes the whole plan and Pareto front,
 ``--export-problem`` the favoured placements, the discs and the boolean reachability

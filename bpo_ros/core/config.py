@@ -183,7 +183,7 @@ def load_parameter_file(path: str | Path, node: str = 'planner_node') -> dict:
 
 
 def planner_options(values: dict) -> PlannerOptions:
-    """Validated planner options from flat parameter values (missing ones: defaults)."""
+    """Turn flat parameter values (missing ones: defaults) into validated planner options."""
     merged = defaults()
     merged.update({name: check_value(name, value) for name, value in values.items()})
 
@@ -220,7 +220,7 @@ def planner_options(values: dict) -> PlannerOptions:
 
 def resolve_path(text: str) -> Path:
     """
-    A file path, or ``package://bpo_ros/<path>`` for a file shipped in this package.
+    Resolve a file path, or ``package://bpo_ros/<path>`` for a file shipped in bpo_ros.
 
     :raises ConfigurationError: a ``package://`` URI of another package (resolve those
         with ROS tools before passing them here).

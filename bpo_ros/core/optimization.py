@@ -150,20 +150,23 @@ class _Run:
         self.problem, self.m, self.options, self.rng = problem, m, options, rng
         self.count = len(problem.poses)
         self.positions = problem.poses[:, :2]
+        # Plain floats: spacing checks on a handful of genes are faster without numpy.
+        self.xy = [tuple(p) for p in self.positions.tolist()]
         self.evaluations = 0
         self.neighbours = _neighbours(problem.poses, 12)
 
     # -- genes -------------------------------------------------------------------------
 
+    def _far_from(self, index: int, others) -> bool:
+        x, y = self.xy[index]
+        spacing = self.options.min_spacing_m
+        return all(math.hypot(x - self.xy[o][0], y - self.xy[o][1]) >= spacing for o in others)
+
     def _spaced_choice(self, taken: list[int]) -> int:
         """Pick a random favoured index (0-based) at least min_spacing from ``taken``."""
         for _ in range(50):
             pick = self.rng.randrange(self.count)
-            if pick in taken:
-                continue
-            if not taken or np.min(np.linalg.norm(
-                    self.positions[taken] - self.positions[pick], axis=1)) >= \
-                    self.options.min_spacing_m:
+            if pick not in taken and self._far_from(pick, taken):
                 return pick
         if taken:
             gap = np.linalg.norm(self.positions[:, None] - self.positions[taken][None],
@@ -192,9 +195,7 @@ class _Run:
             index = gene - 1
             if index < 0:
                 continue
-            if index in kept or (kept and np.min(np.linalg.norm(
-                    self.positions[kept] - self.positions[index], axis=1)) <
-                    self.options.min_spacing_m):
+            if index in kept or not self._far_from(index, kept):
                 individual[slot] = 0
                 continue
             kept.append(index)
@@ -319,7 +320,11 @@ def nsga2(problem: PlacementProblem, m: int, options: NsgaOptions, seed: int,
     for generation in range(1, options.generations + 1):
         if cancelled is not None and cancelled():
             raise PlanningCancelled(f'cancelled at generation {generation} of m = {m}')
-        run.rank(population)
+        if generation > 1:
+            front_size = len(run.rank(population)[0])
+            history.append(_stats(generation - 1, population, front_size))
+            if progress:
+                progress(history[-1])
         offspring = []
         while len(offspring) < options.population_size:
             first, second = run.clone(run.tournament(population)), \
@@ -336,11 +341,11 @@ def nsga2(problem: PlacementProblem, m: int, options: NsgaOptions, seed: int,
         offspring = offspring[:options.population_size]
         run.assign_fitness(offspring)
         population = tools.selNSGA2(population + offspring, options.population_size, nd='log')
-        front = tools.sortLogNondominated(population, len(population), first_front_only=True)
-        history.append(_stats(generation, population, len(front)))
+    front = tools.sortLogNondominated(population, len(population), first_front_only=True)
+    if options.generations:
+        history.append(_stats(options.generations, population, len(front)))
         if progress:
             progress(history[-1])
-    front = tools.sortLogNondominated(population, len(population), first_front_only=True)
     unique = sorted({tuple(sorted(ind)) for ind in front})
     genes = np.array([[g - 1 for g in ind] for ind in unique], dtype=np.int64)
     return NsgaResult(front=genes, history=history, evaluations=run.evaluations)

@@ -249,6 +249,10 @@ def _plan_of_set(problem: PlacementProblem, tours: TourCache, genes: np.ndarray,
                 uncovered=np.flatnonzero(owner < 0))
 
 
+def _covered_area(refined, discs) -> float:
+    return float(discs.areas[refined.reachable.any(axis=0)].sum())
+
+
 def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = PlannerOptions(),
          seed: int = 0, keep_out=(), progress=None, cancelled=None) -> PlanningResult:
     """
@@ -326,13 +330,30 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
 
     fixture = FloorFootprint(fixture_points, placement_options.footprint_resolution_m,
                              placement_options.clearance_m)
-    occupancy = Occupancy(fixture_points, options.occupancy_resolution_m) \
-        if options.environment_collision else None
+    # Fine-tuning queries the map hundreds of times: first without the fixture's voxels
+    # (ten times faster), then the result is checked with them, and tuned again with
+    # them only if they cost coverage.
     refined = refine(robot, reachability_map, discs,
                      np.array([p.pose for p in chosen.placements]),
                      np.array([p.lift_m for p in chosen.placements]), fixture, keep_out,
-                     problem, options.refinement, occupancy=occupancy,
-                     fine_tune=options.fine_tune)
+                     problem, options.refinement, fine_tune=options.fine_tune)
+    if options.environment_collision:
+        occupancy = Occupancy(fixture_points, options.occupancy_resolution_m)
+        unchecked = refined
+        refined = refine(robot, reachability_map, discs, unchecked.poses, unchecked.lifts_m,
+                         fixture, keep_out, problem, options.refinement, occupancy=occupancy,
+                         fine_tune=False)
+        lost = _covered_area(unchecked, discs) - _covered_area(refined, discs)
+        stats['environment_collision_lost_coverage'] = float(lost / discs.areas.sum())
+        if options.fine_tune and lost > 1e-9:
+            refined = refine(robot, reachability_map, discs, refined.poses, refined.lifts_m,
+                             fixture, keep_out, problem,
+                             replace(options.refinement,
+                                     max_rounds=min(2, options.refinement.max_rounds)),
+                             occupancy=occupancy)
+            refined.moves += unchecked.moves
+        else:
+            refined.moves = unchecked.moves
     stats['fine_tuning_moves'] = refined.moves
     final_problem = replace(problem, poses=refined.poses, reachable=refined.reachable,
                             manipulability=refined.manipulability)

@@ -11,7 +11,7 @@ import pytest
 
 
 def plane(width, depth, spacing=0.01, tilt_deg=0.0, noise=0.002, seed=0):
-    """A rectangle in the xy plane turned by ``tilt_deg`` about x, with range noise."""
+    """Make a rectangle in the xy plane turned by ``tilt_deg`` about x, with range noise."""
     rng = np.random.default_rng(seed)
     xs, ys = np.meshgrid(np.arange(0, width, spacing), np.arange(0, depth, spacing))
     points = np.column_stack([xs.ravel(), ys.ravel(), rng.normal(0, noise, xs.size)])

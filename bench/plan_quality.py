@@ -1,0 +1,180 @@
+"""
+Plan quality against the exact optimum, greedy and random placements; planning wall time.
+
+For each scene (the washbasin, a table, an L-shaped counter) and m = 2, 3, 4 placements,
+over several seeds: the chosen plan's coverage (NSGA-II + fine-tuning), the best coverage
+on the NSGA-II front before fine-tuning, per-generation coverage (mean/std/best over the
+population, averaged over seeds: the paper's Fig. 3), time, manipulability and stage
+times; side by side with the exact maximum coverage of m favoured placements (an ILP over
+the exported favoured x disc matrix, HiGHS through scipy; no spacing constraint, so an
+upper bound for the search), greedy set cover, and the best of 1000 random sets. Then the
+whole washbasin plan (m = 2..4, fine-tuning and IK verification) is timed.
+
+    python bench/plan_quality.py                    # 10 seeds, all scenes
+    python bench/plan_quality.py --seeds 3 --scenes washbasin
+"""
+
+import argparse
+import json
+from pathlib import Path
+import statistics
+import sys
+import time
+
+from bpo_ros.core.config import load_parameter_file, planner_options
+from bpo_ros.core.objectives import evaluate, PlacementProblem
+from bpo_ros.core.optimization import greedy_cover
+from bpo_ros.core.pipeline import plan, PlannerOptions
+from bpo_ros.core.placements import favoured_placements, PlacementOptions
+from bpo_ros.core.reachability import default_map_path, ReachabilityMap
+from bpo_ros.core.robot import load_robot
+from bpo_ros.core.scenes import SCENES
+from bpo_ros.core.surface import fit_slds, fixture_points, SurfaceOptions
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def scene_options(scene) -> PlannerOptions:
+    base = planner_options(load_parameter_file(ROOT / 'config' / 'planner.yaml'))
+    return PlannerOptions(**{**base.__dict__,
+                             'surface': SurfaceOptions(exclusion_boxes=scene.exclusion_boxes),
+                             'placements': PlacementOptions(region=scene.placement_region)})
+
+
+def exact_max_coverage(reachable: np.ndarray, areas: np.ndarray, m: int) -> tuple[float, float]:
+    """Maximum coverage of m placements by MILP, after dropping dominated placements."""
+    from scipy.optimize import Bounds, LinearConstraint, milp
+    from scipy.sparse import csr_matrix, hstack, identity
+    started = time.perf_counter()
+    rows = np.unique(reachable[reachable.any(axis=1)], axis=0)
+    # A placement whose disc set is inside another's never helps coverage.
+    keep = np.ones(len(rows), dtype=bool)
+    sizes = rows.sum(axis=1)
+    for i in np.argsort(sizes):
+        bigger = (sizes >= sizes[i]) & keep
+        bigger[i] = False
+        if np.any(np.all(rows[bigger] >= rows[i], axis=1)):
+            keep[i] = False
+    rows = rows[keep]
+    placements, discs = rows.shape
+    # Variables: x (placements, binary) then y (discs, [0, 1]); maximise areas . y.
+    cost = np.concatenate([np.zeros(placements), -areas])
+    cover = hstack([-csr_matrix(rows.T.astype(float)), identity(discs)])     # y - R^T x <= 0
+    count = csr_matrix(np.concatenate([np.ones(placements), np.zeros(discs)])[None])
+    result = milp(cost, constraints=[LinearConstraint(cover, -np.inf, 0.0),
+                                     LinearConstraint(count, 0, m)],
+                  integrality=np.concatenate([np.ones(placements), np.zeros(discs)]),
+                  bounds=Bounds(0, 1), options={'time_limit': 120})
+    return -result.fun / areas.sum(), time.perf_counter() - started
+
+
+def random_best(problem: PlacementProblem, m: int, rng, draws: int = 1000) -> float:
+    genes = np.array([rng.choice(len(problem.poses), m, replace=False) for _ in range(draws)])
+    return float(evaluate(problem, genes).coverage.max())
+
+
+def run_scene(name, robot, reachability_map, seeds, placements_counts):
+    scene = SCENES[name]()
+    options = scene_options(scene)
+    discs = fit_slds(scene.points, options.surface)
+    obstacles = fixture_points(scene.points, options.surface)
+    favoured, answer = favoured_placements(robot, reachability_map, discs, obstacles,
+                                           options.placements)
+    problem = PlacementProblem(favoured.poses, answer.reachable, answer.manipulability,
+                               discs.centres, discs.areas, discs.pitch_m,
+                               robot.arm_cartesian_speed_mps, robot.base_speed_mps)
+    rows = []
+    for m in placements_counts:
+        optimum, ilp_s = exact_max_coverage(answer.reachable, discs.areas, m)
+        greedy = evaluate(problem, np.array([greedy_cover(
+            problem, m, np.ones(len(favoured), bool), options.optimization.min_spacing_m)
+        ])).coverage[0]
+        rnd = random_best(problem, m, np.random.default_rng(0))
+        chosen, front_best, times, manips, walls, stages, curves = [], [], [], [], [], [], []
+        for seed in range(seeds):
+            run_options = PlannerOptions(**{**options.__dict__, 'min_placements': m,
+                                            'max_placements': m})
+            started = time.perf_counter()
+            result = plan(scene.points, robot, reachability_map, run_options, seed=seed)
+            walls.append(time.perf_counter() - started)
+            chosen.append(result.plan.coverage)
+            front_best.append(max(p.coverage for p in result.front))
+            times.append(result.plan.time_s)
+            manips.append(result.plan.manipulability)
+            stages.append(result.timings)
+            curves.append([h['coverage'] for h in result.history[m]])
+        curve = np.array(curves)          # (seeds, generations + 1, [mean, std, best])
+        generations = curve.shape[1] - 1
+        marks = sorted({0, min(10, generations), generations // 2, generations})
+        rows.append({
+            'scene': name, 'm': m, 'discs': len(discs), 'favoured': len(favoured),
+            'candidates': favoured.stats['candidates'],
+            'exact_optimum': round(optimum, 4), 'ilp_s': round(ilp_s, 2),
+            'greedy': round(float(greedy), 4), 'random_best_of_1000': round(rnd, 4),
+            'chosen_coverage_median': round(statistics.median(chosen), 4),
+            'chosen_coverage_min': round(min(chosen), 4),
+            'chosen_coverage_mean': round(float(np.mean(chosen)), 4),
+            'chosen_coverage_std': round(float(np.std(chosen)), 4),
+            'front_best_before_fine_tuning_median': round(statistics.median(front_best), 4),
+            'time_s_median': round(statistics.median(times), 1),
+            'manipulability_median': round(statistics.median(manips), 3),
+            'wall_s_median': round(statistics.median(walls), 3),
+            'stage_s_median': {k: round(statistics.median(s[k] for s in stages), 3)
+                               for k in stages[0]},
+            'coverage_by_generation': {
+                str(g): {'mean': round(float(curve[:, g, 0].mean()), 4),
+                         'std': round(float(curve[:, g, 1].mean()), 4),
+                         'best': round(float(curve[:, g, 2].mean()), 4)} for g in marks},
+        })
+        row = rows[-1]
+        print(f'{name:10s} m={m} discs {len(discs):4d} favoured {len(favoured):5d} | '
+              f'optimum {100 * optimum:6.2f}  '
+              f'chosen median {100 * row["chosen_coverage_median"]:6.2f} '
+              f'(min {100 * row["chosen_coverage_min"]:6.2f})  '
+              f'front {100 * row["front_best_before_fine_tuning_median"]:6.2f}  '
+              f'greedy {100 * greedy:6.2f}  random {100 * rnd:6.2f} | '
+              f'time {row["time_s_median"]:6.1f} s  wall {row["wall_s_median"]:.2f} s  '
+              f'ilp {ilp_s:.1f} s', flush=True)
+    return rows
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--seeds', type=int, default=10)
+    parser.add_argument('--scenes', nargs='+', default=list(SCENES))
+    parser.add_argument('--placements', type=int, nargs='+', default=[2, 3, 4])
+    parser.add_argument('--repeats', type=int, default=7, help='timed whole-plan runs')
+    parser.add_argument('--json', type=Path,
+                        default=Path(__file__).parent / 'results' / 'plan_quality.json')
+    arguments = parser.parse_args(argv)
+    robot = load_robot()
+    reachability_map = ReachabilityMap.load(default_map_path(robot), robot)
+    rows = []
+    for name in arguments.scenes:
+        rows.extend(run_scene(name, robot, reachability_map, arguments.seeds,
+                              arguments.placements))
+    scene = SCENES['washbasin']()
+    options = scene_options(scene)
+    walls, stage_times = [], []
+    for seed in range(arguments.repeats):
+        started = time.perf_counter()
+        result = plan(scene.points, robot, reachability_map, options, seed=seed)
+        walls.append(time.perf_counter() - started)
+        stage_times.append(result.timings)
+    whole = {'wall_s_median': round(statistics.median(walls), 3),
+             'wall_s_all': [round(w, 3) for w in walls],
+             'stage_s_median': {k: round(statistics.median(s[k] for s in stage_times), 3)
+                                for k in stage_times[0]},
+             'coverage': result.plan.coverage, 'verified_coverage': result.plan.verified_coverage}
+    print(f'whole washbasin plan (m = 2..4, fine-tuning, IK): median '
+          f'{whole["wall_s_median"]:.2f} s over {arguments.repeats} runs; '
+          f'stages {whole["stage_s_median"]}')
+    arguments.json.parent.mkdir(parents=True, exist_ok=True)
+    arguments.json.write_text(json.dumps({'rows': rows, 'whole_washbasin_plan': whole},
+                                         indent=1))
+    print(f'wrote {arguments.json}', file=sys.stderr)
+
+
+if __name__ == '__main__':
+    main()
