@@ -25,6 +25,7 @@ setup(
         'console_scripts': [
             'build_reachability_map = bpo_ros.cli.build_reachability_map:main',
             'plan = bpo_ros.cli.plan:main',
+            'planner_node = bpo_ros.nodes.planner:main',
         ],
     },
 )

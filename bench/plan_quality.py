@@ -7,8 +7,11 @@ on the NSGA-II front before fine-tuning, per-generation coverage (mean/std/best 
 population, averaged over seeds: the paper's Fig. 3), time, manipulability and stage
 times; side by side with the exact maximum coverage of m favoured placements (an ILP over
 the exported favoured x disc matrix, HiGHS through scipy; no spacing constraint, so an
-upper bound for the search), greedy set cover, and the best of 1000 random sets. Then the
-whole washbasin plan (m = 2..4, fine-tuning and IK verification) is timed.
+upper bound for the search), greedy set cover, and the best of 1000 random sets. These
+runs leave out the environment check (the arm against the fixture's own voxels), which
+the matrix the optimum is computed on does not have either. Then the whole washbasin
+plan with the default options (m = 2..4, environment check, fine-tuning, IK
+verification) is timed.
 
     python bench/plan_quality.py                    # 10 seeds, all scenes
     python bench/plan_quality.py --seeds 3 --scenes washbasin
@@ -94,7 +97,8 @@ def run_scene(name, robot, reachability_map, seeds, placements_counts):
         chosen, front_best, times, manips, walls, stages, curves = [], [], [], [], [], [], []
         for seed in range(seeds):
             run_options = PlannerOptions(**{**options.__dict__, 'min_placements': m,
-                                            'max_placements': m})
+                                            'max_placements': m,
+                                            'environment_collision': False})
             started = time.perf_counter()
             result = plan(scene.points, robot, reachability_map, run_options, seed=seed)
             walls.append(time.perf_counter() - started)
@@ -166,7 +170,9 @@ def main(argv=None):
              'wall_s_all': [round(w, 3) for w in walls],
              'stage_s_median': {k: round(statistics.median(s[k] for s in stage_times), 3)
                                 for k in stage_times[0]},
-             'coverage': result.plan.coverage, 'verified_coverage': result.plan.verified_coverage}
+             'coverage': result.plan.coverage, 'verified_coverage': result.plan.verified_coverage,
+             'environment_collision_lost_coverage':
+                 result.stats.get('environment_collision_lost_coverage')}
     print(f'whole washbasin plan (m = 2..4, fine-tuning, IK): median '
           f'{whole["wall_s_median"]:.2f} s over {arguments.repeats} runs; '
           f'stages {whole["stage_s_median"]}')

@@ -1,8 +1,10 @@
-# Parameters of planner_node (and of the plan command), in ROS 2 parameter-file layout:
+# Parameters of planner_node (and of the plan command), in ROS 2 parameter-file
+# layout:
 #   planner_node --ros-args --params-file config/planner.yaml
-#   plan --cloud FILE --params config/planner.yaml
-# Every parameter is declared once, in bpo_ros/core/config.py, with its range; this file
-# holds the defaults (a test keeps the two equal). Units are in the names and comments.
+#   plan --params config/planner.yaml --cloud FILE
+# Generated from the one parameter table, bpo_ros/core/config.py, with
+#   python -m bpo_ros.core.config > config/planner.yaml
+# (a test keeps the two equal). Units are in the names and comments.
 planner_node:
   ros__parameters:
     # reachability map file; empty = the default map of the robot (build_reachability_map --print-default-path) (read at start)
@@ -53,7 +55,7 @@ planner_node:
       # mating tournament participants [1 .. 1000]
       tournament_size: 20
       # least distance between two placements of a set [m] [0.0 .. 10.0]
-      min_spacing_m: 0.3
+      min_spacing_m: 0.1
       # greedy set-cover solutions in the first population [0 .. 100]
       greedy_seeds: 4
     refinement:

@@ -75,7 +75,7 @@ PLANNER_PARAMETERS = (
     Parameter('optimization.crossover_probability', 0.9, 'probability of crossing a pair',
               0.0, 1.0),
     Parameter('optimization.tournament_size', 20, 'mating tournament participants', 1, 1000),
-    Parameter('optimization.min_spacing_m', 0.3, 'least distance between two placements '
+    Parameter('optimization.min_spacing_m', 0.1, 'least distance between two placements '
               'of a set [m]', 0.0, 10.0),
     Parameter('optimization.greedy_seeds', 4, 'greedy set-cover solutions in the first '
               'population', 0, 100),
@@ -232,3 +232,47 @@ def resolve_path(text: str) -> Path:
     if package != 'bpo_ros':
         raise ConfigurationError(f'{text}: only package://bpo_ros/... is resolved here')
     return Path(__file__).resolve().parent.parent / relative
+
+
+def parameter_file_text(node: str = 'planner_node') -> str:
+    """
+    Write the table as a ROS parameter file with every default: config/planner.yaml.
+
+    ``python -m bpo_ros.core.config > config/planner.yaml`` regenerates it; a test keeps
+    the file and the table equal.
+    """
+    lines = ['# Parameters of planner_node (and of the plan command), in ROS 2 parameter-file',
+             '# layout:',
+             '#   planner_node --ros-args --params-file config/planner.yaml',
+             '#   plan --params config/planner.yaml --cloud FILE',
+             '# Generated from the one parameter table, bpo_ros/core/config.py, with',
+             '#   python -m bpo_ros.core.config > config/planner.yaml',
+             '# (a test keeps the two equal). Units are in the names and comments.',
+             f'{node}:', '  ros__parameters:']
+    section = None
+    for spec in PLANNER_PARAMETERS:
+        group, _, key = spec.name.rpartition('.')
+        indent = '      ' if group else '    '
+        if group and group != section:
+            section = group
+            lines.append(f'    {group}:')
+        value = spec.default
+        if isinstance(value, bool):
+            text = 'true' if value else 'false'
+        elif isinstance(value, str):
+            text = repr(value)
+        else:
+            text = str(value)
+        notes = spec.description
+        if spec.low is not None:
+            notes += f' [{spec.low} .. {spec.high}]'
+        if spec.choices:
+            notes += f' ({" | ".join(spec.choices)})'
+        if spec.read_only:
+            notes += ' (read at start)'
+        lines += [f'{indent}# {notes}', f'{indent}{key}: {text}']
+    return '\n'.join(lines) + '\n'
+
+
+if __name__ == '__main__':
+    print(parameter_file_text(), end='')

@@ -44,7 +44,7 @@ class NsgaOptions:
     crossover_probability: float = 0.9
     tournament_size: int = 20
     #: Least distance between two placements of one set [m].
-    min_spacing_m: float = 0.3
+    min_spacing_m: float = 0.1
     #: Greedy set-cover seeds in the initial population (0 = all random).
     greedy_seeds: int = 4
 

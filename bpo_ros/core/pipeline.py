@@ -260,27 +260,33 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
 
     :param points: (N, 3) cloud of the fixture in the planning frame [m].
     :param keep_out: floor polygons (K, 2) [m] the base must stay out of.
-    :param progress: ``progress(stage, info)`` after each stage and NSGA-II generation.
+    :param progress: ``progress(stage, info)`` as each stage starts and after each NSGA-II
+        generation (info: placements, generation, generations, best_coverage, front_size).
     :param cancelled: returns True to stop; the planning then raises PlanningCancelled.
     :raises BpoError: subclasses name what is wrong (cloud, placements, request).
     """
     started = time.perf_counter()
     timings, stats = {}, {}
 
-    def stage(name, since):
-        timings[name] = time.perf_counter() - since
-        if progress:
-            progress(name, {})
+    current = {'name': None, 'since': started}
+
+    def enter(name):
+        """Close the running stage (its time), honour a cancel, announce the next."""
+        now = time.perf_counter()
+        if current['name'] is not None:
+            timings[current['name']] = now - current['since']
         if cancelled is not None and cancelled():
-            raise PlanningCancelled(f'cancelled after stage {name}')
-        return time.perf_counter()
+            raise PlanningCancelled(f'cancelled before stage {name or "the end"}')
+        current.update(name=name, since=now)
+        if progress and name is not None:
+            progress(name, {})
 
     keep_out = validate_keep_out(keep_out)
-    now = time.perf_counter()
+    enter('surface_discs')
     discs = fit_slds(points, options.surface)
     fixture_points = obstacle_points(points, options.surface)
     stats['discs'] = len(discs)
-    now = stage('surface_discs', now)
+    enter('favoured_placements')
 
     placement_options = options.placements
     favoured, answer = favoured_placements(robot, reachability_map, discs, fixture_points,
@@ -288,7 +294,6 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
                                            lift_m=options.search_lift_m)
     lift = favoured.stats['search_lift_m']
     stats.update(favoured.stats)
-    now = stage('favoured_placements', now)
 
     if options.min_placements > len(favoured):
         raise InfeasibleRequestError(
@@ -298,6 +303,7 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
         poses=favoured.poses, reachable=answer.reachable, manipulability=answer.manipulability,
         centres=discs.centres, areas=discs.areas, pitch_m=discs.pitch_m,
         arm_speed_mps=robot.arm_cartesian_speed_mps, base_speed_mps=robot.base_speed_mps)
+    enter('optimization')
     runs = list(range(options.min_placements, min(options.max_placements, len(favoured)) + 1))
     all_sets, history = [], {}
     for m in runs:
@@ -314,7 +320,7 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
         padded = np.full((len(result.front), options.max_placements), -1, dtype=np.int64)
         padded[:, :m] = result.front
         all_sets.append(padded)
-    now = stage('optimization', now)
+    enter('tours')
 
     sets = np.unique(np.sort(np.vstack(all_sets), axis=1), axis=0)
     tours = TourCache(problem)
@@ -326,7 +332,7 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
     front.sort(key=lambda p: p.time_s)
     chosen = front[select(front, options.selection_policy, options.target_coverage)]
     stats['front_size'] = len(front)
-    now = stage('tours', now)
+    enter('fine_tuning' if options.fine_tune else 'final_check')
 
     fixture = FloorFootprint(fixture_points, placement_options.footprint_resolution_m,
                              placement_options.clearance_m)
@@ -359,9 +365,9 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
                             manipulability=refined.manipulability)
     final = _plan_of_set(final_problem, TourCache(final_problem, polish=True),
                          np.arange(len(refined.poses)), refined.lifts_m, refined.poses)
-    now = stage('fine_tuning' if options.fine_tune else 'final_check', now)
 
     if options.verify_with_ik:
+        enter('ik_verification')
         index_of = {tuple(np.round(p, 9)): k for k, p in enumerate(refined.poses)}
         rows = [index_of[tuple(np.round(p.pose, 9))] for p in final.placements]
         verified, solutions = verify_assignment(
@@ -373,8 +379,8 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
         covered = np.setdiff1d(np.arange(len(discs)), final.uncovered)
         final.verified_coverage = float(discs.areas[verified].sum() / discs.areas.sum())
         final.unverified = covered[~verified[covered]]
-        now = stage('ik_verification', now)
 
+    enter(None)
     timings['total'] = time.perf_counter() - started
     provenance = {
         'seed': int(seed), 'reachability_map_hash': reachability_map.content_hash,

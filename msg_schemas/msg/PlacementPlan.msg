@@ -5,10 +5,12 @@ std_msgs/Header header
 # Placements in the order the robot visits them. Empty = no plan.
 BasePlacement[] placements
 # The surface discs the plan was made for; placements refer to them by index.
+# Empty in Pareto-front members: they index the discs of the response's chosen plan.
 SurfaceDisc[] discs
 # Share of the surface (disc area) reachable according to the reachability map [0..1].
 float64 coverage
-# Share of the surface whose assigned pose was confirmed by inverse kinematics [0..1].
+# Share of the surface whose assigned pose was confirmed by inverse kinematics [0..1];
+# -1 = not verified (Pareto-front members).
 float64 verified_coverage
 # Total time: cleaning time of all placements + driving between them [s].
 float64 time

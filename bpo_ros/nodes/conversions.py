@@ -1,0 +1,148 @@
+"""
+Conversions between ROS messages and the core's numpy data, in one place.
+
+PointCloud2 is read here rather than with sensor_msgs_py (not on PyPI, and one tested
+path is better than two): x, y, z as float32 or float64 at any offsets, any point_step
+and padding, either byte order, organised or not; NaN points are dropped. A header whose
+sizes disagree with the data is refused before anything is allocated.
+"""
+
+import math
+
+from bpo_interfaces.msg import BasePlacement, PlacementPlan, StageTiming, SurfaceDisc
+from bpo_ros.core.errors import CloudError
+from geometry_msgs.msg import Point, Point32, Polygon, Pose, PoseArray, Quaternion, Vector3
+import numpy as np
+from sensor_msgs.msg import PointField
+from std_msgs.msg import Header
+
+_FLOAT_TYPES = {PointField.FLOAT32: 'f4', PointField.FLOAT64: 'f8'}
+_TYPE_NAMES = {PointField.INT8: 'int8', PointField.UINT8: 'uint8', PointField.INT16: 'int16',
+               PointField.UINT16: 'uint16', PointField.INT32: 'int32',
+               PointField.UINT32: 'uint32', PointField.FLOAT32: 'float32',
+               PointField.FLOAT64: 'float64'}
+
+
+def cloud_to_points(cloud) -> np.ndarray:
+    """
+    Read the x, y, z of a sensor_msgs/PointCloud2 into an (N, 3) float64 array.
+
+    :raises CloudError: missing or non-float x/y/z fields, or sizes that disagree.
+    """
+    fields = {f.name: f for f in cloud.fields}
+    found = ', '.join(f'{f.name}:{_TYPE_NAMES.get(f.datatype, f.datatype)}'
+                      for f in cloud.fields) or 'none'
+    for axis in 'xyz':
+        field = fields.get(axis)
+        if field is None or field.datatype not in _FLOAT_TYPES or field.count != 1:
+            raise CloudError(f'PointCloud2 needs float32 or float64 fields x, y, z; it has '
+                             f'{found}')
+    width, height, step, row_step = cloud.width, cloud.height, cloud.point_step, cloud.row_step
+    size = len(cloud.data)
+    widest = max(fields[a].offset + int(_FLOAT_TYPES[fields[a].datatype][1]) for a in 'xyz')
+    if step < widest:
+        raise CloudError(f'PointCloud2 point_step {step} is shorter than its fields '
+                         f'({widest} bytes)')
+    if row_step < width * step:
+        raise CloudError(f'PointCloud2 row_step {row_step} < width {width} x point_step {step}')
+    if height * row_step > size:
+        raise CloudError(f'PointCloud2 header says {height} rows x {row_step} bytes = '
+                         f'{height * row_step} bytes, but data has {size}')
+    if width * height == 0:
+        return np.empty((0, 3))
+    order = '>' if cloud.is_bigendian else '<'
+    dtype = np.dtype({'names': ['x', 'y', 'z'],
+                      'formats': [order + _FLOAT_TYPES[fields[a].datatype] for a in 'xyz'],
+                      'offsets': [fields[a].offset for a in 'xyz'], 'itemsize': step})
+    data = cloud.data
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        data = bytes(data)          # array('B') from rclpy
+    buffer = np.frombuffer(data, dtype=np.uint8, count=height * row_step)
+    rows = buffer.reshape(height, row_step)[:, :width * step]
+    records = np.ascontiguousarray(rows).view(dtype).reshape(-1)
+    points = np.column_stack([records['x'], records['y'], records['z']]).astype(np.float64)
+    return points[np.all(np.isfinite(points), axis=1)]
+
+
+def points_to_cloud(points: np.ndarray, frame_id: str, stamp=None):
+    """Pack (N, 3) points into an unorganised float32 PointCloud2."""
+    from sensor_msgs.msg import PointCloud2
+    points = np.asarray(points, dtype=np.float32)
+    cloud = PointCloud2()
+    cloud.header = Header(frame_id=frame_id)
+    if stamp is not None:
+        cloud.header.stamp = stamp
+    cloud.height, cloud.width = 1, len(points)
+    cloud.fields = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
+                    for i, n in enumerate('xyz')]
+    cloud.is_bigendian = False
+    cloud.point_step, cloud.row_step = 12, 12 * len(points)
+    cloud.is_dense = True
+    cloud.data = points.tobytes()
+    return cloud
+
+
+def polygons_to_arrays(polygons) -> list[np.ndarray]:
+    """geometry_msgs/Polygon[] -> list of (K, 2) floor polygons (z ignored)."""
+    return [np.array([[p.x, p.y] for p in polygon.points], dtype=float).reshape(-1, 2)
+            for polygon in polygons]
+
+
+def arrays_to_polygon(polygon: np.ndarray) -> Polygon:
+    return Polygon(points=[Point32(x=float(x), y=float(y), z=0.0) for x, y in polygon])
+
+
+def yaw_pose(x: float, y: float, yaw: float) -> Pose:
+    """Make a floor pose (z = 0, rotation about z only)."""
+    pose = Pose()
+    pose.position = Point(x=float(x), y=float(y), z=0.0)
+    pose.orientation = Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+    return pose
+
+
+def pose_yaw(pose: Pose) -> tuple[float, float, float]:
+    """(x, y, yaw) of a floor pose."""
+    q = pose.orientation
+    yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return pose.position.x, pose.position.y, yaw
+
+
+def plan_to_message(plan, discs, header: Header, provenance: dict | None,
+                    with_discs: bool = True) -> PlacementPlan:
+    """Convert a core Plan to bpo_interfaces/PlacementPlan (front: no discs, no IK)."""
+    message = PlacementPlan(header=header)
+    for placement in plan.placements:
+        message.placements.append(BasePlacement(
+            pose=yaw_pose(*placement.pose), lift_height=float(placement.lift_m),
+            disc_indices=[int(i) for i in placement.disc_indices],
+            manipulability=float(placement.manipulability),
+            tour_length=float(placement.tour_length_m),
+            cleaning_time=float(placement.cleaning_time_s)))
+    if with_discs:
+        message.discs = [SurfaceDisc(centre=Point(x=float(c[0]), y=float(c[1]), z=float(c[2])),
+                                     normal=Vector3(x=float(n[0]), y=float(n[1]), z=float(n[2])),
+                                     radius=float(r), area=float(a))
+                         for c, n, r, a in zip(discs.centres, discs.normals, discs.radii,
+                                               discs.areas)]
+    message.coverage = float(plan.coverage)
+    message.verified_coverage = -1.0 if plan.verified_coverage is None else \
+        float(plan.verified_coverage)
+    message.time = float(plan.time_s)
+    message.driving_time = float(plan.driving_time_s)
+    message.manipulability = float(plan.manipulability)
+    message.uncovered_disc_indices = [int(i) for i in plan.uncovered]
+    message.unverified_disc_indices = [int(i) for i in plan.unverified]
+    if provenance:
+        message.seed = int(provenance['seed'])
+        message.reachability_map_hash = provenance['reachability_map_hash']
+        message.robot_hash = provenance['robot_hash']
+        message.parameters_yaml = provenance['options_yaml']
+    return message
+
+
+def placements_to_pose_array(plan, header: Header) -> PoseArray:
+    return PoseArray(header=header, poses=[yaw_pose(*p.pose) for p in plan.placements])
+
+
+def timings_to_messages(timings: dict) -> list[StageTiming]:
+    return [StageTiming(stage=name, duration=float(seconds)) for name, seconds in timings.items()]
