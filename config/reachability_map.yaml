@@ -18,4 +18,4 @@ reachability_map:
   # alternatives tried when the best one collides with the environment.
   configurations_per_bin: 4
   # Clearance the arm keeps from the rest of the robot [m]: closer counts as colliding.
-  collision_margin_m: 0.02
+  collision_margin_m: 0.01

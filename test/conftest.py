@@ -47,7 +47,7 @@ def reference_robot():
 def coarse_map(reference_robot):
     """Build a small, quick map of the reference robot (seconds; tests only)."""
     from bpo_ros.core.reachability import MapOptions, ReachabilityMap
-    return ReachabilityMap.build(reference_robot, MapOptions(samples_per_joint=14,
+    return ReachabilityMap.build(reference_robot, MapOptions(samples_per_joint=18,
                                                              resolution_m=0.05))
 
 

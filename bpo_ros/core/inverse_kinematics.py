@@ -57,9 +57,18 @@ class DiscIk:
         self._arm_v = np.array([robot.model.idx_vs[robot.model.getJointId(j)]
                                 for j in robot.arm_joints])
         self._low, self._high = robot.arm_joint_limits[:, 0], robot.arm_joint_limits[:, 1]
+        # Revolute joints with a turn or more of travel wrap instead of stopping at a limit.
+        revolute = np.array([robot.model.joints[robot.model.getJointId(j)].shortname()
+                             .startswith('JointModelR') for j in robot.arm_joints])
+        self._wraps = revolute & (self._high - self._low >= 2.0 * math.pi - 1e-9)
         self._cos_cone = math.cos(math.radians(options.approach_cone_deg))
         # Aim a degree inside the cone so that the final angle is not on its edge.
         self._aim_rad = max(0.0, math.radians(options.approach_cone_deg - 1.0))
+
+    def _limit(self, q: np.ndarray) -> np.ndarray:
+        wrapped = self._low + np.mod(q - self._low, 2.0 * math.pi)
+        return np.clip(np.where(self._wraps & ((q < self._low) | (q > self._high)), wrapped, q),
+                       self._low, self._high)
 
     def _tool_state(self, q_full: np.ndarray):
         pin.framesForwardKinematics(self.robot.model, self._data, q_full)
@@ -79,7 +88,7 @@ class DiscIk:
         direction = np.asarray(direction, float) / np.linalg.norm(direction)
         best = None
         for seed in np.atleast_2d(seeds):
-            q = np.clip(np.asarray(seed, float), self._low, self._high)
+            q = self._limit(np.asarray(seed, float))
             for _ in range(options.max_iterations):
                 full = self.robot.configuration(q, self.lift_m)
                 position, approach = self._tool_state(full)
@@ -112,7 +121,7 @@ class DiscIk:
                 largest = np.max(np.abs(step))
                 if largest > options.max_step_rad:
                     step *= options.max_step_rad / largest
-                q = np.clip(q + step, self._low, self._high)
+                q = self._limit(q + step)
             full = self.robot.configuration(q, self.lift_m)
             position, approach = self._tool_state(full)
             error_m = float(np.linalg.norm(target_m - position))

@@ -42,7 +42,7 @@ from bpo_ros.core.robot import load_robot, Robot
 import numpy as np
 import pinocchio as pin
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 _CHUNK = 32768
 
 
@@ -63,7 +63,7 @@ class MapOptions:
     #: Clearance the arm keeps from the rest of the robot: configurations closer than this
     #: count as self-colliding [m]. A margin keeps near-contact poses, which a controller
     #: cannot hold, out of the map.
-    collision_margin_m: float = 0.02
+    collision_margin_m: float = 0.01
 
     def __post_init__(self):
         checks = [
@@ -299,8 +299,10 @@ def _sampling(robot: Robot, chain: ArmChain, samples: int) -> _Sampling:
     for joint in sampled:
         low, high = limits[joint]
         if chain.revolute[joint] and high - low >= 2.0 * math.pi - 1e-9:
-            # A full turn: samples of one period, the end left out (it is the start).
-            values.append(low + 2.0 * math.pi * np.arange(samples) / samples)
+            # A full turn: one period centred in the range, half a step in from its ends,
+            # so that no sample sits on a joint limit (IK seeded there cannot move past it).
+            centre = 0.5 * (low + high)
+            values.append(centre - math.pi + 2.0 * math.pi * (np.arange(samples) + 0.5) / samples)
         else:
             values.append(np.linspace(low, high, samples))
     return _Sampling(values=values, sampled=sampled, fixed=fixed)
@@ -495,7 +497,7 @@ class ReachabilityMap:
         cone = math.radians(options.approach_cone_deg)
         reaches = np.cos(np.minimum(cone + radii, math.pi))
         serves_all = np.cos(np.maximum(cone - radii, 0.0))
-        pair_config, pair_bin, pair_sure = [], [], []
+        pair_config, pair_bin, pair_sure, pair_cosine = [], [], [], []
         for start in range(0, len(kept), _CHUNK):
             block = kept[start:start + _CHUNK]
             cosine = samples.approach[block] @ centres.T
@@ -503,13 +505,18 @@ class ReachabilityMap:
             pair_config.append(block[rows])
             pair_bin.append(columns)
             pair_sure.append(cosine[rows, columns] >= serves_all[columns])
+            pair_cosine.append(cosine[rows, columns])
         pair_config = np.concatenate(pair_config) if pair_config else np.empty(0, np.int64)
         pair_bin = np.concatenate(pair_bin) if pair_bin else np.empty(0, np.int64)
         pair_sure = np.concatenate(pair_sure) if pair_sure else np.empty(0, bool)
+        pair_cosine = np.concatenate(pair_cosine) if pair_cosine else np.empty(0)
         pair_key = cell[pair_config] * bins + pair_bin
-        # Configurations inside the cone of every direction of the bin come first: one of
-        # them answers any query in the bin. Those inside for only part of the bin follow.
-        best = _top_k(pair_key, samples.manipulability[pair_config] + 1e6 * pair_sure, k)
+        # Configurations inside the cone of every direction of the bin come first, best
+        # manipulability first: one of them answers any query in the bin. Those inside for
+        # only part of the bin follow, closest to the bin's centre first: they are the
+        # likeliest to pass a query's exact cone test.
+        score = np.where(pair_sure, 10.0 + samples.manipulability[pair_config], pair_cosine)
+        best = _top_k(pair_key, score, k)
         best_key, best_config = pair_key[best], pair_config[best]
         keys, first = np.unique(best_key, return_index=True)
         slot = np.arange(len(best_key)) - np.repeat(first, np.diff(np.r_[first, len(best_key)]))

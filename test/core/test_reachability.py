@@ -6,7 +6,7 @@ import math
 from bpo_ros.core.errors import ConfigurationError, InputError, ReachabilityMapError
 from bpo_ros.core.kinematics import arm_chain, forward_kinematics
 from bpo_ros.core.reachability import direction_bin, direction_bin_geometry, MapOptions
-from bpo_ros.core.reachability import Occupancy, ReachabilityMap
+from bpo_ros.core.reachability import _split_collisions, Occupancy, ReachabilityMap
 from bpo_ros.core.robot import load_robot
 import numpy as np
 import pinocchio as pin
@@ -171,22 +171,22 @@ def test_joint_configurations_of_a_query_reach_the_disc_cell(reference_robot, sm
 
 
 def test_self_colliding_configurations_are_removed(reference_robot):
-    # Two samples per joint: the elbow takes -pi (folded back) and 0.
-    built = ReachabilityMap.build(reference_robot, MapOptions(samples_per_joint=2,
+    built = ReachabilityMap.build(reference_robot, MapOptions(samples_per_joint=4,
                                                               collision_margin_m=0.0))
     grid = built.metadata['joint_grid']
-    assert grid[1] == [-math.pi, 0.0]
+    # One turn centred in each range, half a step in from the ends: no sample on a limit.
+    assert np.allclose(grid[1], [-0.75 * math.pi, -0.25 * math.pi, 0.25 * math.pi,
+                                 0.75 * math.pi])
     data = reference_robot.model.createData()
-    from bpo_ros.core.reachability import _split_collisions
     split = _split_collisions(reference_robot)
     geometry_data = pin.GeometryData(split.build_model)
     colliding = 0
-    for index in np.ndindex(2, 2, 2, 2):
+    for index in np.ndindex(4, 4, 4, 4):
         q = np.array([0.0] + [grid[k][i] for k, i in enumerate(index)] + [0.0])
         colliding += pin.computeCollisions(reference_robot.model, data, split.build_model,
                                            geometry_data, reference_robot.configuration(q), True)
     assert colliding > 0
-    assert built.metadata['collision_free_configurations'] == 16 - colliding
+    assert built.metadata['collision_free_configurations'] == 4 ** 4 - colliding
 
 
 def test_save_and_load_round_trip(tmp_path, reference_robot, small_map):
