@@ -5,8 +5,9 @@ import math
 
 from bpo_ros.core.errors import ConfigurationError, InputError, ReachabilityMapError
 from bpo_ros.core.kinematics import arm_chain, forward_kinematics
-from bpo_ros.core.reachability import direction_bin, direction_bin_geometry, MapOptions
-from bpo_ros.core.reachability import _split_collisions, Occupancy, ReachabilityMap
+from bpo_ros.core.reachability import _split_collisions, direction_bin
+from bpo_ros.core.reachability import direction_bin_geometry, MapOptions, Occupancy
+from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.robot import load_robot
 import numpy as np
 import pinocchio as pin
