@@ -40,3 +40,18 @@ class InfeasibleRequestError(InputError):
 
 class PlanningCancelled(BpoError):
     """The caller asked the planning to stop."""
+
+
+def check_number(name: str, value, low: float, high: float, whole: bool = False,
+                 prefix: str = '') -> None:
+    """
+    Refuse a setting that is not a finite number in [low, high] (whole if asked).
+
+    :raises ConfigurationError: naming the setting, its value and the range.
+    """
+    import math
+    kind = 'a whole number' if whole else 'a number'
+    if isinstance(value, bool) or not isinstance(value, int if whole else (int, float)) or \
+            not math.isfinite(value) or not low <= value <= high:
+        raise ConfigurationError(f'{prefix}{name} = {value!r}; expected {kind} in '
+                                 f'[{low}, {high}]')

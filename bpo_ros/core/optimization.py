@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import math
 import random
 
-from bpo_ros.core.errors import ConfigurationError, InfeasibleRequestError, InputError
+from bpo_ros.core.errors import check_number, InfeasibleRequestError, InputError
 from bpo_ros.core.errors import PlanningCancelled
 from bpo_ros.core.objectives import evaluate, PlacementProblem
 from deap import base, creator, tools
@@ -49,20 +49,13 @@ class NsgaOptions:
     greedy_seeds: int = 4
 
     def __post_init__(self):
-        checks = [('population_size', 4, 10000), ('generations', 0, 100000),
-                  ('mutated_genes', 1, 16), ('tournament_size', 1, 10000),
-                  ('greedy_seeds', 0, 10000)]
-        for name, low, high in checks:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-                raise ConfigurationError(
-                    f'{name} = {value!r}; expected a whole number in [{low}, {high}]')
+        for name, low, high in (('population_size', 4, 10000), ('generations', 0, 100000),
+                                ('mutated_genes', 1, 16), ('tournament_size', 1, 10000),
+                                ('greedy_seeds', 0, 10000)):
+            check_number(name, getattr(self, name), low, high, whole=True)
         for name in ('mutation_probability', 'crossover_probability'):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and 0.0 <= value <= 1.0):
-                raise ConfigurationError(f'{name} = {value!r}; expected a number in [0, 1]')
-        if not (math.isfinite(self.min_spacing_m) and self.min_spacing_m >= 0):
-            raise ConfigurationError(f'min_spacing_m = {self.min_spacing_m!r}; expected >= 0')
+            check_number(name, getattr(self, name), 0.0, 1.0)
+        check_number('min_spacing_m', self.min_spacing_m, 0.0, math.inf)
 
 
 @dataclass

@@ -11,7 +11,8 @@ raster at ``footprint_resolution_m``, keep-out polygons are tested exactly.
 from dataclasses import dataclass, field
 import math
 
-from bpo_ros.core.errors import ConfigurationError, InputError, NoFavouredPlacementError
+from bpo_ros.core.errors import check_number, ConfigurationError, InputError
+from bpo_ros.core.errors import NoFavouredPlacementError
 import numpy as np
 
 
@@ -32,12 +33,10 @@ class PlacementOptions:
     footprint_resolution_m: float = 0.02
 
     def __post_init__(self):
-        for name in ('step_x_m', 'step_y_m', 'step_yaw_deg', 'footprint_resolution_m'):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ConfigurationError(f'{name} = {value!r}; expected a number > 0')
-        if not (math.isfinite(self.clearance_m) and self.clearance_m >= 0):
-            raise ConfigurationError(f'clearance_m = {self.clearance_m!r}; expected >= 0')
+        for name, high in (('step_x_m', 10.0), ('step_y_m', 10.0), ('step_yaw_deg', 360.0),
+                           ('footprint_resolution_m', 1.0)):
+            check_number(name, getattr(self, name), 1e-4, high)
+        check_number('clearance_m', self.clearance_m, 0.0, 10.0)
         if self.region is not None:
             region = np.asarray(self.region, dtype=float)
             if region.shape != (2, 2) or not np.all(region[0] < region[1]):

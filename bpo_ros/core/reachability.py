@@ -35,7 +35,8 @@ import tempfile
 import time
 import zipfile
 
-from bpo_ros.core.errors import ConfigurationError, InputError, ReachabilityMapError
+from bpo_ros.core.errors import check_number, ConfigurationError, InputError
+from bpo_ros.core.errors import ReachabilityMapError
 from bpo_ros.core.errors import RobotDescriptionError
 from bpo_ros.core.kinematics import arm_chain, ArmChain, forward_kinematics, manipulability
 from bpo_ros.core.robot import load_robot, Robot
@@ -66,25 +67,14 @@ class MapOptions:
     collision_margin_m: float = 0.01
 
     def __post_init__(self):
-        checks = [
-            ('resolution_m', self.resolution_m, 0.001, 1.0),
-            ('samples_per_joint', self.samples_per_joint, 2, 200),
-            ('approach_cone_deg', self.approach_cone_deg, 0.5, 90.0),
-            ('direction_bins_per_face', self.direction_bins_per_face, 1, 64),
-            ('configurations_per_bin', self.configurations_per_bin, 1, 32),
-            ('collision_margin_m', self.collision_margin_m, 0.0, 0.2),
-        ]
-        for name, value, low, high in checks:
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                    not math.isfinite(value) or not low <= value <= high:
-                raise ConfigurationError(
-                    f'reachability map option {name} = {value!r}; expected a number in '
-                    f'[{low}, {high}]')
-        for name in ('samples_per_joint', 'direction_bins_per_face', 'configurations_per_bin'):
-            if not isinstance(getattr(self, name), int):
-                raise ConfigurationError(
-                    f'reachability map option {name} = {getattr(self, name)!r}; '
-                    'expected a whole number')
+        for name, low, high, whole in (('resolution_m', 0.001, 1.0, False),
+                                       ('samples_per_joint', 2, 200, True),
+                                       ('approach_cone_deg', 0.5, 90.0, False),
+                                       ('direction_bins_per_face', 1, 64, True),
+                                       ('configurations_per_bin', 1, 32, True),
+                                       ('collision_margin_m', 0.0, 0.2, False)):
+            check_number(name, getattr(self, name), low, high, whole,
+                         prefix='reachability map option ')
 
     @classmethod
     def from_mapping(cls, values: dict, source: str = 'options') -> 'MapOptions':

@@ -11,7 +11,7 @@ placement moves or ``max_rounds`` is reached.
 from dataclasses import dataclass
 import math
 
-from bpo_ros.core.errors import ConfigurationError
+from bpo_ros.core.errors import check_number
 from bpo_ros.core.objectives import evaluate, PlacementProblem
 from bpo_ros.core.placements import collision_free
 import numpy as np
@@ -30,14 +30,10 @@ class RefinementOptions:
     max_rounds: int = 8
 
     def __post_init__(self):
-        for name in ('step_xy_m', 'step_yaw_deg'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigurationError(f'{name} = {value!r}; expected a number > 0')
+        check_number('step_xy_m', self.step_xy_m, 1e-4, 1.0)
+        check_number('step_yaw_deg', self.step_yaw_deg, 0.01, 180.0)
         for name, low in (('steps', 1), ('lift_levels', 1), ('max_rounds', 0)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ConfigurationError(f'{name} = {value!r}; expected a whole number >= {low}')
+            check_number(name, getattr(self, name), low, 1000, whole=True)
 
 
 @dataclass
