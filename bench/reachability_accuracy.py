@@ -4,9 +4,12 @@ Accuracy of the reachability map against inverse kinematics (the RM4D / capabili
 Disc poses (tool point + approach direction) are sampled around the reference robot and
 labelled by pinocchio IK from several seeds, one per branch of the arm's analytic IK plus
 fixed random ones, none from the map (success: tool within 5 mm,
-approach inside the cone, joint limits kept, no self-collision). Maps of several
-resolutions and joint samplings are built and queried on the same poses; the table gives
-build time, file size, load time, query time, precision, recall and accuracy.
+approach inside the cone, joint limits kept, no self-collision). A pose the map claims
+but the labels deny is tried once more from the map's own configuration: IK success
+proves it reachable (precision), failure stands; "prec*" is the precision against the
+independent labels alone. Maps of several resolutions and joint samplings are built and
+queried on the same poses; the table gives build time, file size, load time, query time,
+precision, recall and accuracy.
 
     python bench/reachability_accuracy.py                  # the full sweep
     python bench/reachability_accuracy.py --poses 500 --resolutions 0.03 --samples 32
@@ -85,6 +88,16 @@ def evaluate(robot, options, centres, approach, labels, repeats):
         result = loaded.query(robot, np.zeros((1, 3)), centres, -approach, LIFT_M)
         query_times.append(time.perf_counter() - started)
     claimed = result.reachable[0]
+    # A claimed pose the labels call unreachable gets one more IK try, seeded from the
+    # map's configuration: a success proves the pose reachable (the labeller's seeds
+    # missed it), a failure stands.
+    solver = DiscIk(robot, LIFT_M, IkOptions(approach_cone_deg=options.approach_cone_deg))
+    proven = labels.copy()
+    for j in np.flatnonzero(claimed & ~labels):
+        proven[j] = solver.solve(centres[j], approach[j],
+                                 result.joint_configuration(0, int(j))[None]).success
+    tp_independent = int(np.sum(claimed & labels))
+    labels = proven
     tp = int(np.sum(claimed & labels))
     fp = int(np.sum(claimed & ~labels))
     fn = int(np.sum(~claimed & labels))
@@ -96,6 +109,7 @@ def evaluate(robot, options, centres, approach, labels, repeats):
         'query_s': round(statistics.median(query_times), 4),
         'query_us_per_pair': round(1e6 * statistics.median(query_times) / len(centres), 3),
         'precision': round(tp / max(tp + fp, 1), 4), 'recall': round(tp / max(tp + fn, 1), 4),
+        'precision_independent_labels': round(tp_independent / max(int(claimed.sum()), 1), 4),
         'accuracy': round((tp + tn) / len(labels), 4),
         'confusion': {'tp': tp, 'fp': fp, 'fn': fn, 'tn': tn},
         'stored_configurations': built.metadata['stored_configurations'],
@@ -128,7 +142,8 @@ def main(argv=None):
           f'unreachable {1e3 * statistics.median(np.array(ik_times)[~labels]):.1f} ms)')
     rows = []
     header = (f'{"res m":>6} {"samples":>7} {"build s":>8} {"MB":>6} {"load s":>7} '
-              f'{"query s":>8} {"us/pair":>8} {"prec":>6} {"recall":>6} {"acc":>6}')
+              f'{"query s":>8} {"us/pair":>8} {"prec":>6} {"recall":>6} {"acc":>6} '
+              f'{"prec*":>6}')
     print(header)
     for resolution in arguments.resolutions:
         for samples in arguments.samples:
@@ -138,8 +153,10 @@ def main(argv=None):
             rows.append(row)
             print(f'{resolution:6.3f} {samples:7d} {row["build_s"]:8.2f} {row["file_mb"]:6.1f} '
                   f'{row["load_s"]:7.4f} {row["query_s"]:8.4f} {row["query_us_per_pair"]:8.3f} '
-                  f'{row["precision"]:6.3f} {row["recall"]:6.3f} {row["accuracy"]:6.3f}',
-                  flush=True)
+                  f'{row["precision"]:6.3f} {row["recall"]:6.3f} {row["accuracy"]:6.3f} '
+                  f'{row["precision_independent_labels"]:6.3f}', flush=True)
+    print('prec*: precision against the independent labels alone (no retry from the '
+          "map's configuration)")
     arguments.json.parent.mkdir(parents=True, exist_ok=True)
     arguments.json.write_text(json.dumps({
         'poses': arguments.poses, 'ik_seeds': arguments.seeds, 'cone_deg': arguments.cone,
