@@ -86,7 +86,8 @@ def run_scene(name, robot, reachability_map, seeds, placements_counts):
                                            options.placements)
     problem = PlacementProblem(favoured.poses, answer.reachable, answer.manipulability,
                                discs.centres, discs.areas, discs.pitch_m,
-                               robot.arm_cartesian_speed_mps, robot.base_speed_mps)
+                               robot.arm_cartesian_speed_mps, robot.base_speed_mps,
+                               tuple(robot.base_T_mount_at_zero_lift[:2, 3]))
     rows = []
     for m in placements_counts:
         optimum, ilp_s = exact_max_coverage(answer.reachable, discs.areas, m)

@@ -10,9 +10,11 @@ The three objectives of the paper's section III-C for sets of base placements.
   with.
 
 Partition (the paper's future work): each covered disc is cleaned from exactly one
-placement, the one that reaches it with the best manipulability. That maximises f3 for
-the set, and because manipulability varies smoothly over the surface, each placement gets
-a contiguous patch, so the tours stay short.
+placement: the nearest one (arm mount to disc centre, on the floor) of those that reach
+it. Nearest-first gives each placement a contiguous patch, so its tour is one sweep:
+assigning each disc to the placement with the best manipulability instead scatters the
+patches where two placements overlap (on the bundled washbasin its tours were 15 % longer,
+13.0 m against 11.3 m) for a few percent more of f3.
 
 Inside the optimiser a tour is estimated as (n - 1) * disc pitch (within a few percent of
 the optimal open path over grid-like disc centres); the final front gets real tours.
@@ -41,6 +43,16 @@ class PlacementProblem:
     pitch_m: float
     arm_speed_mps: float
     base_speed_mps: float
+    #: Arm mount position in base_link, on the floor (x, y) [m]: the partition's centre.
+    mount_offset_m: tuple = (0.0, 0.0)
+
+    def mount_positions(self, rows: np.ndarray) -> np.ndarray:
+        """Floor positions (..., 2) of the arm mount at favoured placements ``rows``."""
+        pose = self.poses[rows]
+        cos_y, sin_y = np.cos(pose[..., 2]), np.sin(pose[..., 2])
+        dx, dy = self.mount_offset_m
+        return np.stack([pose[..., 0] + cos_y * dx - sin_y * dy,
+                         pose[..., 1] + sin_y * dx + cos_y * dy], axis=-1)
 
     @property
     def total_area(self) -> float:
@@ -89,13 +101,14 @@ def evaluate(problem: PlacementProblem, genes: np.ndarray) -> Evaluation:
     active = genes >= 0
     safe = np.where(active, genes, 0)
     reach = problem.reachable[safe] & active[:, :, None]                      # (P, m, M)
-    score = np.where(reach, problem.manipulability[safe], -1.0)
-    best_gene = np.argmax(score, axis=1)                                      # (P, M)
+    mounts = problem.mount_positions(safe)                                    # (P, m, 2)
+    gap = np.linalg.norm(mounts[:, :, None, :] - problem.centres[None, None, :, :2], axis=-1)
+    nearest = np.argmin(np.where(reach, gap, np.inf), axis=1)                 # (P, M)
     covered = reach.any(axis=1)
-    owner = np.where(covered, best_gene, -1)
+    owner = np.where(covered, nearest, -1)
     coverage = (covered * problem.areas).sum(axis=1) / problem.total_area
-    manipulability = np.where(covered, np.take_along_axis(score, best_gene[:, None], 1)[:, 0],
-                              0.0).sum(axis=1)
+    chosen = np.take_along_axis(problem.manipulability[safe], nearest[:, None], 1)[:, 0]
+    manipulability = np.where(covered, chosen, 0.0).sum(axis=1)
     counts = np.stack([(owner == k).sum(axis=1) for k in range(genes.shape[1])], axis=1)
     tours = np.maximum(counts - 1, 0) * problem.pitch_m
     driving, order = _driving(problem, genes)

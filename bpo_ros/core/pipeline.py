@@ -302,7 +302,8 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
     problem = PlacementProblem(
         poses=favoured.poses, reachable=answer.reachable, manipulability=answer.manipulability,
         centres=discs.centres, areas=discs.areas, pitch_m=discs.pitch_m,
-        arm_speed_mps=robot.arm_cartesian_speed_mps, base_speed_mps=robot.base_speed_mps)
+        arm_speed_mps=robot.arm_cartesian_speed_mps, base_speed_mps=robot.base_speed_mps,
+        mount_offset_m=tuple(robot.base_T_mount_at_zero_lift[:2, 3]))
     enter('optimization')
     runs = list(range(options.min_placements, min(options.max_placements, len(favoured)) + 1))
     all_sets, history = [], {}

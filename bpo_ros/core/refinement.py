@@ -66,7 +66,8 @@ def _scores_replacing(problem: PlacementProblem, poses, reachable, manipulabilit
         reachable=np.vstack([reachable[others], candidate_reachable]),
         manipulability=np.vstack([manipulability[others], candidate_manipulability]),
         centres=problem.centres, areas=problem.areas, pitch_m=problem.pitch_m,
-        arm_speed_mps=problem.arm_speed_mps, base_speed_mps=problem.base_speed_mps)
+        arm_speed_mps=problem.arm_speed_mps, base_speed_mps=problem.base_speed_mps,
+        mount_offset_m=problem.mount_offset_m)
     genes = np.column_stack([np.tile(np.arange(len(others)), (count, 1)),
                              len(others) + np.arange(count)])
     evaluation = evaluate(local, genes)

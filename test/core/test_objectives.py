@@ -24,11 +24,12 @@ def three_disc_problem():
 def test_objectives_by_hand():
     problem = three_disc_problem()
     result = evaluate(problem, np.array([[0, 1], [0, -1], [2, -1], [0, 2]]))
-    # {0, 1}: all area; disc 1 goes to placement 1 (0.04 > 0.02): discs {0} and {1, 2}.
+    # {0, 1}: all area; disc 1 (0.1 m from placement 0, 2.9 m from placement 1) goes to
+    # the nearer placement 0: discs {0, 1} and {2}.
     assert np.allclose(result.coverage, [1.0, 0.5, 0.0, 0.5])
-    assert list(result.owner[0]) == [0, 1, 1]
-    assert np.isclose(result.manipulability[0], 0.05 + 0.04 + 0.06)
-    # Tours (estimate): 0 and (2 - 1) x 0.1 m at 0.1 m/s = 1 s; driving 3 m at 0.2 m/s.
+    assert list(result.owner[0]) == [0, 0, 1]
+    assert np.isclose(result.manipulability[0], 0.05 + 0.02 + 0.06)
+    # Tours (estimate): (2 - 1) x 0.1 m at 0.1 m/s = 1 s and 0; driving 3 m at 0.2 m/s.
     assert np.isclose(result.time_s[0], 1.0 + 15.0)
     assert np.isclose(result.driving_s[3], 4.0 / 0.2)
     assert np.isclose(result.time_s[1], 1.0)
@@ -38,10 +39,10 @@ def test_real_tours_of_a_set():
     problem = three_disc_problem()
     owner = evaluate(problem, np.array([[0, 1]])).owner[0]
     tours = TourCache(problem).placement_tours(np.array([0, 1]), owner)
-    assert [list(t.disc_indices) for t in tours] == [[0], [1, 2]] or \
-        [list(t.disc_indices) for t in tours] == [[0], [2, 1]]
-    assert np.isclose(tours[1].tour_length_m, 0.1)
-    assert np.isclose(tours[1].cleaning_time_s, 1.0)
+    assert sorted(map(sorted, (list(t.disc_indices) for t in tours))) == [[0, 1], [2]]
+    assert np.isclose(tours[0].tour_length_m, 0.1)
+    assert np.isclose(tours[0].cleaning_time_s, 1.0)
+    assert tours[1].tour_length_m == 0.0
 
 
 def random_problem(seed, placements=40, discs=30):
