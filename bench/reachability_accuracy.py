@@ -123,6 +123,8 @@ def main(argv=None):
     parser.add_argument('--resolutions', type=float, nargs='+', default=[0.05, 0.03, 0.02])
     parser.add_argument('--samples', type=int, nargs='+', default=[24, 32, 40])
     parser.add_argument('--cone', type=float, default=20.0)
+    parser.add_argument('--per-bin', type=int, nargs='+', default=[4],
+                        help='configurations kept per (cell, approach bin)')
     parser.add_argument('--repeats', type=int, default=5)
     parser.add_argument('--json', type=Path,
                         default=Path(__file__).parent / 'results' / 'reachability_accuracy.json')
@@ -141,17 +143,20 @@ def main(argv=None):
           f'(reachable {1e3 * statistics.median(np.array(ik_times)[labels]):.1f} ms, '
           f'unreachable {1e3 * statistics.median(np.array(ik_times)[~labels]):.1f} ms)')
     rows = []
-    header = (f'{"res m":>6} {"samples":>7} {"build s":>8} {"MB":>6} {"load s":>7} '
+    header = (f'{"res m":>6} {"smp/K":>6} {"build s":>8} {"MB":>6} {"load s":>7} '
               f'{"query s":>8} {"us/pair":>8} {"prec":>6} {"recall":>6} {"acc":>6} '
               f'{"prec*":>6}')
     print(header)
     for resolution in arguments.resolutions:
-        for samples in arguments.samples:
+        for samples, per_bin in ((s, k) for s in arguments.samples for k in arguments.per_bin):
             row = evaluate(robot, MapOptions(resolution_m=resolution, samples_per_joint=samples,
-                                             approach_cone_deg=arguments.cone),
+                                             approach_cone_deg=arguments.cone,
+                                             configurations_per_bin=per_bin),
                            centres, approach, labels, arguments.repeats)
+            row['configurations_per_bin'] = per_bin
             rows.append(row)
-            print(f'{resolution:6.3f} {samples:7d} {row["build_s"]:8.2f} {row["file_mb"]:6.1f} '
+            print(f'{resolution:6.3f} {samples:4d}/{per_bin} {row["build_s"]:8.2f} '
+                  f'{row["file_mb"]:6.1f} '
                   f'{row["load_s"]:7.4f} {row["query_s"]:8.4f} {row["query_us_per_pair"]:8.3f} '
                   f'{row["precision"]:6.3f} {row["recall"]:6.3f} {row["accuracy"]:6.3f} '
                   f'{row["precision_independent_labels"]:6.3f}', flush=True)

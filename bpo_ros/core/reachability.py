@@ -52,15 +52,15 @@ class MapOptions:
     """Build parameters of a reachability map (see config/reachability_map.yaml)."""
 
     #: Cell edge in radial distance and height, in the arm mount frame [m].
-    resolution_m: float = 0.03
+    resolution_m: float = 0.02
     #: Samples of each sampled joint over its range, or one turn if the range is wider.
-    samples_per_joint: int = 32
+    samples_per_joint: int = 40
     #: Widest approach cone queries may ask for [deg].
     approach_cone_deg: float = 20.0
     #: Approach bins per cube face edge: 6 * n^2 bins over the sphere.
     direction_bins_per_face: int = 12
     #: Configurations kept per (cell, approach bin), best manipulability first.
-    configurations_per_bin: int = 4
+    configurations_per_bin: int = 3
     #: Clearance the arm keeps from the rest of the robot: configurations closer than this
     #: count as self-colliding [m]. A margin keeps near-contact poses, which a controller
     #: cannot hold, out of the map.
