@@ -302,3 +302,12 @@ def test_bad_build_options_are_named(options, message):
 def test_unknown_option_is_named():
     with pytest.raises(ConfigurationError, match='unknown reachability map option'):
         MapOptions.from_mapping({'voxel': 0.03})
+
+
+def test_worker_processes_build_the_same_map(reference_robot):
+    options = MapOptions(samples_per_joint=8, resolution_m=0.05)
+    alone = ReachabilityMap.build(reference_robot, options, jobs=1)
+    shared = ReachabilityMap.build(reference_robot, options, jobs=2)
+    assert alone.content_hash == shared.content_hash
+    with pytest.raises(ConfigurationError, match='jobs = 0'):
+        ReachabilityMap.build(reference_robot, options, jobs=0)
