@@ -21,6 +21,7 @@ the optimal open path over grid-like disc centres); the final front gets real to
 """
 
 from dataclasses import dataclass
+from functools import cached_property
 from itertools import permutations
 
 from bpo_ros.core.tour import open_tour
@@ -45,6 +46,12 @@ class PlacementProblem:
     base_speed_mps: float
     #: Arm mount position in base_link, on the floor (x, y) [m]: the partition's centre.
     mount_offset_m: tuple = (0.0, 0.0)
+
+    @cached_property
+    def mount_gaps(self) -> np.ndarray:
+        """(F, M) floor distance from each placement's arm mount to each disc [m]."""
+        mounts = self.mount_positions(np.arange(len(self.poses)))
+        return np.linalg.norm(mounts[:, None, :] - self.centres[None, :, :2], axis=-1)
 
     def mount_positions(self, rows: np.ndarray) -> np.ndarray:
         """Floor positions (..., 2) of the arm mount at favoured placements ``rows``."""
@@ -101,9 +108,7 @@ def evaluate(problem: PlacementProblem, genes: np.ndarray) -> Evaluation:
     active = genes >= 0
     safe = np.where(active, genes, 0)
     reach = problem.reachable[safe] & active[:, :, None]                      # (P, m, M)
-    mounts = problem.mount_positions(safe)                                    # (P, m, 2)
-    gap = np.linalg.norm(mounts[:, :, None, :] - problem.centres[None, None, :, :2], axis=-1)
-    nearest = np.argmin(np.where(reach, gap, np.inf), axis=1)                 # (P, M)
+    nearest = np.argmin(np.where(reach, problem.mount_gaps[safe], np.inf), axis=1)  # (P, M)
     covered = reach.any(axis=1)
     owner = np.where(covered, nearest, -1)
     coverage = (covered * problem.areas).sum(axis=1) / problem.total_area

@@ -17,6 +17,8 @@ that arrives meanwhile is answered at once with error code BUSY. A failed reques
 publishes nothing and leaves the last good plan in place.
 """
 
+import ctypes
+import ctypes.util
 import sys
 import threading
 import traceback
@@ -295,6 +297,7 @@ class PlannerNode(Node):
             self._plan(request, response)
         finally:
             self._busy.release()
+            _release_freed_memory()
         return response
 
     def _execute_plan(self, goal_handle):
@@ -317,6 +320,7 @@ class PlannerNode(Node):
                             cancelled=lambda: goal_handle.is_cancel_requested)
         finally:
             self._busy.release()
+            _release_freed_memory()
         if ok:
             goal_handle.succeed()
         elif result.error_code == Codes.CANCELLED:
@@ -324,6 +328,20 @@ class PlannerNode(Node):
         else:
             goal_handle.abort()
         return result
+
+
+_LIBC = ctypes.CDLL(ctypes.util.find_library('c')) if ctypes.util.find_library('c') else None
+
+
+def _release_freed_memory():
+    """
+    Hand freed heap pages back to the system after a planning (glibc ``malloc_trim``).
+
+    A planning allocates and frees a few hundred MB of numpy arrays; without this, the
+    node's resident size steps up now and then and stays there on a long-running robot.
+    """
+    if _LIBC is not None and hasattr(_LIBC, 'malloc_trim'):
+        _LIBC.malloc_trim(0)
 
 
 def _markers(result, header, footprint: np.ndarray) -> MarkerArray:
