@@ -5,6 +5,8 @@ Each names what was wrong, the value and what was expected. Nodes map them to th
 error codes of their services and actions in one place.
 """
 
+import math
+
 
 class BpoError(Exception):
     """Base of every error the core raises on purpose."""
@@ -49,7 +51,6 @@ def check_number(name: str, value, low: float, high: float, whole: bool = False,
 
     :raises ConfigurationError: naming the setting, its value and the range.
     """
-    import math
     kind = 'a whole number' if whole else 'a number'
     if isinstance(value, bool) or not isinstance(value, int if whole else (int, float)) or \
             not math.isfinite(value) or not low <= value <= high:

@@ -224,19 +224,24 @@ def select(front: list[Plan], policy: str, target_coverage: float) -> int:
 
 
 def _plan_of_set(problem: PlacementProblem, tours: TourCache, genes: np.ndarray,
-                 lifts: np.ndarray, poses: np.ndarray) -> Plan:
-    """Objectives with real tours for one set (genes index ``problem``'s rows)."""
+                 lifts: np.ndarray) -> tuple[Plan, list[int]]:
+    """
+    Objectives with real tours for one set (genes index ``problem``'s rows).
+
+    :returns: the plan, and the problem row of each of its placements (placements that
+        clean no disc are left out).
+    """
     ordered = evaluate(problem, genes[None]).visiting_order[0]
     evaluation = evaluate(problem, ordered[None])
     owner = evaluation.owner[0]
-    placements = []
-    for slot, placement in zip(np.flatnonzero(ordered >= 0),
-                               tours.placement_tours(ordered, owner)):
+    placements, rows = [], []
+    for placement in tours.placement_tours(ordered, owner):
         if not len(placement.disc_indices):
             continue
-        gene = ordered[slot]
+        row = placement.favoured_index
+        rows.append(row)
         placements.append(PlannedPlacement(
-            pose=poses[gene].copy(), lift_m=float(lifts[gene]),
+            pose=problem.poses[row].copy(), lift_m=float(lifts[row]),
             disc_indices=placement.disc_indices, manipulability=placement.manipulability,
             tour_length_m=placement.tour_length_m, cleaning_time_s=placement.cleaning_time_s))
     positions = np.array([p.pose[:2] for p in placements])
@@ -246,7 +251,7 @@ def _plan_of_set(problem: PlacementProblem, tours: TourCache, genes: np.ndarray,
     return Plan(placements=placements, coverage=float(evaluation.coverage[0]),
                 verified_coverage=None, time_s=cleaning + driving, driving_time_s=driving,
                 manipulability=float(evaluation.manipulability[0]),
-                uncovered=np.flatnonzero(owner < 0))
+                uncovered=np.flatnonzero(owner < 0)), rows
 
 
 def _covered_area(refined, discs) -> float:
@@ -289,9 +294,11 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
     enter('favoured_placements')
 
     placement_options = options.placements
+    fixture = FloorFootprint(fixture_points, placement_options.footprint_resolution_m,
+                             placement_options.clearance_m)
     favoured, answer = favoured_placements(robot, reachability_map, discs, fixture_points,
                                            placement_options, keep_out,
-                                           lift_m=options.search_lift_m)
+                                           lift_m=options.search_lift_m, fixture=fixture)
     lift = favoured.stats['search_lift_m']
     stats.update(favoured.stats)
 
@@ -326,7 +333,7 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
     sets = np.unique(np.sort(np.vstack(all_sets), axis=1), axis=0)
     tours = TourCache(problem)
     lifts = np.full(len(favoured), lift)
-    front = [_plan_of_set(problem, tours, genes, lifts, favoured.poses) for genes in sets]
+    front = [_plan_of_set(problem, tours, genes, lifts)[0] for genes in sets]
     values = np.array([[p.coverage, p.time_s, p.manipulability] for p in front])
     keep = _non_dominated(values)
     front = [p for p, k in zip(front, keep) if k]
@@ -335,8 +342,6 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
     stats['front_size'] = len(front)
     enter('fine_tuning' if options.fine_tune else 'final_check')
 
-    fixture = FloorFootprint(fixture_points, placement_options.footprint_resolution_m,
-                             placement_options.clearance_m)
     # Fine-tuning queries the map hundreds of times: first without the fixture's voxels
     # (ten times faster), then the result is checked with them, and tuned again with
     # them only if they cost coverage.
@@ -364,13 +369,11 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
     stats['fine_tuning_moves'] = refined.moves
     final_problem = replace(problem, poses=refined.poses, reachable=refined.reachable,
                             manipulability=refined.manipulability)
-    final = _plan_of_set(final_problem, TourCache(final_problem, polish=True),
-                         np.arange(len(refined.poses)), refined.lifts_m, refined.poses)
+    final, rows = _plan_of_set(final_problem, TourCache(final_problem, polish=True),
+                               np.arange(len(refined.poses)), refined.lifts_m)
 
     if options.verify_with_ik:
         enter('ik_verification')
-        index_of = {tuple(np.round(p, 9)): k for k, p in enumerate(refined.poses)}
-        rows = [index_of[tuple(np.round(p.pose, 9))] for p in final.placements]
         verified, solutions = verify_assignment(
             robot, reachability_map, discs, refined.poses[rows], refined.lifts_m[rows],
             [p.disc_indices for p in final.placements], refined.config_index[rows],

@@ -8,7 +8,7 @@ least one disc. Footprints are polygons in the floor plane; the fixture's footpr
 raster at ``footprint_resolution_m``, keep-out polygons are tested exactly.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 
 from bpo_ros.core.errors import check_number, ConfigurationError, InputError
@@ -204,7 +204,8 @@ def default_region(fixture_points: np.ndarray, reach_m: float) -> tuple:
 
 def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarray,
                         options: PlacementOptions = PlacementOptions(), keep_out=(),
-                        lift_m: float | None = None, occupancy=None):
+                        lift_m: float | None = None, occupancy=None,
+                        fixture: FloorFootprint | None = None):
     """
     Filter the candidate grid to the favoured placements and query the map for them.
 
@@ -213,6 +214,7 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
     :param keep_out: floor polygons (K, 2) the footprint must not overlap.
     :param lift_m: lift height of the query [m]; None = the level (of six over the lift's
         travel) that reaches most (candidate, disc) pairs of a sample of 150 candidates.
+    :param fixture: the fixture's floor footprint, if the caller has it already.
     :returns: the favoured placements and the map's answer for them x the discs.
     :raises InputError: no favoured placement (the fixture is out of reach or the region
         too small); the message gives the counts of each step.
@@ -223,7 +225,9 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
     region = options.region if options.region is not None else \
         default_region(fixture_points, reach)
     candidates = candidate_placements(region, options)
-    fixture = FloorFootprint(fixture_points, options.footprint_resolution_m, options.clearance_m)
+    if fixture is None:
+        fixture = FloorFootprint(fixture_points, options.footprint_resolution_m,
+                                 options.clearance_m)
     free = collision_free(candidates, robot.footprint, fixture, keep_out)
     # Not too far: the arm mount within horizontal reach of some disc.
     mount = transform_polygon(robot.base_T_mount_at_zero_lift[None, :2, 3], candidates)[:, 0]
@@ -266,7 +270,6 @@ def _busiest_lift(robot, reachability_map, discs, candidates: np.ndarray) -> flo
 
 
 def _select_rows(result, rows: np.ndarray):
-    from dataclasses import replace
     return replace(result, reachable=result.reachable[rows],
                    manipulability=result.manipulability[rows],
                    config_index=result.config_index[rows],

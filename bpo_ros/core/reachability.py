@@ -42,6 +42,7 @@ from bpo_ros.core.kinematics import arm_chain, ArmChain, forward_kinematics, man
 from bpo_ros.core.robot import load_robot, Robot
 import numpy as np
 import pinocchio as pin
+import yaml
 
 FORMAT_VERSION = 2
 _CHUNK = 32768
@@ -685,7 +686,7 @@ class ReachabilityMap:
                 f'approach_cone_deg = {approach_cone_deg}; expected in (0, {self.cone_deg}] '
                 '(the cone the map was built for)')
 
-        world_T_mount = _world_T_base(bases) @ robot.base_T_mount(lifts)
+        world_T_mount = world_T_base(bases) @ robot.base_T_mount(lifts)
         # float32 from here: the pair arrays are the query's whole cost, and their error
         # (~1e-7 m) is far below a cell.
         rotation = world_T_mount[:, :3, :3].astype(np.float32)             # world_R_mount
@@ -928,7 +929,9 @@ def _finite_or_none(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 
 
-def _world_T_base(bases: np.ndarray) -> np.ndarray:
+def world_T_base(bases: np.ndarray) -> np.ndarray:
+    """Floor poses (N, 3) of x [m], y [m], yaw [rad] as 4x4 transforms (N, 4, 4)."""
+    bases = np.atleast_2d(np.asarray(bases, dtype=float))
     poses = np.zeros((len(bases), 4, 4))
     cos_y, sin_y = np.cos(bases[:, 2]), np.sin(bases[:, 2])
     poses[:, 0, 0], poses[:, 0, 1] = cos_y, -sin_y
@@ -955,7 +958,6 @@ def default_map_path(robot: Robot, options: MapOptions = MapOptions()) -> Path:
 
 def load_map_options(path: str | Path) -> MapOptions:
     """Read the ``reachability_map`` section of a YAML file into :class:`MapOptions`."""
-    import yaml
     path = Path(path)
     try:
         content = yaml.safe_load(path.read_text())
@@ -967,4 +969,5 @@ def load_map_options(path: str | Path) -> MapOptions:
 
 
 __all__ = ['MapOptions', 'ReachabilityMap', 'QueryResult', 'Occupancy', 'default_map_path',
-           'load_map_options', 'direction_bin', 'direction_bin_geometry', 'FORMAT_VERSION']
+           'load_map_options', 'direction_bin', 'direction_bin_geometry', 'world_T_base',
+           'FORMAT_VERSION']

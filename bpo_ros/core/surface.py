@@ -10,6 +10,7 @@ the fixture; its area is the share of the surface closest to it.
 
 from dataclasses import dataclass, field, replace
 import math
+from pathlib import Path
 
 from bpo_ros.core.errors import CloudError, ConfigurationError
 import numpy as np
@@ -218,7 +219,6 @@ def load_cloud(path) -> np.ndarray:
 
     :raises CloudError: missing file, unknown format, or no points in it.
     """
-    from pathlib import Path
     path = Path(path)
     if not path.is_file():
         raise CloudError(f'cloud file {path} does not exist')

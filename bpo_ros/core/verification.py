@@ -8,6 +8,7 @@ could not confirm.
 """
 
 from bpo_ros.core.inverse_kinematics import DiscIk, IkOptions
+from bpo_ros.core.reachability import world_T_base
 import numpy as np
 
 
@@ -27,11 +28,7 @@ def verify_assignment(robot, reachability_map, discs, poses: np.ndarray, lifts_m
     options = IkOptions(approach_cone_deg=approach_cone_deg)
     for slot, disc_indices in enumerate(assigned):
         solver = DiscIk(robot, float(lifts_m[slot]), options)
-        x, y, yaw = poses[slot]
-        world_T_base = np.array([[np.cos(yaw), -np.sin(yaw), 0.0, x],
-                                 [np.sin(yaw), np.cos(yaw), 0.0, y],
-                                 [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
-        base_T_world = np.linalg.inv(world_T_base)
+        base_T_world = np.linalg.inv(world_T_base(poses[slot])[0])
         seeds = reachability_map.joint_configurations(config_index[slot, disc_indices],
                                                       first_joint_rad[slot, disc_indices])
         joint_solutions = np.full((len(disc_indices), len(robot.arm_joints)), np.nan)
