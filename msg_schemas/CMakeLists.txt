@@ -53,6 +53,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/BasePlacement.msg"
   "msg/PlacementPlan.msg"
   "msg/StageTiming.msg"
+  "msg/PlacementExecution.msg"
   "srv/ComputeBasePlacements.srv"
   "action/PlanBasePlacements.action"
   "action/ExecuteBasePlacements.action"

@@ -44,6 +44,54 @@ class PlanningCancelled(BpoError):
     """The caller asked the planning to stop."""
 
 
+class InvalidPlanError(InputError):
+    """A plan handed to the execution cannot be executed as it is (named in the message)."""
+
+
+class RobotMismatchError(InvalidPlanError):
+    """The plan was made for another robot description."""
+
+
+class PlacementCollisionError(InvalidPlanError):
+    """A placement's footprint enters a keep-out polygon."""
+
+
+class UnknownJointsError(InvalidPlanError):
+    """A controller names joints the robot does not have, or joint states lack some."""
+
+
+class ExecutionFault(BpoError):
+    """The robot did not do what it was told while executing a plan."""
+
+
+class DriveFailed(ExecutionFault):
+    """The base did not reach a placement in time."""
+
+
+class ArmFailed(ExecutionFault):
+    """The arm or lift left its trajectory beyond the path tolerance."""
+
+
+class RelocalizationFailed(ExecutionFault):
+    """No fresh, certain enough localisation fix arrived in time."""
+
+
+class OdometryTimeout(ExecutionFault):
+    """Odometry stopped arriving while the base was driven."""
+
+
+class JointStatesTimeout(ExecutionFault):
+    """Joint states stopped arriving (or never came) while the arm or lift moved."""
+
+
+class ControllerTimeout(ExecutionFault):
+    """A joint trajectory was not finished within its goal-time bound."""
+
+
+class ExecutionCancelled(BpoError):
+    """The caller asked the execution to stop."""
+
+
 def check_number(name: str, value, low: float, high: float, whole: bool = False,
                  prefix: str = '') -> None:
     """

@@ -9,7 +9,12 @@ float64 lift_height
 uint32[] disc_indices
 # Sum over the assigned discs of the arm's manipulability sqrt(det(J J^T)) [-].
 float64 manipulability
-# Length of the open tour through the assigned disc centres [m].
+# Length of the open tour through the assigned disc centres [m] (the search's tour).
 float64 tour_length
-# tour_length / arm Cartesian speed [s].
+# Contact length of the coverage path (raster passes) over the assigned discs [m]: what the
+# execution sweeps, and what its path coverage is measured against.
+float64 path_length
+# Time to sweep that coverage path at the arm's Cartesian speed, with its accelerations
+# and lifted transfers between strips (core/coverage_path.py, the model the execution
+# node's trajectories are checked against) [s].
 float64 cleaning_time
