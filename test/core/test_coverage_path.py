@@ -1,0 +1,289 @@
+"""Raster coverage paths against geometry computed here; the time model by hand."""
+
+import math
+
+from bpo_ros.core.coverage_path import cleaning_time_s, CoveragePath, CoveragePathOptions
+from bpo_ros.core.coverage_path import plan_coverage_path
+from bpo_ros.core.errors import ConfigurationError, InputError
+import numpy as np
+import pytest
+
+RADIUS_M = 0.04
+PITCH_M = RADIUS_M * math.sqrt(2.0)
+OPTIONS = CoveragePathOptions()
+SPACING_M = 0.08 * (1.0 - 0.1)
+
+
+def grid(width_m, depth_m, keep=None):
+    """Disc centres of a flat grid at z = 0.8 (pitch r sqrt 2), optionally filtered."""
+    xs, ys = np.meshgrid(np.arange(0.0, width_m + 1e-9, PITCH_M),
+                         np.arange(0.0, depth_m + 1e-9, PITCH_M))
+    centres = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, 0.8)])
+    if keep is not None:
+        centres = centres[keep(centres)]
+    return centres, np.tile([0.0, 0.0, 1.0], (len(centres), 1))
+
+
+def distance_to_path(points, path):
+    """Distance of each point to the contact path: strips as polylines, lone waypoints."""
+    best = np.full(len(points), np.inf)
+    for strip in np.unique(path.strips):
+        vertices = path.positions[path.strips == strip]
+        if len(vertices) == 1:
+            best = np.minimum(best, np.linalg.norm(points - vertices[0], axis=1))
+            continue
+        for a, b in zip(vertices[:-1], vertices[1:]):
+            along = np.clip((points - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+            foot = a + along[:, None] * (b - a)
+            best = np.minimum(best, np.linalg.norm(points - foot, axis=1))
+    return best
+
+
+def nearest_centre_gap(points, centres):
+    return np.min(np.linalg.norm(points[:, None, :] - centres[None, :, :], axis=2), axis=1)
+
+
+def passes(path):
+    """
+    Group the strips into passes: strips on one line (the passes are parallel lines).
+
+    :returns: list of passes in execution order, each a list of strip ids.
+    """
+    long = max(range(path.strip_count), key=lambda k: np.sum(path.strips == k))
+    ends = path.positions[path.strips == long]
+    direction = (ends[-1] - ends[0]) / np.linalg.norm(ends[-1] - ends[0])
+    normal = np.cross(direction, path.normals[0])
+    offsets = []
+    for k in range(path.strip_count):
+        offsets.append(float(path.positions[path.strips == k][0] @ normal))
+    groups = []
+    for k, offset in enumerate(offsets):
+        if groups and abs(offsets[groups[-1][0]] - offset) < 1e-6:
+            groups[-1].append(k)
+        else:
+            groups.append([k])
+    return groups, direction
+
+
+def check_attribution(path, centres, patch):
+    """Every disc of the patch has waypoints, and each waypoint lies on its disc."""
+    assert set(path.discs.tolist()) == set(patch.tolist())
+    gaps = np.linalg.norm(path.positions - centres[path.discs], axis=1)
+    assert np.all(gaps <= RADIUS_M + 1e-9)
+
+
+def check_covers(path, centres, radius_m=RADIUS_M):
+    # Every disc centre within half a pass spacing of the contact path.
+    assert np.all(distance_to_path(centres, path) <= 0.5 * SPACING_M + 1e-6)
+    # No waypoint farther than a radius from every disc of the patch.
+    assert np.all(nearest_centre_gap(path.positions, centres) <= radius_m + 1e-9)
+    # Waypoints of a strip consecutive, strips numbered in order.
+    assert np.all(np.diff(path.strips) >= 0) and path.strips[0] == 0
+    assert np.allclose(np.linalg.norm(path.normals, axis=1), 1.0)
+    steps = np.linalg.norm(np.diff(path.positions, axis=0), axis=1)[np.diff(path.strips) == 0]
+    assert np.all(steps <= OPTIONS.waypoint_spacing_m + 1e-9)
+
+
+def test_flat_rectangle_is_covered_and_lies_on_the_discs():
+    centres, normals = grid(0.6, 0.3)
+    path = plan_coverage_path(centres, normals, RADIUS_M, np.arange(len(centres)))
+    check_covers(path, centres)
+    assert np.allclose(path.positions[:, 2], 0.8, atol=1e-12)
+    assert np.allclose(path.normals, [0.0, 0.0, 1.0], atol=1e-12)
+    check_attribution(path, centres, np.arange(len(centres)))
+    # A plain rectangle: one strip per pass, passes along its long side (x).
+    groups, direction = passes(path)
+    assert all(len(g) == 1 for g in groups)
+    assert abs(direction[0]) > 0.999
+    # Enough passes to cover the 0.3 m depth at 0.072 m, and no more.
+    assert len(groups) == math.ceil((centres[:, 1].max() - centres[:, 1].min()) / SPACING_M)
+
+
+def test_snake_order_alternates_and_strips_follow_their_pass():
+    keep = lambda c: ~((c[:, 0] > 0.2) & (c[:, 0] < 0.45) & (c[:, 1] > 0.08)   # noqa: E731
+                       & (c[:, 1] < 0.25))
+    centres, normals = grid(0.7, 0.34, keep)
+    path = plan_coverage_path(centres, normals, RADIUS_M, np.arange(len(centres)))
+    groups, direction = passes(path)
+    travel = []
+    for group in groups:
+        first = path.positions[path.strips == group[0]]
+        last = path.positions[path.strips == group[-1]]
+        sign = np.sign((last[-1] - first[0]) @ direction)
+        travel.append(sign)
+        # Within the pass every strip runs the pass's way, each after the previous one.
+        for a, b in zip(group[:-1], group[1:]):
+            end = path.positions[path.strips == a][-1]
+            start = path.positions[path.strips == b][0]
+            assert (start - end) @ direction * sign > 0
+    assert all(a == -b for a, b in zip(travel[:-1], travel[1:]))
+
+
+def test_a_hole_splits_the_passes_through_it():
+    hole = ((0.2, 0.45), (0.09, 0.25))
+    keep = lambda c: ~((c[:, 0] > hole[0][0]) & (c[:, 0] < hole[0][1]) &   # noqa: E731
+                       (c[:, 1] > hole[1][0]) & (c[:, 1] < hole[1][1]))
+    centres, normals = grid(0.7, 0.34, keep)
+    path = plan_coverage_path(centres, normals, RADIUS_M, np.arange(len(centres)))
+    check_covers(path, centres)
+    # Lines across the hole come in two strips, lifted over it: nothing inside the hole
+    # farther than a radius from its rim.
+    groups, _ = passes(path)
+    across = [g for g in groups if hole[1][0] + RADIUS_M <
+              path.positions[path.strips == g[0]][0, 1] < hole[1][1] - RADIUS_M]
+    assert across and all(len(g) == 2 for g in across)
+    x, y = path.positions[:, 0], path.positions[:, 1]
+    inner = (x > hole[0][0] + 0.05) & (x < hole[0][1] - 0.05) & \
+        (y > hole[1][0] + 0.05) & (y < hole[1][1] - 0.05)
+    assert not inner.any()
+
+
+def test_l_shaped_patch_is_covered():
+    keep = lambda c: (c[:, 0] < 0.25) | (c[:, 1] < 0.2)   # noqa: E731
+    centres, normals = grid(0.8, 0.6, keep)
+    path = plan_coverage_path(centres, normals, RADIUS_M, np.arange(len(centres)))
+    check_covers(path, centres)
+    inside_corner = (path.positions[:, 0] > 0.25 + RADIUS_M + 1e-6) & \
+        (path.positions[:, 1] > 0.2 + RADIUS_M + 1e-6)
+    assert not inside_corner.any()
+
+
+def test_tilted_plane_path_lies_on_the_plane():
+    centres, _ = grid(0.5, 0.3)
+    tilt = math.radians(35.0)
+    rotation = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(tilt), -math.sin(tilt)],
+                         [0.0, math.sin(tilt), math.cos(tilt)]])
+    rotation = np.array([[math.cos(0.4), -math.sin(0.4), 0.0],
+                         [math.sin(0.4), math.cos(0.4), 0.0], [0.0, 0.0, 1.0]]) @ rotation
+    centres = (centres - [0.0, 0.0, 0.8]) @ rotation.T + [1.0, -0.5, 1.1]
+    normal = rotation @ [0.0, 0.0, 1.0]
+    normals = np.tile(normal, (len(centres), 1))
+    path = plan_coverage_path(centres, normals, RADIUS_M, np.arange(len(centres)))
+    check_covers(path, centres)
+    assert np.allclose((path.positions - centres[0]) @ normal, 0.0, atol=1e-9)
+    assert np.allclose(path.normals, normal, atol=1e-9)
+
+
+def test_curved_patch_path_follows_the_surface():
+    # A cylinder of radius 0.5 m about the x axis (a rounded counter edge).
+    bend_m = 0.5
+    centres, _ = grid(0.4, 0.4)
+    angle = (centres[:, 1] - 0.2) / bend_m
+    centres = np.column_stack([centres[:, 0], bend_m * np.sin(angle),
+                               0.8 + bend_m * (np.cos(angle) - 1.0)])
+    normals = np.column_stack([np.zeros(len(angle)), np.sin(angle), np.cos(angle)])
+    path = plan_coverage_path(centres, normals, RADIUS_M, np.arange(len(centres)))
+    assert np.all(distance_to_path(centres, path) <= 0.5 * SPACING_M + 1e-3)
+    # On the surface within 2 mm (the discs are flat), normals within 5 degrees.
+    radial = path.positions[:, 1:] - [0.0, 0.8 - bend_m]
+    assert np.all(np.abs(np.linalg.norm(radial, axis=1) - bend_m) <= 0.002)
+    true_normals = np.column_stack([np.zeros(len(radial)),
+                                    radial / np.linalg.norm(radial, axis=1, keepdims=True)])
+    assert np.all(np.sum(path.normals * true_normals, axis=1) >= math.cos(math.radians(5.0)))
+
+
+def test_patch_selects_discs_by_global_index():
+    centres, normals = grid(0.6, 0.3)
+    patch = np.flatnonzero(centres[:, 0] < 0.3)
+    path = plan_coverage_path(centres, normals, RADIUS_M, patch)
+    check_covers(path, centres[patch])
+    check_attribution(path, centres, patch)
+
+
+def test_subset_splits_strips_at_removed_waypoints():
+    x = np.arange(10) * 0.02
+    positions = np.column_stack([np.concatenate([x, x[::-1]]), np.repeat([0.0, 0.07], 10),
+                                 np.zeros(20)])
+    path = CoveragePath(positions, np.tile([0.0, 0.0, 1.0], (20, 1)), np.repeat([0, 1], 10),
+                        np.arange(20))
+    assert path.strip_count == 2
+    assert np.isclose(path.contact_length_m, 2 * 9 * 0.02)
+    assert path.segment_lengths[0] == 0.0 and path.segment_lengths[10] == 0.0
+    mask = np.ones(20, dtype=bool)
+    mask[4] = False
+    mask[19] = False
+    kept = path.subset(mask)
+    assert [s.stop - s.start for s in kept.strip_slices()] == [4, 5, 9]
+    assert np.isclose(kept.contact_length_m, (3 + 4 + 8) * 0.02)
+    per_disc = kept.contact_length_per_disc(np.arange(20))
+    assert np.isclose(per_disc.sum(), kept.contact_length_m)
+    assert per_disc[0] == 0.0 and per_disc[5] == 0.0 and np.isclose(per_disc[6], 0.02)
+    assert path.subset(np.ones(20, dtype=bool)).strip_count == 2
+    with pytest.raises(InputError, match='one entry per waypoint'):
+        path.subset(np.ones(3, dtype=bool))
+
+
+def line_path(*strips):
+    """Straight strips: each (start, end, count) on z = 0 with normals up."""
+    positions, ids = [], []
+    for number, (start, end, count) in enumerate(strips):
+        positions.append(np.linspace(start, end, count))
+        ids += [number] * count
+    positions = np.vstack(positions)
+    return CoveragePath(positions, np.tile([0.0, 0.0, 1.0], (len(positions), 1)),
+                        np.array(ids), np.zeros(len(ids), dtype=np.int64))
+
+
+def test_cleaning_time_by_hand():
+    # One 1 m strip at 0.1 m/s, 0.5 m/s^2: cruise 1 / 0.1 plus 0.1 / 0.5 for the ramps.
+    strip = line_path(([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], 51))
+    assert np.isclose(cleaning_time_s(strip, 0.1, OPTIONS), 10.2)
+    # 1 cm is shorter than the 2 cm both ramps need: a triangle, 2 sqrt(L / a).
+    short = line_path(([0.0, 0.0, 0.0], [0.01, 0.0, 0.0], 2))
+    assert np.isclose(cleaning_time_s(short, 0.1, OPTIONS), 2.0 * math.sqrt(0.01 / 0.5))
+    # Two strips and a transfer: retract 5 cm (0.5 + 0.2 s), 10 cm across (1.0 + 0.2 s),
+    # descend 5 cm (0.7 s).
+    two = line_path(([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], 51),
+                    ([1.0, 0.1, 0.0], [0.0, 0.1, 0.0], 51))
+    assert np.isclose(cleaning_time_s(two, 0.1, OPTIONS), 2 * 10.2 + 0.7 + 1.2 + 0.7)
+    slower = CoveragePathOptions(acceleration_mps2=0.05, transfer_clearance_m=0.0)
+    # Ramps of 0.1^2 / 0.05 = 0.2 m: a trapezoid for each 1 m strip (10 + 2 s), a triangle
+    # for the 0.1 m move across; no lift.
+    assert np.isclose(cleaning_time_s(two, 0.1, slower),
+                      2 * (10.0 + 2.0) + 2.0 * math.sqrt(0.1 / 0.05))
+
+
+def test_empty_patch_gives_an_empty_path():
+    centres, normals = grid(0.2, 0.2)
+    path = plan_coverage_path(centres, normals, RADIUS_M, [])
+    assert len(path) == 0 and path.strip_count == 0 and path.contact_length_m == 0.0
+    assert path.strip_slices() == []
+    assert cleaning_time_s(path, 0.1, OPTIONS) == 0.0
+
+
+def test_single_disc_gets_a_pass_over_its_centre():
+    centres = np.array([[0.3, 0.2, 0.9]])
+    path = plan_coverage_path(centres, [[0.0, 0.0, 1.0]], RADIUS_M, [0])
+    assert distance_to_path(centres, path)[0] <= 0.5 * SPACING_M + 1e-9
+    assert np.all(nearest_centre_gap(path.positions, centres) <= RADIUS_M + 1e-9)
+
+
+def test_bad_input_is_refused_with_the_values():
+    centres, normals = grid(0.2, 0.2)
+    everything = np.arange(len(centres))
+    with pytest.raises(InputError, match='radius_m = 0.0'):
+        plan_coverage_path(centres, normals, 0.0, everything)
+    bad = centres.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(InputError, match='centres row 3 is not finite'):
+        plan_coverage_path(bad, normals, RADIUS_M, everything)
+    with pytest.raises(InputError, match='disc_indices span'):
+        plan_coverage_path(centres, normals, RADIUS_M, [0, len(centres)])
+    # Two discs 100 m apart: some 7 million waypoints; refused before anything is made.
+    far = np.array([[0.0, 0.0, 0.8], [100.0, 0.0, 0.8]])
+    with pytest.raises(InputError, match=r'spans 100\.000 m.*at most 200000'):
+        plan_coverage_path(far, [[0.0, 0.0, 1.0]] * 2, RADIUS_M, [0, 1])
+
+
+@pytest.mark.parametrize('name, value', [('tool_width_m', 0.0), ('pass_overlap', 0.95),
+                                         ('waypoint_spacing_m', -0.1),
+                                         ('transfer_clearance_m', float('nan')),
+                                         ('acceleration_mps2', 0.0)])
+def test_options_out_of_range_are_named(name, value):
+    with pytest.raises(ConfigurationError, match=name):
+        CoveragePathOptions(**{name: value})
+
+
+def test_pass_spacing_is_the_tool_width_less_the_overlap():
+    assert np.isclose(CoveragePathOptions(tool_width_m=0.1, pass_overlap=0.25).pass_spacing_m,
+                      0.075)
