@@ -15,6 +15,8 @@ planner_node:
     planning_frame: 'map'
     # cloud file (.ply, .pcd, .npy) used when a request has no cloud and none was received on target_cloud; empty = none
     default_cloud: ''
+    # directory of the last good plan (republished after a restart); nothing is written outside it; empty = $BPO_ROS_CACHE/planner_node (default ~/.cache/bpo_ros/planner_node) (read at start)
+    data_directory: ''
     surface:
       # disc (SLD) radius [m] [0.005 .. 0.5]
       disc_radius_m: 0.04

@@ -44,6 +44,9 @@ PLANNER_PARAMETERS = (
     Parameter('planning_frame', 'map', 'frame of clouds, placements and plans'),
     Parameter('default_cloud', '', 'cloud file (.ply, .pcd, .npy) used when a request has '
               'no cloud and none was received on target_cloud; empty = none'),
+    Parameter('data_directory', '', 'directory of the last good plan (republished after a '
+              'restart); nothing is written outside it; empty = $BPO_ROS_CACHE/planner_node '
+              '(default ~/.cache/bpo_ros/planner_node)', read_only=True),
     # Surface discs.
     Parameter('surface.disc_radius_m', 0.04, 'disc (SLD) radius [m]', 0.005, 0.5),
     Parameter('surface.region_of_interest', [], 'keep only points inside '

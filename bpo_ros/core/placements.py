@@ -11,9 +11,23 @@ raster at ``footprint_resolution_m``, keep-out polygons are tested exactly.
 from dataclasses import dataclass, field, replace
 import math
 
-from bpo_ros.core.errors import check_number, ConfigurationError, InputError
+from bpo_ros.core.errors import check_number, CloudError, ConfigurationError, InputError
 from bpo_ros.core.errors import NoFavouredPlacementError
 import numpy as np
+from scipy.ndimage import distance_transform_edt
+
+#: Most candidate placements one grid may hold (the washbasin's: 8308).
+MAX_CANDIDATES = 200_000
+#: Most (favoured placement, disc) pairs one map query may answer (about 20 bytes each).
+MAX_PLACEMENT_DISC_PAIRS = 20_000_000
+#: Most cells of the fixture's floor raster.
+MAX_FOOTPRINT_CELLS = 4_000_000
+#: Most keep-out polygons per request, vertices per polygon, and vertices in all.
+MAX_KEEP_OUT_POLYGONS = 64
+MAX_KEEP_OUT_VERTICES = 256
+MAX_KEEP_OUT_TOTAL_VERTICES = 1024
+#: Elements of the intermediate arrays of one block of the footprint/polygon test.
+_BLOCK_ELEMENTS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -38,11 +52,21 @@ class PlacementOptions:
             check_number(name, getattr(self, name), 1e-4, high)
         check_number('clearance_m', self.clearance_m, 0.0, 10.0)
         if self.region is not None:
-            region = np.asarray(self.region, dtype=float)
+            try:
+                region = np.asarray(self.region, dtype=float)
+            except (TypeError, ValueError):
+                region = np.zeros(0)
             if region.shape != (2, 2) or not np.all(region[0] < region[1]):
                 raise ConfigurationError(
                     f'region = {self.region!r}; expected [[xmin, ymin], [xmax, ymax]] with '
                     'min < max')
+            count = candidate_count(self.region, self)
+            if count > MAX_CANDIDATES:
+                raise ConfigurationError(
+                    f'placements.region {region.ravel().tolist()} with steps '
+                    f'{self.step_x_m} m, {self.step_y_m} m, {self.step_yaw_deg} deg gives '
+                    f'{count:.3g} candidate placements; expected at most {MAX_CANDIDATES}: '
+                    'shrink the region or take larger steps')
 
 
 @dataclass(frozen=True)
@@ -58,8 +82,30 @@ class FavouredPlacements:
         return len(self.poses)
 
 
+def candidate_count(region, options: PlacementOptions) -> float:
+    """Count the placements of :func:`candidate_placements`, without making them."""
+    (x0, y0), (x1, y1) = np.asarray(region, dtype=float)
+    if not np.all(np.isfinite([x0, y0, x1, y1])):
+        return math.inf
+    return float(max(0, math.ceil((x1 + 1e-9 - x0) / options.step_x_m)) *
+                 max(0, math.ceil((y1 + 1e-9 - y0) / options.step_y_m)) *
+                 math.ceil((360.0 - 1e-9) / options.step_yaw_deg))
+
+
 def candidate_placements(region, options: PlacementOptions) -> np.ndarray:
-    """Lay the (x, y, yaw) grid over ``region`` [[xmin, ymin], [xmax, ymax]]: (C, 3)."""
+    """
+    Lay the (x, y, yaw) grid over ``region`` [[xmin, ymin], [xmax, ymax]]: (C, 3).
+
+    :raises InputError: more than :data:`MAX_CANDIDATES` placements (counted first).
+    """
+    count = candidate_count(region, options)
+    if count > MAX_CANDIDATES:
+        extent = np.ptp(np.asarray(region, dtype=float), axis=0)
+        raise InputError(
+            f'the candidate region spans {extent[0]:.3g} m x {extent[1]:.3g} m: '
+            f'{count:.3g} candidate placements at steps {options.step_x_m} m, '
+            f'{options.step_y_m} m, {options.step_yaw_deg} deg; expected at most '
+            f'{MAX_CANDIDATES}: set placements.region or take larger steps')
     (x0, y0), (x1, y1) = np.asarray(region, dtype=float)
     xs = np.arange(x0, x1 + 1e-9, options.step_x_m)
     ys = np.arange(y0, y1 + 1e-9, options.step_y_m)
@@ -106,14 +152,57 @@ def polygons_overlap(footprints: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     Two simple polygons overlap when an edge of one crosses an edge of the other, or one
     holds a vertex of the other.
     """
-    polygon = np.asarray(polygon, dtype=float)
-    a0, a1 = footprints, np.roll(footprints, -1, axis=1)          # (N, K, 2)
-    b0, b1 = polygon, np.roll(polygon, -1, axis=0)                # (L, 2)
-    crossing = _segments_cross(a0[:, :, None], a1[:, :, None], b0[None, None], b1[None, None])
-    overlap = crossing.any(axis=(1, 2))
-    overlap |= points_in_polygon(footprints[:, 0], polygon)
-    for n in np.flatnonzero(~overlap):
-        overlap[n] = points_in_polygon(polygon[:1], footprints[n])[0]
+    return footprints_overlap(footprints, [np.asarray(polygon, dtype=float)])
+
+
+def footprints_overlap(footprints: np.ndarray, polygons: list[np.ndarray]) -> np.ndarray:
+    """
+    Which placed footprints (N, K, 2) overlap any of ``polygons`` (each (L, 2)): (N,) bool.
+
+    Exact, and vectorised over all polygons' E edges at once: O(N x E) comparisons for
+    the point-in-polygon parities and the edges' bounding boxes, then segment tests only
+    for the (footprint, edge) pairs whose boxes meet; blocks of footprints keep the
+    intermediate arrays under a million elements.
+    """
+    overlap = np.zeros(len(footprints), dtype=bool)
+    if not len(polygons) or not len(footprints):
+        return overlap
+    sizes = np.array([len(p) for p in polygons])
+    starts = np.r_[0, np.cumsum(sizes)[:-1]]
+    b0 = np.vstack(polygons)
+    b1 = np.vstack([np.roll(p, -1, axis=0) for p in polygons])
+    edge_low, edge_high = np.minimum(b0, b1), np.maximum(b0, b1)
+    firsts = b0[starts]                                            # (P, 2)
+    count, sides = footprints.shape[:2]
+    block = max(1, _BLOCK_ELEMENTS // max(len(b0), len(polygons) * sides))
+    for start in range(0, count, block):
+        placed = footprints[start:start + block]                   # (n, K, 2)
+        # A footprint vertex inside a polygon: even-odd parity over each polygon's edges.
+        x, y = placed[:, 0, 0][:, None], placed[:, 0, 1][:, None]
+        crosses = (b0[None, :, 1] > y) != (b1[None, :, 1] > y)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            at_x = b0[:, 0] + (y - b0[:, 1]) * (b1[:, 0] - b0[:, 0]) / (b1[:, 1] - b0[:, 1])
+        parity = np.add.reduceat((crosses & (x < at_x)).astype(np.int32), starts, axis=1)
+        hit = np.any(parity & 1, axis=1)
+        # A polygon's first vertex inside the footprint.
+        a0, a1 = placed, np.roll(placed, -1, axis=1)               # (n, K, 2)
+        qx, qy = firsts[None, :, None, 0], firsts[None, :, None, 1]
+        crosses = (a0[:, None, :, 1] > qy) != (a1[:, None, :, 1] > qy)   # (n, P, K)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            at_x = a0[:, None, :, 0] + (qy - a0[:, None, :, 1]) * \
+                (a1[:, None, :, 0] - a0[:, None, :, 0]) / (a1[:, None, :, 1] - a0[:, None, :, 1])
+        hit |= np.any(np.sum(crosses & (qx < at_x), axis=2) & 1, axis=1)
+        # Crossing edges, only where an edge's box meets the footprint's box.
+        low, high = placed.min(axis=1), placed.max(axis=1)         # (n, 2)
+        meet = np.all((low[:, None] <= edge_high[None]) & (high[:, None] >= edge_low[None]),
+                      axis=2) & ~hit[:, None]
+        rows, edges = np.nonzero(meet)
+        step = max(1, _BLOCK_ELEMENTS // sides)
+        for first in range(0, len(rows), step):
+            r, e = rows[first:first + step], edges[first:first + step]
+            crossing = _segments_cross(a0[r], a1[r], b0[e][:, None], b1[e][:, None])
+            hit[r[crossing.any(axis=1)]] = True
+        overlap[start:start + block] = hit
     return overlap
 
 
@@ -121,16 +210,31 @@ class FloorFootprint:
     """The floor area a fixture takes: its cloud projected on the floor, rastered and grown."""
 
     def __init__(self, points: np.ndarray, resolution_m: float, clearance_m: float):
+        """
+        Raster ``points`` (N, 3) [m] at ``resolution_m``, grown by ``clearance_m``.
+
+        :raises CloudError: a raster of more than :data:`MAX_FOOTPRINT_CELLS` cells
+            (counted before anything is allocated).
+        """
         self.resolution_m = resolution_m
-        cells = np.unique(np.floor(points[:, :2] / resolution_m).astype(np.int64), axis=0)
+        cells = np.floor(points[:, :2] / resolution_m).astype(np.int64)
         grow = int(math.ceil(clearance_m / resolution_m))
-        offsets = np.array([(i, j) for i in range(-grow, grow + 1) for j in range(-grow, grow + 1)
-                            if math.hypot(i, j) * resolution_m <= clearance_m + 1e-9])
-        grown = (cells[:, None] + offsets[None]).reshape(-1, 2)
-        self.origin = grown.min(axis=0)
-        self.grid = np.zeros(grown.max(axis=0) - self.origin + 1, dtype=bool)
-        index = grown - self.origin
-        self.grid[index[:, 0], index[:, 1]] = True
+        low, high = cells.min(axis=0) - grow, cells.max(axis=0) + grow
+        shape = high - low + 1
+        if float(shape[0]) * float(shape[1]) > MAX_FOOTPRINT_CELLS:
+            raise CloudError(
+                f'the floor footprint of the fixture spans {shape[0] * resolution_m:.1f} m x '
+                f'{shape[1] * resolution_m:.1f} m: {float(shape[0]) * shape[1]:.3g} cells of '
+                f'{resolution_m} m; expected at most {MAX_FOOTPRINT_CELLS}: cut the cloud '
+                'with surface.region_of_interest or raise placements.footprint_resolution_m')
+        self.origin = low
+        occupied = np.zeros(shape, dtype=bool)
+        index = cells - low
+        occupied[index[:, 0], index[:, 1]] = True
+        # Every cell within the clearance of an occupied one (distances between cell
+        # indices, as a disc of offsets would give).
+        distance = distance_transform_edt(~occupied) if grow else np.where(occupied, 0.0, 1.0)
+        self.grid = distance * resolution_m <= clearance_m + 1e-9
         self.bounds = np.array([self.origin, self.origin + self.grid.shape]) * resolution_m
 
     def occupied(self, points: np.ndarray) -> np.ndarray:
@@ -172,16 +276,43 @@ def collision_free(poses: np.ndarray, footprint: np.ndarray, fixture: FloorFootp
         rows = near[start:start + block]
         free[rows] = ~fixture.occupied(transform_polygon(samples, poses[rows])).any(axis=1)
     if keep_out:
-        outlines = transform_polygon(footprint, poses)
-        for polygon in keep_out:
-            free &= ~polygons_overlap(outlines, polygon)
+        free &= ~footprints_overlap(transform_polygon(footprint, poses), keep_out)
     return free
 
 
+def check_keep_out_sizes(vertex_counts) -> None:
+    """
+    Refuse too many keep-out polygons or vertices, before anything is converted.
+
+    :param vertex_counts: the number of vertices of each polygon.
+    :raises InputError: naming the polygon, its count and the bound.
+    """
+    vertex_counts = list(vertex_counts)
+    if len(vertex_counts) > MAX_KEEP_OUT_POLYGONS:
+        raise InputError(f'keep_out has {len(vertex_counts)} polygons; expected at most '
+                         f'{MAX_KEEP_OUT_POLYGONS}')
+    for index, count in enumerate(vertex_counts):
+        if count > MAX_KEEP_OUT_VERTICES:
+            raise InputError(f'keep-out polygon {index} has {count} vertices; expected at most '
+                             f'{MAX_KEEP_OUT_VERTICES}')
+    if sum(vertex_counts) > MAX_KEEP_OUT_TOTAL_VERTICES:
+        raise InputError(f'keep_out has {sum(vertex_counts)} vertices in all; expected at '
+                         f'most {MAX_KEEP_OUT_TOTAL_VERTICES}')
+
+
 def validate_keep_out(polygons) -> list[np.ndarray]:
-    """Turn keep-out polygons into (K, 2) arrays, naming the first bad one."""
+    """
+    Turn keep-out polygons into (K, 2) arrays, naming the first bad one.
+
+    Each must have 3 to :data:`MAX_KEEP_OUT_VERTICES` finite [x, y] vertices (a last one
+    repeating the first is dropped), a non-zero area, and no two edges that cross.
+
+    :raises InputError: naming the polygon, what is wrong with it and what was expected.
+    """
+    polygons = list(polygons or [])
+    check_keep_out_sizes(len(p) if hasattr(p, '__len__') else 0 for p in polygons)
     checked = []
-    for index, polygon in enumerate(polygons or []):
+    for index, polygon in enumerate(polygons):
         try:
             array = np.asarray(polygon, dtype=float)
         except (TypeError, ValueError):
@@ -192,8 +323,31 @@ def validate_keep_out(polygons) -> list[np.ndarray]:
                 'points')
         if not np.all(np.isfinite(array[:, :2])):
             raise InputError(f'keep-out polygon {index} has a non-finite point')
-        checked.append(array[:, :2])
+        array = array[:, :2]
+        if len(array) > 3 and np.array_equal(array[0], array[-1]):
+            array = array[:-1]
+        crossing = _self_crossing(array)
+        if crossing is not None:
+            raise InputError(f'keep-out polygon {index} crosses itself (edges {crossing[0]} '
+                             f'and {crossing[1]}); expected a simple polygon')
+        x, y = array[:, 0], array[:, 1]
+        area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+        if not area > 1e-12:
+            raise InputError(f'keep-out polygon {index} has zero area (its {len(array)} '
+                             'vertices are on a line or repeated); expected a simple polygon')
+        checked.append(array)
     return checked
+
+
+def _self_crossing(polygon: np.ndarray) -> tuple[int, int] | None:
+    """Two edges of a polygon (K, 2) that meet but are not neighbours, or None."""
+    count = len(polygon)
+    a0, a1 = polygon, np.roll(polygon, -1, axis=0)
+    crossing = _segments_cross(a0[:, None], a1[:, None], a0[None], a1[None])
+    i, j = np.meshgrid(np.arange(count), np.arange(count), indexing='ij')
+    apart = (j > i + 1) & ~((i == 0) & (j == count - 1))
+    pairs = np.argwhere(crossing & apart)
+    return (int(pairs[0][0]), int(pairs[0][1])) if len(pairs) else None
 
 
 def default_region(fixture_points: np.ndarray, reach_m: float) -> tuple:
@@ -238,6 +392,12 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
     kept = candidates[free & near]
     stats = {'candidates': int(len(candidates)), 'collision_free': int(free.sum()),
              'near': int((free & near).sum()), 'region': [list(map(float, c)) for c in region]}
+    if float(len(kept)) * len(discs) > MAX_PLACEMENT_DISC_PAIRS:
+        raise InputError(
+            f'{len(kept)} candidate placements x {len(discs)} discs = '
+            f'{float(len(kept)) * len(discs):.3g} pairs to ask the map; expected at most '
+            f'{MAX_PLACEMENT_DISC_PAIRS:.3g}: shrink placements.region, take larger '
+            'placement steps or larger discs (surface.disc_radius_m)')
     if lift_m is None:
         lift_m = _busiest_lift(robot, reachability_map, discs, kept)
     stats['search_lift_m'] = float(lift_m)

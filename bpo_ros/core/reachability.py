@@ -628,7 +628,15 @@ class ReachabilityMap:
                 f'with description hash {metadata.get("robot_hash")}, not for '
                 f'{robot.description_path} (hash {robot.description_hash}); rebuild it with: '
                 f'build_reachability_map --robot {robot.description_path} --output {path}')
-        return cls(arrays, metadata)
+        problem = _integrity_problem(arrays, metadata)
+        if problem:
+            raise ReachabilityMapError(f'reachability map {path} is damaged or was altered: '
+                                       f'{problem}; {rebuild}')
+        try:
+            return cls(arrays, metadata)
+        except (KeyError, IndexError, TypeError, ValueError) as error:
+            raise ReachabilityMapError(f'reachability map {path} has unusable metadata '
+                                       f'({type(error).__name__}: {error}); {rebuild}') from None
 
     # -- query -----------------------------------------------------------------------------
 
@@ -907,6 +915,92 @@ class Occupancy:
             hit[inside] = flat_grid[np.ravel_multi_index(index[inside].T, grid.shape)]
             collides |= hit.reshape(len(skeletons), -1).any(axis=1)
         return collides
+
+
+_METADATA_KEYS = {
+    'robot_name': str, 'robot_hash': str, 'arm_joints': list, 'options': dict,
+    'sampled_joints': list, 'joint_grid': list, 'held_joints': dict, 'joint_limits': list,
+    'lift_limits_m': list, 'radial_cells': int, 'lowest_height_cell': int,
+    'stored_configurations': int, 'keys': int, 'content_hash': str}
+_OPTION_KEYS = ('resolution_m', 'direction_bins_per_face', 'approach_cone_deg',
+                'configurations_per_bin', 'collision_margin_m')
+
+
+def _integrity_problem(arrays: dict, metadata: dict) -> str | None:
+    """
+    Check a loaded map's arrays against its metadata; say what is wrong, or None.
+
+    The metadata's content hash (SHA-256 of the arrays, as :meth:`ReachabilityMap.build`
+    computes it) must match, every key the query reads must be there with its type, and
+    the arrays' shapes and value ranges must agree with the metadata.
+    """
+    if not isinstance(metadata, dict):
+        return f'its metadata is a {type(metadata).__name__}, not a mapping'
+    for key, kind in _METADATA_KEYS.items():
+        if key not in metadata:
+            return f'its metadata has no key {key!r}'
+        if not isinstance(metadata[key], kind) or isinstance(metadata[key], bool):
+            return (f'its metadata key {key!r} is {metadata[key]!r}; expected a '
+                    f'{kind.__name__}')
+    for key in ('stationary_top_m', 'carried_top_m'):
+        if key not in metadata:
+            return f'its metadata has no key {key!r}'
+    options = metadata['options']
+    for key in _OPTION_KEYS:
+        if not isinstance(options.get(key), (int, float)) or isinstance(options.get(key), bool):
+            return f'its metadata options.{key} is {options.get(key)!r}; expected a number'
+    digest = hashlib.sha256()
+    for name in sorted(arrays):
+        digest.update(name.encode())
+        digest.update(np.ascontiguousarray(arrays[name]).tobytes())
+    if digest.hexdigest() != metadata['content_hash']:
+        return (f'its arrays hash to {digest.hexdigest()}, but its metadata records '
+                f'content_hash {metadata["content_hash"]}')
+    joints = metadata['arm_joints']
+    sampled, held, grid = metadata['sampled_joints'], metadata['held_joints'], \
+        metadata['joint_grid']
+    if not set(sampled) | set(held) <= set(joints) or len(grid) != len(sampled):
+        return (f'its joints disagree: arm {joints}, sampled {sampled}, held {sorted(held)}, '
+                f'{len(grid)} joint grids')
+    if not all(len(values) and np.all(np.isfinite(np.asarray(values, dtype=float)))
+               for values in grid):
+        return 'a joint grid is empty or not finite'
+    keys, candidates = arrays['keys'], arrays['candidates']
+    stored, per_bin = metadata['stored_configurations'], int(options['configurations_per_bin'])
+    bins = 6 * int(options['direction_bins_per_face']) ** 2
+    expected_shapes = {
+        'keys': (metadata['keys'],), 'candidates': (metadata['keys'], per_bin),
+        'config_grid_index': (stored, len(sampled)), 'config_azimuth': (stored,),
+        'config_approach': (stored, 3), 'config_manipulability': (stored,),
+        'config_lowest_m': (stored,)}
+    for name, shape in expected_shapes.items():
+        if arrays[name].shape != shape:
+            return f'array {name} has shape {arrays[name].shape}; its metadata says {shape}'
+    for name in ('keys', 'candidates', 'config_grid_index'):
+        if arrays[name].dtype.kind not in 'iu':
+            return f'array {name} holds {arrays[name].dtype}; expected integers'
+    height_cells = int(metadata.get('height_cells', 0) or 0)
+    key_bound = metadata['radial_cells'] * height_cells * bins if height_cells else 2 ** 31
+    if len(keys) and (keys[0] < 0 or keys[-1] >= key_bound or np.any(np.diff(keys) <= 0)):
+        return (f'array keys is not increasing within [0, {key_bound}) (from {keys.min()} to '
+                f'{keys.max()})')
+    if len(candidates) and (candidates.min() < -1 or candidates.max() >= stored or
+                            np.any(candidates[:, 0] < 0)):
+        return (f'array candidates has indices from {candidates.min()} to {candidates.max()}; '
+                f'expected -1 (none) or 0 .. {stored - 1}, and a first one in every row')
+    sizes = np.array([len(values) for values in grid])
+    index = arrays['config_grid_index']
+    if len(index) and np.any(index.max(axis=0) >= sizes):
+        return (f'array config_grid_index reaches {index.max(axis=0).tolist()}; the joint '
+                f'grids hold {sizes.tolist()} values')
+    for name in ('config_azimuth', 'config_approach', 'config_manipulability',
+                 'config_lowest_m'):
+        values = arrays[name].astype(np.float64)
+        if not np.all(np.isfinite(values)):
+            return f'array {name} has {int(np.sum(~np.isfinite(values)))} non-finite values'
+    if np.any(arrays['config_manipulability'] < 0):
+        return 'array config_manipulability has negative values'
+    return None
 
 
 def _finite_array(name: str, value, shape: tuple) -> np.ndarray:

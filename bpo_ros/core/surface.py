@@ -15,9 +15,24 @@ from pathlib import Path
 from bpo_ros.core.errors import CloudError, ConfigurationError
 import numpy as np
 import open3d as o3d
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 #: Points kept after the first thinning: bounds memory and time for huge clouds.
 _MAX_WORKING_POINTS = 400_000
+#: Largest coordinate a cloud may hold [m]: beyond it, the data are not metres about the
+#: planning frame (float64 read as float32, the wrong byte order, a unit mix-up).
+MAX_COORDINATE_M = 10_000.0
+#: The fixture is the largest cluster of points connected through cells of this size
+#: [m]: parts closer than this belong together, points some cells away do not.
+CLUSTER_CELL_M = 0.2
+#: Largest extent of the fixture along any axis [m]; everything derived from the cloud
+#: (candidate grid, floor raster, voxels) is sized from the fixture, so this bounds it.
+MAX_FIXTURE_EXTENT_M = 20.0
+#: Points this far around the fixture's box [m] are kept as obstacles: a robot within
+#: reach of the fixture (reference robot: 1.25 m from its arm mount, a 0.4 m base radius,
+#: a 1.1 m arm) cannot touch anything farther. Points beyond it are ignored.
+OBSTACLE_MARGIN_M = 3.0
 
 
 @dataclass(frozen=True)
@@ -54,10 +69,18 @@ class SurfaceOptions:
                              if self.region_of_interest is not None else []),
                             ('exclusion_boxes', list(self.exclusion_boxes))):
             for box in boxes:
-                array = np.asarray(box, dtype=float)
+                try:
+                    array = np.asarray(box, dtype=float)
+                except (TypeError, ValueError):
+                    array = np.zeros(0)
                 if array.shape != (2, 3) or not np.all(array[0] <= array[1]):
                     raise ConfigurationError(
                         f'{name} box {box!r}; expected [[xmin, ymin, zmin], [xmax, ymax, zmax]]')
+                if not np.all(np.abs(array) <= MAX_COORDINATE_M):
+                    raise ConfigurationError(
+                        f'surface.{name} box {box!r} has a bound beyond {MAX_COORDINATE_M:g} m '
+                        f'(or not finite); expected finite numbers within '
+                        f'+-{MAX_COORDINATE_M:g} m')
         if not isinstance(self.min_points, int) or self.min_points < 3:
             raise ConfigurationError(f'min_points = {self.min_points!r}; expected >= 3')
 
@@ -102,26 +125,26 @@ def clean_cloud(points: np.ndarray, options: SurfaceOptions) -> tuple[np.ndarray
     stats = {'input_points': int(len(points))}
     if len(points) == 0:
         raise CloudError('the cloud is empty')
-    points = points[np.all(np.isfinite(points), axis=1)]
+    points = check_cloud(points)
     stats['finite_points'] = int(len(points))
-    if len(points) == 0:
-        raise CloudError(f'the cloud has no finite point (all {stats["input_points"]} are '
-                         'NaN or infinite)')
-    if options.region_of_interest is not None:
-        points = points[_in_box(points, options.region_of_interest)]
-    for box in options.exclusion_boxes:
-        points = points[~_in_box(points, box)]
+    points = _in_region(points, options)
     stats['points_in_region'] = int(len(points))
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    spacing = options.disc_radius_m / 4.0
-    if len(points) > _MAX_WORKING_POINTS:
-        # Much denser than the discs need: thin first, at a quarter of the disc radius.
-        cloud = cloud.voxel_down_sample(spacing)
+    cloud = _thinned(points, options)
     stats['thinned_points'] = int(len(cloud.points))
     if len(cloud.points) < options.min_points:
         raise CloudError(
             f'the cloud has {len(cloud.points)} usable points after cleaning (of '
             f'{stats["input_points"]}); expected at least {options.min_points}')
+    thinned = np.asarray(cloud.points)
+    fixture = largest_cluster(thinned)
+    stats['fixture_points'] = int(fixture.sum())
+    if not fixture.all():
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(thinned[fixture]))
+    check_fixture_extent(np.asarray(cloud.points))
+    if len(cloud.points) < options.min_points:
+        raise CloudError(
+            f'the fixture (the largest connected part of the cloud) has {len(cloud.points)} '
+            f'points; expected at least {options.min_points}')
     if options.outlier_neighbours > 0 and len(cloud.points) > options.outlier_neighbours:
         cloud, _ = cloud.remove_statistical_outlier(options.outlier_neighbours,
                                                     options.outlier_std_ratio)
@@ -131,6 +154,98 @@ def clean_cloud(points: np.ndarray, options: SurfaceOptions) -> tuple[np.ndarray
         raise CloudError(f'the cloud has {len(kept)} points after outlier removal; expected '
                          f'at least {options.min_points}')
     return kept, stats
+
+
+def check_cloud(points: np.ndarray) -> np.ndarray:
+    """
+    Return the finite rows of an (N, 3) cloud, refusing clouds no fixture can come from.
+
+    :raises CloudError: empty, no finite point, or coordinates beyond
+        :data:`MAX_COORDINATE_M` (the message says which and how far).
+    """
+    if len(points) == 0:
+        raise CloudError('the cloud is empty')
+    finite = points[np.all(np.isfinite(points), axis=1)]
+    if len(finite) == 0:
+        raise CloudError(f'the cloud has no finite point (all {len(points)} are NaN or '
+                         'infinite)')
+    largest = float(np.max(np.abs(finite)))
+    if largest > MAX_COORDINATE_M:
+        raise CloudError(
+            f'the cloud has coordinates up to {largest:.3g} m; expected metres within '
+            f'+-{MAX_COORDINATE_M:g} m of the planning frame (float64 data labelled '
+            'FLOAT32, or the wrong byte order, give values like these)')
+    return finite
+
+
+def _in_region(points: np.ndarray, options: SurfaceOptions) -> np.ndarray:
+    if options.region_of_interest is not None:
+        points = points[_in_box(points, options.region_of_interest)]
+    for box in options.exclusion_boxes:
+        points = points[~_in_box(points, box)]
+    return points
+
+
+def _thinned(points: np.ndarray, options: SurfaceOptions) -> o3d.geometry.PointCloud:
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    if len(points) > _MAX_WORKING_POINTS:
+        # Much denser than the discs need: thin first, at a quarter of the disc radius.
+        cloud = cloud.voxel_down_sample(options.disc_radius_m / 4.0)
+    return cloud
+
+
+def largest_cluster(points: np.ndarray, cell_m: float = CLUSTER_CELL_M) -> np.ndarray:
+    """
+    Mark the points of the largest connected part of a cloud: (N,) bool.
+
+    Points are binned in cells of ``cell_m``; cells touching (26 neighbours) are
+    connected. Time and memory grow with the number of points, not with the cloud's
+    extent. Ties go to the part holding the first point.
+    """
+    if len(points) == 0:
+        return np.zeros(0, dtype=bool)
+    cells = np.floor(points / cell_m).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 2
+    keys = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+    unique, owner = np.unique(keys, return_inverse=True)
+    owner = owner.reshape(-1)
+    first = np.empty(len(unique), dtype=np.int64)
+    first[owner[::-1]] = np.arange(len(points))[::-1]
+    base = cells[first]
+    rows, columns = [], []
+    for offset in [(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
+                   if (i, j, k) > (0, 0, 0)]:
+        neighbour = base + offset
+        valid = np.all(neighbour >= 0, axis=1)
+        key = (neighbour[:, 0] * span[1] + neighbour[:, 1]) * span[2] + neighbour[:, 2]
+        at = np.minimum(np.searchsorted(unique, key), len(unique) - 1)
+        hit = valid & (unique[at] == key)
+        rows.append(np.flatnonzero(hit))
+        columns.append(at[hit])
+    rows, columns = np.concatenate(rows), np.concatenate(columns)
+    graph = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, columns)),
+                       shape=(len(unique), len(unique)))
+    _, label = connected_components(graph, directed=False)
+    sizes = np.bincount(label[owner])
+    return label[owner] == int(np.argmax(sizes))
+
+
+def check_fixture_extent(points: np.ndarray) -> None:
+    """
+    Refuse a fixture wider than :data:`MAX_FIXTURE_EXTENT_M` along any axis.
+
+    :raises CloudError: naming the extent and the bound.
+    """
+    if not len(points):
+        return
+    extent = points.max(axis=0) - points.min(axis=0)
+    if np.any(extent > MAX_FIXTURE_EXTENT_M):
+        raise CloudError(
+            f'the fixture (the largest connected part of the cloud) spans '
+            f'{extent[0]:.1f} x {extent[1]:.1f} x {extent[2]:.1f} m; expected at most '
+            f'{MAX_FIXTURE_EXTENT_M:g} m along each axis: cut it with '
+            'surface.region_of_interest')
 
 
 def fit_slds(points: np.ndarray, options: SurfaceOptions = SurfaceOptions()) -> SurfaceDiscs:
@@ -207,10 +322,30 @@ def fixture_points(points: np.ndarray, options: SurfaceOptions = SurfaceOptions(
     Return the whole fixture as obstacle points: finite, thinned, outliers removed.
 
     Unlike the surface to cover, nothing is left out by region or exclusion box: the
-    insides of basins are still part of the fixture the robot must not hit.
+    insides of basins are still part of the fixture the robot must not hit. Around the
+    surface's fixture (its largest connected part, as :func:`fit_slds` finds it), every
+    point within :data:`OBSTACLE_MARGIN_M` is kept, connected or not; farther points
+    cannot touch a robot in reach of the fixture and are left out, so that they size
+    nothing.
     """
-    return clean_cloud(points, replace(options, region_of_interest=None, exclusion_boxes=(),
-                                       min_points=3))[0]
+    points = check_cloud(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+    surface = np.asarray(_thinned(_in_region(points, options), options).points)
+    if len(surface):
+        fixture = surface[largest_cluster(surface)]
+        check_fixture_extent(fixture)
+        low = fixture.min(axis=0) - OBSTACLE_MARGIN_M
+        high = fixture.max(axis=0) + OBSTACLE_MARGIN_M
+        points = points[_in_box(points, (low, high))]
+    whole = replace(options, region_of_interest=None, exclusion_boxes=(), min_points=3)
+    cloud = _thinned(points, whole)
+    if options.outlier_neighbours > 0 and len(cloud.points) > options.outlier_neighbours:
+        cloud, _ = cloud.remove_statistical_outlier(options.outlier_neighbours,
+                                                    options.outlier_std_ratio)
+    kept = np.asarray(cloud.points)
+    if len(kept) < 3:
+        raise CloudError(f'the fixture has {len(kept)} points after cleaning; expected at '
+                         'least 3')
+    return kept
 
 
 def load_cloud(path) -> np.ndarray:

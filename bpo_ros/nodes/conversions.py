@@ -4,13 +4,15 @@ Conversions between ROS messages and the core's numpy data, in one place.
 PointCloud2 is read here rather than with sensor_msgs_py (not on PyPI, and one tested
 path is better than two): x, y, z as float32 or float64 at any offsets, any point_step
 and padding, either byte order, organised or not; NaN points are dropped. A header whose
-sizes disagree with the data is refused before anything is allocated.
+sizes disagree with the data, a field named twice, or more than :data:`MAX_CLOUD_POINTS`
+points are refused before anything is allocated.
 """
 
 import math
 
 from bpo_interfaces.msg import BasePlacement, PlacementPlan, StageTiming, SurfaceDisc
 from bpo_ros.core.errors import CloudError
+from bpo_ros.core.placements import check_keep_out_sizes
 from geometry_msgs.msg import Point, Point32, Polygon, Pose, PoseArray, Quaternion, Vector3
 import numpy as np
 from sensor_msgs.msg import PointField
@@ -21,17 +23,27 @@ _TYPE_NAMES = {PointField.INT8: 'int8', PointField.UINT8: 'uint8', PointField.IN
                PointField.UINT16: 'uint16', PointField.INT32: 'int32',
                PointField.UINT32: 'uint32', PointField.FLOAT32: 'float32',
                PointField.FLOAT64: 'float64'}
+#: Most points a PointCloud2 may hold (120 MB of float64 x, y, z).
+MAX_CLOUD_POINTS = 5_000_000
 
 
 def cloud_to_points(cloud) -> np.ndarray:
     """
     Read the x, y, z of a sensor_msgs/PointCloud2 into an (N, 3) float64 array.
 
-    :raises CloudError: missing or non-float x/y/z fields, or sizes that disagree.
+    :raises CloudError: missing, repeated or non-float x/y/z fields, sizes that disagree,
+        or too many points.
     """
     fields = {f.name: f for f in cloud.fields}
-    found = ', '.join(f'{f.name}:{_TYPE_NAMES.get(f.datatype, f.datatype)}'
-                      for f in cloud.fields) or 'none'
+    found = ', '.join(f'{_plain(f.name)}:{_TYPE_NAMES.get(f.datatype, f.datatype)}'
+                      for f in cloud.fields[:20]) or 'none'
+    if len(cloud.fields) > 20:
+        found += f', ... ({len(cloud.fields)} fields)'
+    names = [f.name for f in cloud.fields]
+    repeated = sorted({_plain(name) for name in names if names.count(name) > 1})
+    if repeated:
+        raise CloudError(f'PointCloud2 names field(s) {", ".join(repeated)} more than once; '
+                         f'expected each field once (fields: {found})')
     for axis in 'xyz':
         field = fields.get(axis)
         if field is None or field.datatype not in _FLOAT_TYPES or field.count != 1:
@@ -48,6 +60,9 @@ def cloud_to_points(cloud) -> np.ndarray:
     if height * row_step > size:
         raise CloudError(f'PointCloud2 header says {height} rows x {row_step} bytes = '
                          f'{height * row_step} bytes, but data has {size}')
+    if width * height > MAX_CLOUD_POINTS:
+        raise CloudError(f'PointCloud2 has {width * height} points; expected at most '
+                         f'{MAX_CLOUD_POINTS}: thin it before sending')
     if width * height == 0:
         return np.empty((0, 3))
     order = '>' if cloud.is_bigendian else '<'
@@ -61,7 +76,11 @@ def cloud_to_points(cloud) -> np.ndarray:
     rows = buffer.reshape(height, row_step)[:, :width * step]
     records = np.ascontiguousarray(rows).view(dtype).reshape(-1)
     points = np.column_stack([records['x'], records['y'], records['z']]).astype(np.float64)
-    return points[np.all(np.isfinite(points), axis=1)]
+    finite = points[np.all(np.isfinite(points), axis=1)]
+    if not len(finite):
+        raise CloudError(f'PointCloud2 has no finite point (all {len(points)} are NaN or '
+                         'infinite)')
+    return finite
 
 
 def points_to_cloud(points: np.ndarray, frame_id: str, stamp=None):
@@ -82,8 +101,19 @@ def points_to_cloud(points: np.ndarray, frame_id: str, stamp=None):
     return cloud
 
 
+def _plain(name: str) -> str:
+    """Make a field name fit for a message: printable characters only, at most 32."""
+    text = ''.join(c if c.isprintable() else '?' for c in str(name))
+    return text[:32] + ('...' if len(text) > 32 else '')
+
+
 def polygons_to_arrays(polygons) -> list[np.ndarray]:
-    """geometry_msgs/Polygon[] -> list of (K, 2) floor polygons (z ignored)."""
+    """
+    geometry_msgs/Polygon[] -> list of (K, 2) floor polygons (z ignored).
+
+    :raises InputError: more polygons or vertices than the core accepts (counted first).
+    """
+    check_keep_out_sizes(len(polygon.points) for polygon in polygons)
     return [np.array([[p.x, p.y] for p in polygon.points], dtype=float).reshape(-1, 2)
             for polygon in polygons]
 

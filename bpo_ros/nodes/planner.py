@@ -6,21 +6,32 @@ Interfaces (names relative to the node's namespace):
 - service ``compute_base_placements`` (bpo_interfaces/srv/ComputeBasePlacements)
 - action ``plan_base_placements`` (bpo_interfaces/action/PlanBasePlacements): the same,
   with feedback per stage and NSGA-II generation, and cancellation
-- subscription ``target_cloud`` (sensor_msgs/PointCloud2): the latest is kept
+- subscription ``target_cloud`` (sensor_msgs/PointCloud2): the latest good one is kept
 - publications, transient-local (a late subscriber gets the last plan):
   ``base_placements`` (geometry_msgs/PoseArray), ``placement_plan``
   (bpo_interfaces/msg/PlacementPlan), ``~/summary`` (std_msgs/String, YAML) and
   ``~/markers`` (visualization_msgs/MarkerArray, for RViz users)
 
-One planning runs at a time (DEAP and the map's scratch state are per process); a request
-that arrives meanwhile is answered at once with error code BUSY. A failed request
-publishes nothing and leaves the last good plan in place.
+One planning runs at a time (DEAP and the map's scratch state are per process), in a
+thread of its own; the service and action callbacks only wait for it, so a request that
+arrives meanwhile is answered at once with error code BUSY. A failed request publishes
+nothing and leaves the last good plan in place. The last good plan is also kept in
+``data_directory`` (written atomically) and republished when the node starts again.
+SIGINT or SIGTERM cancel the planning, answer the waiting callers with CANCELLED (goals
+are aborted) and end the node within about a second.
 """
 
 import ctypes
 import ctypes.util
+import json
+import os
+from pathlib import Path
+import re
+import signal
 import sys
+import tempfile
 import threading
+import time
 import traceback
 
 from bpo_interfaces.action import PlanBasePlacements
@@ -32,9 +43,10 @@ from bpo_ros.core.errors import BpoError, CloudError, ConfigurationError
 from bpo_ros.core.errors import InfeasibleRequestError, InputError, NoFavouredPlacementError
 from bpo_ros.core.errors import PlanningCancelled, ReachabilityMapError, RobotDescriptionError
 from bpo_ros.core.pipeline import plan
+from bpo_ros.core.placements import validate_keep_out
 from bpo_ros.core.reachability import default_map_path, ReachabilityMap
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
-from bpo_ros.core.surface import load_cloud
+from bpo_ros.core.surface import check_cloud, load_cloud
 from bpo_ros.nodes.conversions import cloud_to_points, placements_to_pose_array
 from bpo_ros.nodes.conversions import plan_to_message, polygons_to_arrays, timings_to_messages
 from bpo_ros.nodes.conversions import yaw_pose
@@ -47,13 +59,28 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import ColorRGBA, Header, String
 from visualization_msgs.msg import Marker, MarkerArray
 import yaml
 
 Codes = ComputeBasePlacements.Response
+
+#: Requests a service keeps queued before DDS drops the oldest (rclpy's default is 10):
+#: a burst of callers must all get an answer, BUSY at least.
+REQUEST_QUEUE_DEPTH = 256
+#: Executor threads: one waits for the planning, the others answer everything else.
+EXECUTOR_THREADS = 6
+#: After SIGINT/SIGTERM, how long the planning may take to notice the cancel [s].
+SHUTDOWN_GRACE_S = 0.5
+#: The file in ``data_directory`` that holds the last good plan.
+LAST_PLAN_FILE = 'last_plan.npz'
+LAST_PLAN_FORMAT = 1
+
+_ESCAPES = re.compile(r'\x1b\[[0-9;?]*[ -/]*[@-~]|\x1b.|[\x00-\x08\x0b-\x1f\x7f]')
 
 
 class NoCloudError(BpoError):
@@ -77,6 +104,35 @@ def error_code(error: BaseException) -> int:
     return Codes.INTERNAL_ERROR
 
 
+def error_message(error: BaseException) -> str:
+    """
+    Say what went wrong, in plain text: no terminal escapes, no library internals.
+
+    The core's own errors are worded for users; anything else is an internal error whose
+    text (open3d's, numpy's) would not help a caller, so it is named by type only.
+    """
+    if isinstance(error, BpoError):
+        text = str(error) or type(error).__name__
+    else:
+        text = f'internal error ({type(error).__name__}); the node log has the details'
+    text = _ESCAPES.sub('', text)
+    return text if len(text) <= 2000 else text[:2000] + '...'
+
+
+def check_node_value(name: str, value) -> None:
+    """
+    Check the node-level parameters the planning core does not read.
+
+    :raises ConfigurationError: naming the parameter, its value and what was expected.
+    """
+    if name == 'planning_frame' and (
+            not value or value.startswith('/') or not value.isprintable() or
+            any(c.isspace() for c in value)):
+        raise ConfigurationError(
+            f'parameter: planning_frame = {value!r}; expected a frame id such as "map" '
+            '(not empty, no leading /, no spaces)')
+
+
 def _descriptor(spec) -> ParameterDescriptor:
     descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
     default = spec.default
@@ -93,12 +149,22 @@ def _descriptor(spec) -> ParameterDescriptor:
             descriptor.floating_point_range = [FloatingPointRange(
                 from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
     elif isinstance(default, list):
-        descriptor.type = ParameterType.PARAMETER_DOUBLE_ARRAY
+        # Any array type: `ros2 param set ... "[]"` sends an empty bool array, and
+        # "[1, 2, 3, 4]" an integer one; the table's check turns both into numbers.
+        descriptor.dynamic_typing = True
+        descriptor.additional_constraints = 'a list of numbers'
     else:
         descriptor.type = ParameterType.PARAMETER_STRING
         if spec.choices:
             descriptor.additional_constraints = 'one of: ' + ', '.join(spec.choices)
     return descriptor
+
+
+def default_data_directory() -> Path:
+    """``$BPO_ROS_CACHE/planner_node`` (default ``~/.cache/bpo_ros/planner_node``)."""
+    root = os.environ.get('BPO_ROS_CACHE') or os.path.join(
+        os.environ.get('XDG_CACHE_HOME') or os.path.expanduser('~/.cache'), 'bpo_ros')
+    return Path(root) / 'planner_node'
 
 
 class PlannerNode(Node):
@@ -115,28 +181,42 @@ class PlannerNode(Node):
         self.get_logger().info(
             f'robot {self._robot.name}, reachability map {map_path} '
             f'({self._map.metadata["stored_configurations"]} configurations)')
+        self._data_directory = (resolve_path(self._values['data_directory'])
+                                if self._values['data_directory']
+                                else default_data_directory()).resolve()
         self._busy = threading.Lock()
+        self._stopping = threading.Event()
+        self._waiting = 0
+        self._waiting_lock = threading.Lock()
+        self._planning_thread = None
         self._cloud_lock = threading.Lock()
         self._latest_cloud = None
         self._tf_buffer = self._make_tf_buffer()
 
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=ReliabilityPolicy.RELIABLE)
+        requests = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=REQUEST_QUEUE_DEPTH,
+                              reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.VOLATILE)
         self._placements_publisher = self.create_publisher(PoseArray, 'base_placements', latched)
         self._plan_publisher = self.create_publisher(PlacementPlan, 'placement_plan', latched)
         self._summary_publisher = self.create_publisher(String, '~/summary', latched)
         self._markers_publisher = self.create_publisher(MarkerArray, '~/markers', latched)
+        self._republish_last_plan()
         self._cloud_subscription = self.create_subscription(
             PointCloud2, 'target_cloud', self._on_cloud, 1,
             callback_group=MutuallyExclusiveCallbackGroup())
+        # Reentrant: while one callback waits for the planning, the others answer BUSY.
+        requests_group = ReentrantCallbackGroup()
         self._service = self.create_service(
             ComputeBasePlacements, 'compute_base_placements', self._on_compute,
-            callback_group=MutuallyExclusiveCallbackGroup())
+            qos_profile=requests, callback_group=requests_group)
         self._action_server = ActionServer(
             self, PlanBasePlacements, 'plan_base_placements', self._execute_plan,
             goal_callback=lambda goal: GoalResponse.ACCEPT,
             cancel_callback=lambda goal_handle: CancelResponse.ACCEPT,
-            callback_group=ReentrantCallbackGroup())
+            callback_group=requests_group, goal_service_qos_profile=requests,
+            result_service_qos_profile=requests, cancel_service_qos_profile=requests)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info('ready: service compute_base_placements, action '
                                'plan_base_placements')
@@ -147,15 +227,16 @@ class PlannerNode(Node):
         values = defaults()
         for spec in PLANNER_PARAMETERS:
             descriptor = _descriptor(spec)
+            value = self.declare_parameter(spec.name, spec.default, descriptor).value
             if isinstance(spec.default, list):
-                # An empty list says nothing of its type: declare the type, then read.
-                parameter = self.declare_parameter(spec.name, rclpy.Parameter.Type.DOUBLE_ARRAY,
-                                                   descriptor)
-                value = parameter.value
-                value = list(spec.default) if value is None else list(value)
-            else:
-                value = self.declare_parameter(spec.name, spec.default, descriptor).value
+                value = [] if value is None else list(value)
+                if not value:
+                    # Declared with a value of an array type (an empty list alone would be
+                    # a byte array): `ros2 param dump` then lists it.
+                    self.set_parameters([rclpy.Parameter(
+                        spec.name, rclpy.Parameter.Type.DOUBLE_ARRAY, [])])
             values[spec.name] = check_value(spec.name, value, 'parameter')
+            check_node_value(spec.name, values[spec.name])
         planner_options(values)       # cross-field rules, e.g. min <= max placements
         return values
 
@@ -167,6 +248,7 @@ class PlannerNode(Node):
                 if isinstance(value, (list, tuple)) or hasattr(value, 'tolist'):
                     value = list(value)
                 proposed[parameter.name] = check_value(parameter.name, value, 'parameter')
+                check_node_value(parameter.name, proposed[parameter.name])
             planner_options(proposed)
         except ConfigurationError as error:
             return SetParametersResult(successful=False, reason=str(error))
@@ -186,9 +268,10 @@ class PlannerNode(Node):
 
     def _on_cloud(self, cloud: PointCloud2):
         try:
-            points = self._points_in_planning_frame(cloud)
+            points = check_cloud(self._points_in_planning_frame(cloud))
         except BpoError as error:
-            self.get_logger().warn(f'target_cloud ignored: {error}')
+            self.get_logger().warn(f'target_cloud ignored, the last good cloud is kept: '
+                                   f'{error_message(error)}')
             return
         with self._cloud_lock:
             self._latest_cloud = points
@@ -229,8 +312,8 @@ class PlannerNode(Node):
         raise NoCloudError('no cloud: the request has none, nothing was received on '
                            'target_cloud, and the default_cloud parameter is empty')
 
-    def _request_options(self, request):
-        values = dict(self._values)
+    def _request_options(self, request, values: dict):
+        values = dict(values)
         if request.min_placements:
             values['planning.min_placements'] = int(request.min_placements)
         if request.max_placements:
@@ -248,86 +331,238 @@ class PlannerNode(Node):
 
     # -- planning --------------------------------------------------------------------------
 
-    def _plan(self, request, response, progress=None, cancelled=None):
+    def _compute(self, request, values, progress, cancelled):
+        """Run the core planning for one request (in the planning thread)."""
+        options = self._request_options(request, values)
+        keep_out = validate_keep_out(polygons_to_arrays(request.keep_out))
+        points = self._request_cloud(request)
+        return plan(points, self._robot, self._map, options, seed=int(request.seed),
+                    keep_out=keep_out, progress=progress, cancelled=cancelled)
+
+    def _run_planning(self, request, progress=None, cancelled=None):
+        """
+        Plan in a thread of its own and wait for it, or for the node to shut down.
+
+        :returns: (result, None) or (None, the exception).
+        """
+        values = dict(self._values)      # the parameters as they are now, for this request
+        outcome = {}
+        done = threading.Event()
+
+        def stop():
+            return self._stopping.is_set() or (cancelled is not None and cancelled())
+
+        def report(stage, info):
+            if progress is not None and not self._stopping.is_set():
+                progress(stage, info)
+
+        def work():
+            try:
+                outcome['result'] = self._compute(request, values, report, stop)
+            except BaseException as error:   # handed to the waiting callback, which names it
+                outcome['error'] = error
+                outcome['trace'] = traceback.format_exc()
+            finally:
+                done.set()
+
+        self._planning_thread = threading.Thread(target=work, name='planning', daemon=True)
+        self._planning_thread.start()
+        while not done.wait(0.05):
+            if self._stopping.is_set() and not done.wait(SHUTDOWN_GRACE_S):
+                return None, PlanningCancelled('planner_node is shutting down; the planning '
+                                               'was cancelled')
+        if 'error' in outcome:
+            if error_code(outcome['error']) == Codes.INTERNAL_ERROR:
+                self.get_logger().error(f'planning failed: {outcome["trace"]}')
+            return None, outcome['error']
+        return outcome['result'], None
+
+    def _answer(self, request, response, progress=None, cancelled=None) -> bool:
         """Fill ``response`` (service response or action result); True on success."""
-        try:
-            options = self._request_options(request)
-            points = self._request_cloud(request)
-            keep_out = polygons_to_arrays(request.keep_out)
-            result = plan(points, self._robot, self._map, options, seed=int(request.seed),
-                          keep_out=keep_out, progress=progress, cancelled=cancelled)
-        except Exception as error:  # every failure becomes an error code; the node serves on
+        result, error = self._run_planning(request, progress, cancelled)
+        if error is None and self._stopping.is_set():
+            error = PlanningCancelled('planner_node is shutting down; the plan is not '
+                                      'published')
+        if error is None:
+            try:
+                self._fill(result, response)
+            except Exception as failure:   # a conversion failure must not kill the node
+                self.get_logger().error(f'plan conversion failed: {traceback.format_exc()}')
+                error = failure
+        if error is not None:
             response.error_code = error_code(error)
-            response.error_msg = str(error) or type(error).__name__
-            if response.error_code == Codes.INTERNAL_ERROR:
-                self.get_logger().error(f'planning failed: {traceback.format_exc()}')
-            else:
+            response.error_msg = error_message(error)
+            if response.error_code != Codes.INTERNAL_ERROR:
                 self.get_logger().warn(f'request refused ({response.error_code}): '
                                        f'{response.error_msg}')
             return False
-        header = Header(frame_id=self._values['planning_frame'],
-                        stamp=self.get_clock().now().to_msg())
-        response.error_code = Codes.NONE
-        response.error_msg = ''
-        response.plan = plan_to_message(result.plan, result.discs, header, result.provenance)
-        response.pareto_front = [plan_to_message(p, result.discs, header, None,
-                                                 with_discs=False) for p in result.front]
-        response.placements = placements_to_pose_array(result.plan, header)
-        response.timings = timings_to_messages(result.timings)
-        self._publish(result, response, header)
         return True
 
-    def _publish(self, result, response, header):
-        self._plan_publisher.publish(response.plan)
-        self._placements_publisher.publish(response.placements)
-        summary_yaml = yaml.safe_dump(result.summary(), sort_keys=False)
-        self._summary_publisher.publish(String(data=summary_yaml))
-        self._markers_publisher.publish(_markers(result, header, self._robot.footprint))
-        summary = result.plan
+    def _fill(self, result, response):
+        header = Header(frame_id=self._values['planning_frame'],
+                        stamp=self.get_clock().now().to_msg())
+        plan_message = plan_to_message(result.plan, result.discs, header, result.provenance)
+        placements = placements_to_pose_array(result.plan, header)
+        summary = String(data=yaml.safe_dump(result.summary(), sort_keys=False))
+        markers = _markers(result, header, self._robot.footprint)
+        response.pareto_front = [plan_to_message(p, result.discs, header, None,
+                                                 with_discs=False) for p in result.front]
+        response.timings = timings_to_messages(result.timings)
+        response.plan = plan_message
+        response.placements = placements
+        response.error_code = Codes.NONE
+        response.error_msg = ''
+        self._publish(plan_message, placements, summary, markers)
+        self._save_last_plan(plan_message, placements, summary, markers)
+        chosen = result.plan
         self.get_logger().info(
-            f'plan: {len(summary.placements)} placements, coverage {100 * summary.coverage:.1f} '
-            f'%, time {summary.time_s:.0f} s, in {result.timings["total"]:.2f} s')
+            f'plan: {len(chosen.placements)} placements, coverage {100 * chosen.coverage:.1f} '
+            f'%, time {chosen.time_s:.0f} s, in {result.timings["total"]:.2f} s')
 
-    def _on_compute(self, request, response):
+    def _publish(self, plan_message, placements, summary, markers):
+        self._plan_publisher.publish(plan_message)
+        self._placements_publisher.publish(placements)
+        self._summary_publisher.publish(summary)
+        self._markers_publisher.publish(markers)
+
+    # -- the last good plan, kept over restarts --------------------------------------------
+
+    def _save_last_plan(self, plan_message, placements, summary, markers):
+        """Write the published messages to data_directory atomically (temp file + rename)."""
+        directory = self._data_directory
+        temporary = None
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+            header = {'format': LAST_PLAN_FORMAT, 'robot_hash': self._robot.description_hash,
+                      'reachability_map_hash': self._map.content_hash,
+                      'saved_at': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())}
+            arrays = {'header': json.dumps(header).encode()}
+            for name, message in (('placement_plan', plan_message),
+                                  ('base_placements', placements), ('summary', summary),
+                                  ('markers', markers)):
+                arrays[name] = serialize_message(message)
+            descriptor, temporary = tempfile.mkstemp(dir=directory, prefix='.last_plan.',
+                                                     suffix='.partial')
+            with os.fdopen(descriptor, 'wb') as stream:
+                np.savez(stream, **{k: np.frombuffer(v, dtype=np.uint8)
+                                    for k, v in arrays.items()})
+                stream.flush()
+                os.fsync(stream.fileno())
+            os.replace(temporary, directory / LAST_PLAN_FILE)
+            temporary = None
+        except OSError as error:
+            self.get_logger().warn(f'the plan is published but not kept in {directory}: '
+                                   f'{error}')
+        finally:
+            if temporary is not None:
+                Path(temporary).unlink(missing_ok=True)
+
+    def _republish_last_plan(self):
+        path = self._data_directory / LAST_PLAN_FILE
+        if not path.is_file():
+            return
+        kinds = {'placement_plan': PlacementPlan, 'base_placements': PoseArray,
+                 'summary': String, 'markers': MarkerArray}
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                header = json.loads(archive['header'].tobytes().decode())
+                messages = {name: deserialize_message(archive[name].tobytes(), kind)
+                            for name, kind in kinds.items()}
+        except Exception as error:   # a damaged file is reported and ignored, never fatal
+            self.get_logger().warn(f'last plan {path} not republished: unreadable '
+                                   f'({type(error).__name__})')
+            return
+        if header.get('robot_hash') != self._robot.description_hash or \
+                header.get('reachability_map_hash') != self._map.content_hash:
+            self.get_logger().warn(f'last plan {path} not republished: it was made for '
+                                   'another robot description or reachability map')
+            return
+        self._publish(*(messages[name] for name in kinds))
+        self.get_logger().info(f'last plan republished from {path} (saved '
+                               f'{header.get("saved_at")})')
+
+    # -- service and action ----------------------------------------------------------------
+
+    def _enter(self):
+        with self._waiting_lock:
+            self._waiting += 1
+
+    def _leave(self):
+        with self._waiting_lock:
+            self._waiting -= 1
+
+    def waiting_callers(self) -> int:
+        """Service calls and goals being worked on now."""
+        with self._waiting_lock:
+            return self._waiting
+
+    def _refusal(self, response) -> bool:
+        """Answer at once when shutting down or busy; True if answered."""
+        if self._stopping.is_set():
+            response.error_code = Codes.CANCELLED
+            response.error_msg = 'planner_node is shutting down'
+            return True
         if not self._busy.acquire(blocking=False):
             response.error_code = Codes.BUSY
             response.error_msg = 'another planning is running; try again when it is done'
-            return response
+            return True
+        return False
+
+    def _on_compute(self, request, response):
+        self._enter()
         try:
-            self._plan(request, response)
+            if self._refusal(response):
+                return response
+            try:
+                self._answer(request, response)
+            finally:
+                self._busy.release()
+                _release_freed_memory()
+            return response
         finally:
-            self._busy.release()
-            _release_freed_memory()
-        return response
+            self._leave()
 
     def _execute_plan(self, goal_handle):
         result = PlanBasePlacements.Result()
-        if not self._busy.acquire(blocking=False):
-            result.error_code = Codes.BUSY
-            result.error_msg = 'another planning is running; try again when it is done'
-            goal_handle.abort()
-            return result
+        self._enter()
         try:
-            def progress(stage, info):
-                goal_handle.publish_feedback(PlanBasePlacements.Feedback(
-                    stage=stage, generation=int(info.get('generation', 0)),
-                    generations=int(info.get('generations', 0)),
-                    placements=int(info.get('placements', 0)),
-                    best_coverage=float(info.get('best_coverage', 0.0)),
-                    front_size=int(info.get('front_size', 0))))
+            if self._refusal(result):
+                goal_handle.abort()
+                return result
+            try:
+                def progress(stage, info):
+                    goal_handle.publish_feedback(PlanBasePlacements.Feedback(
+                        stage=stage, generation=int(info.get('generation', 0)),
+                        generations=int(info.get('generations', 0)),
+                        placements=int(info.get('placements', 0)),
+                        best_coverage=float(info.get('best_coverage', 0.0)),
+                        front_size=int(info.get('front_size', 0))))
 
-            ok = self._plan(goal_handle.request, result, progress=progress,
-                            cancelled=lambda: goal_handle.is_cancel_requested)
+                ok = self._answer(goal_handle.request, result, progress=progress,
+                                  cancelled=lambda: goal_handle.is_cancel_requested)
+            finally:
+                self._busy.release()
+                _release_freed_memory()
+            if ok:
+                goal_handle.succeed()
+            elif result.error_code == Codes.CANCELLED and goal_handle.is_cancel_requested:
+                goal_handle.canceled()
+            else:
+                goal_handle.abort()
+            return result
         finally:
-            self._busy.release()
-            _release_freed_memory()
-        if ok:
-            goal_handle.succeed()
-        elif result.error_code == Codes.CANCELLED:
-            goal_handle.canceled()
-        else:
-            goal_handle.abort()
-        return result
+            self._leave()
+
+    # -- shutdown --------------------------------------------------------------------------
+
+    def begin_shutdown(self):
+        """Cancel the planning; waiting callers are answered CANCELLED, new ones too."""
+        self._stopping.set()
+
+    def planning_alive(self) -> bool:
+        """Tell whether a planning thread is still running (it ignored the cancel)."""
+        thread = self._planning_thread
+        return thread is not None and thread.is_alive()
 
 
 _LIBC = ctypes.CDLL(ctypes.util.find_library('c')) if ctypes.util.find_library('c') else None
@@ -368,8 +603,19 @@ def _markers(result, header, footprint: np.ndarray) -> MarkerArray:
     return markers
 
 
+def _spin_until(executor, done, timeout_s: float):
+    deadline = time.monotonic() + timeout_s
+    while not done() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+
+
 def main(args=None):
-    rclpy.init(args=args)
+    # Our own SIGINT/SIGTERM handlers: rclpy's would shut the context down at once, and
+    # the waiting callers could no longer be answered.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: stop.set())
     try:
         node = PlannerNode()
     except (ReachabilityMapError, RobotDescriptionError, ConfigurationError) as error:
@@ -377,15 +623,28 @@ def main(args=None):
             f'cannot start: {error}. Build the default map with: build_reachability_map')
         rclpy.try_shutdown()
         sys.exit(1)
-    executor = MultiThreadedExecutor(num_threads=4)
+    executor = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
     executor.add_node(node)
+    abandoned = False
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+        node.get_logger().info('stopping: cancelling the planning, answering waiting callers')
+        node.begin_shutdown()
+        _spin_until(executor, lambda: node.waiting_callers() == 0, SHUTDOWN_GRACE_S + 0.5)
+        _spin_until(executor, lambda: False, 0.2)      # let the last answers leave
+        abandoned = node.planning_alive()
+    except ExternalShutdownException:
         pass
     finally:
+        executor.shutdown(timeout_sec=0.5)
         node.destroy_node()
         rclpy.try_shutdown()
+    if abandoned:
+        # The planning is inside a step that does not check for a cancel: do not wait.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
 
 
 if __name__ == '__main__':

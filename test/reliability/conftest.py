@@ -1,0 +1,149 @@
+"""
+The reliability suite's fixtures: a planner_node in its own process, fed a small table.
+
+Every case of the suite is sent over ROS to the running node and checks the error code,
+a message naming what was wrong (and the bound), that the latched ``placement_plan`` did
+not change, and that the node still plans a good request.
+"""
+
+import os
+import subprocess
+import sys
+import time
+
+from bpo_interfaces.msg import PlacementPlan
+from bpo_interfaces.srv import ComputeBasePlacements
+from bpo_ros.nodes.conversions import points_to_cloud, pose_yaw
+import numpy as np
+import pytest
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from ..nodes.conftest import Client, NodeProcess, ROOT
+
+
+class PlannerProcess(NodeProcess):
+    """
+    planner_node in its own process, with extra environment variables if asked.
+
+    ``$BPO_ROS_TEST_PLANNER_MODULE`` names another module to run instead (one that breaks
+    a guard on purpose, to see the suite fail without touching the tree).
+    """
+
+    def __init__(self, params_files, log, env=None):
+        module = os.environ.get('BPO_ROS_TEST_PLANNER_MODULE', 'bpo_ros.nodes.planner')
+        arguments = [sys.executable, '-m', module, '--ros-args']
+        for path in params_files:
+            arguments += ['--params-file', str(path)]
+        self.log = log
+        self._stream = open(log, 'w')
+        self.process = subprocess.Popen(arguments, stdout=self._stream,
+                                        stderr=subprocess.STDOUT,
+                                        env=dict(os.environ, PYTHONUNBUFFERED='1', **(env or {})))
+
+
+Codes = ComputeBasePlacements.Response
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     reliability=ReliabilityPolicy.RELIABLE)
+
+QUICK = """
+planner_node:
+  ros__parameters:
+    data_directory: '{data}'
+    placements:
+      step_x_m: 0.1
+      step_y_m: 0.1
+      region: [-1.4, -1.2, 1.4, 1.2]
+    optimization:
+      population_size: 16
+      generations: {generations}
+    planning:
+      min_placements: 1
+      max_placements: 2
+"""
+GOOD_SEED = 4
+
+
+def table_points(offset=(0.0, 0.0, 0.0)):
+    """Make a 1 m x 0.6 m table top at 0.75 m, 1 cm spacing, 2 mm noise (6000 points)."""
+    rng = np.random.default_rng(0)
+    xs, ys = np.meshgrid(np.arange(-0.5, 0.5, 0.01), np.arange(-0.3, 0.3, 0.01))
+    points = np.column_stack([xs.ravel(), ys.ravel(), 0.75 + rng.normal(0, 0.002, xs.size)])
+    return points + np.asarray(offset)
+
+
+def start_planner(folder, generations=12, extra='', env=None):
+    """Start planner_node with the quick settings; its data directory is folder/data."""
+    (folder / 'data').mkdir(exist_ok=True)
+    (folder / 'quick.yaml').write_text(
+        QUICK.format(data=folder / 'data', generations=generations) + extra)
+    return PlannerProcess([ROOT / 'config' / 'planner.yaml', folder / 'quick.yaml'],
+                          folder / f'node-{time.monotonic_ns()}.log', env=env)
+
+
+class PlannerClient(Client):
+    """A client of planner_node: the service, and late subscribers to its latched plan."""
+
+    def __init__(self, name, node_process):
+        super().__init__(name)
+        self.service = self.node.create_client(ComputeBasePlacements,
+                                               'compute_base_placements')
+        assert self.service.wait_for_service(timeout_sec=60), node_process.output()
+
+    def call(self, timeout=60.0, **fields):
+        return self.wait(self.service.call_async(ComputeBasePlacements.Request(**fields)),
+                         timeout, 'compute_base_placements')
+
+    def good(self, **fields):
+        """Plan the table with the fixed seed; the answer must be a plan."""
+        answer = self.call(cloud=points_to_cloud(table_points(), 'map'), seed=GOOD_SEED,
+                           **fields)
+        assert answer.error_code == Codes.NONE, answer.error_msg
+        return answer
+
+    def latched(self, kind=PlacementPlan, topic='placement_plan', qos=LATCHED, timeout=10.0):
+        """Subscribe afresh (a late subscriber) and return the latched message, or None."""
+        received = []
+        subscription = self.node.create_subscription(kind, topic, received.append, qos)
+        deadline = time.monotonic() + timeout
+        while not received and time.monotonic() < deadline:
+            time.sleep(0.02)
+        self.node.destroy_subscription(subscription)
+        return received[-1] if received else None
+
+
+def plan_key(plan):
+    """Make what identifies a plan comparable: poses, lifts, discs, coverage, seed."""
+    return ([tuple(round(v, 9) for v in pose_yaw(p.pose)) for p in plan.placements],
+            [round(p.lift_height, 9) for p in plan.placements],
+            [list(p.disc_indices) for p in plan.placements], round(plan.coverage, 9),
+            plan.seed, plan.reachability_map_hash)
+
+
+@pytest.fixture(scope='module')
+def planner(tmp_path_factory):
+    node = start_planner(tmp_path_factory.mktemp('planner'))
+    yield node
+    assert node.stop() == 0, node.output()
+
+
+@pytest.fixture(scope='module')
+def client(planner):
+    client = PlannerClient('reliability_client', planner)
+    client.baseline = client.good()
+    yield client
+    client.close()
+
+
+def assert_refused_and_serving(client, answer, code, fragments):
+    """Check the case's answer, that the latched plan is the baseline, and a good plan."""
+    try:
+        assert answer.error_code == code, (answer.error_code, answer.error_msg)
+        for fragment in fragments:
+            assert fragment in answer.error_msg, answer.error_msg
+        assert '\x1b' not in answer.error_msg and 'Traceback' not in answer.error_msg
+        assert not answer.plan.placements and not answer.placements.poses
+        latched = client.latched()
+        assert latched is not None and plan_key(latched) == plan_key(client.baseline.plan)
+    finally:
+        # The node still plans; and the latched plan is the baseline again for the next case.
+        assert plan_key(client.good().plan) == plan_key(client.baseline.plan)
