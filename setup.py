@@ -13,6 +13,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=False,
@@ -26,6 +27,8 @@ setup(
             'build_reachability_map = bpo_ros.cli.build_reachability_map:main',
             'plan = bpo_ros.cli.plan:main',
             'planner_node = bpo_ros.nodes.planner:main',
+            'execution_node = bpo_ros.nodes.execution:main',
+            'sim_robot = bpo_ros.nodes.sim_robot:main',
         ],
     },
 )

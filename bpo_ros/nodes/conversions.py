@@ -147,6 +147,8 @@ def plan_to_message(plan, discs, header: Header, provenance: dict | None,
             disc_indices=[int(i) for i in placement.disc_indices],
             manipulability=float(placement.manipulability),
             tour_length=float(placement.tour_length_m),
+            # 0 = not computed (front members): the execution then computes it itself.
+            path_length=float(placement.path_length_m or 0.0),
             cleaning_time=float(placement.cleaning_time_s)))
     if with_discs:
         message.discs = [SurfaceDisc(centre=Point(x=float(c[0]), y=float(c[1]), z=float(c[2])),
@@ -176,3 +178,97 @@ def placements_to_pose_array(plan, header: Header) -> PoseArray:
 
 def timings_to_messages(timings: dict) -> list[StageTiming]:
     return [StageTiming(stage=name, duration=float(seconds)) for name, seconds in timings.items()]
+
+
+# -- execution ---------------------------------------------------------------------------
+
+
+def message_to_executable_plan(message: PlacementPlan):
+    """
+    bpo_interfaces/PlacementPlan -> core ExecutablePlan.
+
+    The coverage-path options come from the plan's own parameters_yaml, so the execution
+    sweeps the path the planner timed.
+
+    :raises InvalidPlanError: no discs, unreadable parameters, or discs of several radii.
+    """
+    from bpo_ros.core.coverage_path import CoveragePathOptions
+    from bpo_ros.core.errors import BpoError, InvalidPlanError
+    from bpo_ros.core.execution import ExecutablePlan, PlacementTask
+    import yaml
+
+    if not message.discs:
+        raise InvalidPlanError('the plan has no discs (a Pareto-front member? execute the '
+                               'chosen plan)')
+    centres = np.array([[d.centre.x, d.centre.y, d.centre.z] for d in message.discs])
+    normals = np.array([[d.normal.x, d.normal.y, d.normal.z] for d in message.discs])
+    radii = np.array([d.radius for d in message.discs])
+    if not np.all(np.isfinite(radii)) or np.ptp(radii) > 1e-9:
+        raise InvalidPlanError(f'discs have radii from {radii.min()} to {radii.max()} m; '
+                               'expected one radius')
+    coverage = CoveragePathOptions()
+    if message.parameters_yaml:
+        try:
+            parameters = yaml.safe_load(message.parameters_yaml) or {}
+            section = parameters.get('coverage_path') if isinstance(parameters, dict) else None
+            if section:
+                coverage = CoveragePathOptions(**section)
+        except (yaml.YAMLError, TypeError, BpoError) as error:
+            raise InvalidPlanError(f'the plan parameters_yaml has an unusable coverage_path '
+                                   f'section: {error}') from None
+    placements = tuple(PlacementTask(
+        pose=np.array(pose_yaw(p.pose)), lift_m=float(p.lift_height),
+        disc_indices=np.array(p.disc_indices, dtype=np.int64),
+        path_length_m=float(p.path_length), cleaning_time_s=float(p.cleaning_time))
+        for p in message.placements)
+    return ExecutablePlan(placements=placements, centres=centres, normals=normals,
+                          radius_m=float(radii[0]), robot_hash=message.robot_hash,
+                          coverage_path=coverage)
+
+
+def trajectory_to_message(trajectory, order, names):
+    """
+    Core ArmTrajectory -> trajectory_msgs/JointTrajectory for ``names`` (columns ``order``).
+
+    Header stamp 0 (start now) and exactly zero last velocities: what
+    joint_trajectory_controller accepts.
+    """
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    message = JointTrajectory(joint_names=list(names))
+    positions = trajectory.positions[:, order]
+    velocities = trajectory.velocities[:, order].copy()
+    velocities[-1] = 0.0
+    accelerations = trajectory.accelerations[:, order]
+    for t, q, v, a in zip(trajectory.times_s, positions, velocities, accelerations):
+        nanoseconds = int(round(float(t) * 1e9))
+        message.points.append(JointTrajectoryPoint(
+            positions=q.tolist(), velocities=v.tolist(), accelerations=a.tolist(),
+            time_from_start=Duration(sec=nanoseconds // 1_000_000_000,
+                                     nanosec=nanoseconds % 1_000_000_000)))
+    return message
+
+
+def execution_result(report, result):
+    """Fill an ExecuteBasePlacements result from a core ExecutionReport."""
+    from bpo_interfaces.msg import PlacementExecution
+
+    result.placements = [PlacementExecution(
+        planned_pose=yaw_pose(*p.planned_pose),
+        reached_pose=yaw_pose(*p.reached_pose) if p.reached_pose is not None else Pose(),
+        lift_height=float(p.lift_m),
+        planned_disc_indices=[int(i) for i in p.planned_discs],
+        cleaned_disc_indices=[int(i) for i in p.cleaned_discs],
+        planned_path_length=float(p.planned_path_length_m),
+        executed_path_length=float(p.executed_path_length_m),
+        path_coverage=float(p.path_coverage),
+        planned_cleaning_time=float(p.planned_cleaning_time_s),
+        cleaning_time=float(p.cleaning_time_s),
+        correction_moves=int(p.correction_moves)) for p in report.placements]
+    result.path_coverage_per_placement = [float(p.path_coverage) for p in report.placements]
+    result.path_coverage = float(report.path_coverage)
+    result.cleaned_disc_indices = sorted(int(i) for i in report.cleaned)
+    result.not_cleaned_disc_indices = [int(i) for i in report.not_cleaned]
+    result.duration = float(report.duration_s)
+    return result

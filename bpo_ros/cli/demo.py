@@ -1,0 +1,451 @@
+"""
+demo: plan the bundled washbasin and execute the plan on the simulated robot, over ROS.
+
+    ./scripts/demo                 # planner_node + execution_node + sim_robot, sim time x10
+    ./scripts/demo --plan-only     # planning only, without ROS (the plan command)
+
+Starts the three nodes as separate processes (every one on sim_robot's clock), then acts
+as a task manager would: calls ``compute_base_placements``, sends the chosen plan to
+``execute_base_placements``, shows the progress, and prints per placement the planned and
+reached pose, the discs, the path coverage and the planned and simulated cleaning time.
+It watches the robot from outside too (``sim_robot/ground_truth`` and ``joint_states``,
+forward kinematics): the tool path drawn in ``execution.png`` and the discs it swept are
+what the simulated robot did, not what the execution node says it did.
+
+Writes ``demo_output/summary.json``, ``demo_output/execution.png`` and the nodes' logs
+(``demo_output/logs/``). Exits 0 only if the execution succeeded; stops every process it
+started on Ctrl-C or failure.
+"""
+
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from bpo_ros.cli.ros_domain import claim_domain
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / 'config'
+
+
+def parse_arguments(argv):
+    parser = argparse.ArgumentParser(prog='demo', description=__doc__.split('\n\n')[0])
+    parser.add_argument('--output', type=Path, default=ROOT / 'demo_output')
+    parser.add_argument('--real-time-factor', type=float, default=10.0,
+                        help='sim time per wall time (default 10)')
+    parser.add_argument('--fixture', type=Path, default=CONFIG / 'washbasin.yaml',
+                        help='planner parameter file of the fixture')
+    parser.add_argument('--start', type=float, nargs=3, default=(0.0, -1.5, math.pi / 2),
+                        metavar=('X', 'Y', 'YAW'), help='initial base pose [m, m, rad]')
+    parser.add_argument('--seed', type=int, default=0, help='planning and sim noise seed')
+    parser.add_argument('--localization-bias', type=float, nargs=3, default=(0.0, 0.0, 0.0),
+                        metavar=('DX', 'DY', 'DYAW'), help='sim localisation bias [m, m, rad]')
+    parser.add_argument('--timeout', type=float, default=600.0,
+                        help='wall-time bound of the whole execution [s]')
+    parser.add_argument('--quiet', action='store_true', help='no live progress')
+    return parser.parse_args(argv)
+
+
+class Processes:
+    """The nodes this demo started; all stopped on exit, failure or Ctrl-C."""
+
+    def __init__(self, logs: Path):
+        self.logs = logs
+        logs.mkdir(parents=True, exist_ok=True)
+        self._started = []
+
+    def start(self, name: str, module: str, arguments: list[str]):
+        log = open(self.logs / f'{name}.log', 'w')
+        process = subprocess.Popen([sys.executable, '-m', module, '--ros-args', *arguments],
+                                   stdout=log, stderr=subprocess.STDOUT,
+                                   env=dict(os.environ, PYTHONUNBUFFERED='1'))
+        self._started.append((name, process, log))
+        return process
+
+    def usage(self) -> dict:
+        """CPU time [s] and resident memory [MB] of each node now (Linux /proc)."""
+        figures = {}
+        tick = os.sysconf('SC_CLK_TCK')
+        for name, process, _ in self._started:
+            try:
+                fields = Path(f'/proc/{process.pid}/stat').read_text().rsplit(')', 1)[1].split()
+                status = Path(f'/proc/{process.pid}/status').read_text()
+            except OSError:
+                continue
+            rss = next((int(line.split()[1]) / 1024.0 for line in status.splitlines()
+                        if line.startswith('VmRSS:')), float('nan'))
+            figures[name] = {'cpu_s': (int(fields[11]) + int(fields[12])) / tick,
+                             'rss_mb': rss}
+        return figures
+
+    def check(self):
+        for name, process, _ in self._started:
+            if process.poll() is not None:
+                raise RuntimeError(f'{name} exited with code {process.returncode}; see '
+                                   f'{self.logs / (name + ".log")}')
+
+    def stop(self):
+        for _, process, _ in self._started:
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 10.0
+        for _, process, log in self._started:
+            try:
+                process.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+            log.close()
+
+
+class Observer:
+    """Records what the simulated robot did: true base poses and joint states."""
+
+    def __init__(self, node):
+        from geometry_msgs.msg import PoseStamped
+        from sensor_msgs.msg import JointState
+        self._lock = threading.Lock()
+        self.truth, self.joints = [], []
+        node.create_subscription(PoseStamped, 'sim_robot/ground_truth', self._on_truth, 50)
+        node.create_subscription(JointState, 'joint_states', self._on_joints, 50)
+
+    def _on_truth(self, message):
+        from bpo_ros.nodes.conversions import pose_yaw
+        stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+        with self._lock:
+            self.truth.append((stamp, *pose_yaw(message.pose)))
+
+    def _on_joints(self, message):
+        stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+        with self._lock:
+            self.joints.append((stamp, dict(zip(message.name, message.position))))
+
+    def latest_pose(self):
+        with self._lock:
+            return None if not self.truth else np.array(self.truth[-1][1:])
+
+    def tool_path(self, robot) -> tuple[np.ndarray, np.ndarray]:
+        """World tool points (N, 3) and their times, from true base poses and joint states."""
+        with self._lock:
+            truth = np.array(self.truth)
+            joints = list(self.joints)
+        if not len(truth) or not joints:
+            return np.zeros((0, 3)), np.zeros(0)
+        from bpo_ros.core.reachability import world_T_base
+        names = list(robot.arm_joints)
+        stamps = np.array([s for s, _ in joints])
+        arm = np.array([[j.get(n, 0.0) for n in names] for _, j in joints])
+        lift = np.array([j.get(robot.lift_joint, 0.0) if robot.lift_joint else 0.0
+                         for _, j in joints])
+        nearest = np.clip(np.searchsorted(truth[:, 0], stamps), 0, len(truth) - 1)
+        world = world_T_base(truth[nearest, 1:4])
+        points = np.empty((len(stamps), 3))
+        for k in range(len(stamps)):
+            tool = robot.frame_pose(robot.configuration(arm[k], lift[k]), robot.tool_link)
+            points[k] = world[k, :3, :3] @ tool[:3, 3] + world[k, :3, 3]
+        return points, stamps
+
+
+class Progress:
+    """A line per stage, a progress bar while cleaning."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self._last = None
+        self._bar_shown = -1
+        self._tty = sys.stdout.isatty()
+
+    def __call__(self, feedback):
+        if self.quiet:
+            return
+        key = (feedback.placement_index, feedback.stage)
+        if key != self._last:
+            if self._bar_shown >= 0 and self._tty:
+                print()
+            self._last, self._bar_shown = key, -1
+            print(f'  placement {feedback.placement_index + 1}/{feedback.placement_count}: '
+                  f'{feedback.stage}', flush=True)
+        if feedback.stage == 'cleaning':
+            share = int(100 * feedback.stage_progress)
+            if self._tty:
+                if share != self._bar_shown:
+                    filled = share // 4
+                    print(f'\r    [{"#" * filled}{"." * (25 - filled)}] {share:3d} %   path '
+                          f'coverage so far {100 * feedback.path_coverage:5.1f} %', end='',
+                          flush=True)
+            elif share // 20 != self._bar_shown // 20:
+                print(f'    cleaning {share:3d} %', flush=True)
+            self._bar_shown = share
+
+    def close(self):
+        if self._bar_shown >= 0 and self._tty and not self.quiet:
+            print()
+
+
+def _wait(future, timeout_s: float, what: str, processes: Processes):
+    deadline = time.monotonic() + timeout_s
+    while not future.done():
+        processes.check()
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'no answer to {what} within {timeout_s:.0f} s')
+        time.sleep(0.02)
+    return future.result()
+
+
+def _sim_parameters(arguments, path: Path):
+    start = [float(v) for v in arguments.start]
+    bias = [float(v) for v in arguments.localization_bias]
+    path.write_text(
+        'sim_robot:\n  ros__parameters:\n'
+        f'    real_time_factor: {float(arguments.real_time_factor)}\n'
+        f'    initial_pose: {start}\n'
+        f'    localization:\n      seed: {int(arguments.seed)}\n      bias: {bias}\n')
+
+
+def run_demo(arguments) -> int:
+    """Start the nodes, plan, execute, report. Returns the exit code."""
+    import rclpy
+    from rclpy.action import ActionClient
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from bpo_interfaces.action import ExecuteBasePlacements
+    from bpo_interfaces.srv import ComputeBasePlacements
+    from bpo_ros.core.robot import load_robot
+
+    output = arguments.output
+    output.mkdir(parents=True, exist_ok=True)
+    domain = claim_domain(1, 49)
+    _sim_parameters(arguments, output / 'sim_robot.demo.yaml')
+    processes = Processes(output / 'logs')
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('demo_task_manager', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+
+    def spin():
+        try:
+            while rclpy.ok(context=context):
+                executor.spin_once(timeout_sec=0.05)
+        except ExternalShutdownException:
+            pass
+    spinning = threading.Thread(target=spin, daemon=True)
+    wall_start = time.monotonic()
+    progress = Progress(arguments.quiet)
+    try:
+        sim_time = ['-p', 'use_sim_time:=true']
+        processes.start('sim_robot', 'bpo_ros.nodes.sim_robot', [
+            '--params-file', str(CONFIG / 'sim_robot.yaml'),
+            '--params-file', str(output / 'sim_robot.demo.yaml')])
+        processes.start('planner_node', 'bpo_ros.nodes.planner', [
+            '--params-file', str(CONFIG / 'planner.yaml'),
+            '--params-file', str(arguments.fixture), *sim_time])
+        processes.start('execution_node', 'bpo_ros.nodes.execution', [
+            '--params-file', str(CONFIG / 'execution.yaml'), *sim_time])
+        print(f'started sim_robot (real_time_factor {arguments.real_time_factor:g}), '
+              f'planner_node, execution_node on ROS domain {domain} (loopback only); logs in '
+              f'{processes.logs}')
+        observer = Observer(node)
+        service = node.create_client(ComputeBasePlacements, 'compute_base_placements')
+        action = ActionClient(node, ExecuteBasePlacements, 'execute_base_placements')
+        spinning.start()
+        deadline = time.monotonic() + 90.0
+        while not (service.service_is_ready() and action.server_is_ready()):
+            processes.check()
+            if time.monotonic() > deadline:
+                raise TimeoutError('the nodes did not come up within 90 s')
+            time.sleep(0.05)
+
+        print('compute_base_placements ...', flush=True)
+        response = _wait(service.call_async(ComputeBasePlacements.Request(
+            seed=arguments.seed)), 300.0, 'compute_base_placements', processes)
+        if response.error_code != 0:
+            print(f'planning failed ({response.error_code}): {response.error_msg}')
+            return 1
+        plan = response.plan
+        print(f'plan: {len(plan.placements)} placements, coverage {100 * plan.coverage:.1f} % '
+              f'(IK-verified {100 * plan.verified_coverage:.1f} %), time {plan.time:.1f} s, '
+              f'{len(plan.discs)} discs')
+
+        print('execute_base_placements ...', flush=True)
+        usage_before, execution_started = processes.usage(), time.monotonic()
+        peak_rss = {}
+
+        def watch_usage(stop):
+            while not stop.wait(0.5):
+                for name, figures in processes.usage().items():
+                    peak_rss[name] = max(peak_rss.get(name, 0.0), figures['rss_mb'])
+        stop_watching = threading.Event()
+        threading.Thread(target=watch_usage, args=(stop_watching,), daemon=True).start()
+        goal = _wait(action.send_goal_async(ExecuteBasePlacements.Goal(plan=plan),
+                                            feedback_callback=lambda f: progress(f.feedback)),
+                     30.0, 'the execute goal', processes)
+        if not goal.accepted:
+            print('the execute goal was rejected')
+            return 1
+        answer = _wait(goal.get_result_async(), arguments.timeout, 'the execution', processes)
+        stop_watching.set()
+        progress.close()
+        result = answer.result
+        execution_wall = time.monotonic() - execution_started
+        usage = {name: {'cpu_share': round((figures['cpu_s'] - usage_before.get(name, {}).get(
+            'cpu_s', 0.0)) / execution_wall, 3), 'peak_rss_mb': round(peak_rss.get(
+                name, figures['rss_mb']), 1)} for name, figures in processes.usage().items()}
+        robot = load_robot()
+        summary = report(plan, result, observer, robot, output,
+                         time.monotonic() - wall_start,
+                         {'execution_wall_s': round(execution_wall, 2), 'processes': usage})
+        if result.error_code != 0:
+            print(f'execution failed ({result.error_code}): {result.error_msg}')
+            return 1
+        return 0 if summary['execution']['succeeded'] else 1
+    except KeyboardInterrupt:
+        print('\ninterrupted: stopping the nodes')
+        return 130
+    except (RuntimeError, TimeoutError) as error:
+        print(f'demo failed: {error}')
+        return 1
+    finally:
+        progress.close()
+        processes.stop()
+        rclpy.try_shutdown(context=context)
+        if spinning.is_alive():
+            spinning.join(timeout=5.0)
+        node.destroy_node()
+
+
+def _pose_error(a, b) -> tuple[float, float]:
+    """Distance [m] and yaw difference [deg] of two (x, y, yaw) poses."""
+    yaw = (a[2] - b[2] + math.pi) % (2 * math.pi) - math.pi
+    return float(math.hypot(a[0] - b[0], a[1] - b[1])), math.degrees(abs(yaw))
+
+
+def report(plan, result, observer: Observer, robot, output: Path, wall_s: float,
+           usage: dict) -> dict:
+    """Print the table, write summary.json and execution.png; return the summary."""
+    from bpo_ros.nodes.conversions import pose_yaw
+    centres = np.array([[d.centre.x, d.centre.y, d.centre.z] for d in plan.discs])
+    normals = np.array([[d.normal.x, d.normal.y, d.normal.z] for d in plan.discs])
+    radius = plan.discs[0].radius
+    tool, _ = observer.tool_path(robot)
+    # Swept from outside: a tool point within 1 cm of a disc's plane and within its radius.
+    swept = np.zeros(len(centres), bool)
+    contact = np.zeros(len(tool), bool)
+    for start in range(0, len(tool), 2000):
+        points = tool[start:start + 2000]
+        offset = points[:, None, :] - centres[None]
+        height = np.abs(np.einsum('pdk,dk->pd', offset, normals))
+        lateral = np.linalg.norm(offset - np.einsum('pd,dk->pdk', np.einsum(
+            'pdk,dk->pd', offset, normals), normals), axis=-1)
+        touching = (height < 0.01) & (lateral <= radius)
+        swept |= touching.any(axis=0)
+        contact[start:start + 2000] = touching.any(axis=1)
+    covered = sorted(set(range(len(centres))) - set(plan.uncovered_disc_indices))
+    truth_final = observer.latest_pose()
+
+    rows = []
+    print('\n #   planned x, y m, yaw deg   reached err cm/deg   discs cleaned/planned   '
+          'path cov   clean s planned/sim')
+    for k, placement in enumerate(result.placements):
+        planned = np.array(pose_yaw(placement.planned_pose))
+        reached = np.array(pose_yaw(placement.reached_pose))
+        distance, yaw = _pose_error(reached, planned)
+        rows.append({
+            'planned_pose': [round(float(v), 4) for v in planned],
+            'reached_pose': [round(float(v), 4) for v in reached],
+            'reached_error_m': round(distance, 4), 'reached_error_deg': round(yaw, 2),
+            'planned_discs': len(placement.planned_disc_indices),
+            'cleaned_discs': len(placement.cleaned_disc_indices),
+            'planned_path_length_m': round(placement.planned_path_length, 3),
+            'executed_path_length_m': round(placement.executed_path_length, 3),
+            'path_coverage': round(placement.path_coverage, 4),
+            'planned_cleaning_time_s': round(placement.planned_cleaning_time, 2),
+            'simulated_cleaning_time_s': round(placement.cleaning_time, 2),
+            'correction_moves': int(placement.correction_moves)})
+        print(f'{k:2d}   {planned[0]:6.3f} {planned[1]:6.3f} {math.degrees(planned[2]):6.1f}'
+              f'      {100 * distance:5.1f} / {yaw:4.1f}        '
+              f'{len(placement.cleaned_disc_indices):4d} / {len(placement.planned_disc_indices):4d}'
+              f'            {100 * placement.path_coverage:5.1f} %   '
+              f'{placement.planned_cleaning_time:6.1f} / {placement.cleaning_time:6.1f}')
+    cleaned = len(result.cleaned_disc_indices)
+    print(f'\npath coverage {100 * result.path_coverage:.1f} %   discs cleaned {cleaned} of '
+          f'{len(covered)} the plan covered (swept, seen from outside: '
+          f'{int(swept[covered].sum()) if covered else 0})   execution {result.duration:.1f} s '
+          f'sim time, demo {wall_s:.0f} s wall')
+    summary = {
+        'plan': {'placements': len(plan.placements), 'discs': len(plan.discs),
+                 'coverage': plan.coverage, 'verified_coverage': plan.verified_coverage,
+                 'time_s': plan.time, 'seed': plan.seed},
+        'execution': {'succeeded': result.error_code == 0, 'error_code': int(result.error_code),
+                      'error_msg': result.error_msg, 'duration_s': result.duration,
+                      'cleaned_discs': cleaned,
+                      'not_cleaned_disc_indices': list(result.not_cleaned_disc_indices),
+                      'swept_discs_ground_truth': int(swept[covered].sum()) if covered else 0,
+                      'final_true_pose': None if truth_final is None
+                      else [round(float(v), 4) for v in truth_final]},
+        'path_coverage': {'overall': result.path_coverage,
+                          'per_placement': list(result.path_coverage_per_placement)},
+        'placements': rows, 'wall_time_s': round(wall_s, 1), 'usage': usage,
+    }
+    (output / 'summary.json').write_text(json.dumps(summary, indent=2))
+    _plot(output / 'execution.png', plan, result, centres, tool, contact, swept, covered,
+          robot)
+    print(f'wrote {output / "summary.json"} and {output / "execution.png"}')
+    return summary
+
+
+def _plot(path: Path, plan, result, centres, tool, contact, swept, covered, robot):
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from bpo_ros.core.placements import transform_polygon
+    from bpo_ros.nodes.conversions import pose_yaw
+
+    figure, axes = plt.subplots(figsize=(9, 6))
+    axes.scatter(centres[:, 0], centres[:, 1], s=30, c='#dddddd', label='discs')
+    done = np.array(result.cleaned_disc_indices, dtype=int)
+    if len(done):
+        axes.scatter(centres[done, 0], centres[done, 1], s=30, c='#9ecae1',
+                     label='cleaned (execution node)')
+    missed = np.array([i for i in covered if i not in set(done.tolist())], dtype=int)
+    if len(missed):
+        axes.scatter(centres[missed, 0], centres[missed, 1], s=60, marker='x', c='red',
+                     label='not cleaned')
+    uncovered = np.array(plan.uncovered_disc_indices, dtype=int)
+    if len(uncovered):
+        axes.scatter(centres[uncovered, 0], centres[uncovered, 1], s=60, marker='x',
+                     c='black', label='not covered by the plan')
+    if len(tool):
+        in_contact = np.where(contact, tool[:, 1], np.nan)
+        axes.plot(tool[:, 0], in_contact, lw=0.8, c='#08519c', label='tool path in contact')
+    for k, placement in enumerate(result.placements):
+        for pose, style, label in ((placement.planned_pose, '--', 'planned'),
+                                   (placement.reached_pose, '-', 'reached')):
+            outline = transform_polygon(robot.footprint, np.array([pose_yaw(pose)]))[0]
+            outline = np.vstack([outline, outline[:1]])
+            axes.plot(outline[:, 0], outline[:, 1], style, c=f'C{k + 1}',
+                      label=f'placement {k} {label}')
+    axes.set_aspect('equal')
+    axes.set_xlabel('x [m]')
+    axes.set_ylabel('y [m]')
+    axes.set_title(f'execution: path coverage {100 * result.path_coverage:.1f} %, '
+                   f'{len(done)} of {len(covered)} discs cleaned')
+    axes.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def main(argv=None):
+    arguments = parse_arguments(sys.argv[1:] if argv is None else argv)
+    sys.exit(run_demo(arguments))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,173 @@
+"""
+A table of node parameters, declared once: name, default (its type), meaning, range.
+
+Each node's table (the planner's in :mod:`bpo_ros.core.config`, the execution's in
+:mod:`bpo_ros.core.execution_config`) is one :class:`ParameterTable`: the node declares
+every entry as a ROS parameter with a descriptor built from it, values are checked
+against it, and the node's ``config/*.yaml`` file is generated from it (a test keeps the
+two equal).
+"""
+
+from dataclasses import dataclass
+import math
+from pathlib import Path
+
+from bpo_ros.core.errors import ConfigurationError
+import yaml
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One parameter: dotted name, default (its type is the parameter's), meaning, range."""
+
+    name: str
+    default: object
+    description: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple = ()
+    #: A float array whose length must be a multiple of this (0: any length).
+    group: int = 0
+    read_only: bool = False
+
+
+class ParameterTable:
+    """The parameters of one node, with their checks and their parameter file."""
+
+    def __init__(self, node: str, parameters: tuple[Parameter, ...]):
+        self.node = node
+        self.parameters = parameters
+        self._by_name = {p.name: p for p in parameters}
+
+    def __iter__(self):
+        return iter(self.parameters)
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._by_name
+
+    def check(self, name: str, value, source: str = 'parameter'):
+        """Validate one value; return it converted to the default's type."""
+        if name not in self._by_name:
+            raise ConfigurationError(f'{source}: unknown parameter {name!r} of {self.node}')
+        spec = self._by_name[name]
+        default = spec.default
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ConfigurationError(f'{source}: {name} = {value!r}; expected true or false')
+            return value
+        if isinstance(default, int):
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ConfigurationError(f'{source}: {name} = {value!r}; expected a whole number')
+        elif isinstance(default, float):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                    not math.isfinite(value):
+                raise ConfigurationError(f'{source}: {name} = {value!r}; expected a finite '
+                                         'number')
+            value = float(value)
+        elif isinstance(default, str):
+            if not isinstance(value, str):
+                raise ConfigurationError(f'{source}: {name} = {value!r}; expected text')
+        elif isinstance(default, list):
+            kinds = (str,) if default and isinstance(default[0], str) else (int, float)
+            if not isinstance(value, (list, tuple)) or not all(
+                    isinstance(v, kinds) and not isinstance(v, bool) for v in value):
+                what = 'text' if kinds == (str,) else 'numbers'
+                raise ConfigurationError(f'{source}: {name} = {value!r}; expected a list of '
+                                         f'{what}')
+            if kinds != (str,):
+                value = [float(v) for v in value]
+                if not all(math.isfinite(v) for v in value):
+                    raise ConfigurationError(f'{source}: {name} = {value!r}; expected finite '
+                                             'numbers')
+            else:
+                value = list(value)
+            if spec.group and len(value) % spec.group:
+                raise ConfigurationError(f'{source}: {name} has {len(value)} values; expected '
+                                         f'a multiple of {spec.group}')
+        if spec.low is not None and not spec.low <= value <= spec.high:
+            raise ConfigurationError(
+                f'{source}: {name} = {value!r}; expected a value in [{spec.low}, {spec.high}]')
+        if spec.choices and value not in spec.choices:
+            raise ConfigurationError(
+                f'{source}: {name} = {value!r}; expected one of {", ".join(spec.choices)}')
+        return value
+
+    def defaults(self) -> dict:
+        """Every parameter at its default."""
+        return {p.name: (list(p.default) if isinstance(p.default, list) else p.default)
+                for p in self.parameters}
+
+    def load_file(self, path: str | Path) -> dict:
+        """
+        Read ``<node>: ros__parameters:`` (or ``/**:``) of a ROS parameter file, flattened.
+
+        :raises ConfigurationError: unreadable file, unknown names, bad values (named with
+            the file).
+        """
+        path = Path(path)
+        try:
+            content = yaml.safe_load(path.read_text())
+        except (OSError, yaml.YAMLError) as error:
+            raise ConfigurationError(f'cannot read parameter file {path}: {error}') from None
+        if not isinstance(content, dict):
+            raise ConfigurationError(f'{path}: expected "{self.node}: ros__parameters: ..."')
+        values = {}
+        for key in ('/**', self.node, f'/{self.node}'):
+            section = content.get(key)
+            if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
+                values.update(flatten(section['ros__parameters']))
+        if not values and content:
+            raise ConfigurationError(f'{path}: no "{self.node}: ros__parameters:" section')
+        return {name: self.check(name, value, str(path)) for name, value in values.items()
+                if name != 'use_sim_time'}
+
+    def file_text(self, header: list[str]) -> str:
+        """The table as a ROS parameter file with every default (``header``: comment lines)."""
+        lines = [f'# {line}'.rstrip() for line in header] + [f'{self.node}:',
+                                                            '  ros__parameters:']
+        section, done = None, set()
+        for spec in self.parameters:
+            group, _, key = spec.name.rpartition('.')
+            indent = '      ' if group else '    '
+            if group and group != section:
+                if group in done:
+                    # YAML would keep only the last block of a repeated key.
+                    raise ValueError(f'{self.node}: parameters of group {group!r} are not '
+                                     'contiguous in the table')
+                section = group
+                done.add(group)
+                lines.append(f'    {group}:')
+            elif not group and section is not None:
+                raise ValueError(f'{self.node}: {spec.name} follows group {section!r}; put '
+                                 'ungrouped parameters first')
+            notes = spec.description
+            if spec.low is not None:
+                notes += f' [{spec.low} .. {spec.high}]'
+            if spec.choices:
+                notes += f' ({" | ".join(spec.choices)})'
+            if spec.read_only:
+                notes += ' (read at start)'
+            lines += [f'{indent}# {notes}', f'{indent}{key}: {_yaml_value(spec.default)}']
+        return '\n'.join(lines) + '\n'
+
+
+def _yaml_value(value) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, list):
+        return '[' + ', '.join(_yaml_value(v) for v in value) + ']'
+    return str(value)
+
+
+def flatten(tree: dict, prefix: str = '') -> dict:
+    """Nested mappings -> one mapping of dotted names."""
+    flat = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            flat.update(flatten(value, f'{name}.'))
+        else:
+            flat[name] = value
+    return flat

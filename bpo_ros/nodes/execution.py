@@ -1,0 +1,367 @@
+"""
+execution_node: drive the robot through a plan's base placements and clean from each.
+
+The sequence is :class:`bpo_ros.core.execution.Execution`; this node adapts its small
+interfaces to the controllers a real robot has (names relative to the node's namespace):
+
+- action ``execute_base_placements`` (bpo_interfaces/action/ExecuteBasePlacements);
+  goal: a PlacementPlan, or none for the last one latched on ``placement_plan``
+- base: ``diff_drive_controller/cmd_vel`` (geometry_msgs/TwistStamped, stamped now, every
+  control period while driving) and ``diff_drive_controller/odom`` (nav_msgs/Odometry)
+- localisation: ``request_nomotion_update`` (std_srvs/Empty) and ``amcl_pose``
+  (geometry_msgs/PoseWithCovarianceStamped, transient-local), as Nav2's AMCL offers them
+- arm and lift: ``arm_controller/joint_trajectory`` and ``lift_controller/joint_trajectory``
+  (trajectory_msgs/JointTrajectory, stamp 0 = start now, last velocities exactly 0),
+  followed on ``joint_states`` (by joint name)
+- ``~/summary`` (std_msgs/String, YAML, transient-local): the last execution's figures
+
+Run it with ``use_sim_time:=true`` against ``sim_robot``: it has no other shortcut for
+simulation. One execution at a time; a goal meanwhile is aborted with BUSY.
+"""
+
+import math
+import sys
+import threading
+import time
+import traceback
+
+from bpo_interfaces.action import ExecuteBasePlacements
+from bpo_interfaces.msg import PlacementPlan
+from bpo_ros.core.errors import ArmFailed, BpoError, ConfigurationError, ControllerTimeout
+from bpo_ros.core.errors import DriveFailed, ExecutionCancelled, InvalidPlanError
+from bpo_ros.core.errors import JointStatesTimeout, OdometryTimeout, PlacementCollisionError
+from bpo_ros.core.errors import ReachabilityMapError, RelocalizationFailed
+from bpo_ros.core.errors import RobotDescriptionError, RobotMismatchError, UnknownJointsError
+from bpo_ros.core.execution import BaseDriver, Clock, ClockStalled, Execution
+from bpo_ros.core.execution import JointController, JointStateSample, JointStateSource
+from bpo_ros.core.execution import Localiser, PoseFix, PoseSample, RobotInterfaces
+from bpo_ros.core.execution_config import EXECUTION_PARAMETERS, execution_options
+from bpo_ros.core.config import resolve_path
+from bpo_ros.core.reachability import default_map_path, ReachabilityMap
+from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
+from bpo_ros.nodes.conversions import execution_result, message_to_executable_plan, pose_yaw
+from bpo_ros.nodes.conversions import polygons_to_arrays, trajectory_to_message, yaw_pose
+from bpo_ros.nodes.parameters import declare_table
+from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Empty
+from trajectory_msgs.msg import JointTrajectory
+import yaml
+
+Result = ExecuteBasePlacements.Result
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     reliability=ReliabilityPolicy.RELIABLE)
+
+
+def error_code(error: BaseException) -> int:
+    """Map an exception to the action's error code (the one place)."""
+    table = [(RobotMismatchError, Result.ROBOT_MISMATCH),
+             (PlacementCollisionError, Result.PLACEMENT_IN_COLLISION),
+             (UnknownJointsError, Result.UNKNOWN_JOINTS), (InvalidPlanError, Result.INVALID_PLAN),
+             (RelocalizationFailed, Result.RELOCALIZATION_FAILED),
+             (OdometryTimeout, Result.ODOMETRY_TIMEOUT),
+             (JointStatesTimeout, Result.JOINT_STATES_TIMEOUT),
+             (ControllerTimeout, Result.CONTROLLER_TIMEOUT), (DriveFailed, Result.DRIVE_FAILED),
+             (ArmFailed, Result.ARM_FAILED), (ExecutionCancelled, Result.CANCELLED)]
+    for kind, code in table:
+        if isinstance(error, kind):
+            return code
+    return Result.INTERNAL_ERROR
+
+
+def _seconds(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+class _RosClock(Clock):
+    """The node's clock (sim time with use_sim_time); a clock that stops is a fault."""
+
+    def __init__(self, node: Node, stall_timeout_s: float):
+        self._node = node
+        self._stall_timeout_s = stall_timeout_s
+
+    def now(self) -> float:
+        return self._node.get_clock().now().nanoseconds * 1e-9
+
+    def sleep_until(self, time_s: float) -> None:
+        last, since = self.now(), time.monotonic()
+        while True:
+            now = self.now()
+            if now >= time_s:
+                return
+            if not rclpy.ok(context=self._node.context):
+                raise ExecutionCancelled('the node is shutting down')
+            if now > last:
+                last, since = now, time.monotonic()
+            elif time.monotonic() - since > self._stall_timeout_s:
+                raise ClockStalled(f'the clock has not advanced for {self._stall_timeout_s} s '
+                                   'of wall time (is the robot or simulator running?)')
+            time.sleep(0.0005)
+
+
+class _Latest:
+    """The latest value of a subscription, thread-safe."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._value = None
+
+    def set(self, value):
+        with self._lock:
+            self._value = value
+
+    def get(self):
+        with self._lock:
+            return self._value
+
+
+class _RosBase(BaseDriver):
+    def __init__(self, node: Node, cmd_topic: str, odom_topic: str, group):
+        self._node = node
+        self._publisher = node.create_publisher(TwistStamped, cmd_topic, 10)
+        self._odometry = _Latest()
+        node.create_subscription(Odometry, odom_topic, self._on_odometry, 10,
+                                 callback_group=group)
+
+    def _on_odometry(self, message: Odometry):
+        self._odometry.set(PoseSample(_seconds(message.header.stamp),
+                                      np.array(pose_yaw(message.pose.pose))))
+
+    def command(self, linear_mps: float, angular_radps: float) -> None:
+        message = TwistStamped()
+        message.header.stamp = self._node.get_clock().now().to_msg()
+        message.header.frame_id = 'base_footprint'
+        message.twist.linear.x = float(linear_mps)
+        message.twist.angular.z = float(angular_radps)
+        self._publisher.publish(message)
+
+    def odometry(self) -> PoseSample | None:
+        return self._odometry.get()
+
+
+class _RosLocaliser(Localiser):
+    def __init__(self, node: Node, pose_topic: str, service: str, group):
+        self._node = node
+        self._fix = _Latest()
+        node.create_subscription(PoseWithCovarianceStamped, pose_topic, self._on_fix, LATCHED,
+                                 callback_group=group)
+        self._client = node.create_client(Empty, service, callback_group=group) \
+            if service else None
+
+    def _on_fix(self, message: PoseWithCovarianceStamped):
+        covariance = np.asarray(message.pose.covariance, float)
+        self._fix.set(PoseFix(_seconds(message.header.stamp),
+                              np.array(pose_yaw(message.pose.pose)),
+                              std_xy_m=math.sqrt(max(covariance[0], covariance[7], 0.0)),
+                              std_yaw_rad=math.sqrt(max(covariance[35], 0.0))))
+
+    def request_update(self) -> None:
+        if self._client is None:
+            return
+        if not self._client.service_is_ready():
+            self._node.get_logger().warn(
+                f'{self._client.srv_name} is not available; waiting for the next fix')
+            return
+        self._client.call_async(Empty.Request())    # AMCL answers at once; the fix follows
+
+    def latest(self) -> PoseFix | None:
+        return self._fix.get()
+
+
+class _RosJointController(JointController):
+    def __init__(self, node: Node, controller: str, joint_names):
+        self.joint_names = tuple(joint_names)
+        self._publisher = node.create_publisher(JointTrajectory,
+                                                f'{controller}/joint_trajectory', 10)
+
+    def send(self, trajectory) -> None:
+        names = list(self.joint_names)
+        order = [trajectory.joint_names.index(n) for n in names]
+        self._publisher.publish(trajectory_to_message(trajectory, order, names))
+
+
+class _RosJointStates(JointStateSource):
+    def __init__(self, node: Node, topic: str, group):
+        self._latest = _Latest()
+        node.create_subscription(JointState, topic, self._on_joint_states, 10,
+                                 callback_group=group)
+
+    def _on_joint_states(self, message: JointState):
+        self._latest.set(JointStateSample(_seconds(message.header.stamp),
+                                          dict(zip(message.name, message.position))))
+
+    def latest(self) -> JointStateSample | None:
+        return self._latest.get()
+
+
+class ExecutionNode(Node):
+    """The ROS face of :class:`bpo_ros.core.execution.Execution`."""
+
+    def __init__(self, **kwargs):
+        super().__init__('execution_node', **kwargs)
+        self._values = declare_table(self, EXECUTION_PARAMETERS)
+        values = self._values
+        self._robot = load_robot(resolve_path(values['robot_description'])
+                                 if values['robot_description'] else REFERENCE_ROBOT)
+        map_path = resolve_path(values['reachability_map']) if values['reachability_map'] \
+            else default_map_path(self._robot)
+        self._map = ReachabilityMap.load(map_path, self._robot)
+        self._options = execution_options(values, self._robot)
+        arm_joints = [j for j in values['arm.joints'] if j] or list(self._robot.arm_joints)
+        lift_joints = [j for j in values['lift.joints'] if j] or \
+            ([self._robot.lift_joint] if self._robot.lift_joint else [])
+        inputs = ReentrantCallbackGroup()
+        self._interfaces = RobotInterfaces(
+            clock=_RosClock(self, values['clock_timeout_s']),
+            base=_RosBase(self, values['base.cmd_vel_topic'], values['base.odom_topic'],
+                          inputs),
+            arm=_RosJointController(self, values['arm.controller'], arm_joints),
+            lift=_RosJointController(self, values['lift.controller'], lift_joints)
+            if values['lift.controller'] and lift_joints else None,
+            joint_states=_RosJointStates(self, values['joint_states_topic'], inputs),
+            localiser=_RosLocaliser(self, values['localization.pose_topic'],
+                                    values['localization.update_service'], inputs)
+            if values['localization.pose_topic'] else None)
+        self._busy = threading.Lock()
+        self._latest_plan = _Latest()
+        self.create_subscription(PlacementPlan, 'placement_plan', self._latest_plan.set,
+                                 LATCHED, callback_group=inputs)
+        self._summary_publisher = self.create_publisher(String, '~/summary', LATCHED)
+        self._action_server = ActionServer(
+            self, ExecuteBasePlacements, 'execute_base_placements', self._execute,
+            goal_callback=lambda goal: GoalResponse.ACCEPT,
+            cancel_callback=lambda goal_handle: CancelResponse.ACCEPT,
+            callback_group=MutuallyExclusiveCallbackGroup())
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().info(
+            f'robot {self._robot.name}, map {map_path}; arm {arm_joints} on '
+            f'{values["arm.controller"]}, lift {lift_joints} on {values["lift.controller"]}; '
+            'ready: action execute_base_placements')
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        proposed = dict(self._values)
+        try:
+            for parameter in parameters:
+                if parameter.name == 'use_sim_time':
+                    continue
+                value = parameter.value
+                if hasattr(value, 'tolist') or isinstance(value, tuple):
+                    value = list(value)
+                proposed[parameter.name] = EXECUTION_PARAMETERS.check(parameter.name, value)
+            options = execution_options(proposed, self._robot)
+        except ConfigurationError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self._values, self._options = proposed, options
+        return SetParametersResult(successful=True)
+
+    def _execute(self, goal_handle):
+        result = Result()
+        if not self._busy.acquire(blocking=False):
+            result.error_code = Result.BUSY
+            result.error_msg = 'another execution is running; cancel it or wait'
+            goal_handle.abort()
+            return result
+        execution = None
+        try:
+            message = goal_handle.request.plan
+            if not message.placements:
+                message = self._latest_plan.get()
+                if message is None or not message.placements:
+                    result.error_code = Result.NO_PLAN
+                    result.error_msg = ('the goal has no plan and none was received on '
+                                        'placement_plan')
+                    goal_handle.abort()
+                    return result
+            plan = message_to_executable_plan(message)
+            keep_out = polygons_to_arrays(goal_handle.request.keep_out)
+
+            def feedback(index, stage, progress, coverage, pose):
+                fb = ExecuteBasePlacements.Feedback(
+                    placement_index=int(index), placement_count=len(plan.placements),
+                    stage=stage, stage_progress=float(progress), path_coverage=float(coverage))
+                if pose is not None:
+                    fb.base_pose = yaw_pose(*pose)
+                goal_handle.publish_feedback(fb)
+
+            execution = Execution(self._robot, self._map, plan, self._interfaces,
+                                  self._options, keep_out=keep_out, feedback=feedback,
+                                  cancelled=lambda: goal_handle.is_cancel_requested,
+                                  log=lambda text: self.get_logger().info(text))
+            self.get_logger().info(f'executing a plan of {len(plan.placements)} placements')
+            execution.run()
+            result.error_code = Result.NONE
+        except Exception as error:   # every failure becomes an error code; the node serves on
+            result.error_code = error_code(error)
+            result.error_msg = str(error) or type(error).__name__
+            if result.error_code == Result.INTERNAL_ERROR:
+                self.get_logger().error(f'execution failed: {traceback.format_exc()}')
+                if execution is not None:
+                    execution.stop()
+            else:
+                self.get_logger().warn(f'execution ended ({result.error_code}): '
+                                       f'{result.error_msg}')
+        finally:
+            self._busy.release()
+        if execution is not None:
+            execution_result(execution.report, result)
+            self._summary_publisher.publish(String(data=yaml.safe_dump(
+                _summary(execution.report, result), sort_keys=False)))
+        if result.error_code == Result.NONE:
+            goal_handle.succeed()
+        elif result.error_code == Result.CANCELLED:
+            goal_handle.canceled()
+        else:
+            goal_handle.abort()
+        return result
+
+
+def _summary(report, result) -> dict:
+    """The figures a person wants from ``ros2 topic echo /execution_node/summary``."""
+    return {
+        'error_code': int(result.error_code), 'error_msg': result.error_msg,
+        'path_coverage': round(report.path_coverage, 4),
+        'discs_cleaned': len(report.cleaned), 'discs_not_cleaned': report.not_cleaned,
+        'duration_s': round(report.duration_s, 1),
+        'placements': [{
+            'planned': [round(float(v), 3) for v in p.planned_pose],
+            'reached': None if p.reached_pose is None
+            else [round(float(v), 3) for v in p.reached_pose],
+            'path_coverage': round(p.path_coverage, 4),
+            'discs_cleaned': int(len(p.cleaned_discs)),
+            'planned_cleaning_time_s': round(p.planned_cleaning_time_s, 1),
+            'cleaning_time_s': round(p.cleaning_time_s, 1),
+            'correction_moves': p.correction_moves} for p in report.placements],
+    }
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    try:
+        node = ExecutionNode()
+    except (ReachabilityMapError, RobotDescriptionError, ConfigurationError, BpoError) as error:
+        rclpy.logging.get_logger('execution_node').fatal(f'cannot start: {error}')
+        rclpy.try_shutdown()
+        sys.exit(1)
+    executor = MultiThreadedExecutor(num_threads=4)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

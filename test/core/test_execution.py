@@ -1,0 +1,350 @@
+"""
+The execution sequence against in-process fakes of the robot's interfaces, in virtual time.
+
+The fakes are a perfect robot (a unicycle base, joints that are wherever their trajectory
+says) with switchable faults; what the tests check is the sequence: what is commanded,
+what is refused, and which fault ends it how.
+"""
+
+import math
+
+from bpo_ros.core.base_control import DriveOptions
+from bpo_ros.core.errors import ArmFailed, ControllerTimeout, ExecutionCancelled
+from bpo_ros.core.errors import InvalidPlanError, JointStatesTimeout, OdometryTimeout
+from bpo_ros.core.errors import PlacementCollisionError, RelocalizationFailed
+from bpo_ros.core.errors import RobotMismatchError, UnknownJointsError
+from bpo_ros.core.execution import BaseDriver, Clock, ClockStalled, executable_plan
+from bpo_ros.core.execution import Execution, ExecutionOptions, JointController
+from bpo_ros.core.execution import JointStateSample, JointStateSource, Localiser, PoseFix
+from bpo_ros.core.execution import PoseSample, RobotInterfaces, validate_plan
+from bpo_ros.core.execution_config import REFERENCE_STOW
+from bpo_ros.core.optimization import NsgaOptions
+from bpo_ros.core.pipeline import plan, PlannerOptions
+from bpo_ros.core.placements import PlacementOptions
+import numpy as np
+import pinocchio as pin
+import pytest
+
+
+def small_table():
+    rng = np.random.default_rng(0)
+    xs, ys = np.meshgrid(np.arange(-0.5, 0.5, 0.01), np.arange(-0.3, 0.3, 0.01))
+    return np.column_stack([xs.ravel(), ys.ravel(), 0.75 + rng.normal(0, 0.002, xs.size)])
+
+
+QUICK = PlannerOptions(optimization=NsgaOptions(population_size=16, generations=10),
+                       placements=PlacementOptions(step_x_m=0.1, step_y_m=0.1,
+                                                   region=((-1.4, -1.2), (1.4, -0.5))),
+                       min_placements=2, max_placements=2)
+
+
+@pytest.fixture(scope='module')
+def table_plan(reference_robot, coarse_map):
+    result = plan(small_table(), reference_robot, coarse_map, QUICK, seed=1)
+    return executable_plan(result, reference_robot.description_hash, QUICK)
+
+
+class World:
+    """Virtual time and a perfect robot; faults switch parts of it off."""
+
+    def __init__(self, robot, pose, step_s=0.01):
+        self.robot = robot
+        self.time_s = 1.0
+        self.step_s = step_s
+        self.pose = np.array(pose, float)
+        self.start = self.pose.copy()
+        self.command = (0.0, 0.0, 0.0)
+        self.commands = []
+        self.joints = dict(zip(robot.arm_joints, REFERENCE_STOW))
+        self.joints[robot.lift_joint] = 0.0
+        self.running = {}
+        self.sent = {'arm': [], 'lift': []}
+        self.faults = set()
+        self.bias = np.zeros(3)
+        self.fix_std = 0.01
+        self.fix_due = None
+        self.fixes = []
+        self.jump = 0.0
+
+    def advance(self, until_s):
+        while self.time_s < until_s - 1e-12:
+            self.time_s += self.step_s
+            linear, angular, stamp = self.command
+            if self.time_s - stamp > 0.5:            # diff_drive_controller's timeout
+                linear = angular = 0.0
+            yaw = self.pose[2]
+            self.pose += self.step_s * np.array([linear * math.cos(yaw), linear * math.sin(yaw),
+                                                 angular])
+            for key, (trajectory, started) in self.running.items():
+                if f'{key}_stalled' in self.faults:
+                    continue
+                at = min(self.time_s - started, trajectory.duration_s)
+                self.joints.update(zip(trajectory.joint_names, trajectory.position_at(at)))
+            if self.fix_due is not None and self.time_s >= self.fix_due:
+                sign = (-1) ** len(self.fixes)
+                self.fixes.append(PoseFix(self.time_s, self.pose + self.bias +
+                                          [sign * self.jump, 0.0, 0.0], self.fix_std,
+                                          self.fix_std))
+                self.fix_due = None
+
+    @property
+    def odometry_pose(self):
+        """The pose in the odom frame (its origin: the start pose)."""
+        c, s = math.cos(self.start[2]), math.sin(self.start[2])
+        d = self.pose[:2] - self.start[:2]
+        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1],
+                         self.pose[2] - self.start[2]])
+
+
+class FakeClock(Clock):
+    def __init__(self, world):
+        self.world = world
+
+    def now(self):
+        return self.world.time_s
+
+    def sleep_until(self, time_s):
+        if 'clock' in self.world.faults:
+            raise ClockStalled('the clock has not advanced for 2 s of wall time')
+        self.world.advance(time_s)
+
+
+class FakeBase(BaseDriver):
+    def __init__(self, world):
+        self.world = world
+
+    def command(self, linear_mps, angular_radps):
+        self.world.command = (linear_mps, angular_radps, self.world.time_s)
+        self.world.commands.append((self.world.time_s, linear_mps, angular_radps))
+
+    def odometry(self):
+        if 'odometry' in self.world.faults:
+            return None
+        return PoseSample(self.world.time_s, self.world.odometry_pose)
+
+
+class FakeLocaliser(Localiser):
+    def __init__(self, world):
+        self.world = world
+
+    def request_update(self):
+        if 'localization' not in self.world.faults:
+            self.world.fix_due = self.world.time_s + 0.1
+
+    def latest(self):
+        return self.world.fixes[-1] if self.world.fixes else None
+
+
+class FakeController(JointController):
+    def __init__(self, world, key, names):
+        self.world, self.key, self.joint_names = world, key, tuple(names)
+
+    def send(self, trajectory):
+        self.world.sent[self.key].append(trajectory)
+        self.world.running[self.key] = (trajectory, self.world.time_s)
+
+
+class FakeJointStates(JointStateSource):
+    def __init__(self, world):
+        self.world = world
+        self.frozen = None
+
+    def latest(self):
+        if 'joint_states' in self.world.faults:
+            if self.frozen is None:
+                self.frozen = JointStateSample(self.world.time_s, dict(self.world.joints))
+            return self.frozen
+        return JointStateSample(self.world.time_s, dict(self.world.joints))
+
+
+def interfaces(world, robot, arm_joints=None):
+    return RobotInterfaces(
+        clock=FakeClock(world), base=FakeBase(world),
+        arm=FakeController(world, 'arm', arm_joints or robot.arm_joints),
+        lift=FakeController(world, 'lift', [robot.lift_joint]),
+        joint_states=FakeJointStates(world), localiser=FakeLocaliser(world))
+
+
+OPTIONS = ExecutionOptions(stow_arm_positions=tuple(REFERENCE_STOW))
+
+
+def start_pose(table_plan):
+    first = table_plan.placements[0].pose
+    return first + [-0.3 * math.cos(first[2]), -0.3 * math.sin(first[2]), 0.4]
+
+
+def run(table_plan, robot, coarse_map, world, options=OPTIONS, cancel_after=None, **kwargs):
+    calls = {'n': 0}
+
+    def cancelled():
+        calls['n'] += 1
+        return cancel_after is not None and calls['n'] > cancel_after
+    execution = Execution(robot, coarse_map, table_plan, interfaces(world, robot), options,
+                          cancelled=cancelled, **kwargs)
+    return execution, execution.run
+
+
+def test_the_stow_configuration_is_collision_free_and_over_the_base(reference_robot):
+    robot = reference_robot
+    q = robot.configuration(np.array(REFERENCE_STOW), 0.0)
+    data = robot.model.createData()
+    geometry = pin.GeometryData(robot.collision_model)
+    assert not pin.computeCollisions(robot.model, data, robot.collision_model, geometry, q,
+                                     True)
+    tool = robot.frame_pose(q, robot.tool_link)[:3, 3]
+    assert np.all(np.abs(tool[:2]) <= np.abs(robot.footprint).max(axis=0))
+
+
+def test_a_plan_executes_and_every_covered_disc_is_cleaned(table_plan, reference_robot,
+                                                          coarse_map):
+    world = World(reference_robot, start_pose(table_plan))
+    feedback = []
+    execution, execute = run(table_plan, reference_robot, coarse_map, world,
+                             feedback=lambda *args: feedback.append(args))
+    report = execute()
+    planned = set(report.planned)
+    assert planned and report.cleaned == planned, sorted(planned - report.cleaned)
+    assert len(report.placements) == len(table_plan.placements) == 2
+    for placement, task in zip(report.placements, table_plan.placements):
+        # Perfect localisation: the base parks where it was told, within the tolerance.
+        assert np.hypot(*(placement.reached_pose - task.pose)[:2]) <= 0.011
+        assert placement.path_coverage > 0.97
+        assert abs(placement.cleaning_time_s - placement.planned_cleaning_time_s) <= \
+            0.1 * placement.planned_cleaning_time_s
+    assert report.path_coverage > 0.97 and report.duration_s > 0
+    # Every base command within the drive limits; the last one zero.
+    commands = np.array([(v, w) for _, v, w in world.commands])
+    assert np.all(np.abs(commands[:, 0]) <= DriveOptions().max_linear_speed_mps + 1e-9)
+    assert np.all(np.abs(commands[:, 1]) <= DriveOptions().max_angular_speed_radps + 1e-9)
+    assert tuple(commands[-1]) == (0.0, 0.0)
+    # Lift first, then the arm; every trajectory ends at rest.
+    assert world.sent['lift'] and world.sent['arm']
+    for trajectory in world.sent['arm'] + world.sent['lift']:
+        assert np.all(trajectory.velocities[-1] == 0.0)
+    stages = [args[1] for args in feedback]
+    assert stages[0] == 'relocalizing'            # the first fix anchors the odometry
+    after = stages[stages.index('driving'):]
+    assert after.index('relocalizing') < after.index('replanning') < \
+        after.index('lifting') < after.index('cleaning')
+    assert {args[0] for args in feedback} == {0, 1}
+
+
+def test_lost_discs_move_to_a_later_placement(table_plan, reference_robot, coarse_map):
+    world = World(reference_robot, start_pose(table_plan))
+    execution, _ = run(table_plan, reference_robot, coarse_map, world)
+    second = table_plan.placements[1]
+    reachable, _ = execution._reachable(second.pose, second.lift_m,
+                                        np.arange(len(table_plan.centres)))
+    lost = np.array(table_plan.placements[0].disc_indices)
+    carried = {0: np.zeros(0, np.int64), 1: np.zeros(0, np.int64)}
+    rest = execution._repartition(0, lost, carried)
+    assert set(carried[1]) == set(lost[reachable[lost]])
+    assert set(rest) == set(lost[~reachable[lost]])
+
+
+def test_a_localisation_bias_is_recovered_by_the_later_placement_and_the_correction(
+        table_plan, reference_robot, coarse_map):
+    world = World(reference_robot, start_pose(table_plan))
+    world.bias = np.array([0.0, 0.06, 0.0])        # the base parks 6 cm off every time
+    _, execute = run(table_plan, reference_robot, coarse_map, world)
+    report = execute()
+    assert len(report.cleaned) >= 0.95 * len(report.planned)
+
+
+def test_cancel_stops_the_base_and_holds_the_arm(table_plan, reference_robot, coarse_map):
+    world = World(reference_robot, start_pose(table_plan))
+    _, execute = run(table_plan, reference_robot, coarse_map, world, cancel_after=30)
+    with pytest.raises(ExecutionCancelled):
+        execute()
+    assert world.commands[-1][1:] == (0.0, 0.0)
+    hold = world.sent['arm'][-1]
+    here = np.array([world.joints[n] for n in hold.joint_names])
+    assert np.allclose(hold.positions, here) and np.all(hold.velocities == 0.0)
+
+
+@pytest.mark.parametrize('fault, error', [
+    ('odometry', OdometryTimeout), ('joint_states', JointStatesTimeout),
+    ('localization', RelocalizationFailed), ('arm_stalled', ArmFailed),
+    ('lift_stalled', ControllerTimeout), ('clock', JointStatesTimeout),
+])
+def test_each_fault_ends_with_its_error_and_the_base_at_rest(table_plan, reference_robot,
+                                                             coarse_map, fault, error):
+    world = World(reference_robot, start_pose(table_plan))
+    options = OPTIONS
+    if fault in ('odometry', 'localization'):
+        world.faults.add(fault)
+    execution, execute = run(table_plan, reference_robot, coarse_map, world, options)
+    if fault not in ('odometry', 'localization'):
+        # Strike once the base stands at the first placement, lifting or cleaning.
+        original = execution._notify
+
+        def notify(stage, progress=0.0):
+            if stage in ('lifting', 'cleaning') or (fault == 'clock' and stage == 'cleaning'):
+                world.faults.add(fault)
+            original(stage, progress)
+        execution._notify = notify
+    started = world.time_s
+    with pytest.raises(error):
+        execute()
+    assert world.time_s - started < 120
+    assert world.commands and world.commands[-1][1:] == (0.0, 0.0)
+
+
+def test_an_uncertain_or_jumping_fix_is_refused(table_plan, reference_robot, coarse_map):
+    world = World(reference_robot, start_pose(table_plan))
+    world.fix_std = 0.2
+    _, execute = run(table_plan, reference_robot, coarse_map, world)
+    with pytest.raises(RelocalizationFailed, match='std'):
+        execute()
+    world = World(reference_robot, start_pose(table_plan))
+    world.jump = 0.3                                  # fixes alternate 0.6 m apart
+    _, execute = run(table_plan, reference_robot, coarse_map, world)
+    with pytest.raises(RelocalizationFailed, match='jumped'):
+        execute()
+
+
+def test_unusable_plans_are_refused_before_anything_moves(table_plan, reference_robot):
+    from dataclasses import replace
+    robot = reference_robot
+    with pytest.raises(RobotMismatchError, match='0000'):
+        validate_plan(replace(table_plan, robot_hash='0' * 64), robot)
+    x, y, _ = table_plan.placements[0].pose
+    square = np.array([[x - 0.1, y - 0.1], [x + 0.1, y - 0.1], [x + 0.1, y + 0.1],
+                       [x - 0.1, y + 0.1]])
+    with pytest.raises(PlacementCollisionError, match='placement 0'):
+        validate_plan(table_plan, robot, keep_out=[square])
+    far = square + [10.0, 10.0]
+    validate_plan(table_plan, robot, keep_out=[far])
+    world = World(robot, (0.0, 0.0, 0.0))
+    with pytest.raises(UnknownJointsError, match='elbow'):
+        validate_plan(table_plan, robot, controllers=[
+            FakeController(world, 'arm', ['elbow', 'shoulder_pan_joint'])])
+    bad = replace(table_plan, placements=(replace(table_plan.placements[0],
+                                                  disc_indices=np.array([0, 10 ** 6])),))
+    with pytest.raises(InvalidPlanError, match='1000000'):
+        validate_plan(bad, robot)
+    twice = replace(table_plan, placements=(table_plan.placements[0],
+                                            table_plan.placements[0]))
+    with pytest.raises(InvalidPlanError, match='two placements'):
+        validate_plan(twice, robot)
+    high = replace(table_plan, placements=(replace(table_plan.placements[0], lift_m=3.0),))
+    with pytest.raises(InvalidPlanError, match='lift'):
+        validate_plan(high, robot)
+
+
+def test_execution_yaml_holds_every_default(reference_robot):
+    from pathlib import Path
+    from bpo_ros.core.errors import ConfigurationError
+    from bpo_ros.core.execution_config import EXECUTION_PARAMETERS, execution_options
+    from bpo_ros.core.execution_config import parameter_file_text
+    path = Path(__file__).resolve().parents[2] / 'config' / 'execution.yaml'
+    assert path.read_text() == parameter_file_text()
+    values = EXECUTION_PARAMETERS.load_file(path)
+    assert set(values) == {p.name for p in EXECUTION_PARAMETERS}
+    options = execution_options(values, reference_robot)
+    assert options.trajectory.cartesian_speed_mps == reference_robot.arm_cartesian_speed_mps
+    assert options.stow_arm_positions == tuple(REFERENCE_STOW)
+    with pytest.raises(ConfigurationError, match='drive.max_linear_speed_mps'):
+        execution_options({'drive.max_linear_speed_mps': 0.0}, reference_robot)
+    with pytest.raises(ConfigurationError, match='stow_positions has 2 values'):
+        execution_options({'arm.stow_positions': [0.0, 1.0]}, reference_robot)
