@@ -1,0 +1,200 @@
+"""Arm trajectories over a table patch, checked with forward kinematics and the limits."""
+
+import math
+
+from bpo_ros.core.coverage_path import cleaning_time_s, CoveragePath, plan_coverage_path
+from bpo_ros.core.errors import InputError
+from bpo_ros.core.reachability import world_T_base
+from bpo_ros.core.trajectory import build_arm_trajectory, joint_move, PathSolution
+from bpo_ros.core.trajectory import solve_path_ik, TrajectoryOptions
+import numpy as np
+import pytest
+
+RADIUS_M = 0.04
+#: In front of the robot: base_footprint at (-0.7, 0.08), facing +x, lift at 0.1 m,
+#: reaches every waypoint of the 0.24 m x 0.17 m patch below.
+POSE = np.array([-0.7, 0.08, 0.0])
+LIFT_M = 0.1
+OPTIONS = TrajectoryOptions(velocity_scale=0.8)
+#: The stowed arm: upright, elbow bent.
+STOWED = np.array([0.0, -1.57, 1.2, -1.2, -1.57, 0.0])
+
+
+def table_patch():
+    pitch = RADIUS_M * math.sqrt(2.0)
+    xs, ys = np.meshgrid(np.arange(0.0, 0.25, pitch), np.arange(0.0, 0.17, pitch))
+    centres = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, 0.75)])
+    return centres, np.tile([0.0, 0.0, 1.0], (len(centres), 1))
+
+
+def seeds_from_map(robot, reachability_map, path, centres, normals):
+    """Seed each waypoint with the map's configuration of its disc (NaN: the map has none)."""
+    answer = reachability_map.query(robot, POSE[None], centres[path.discs],
+                                    normals[path.discs], LIFT_M)
+    seeds = np.full((len(path), len(robot.arm_joints)), np.nan)
+    found = answer.reachable[0]
+    seeds[found] = reachability_map.joint_configurations(answer.config_index[0, found],
+                                                         answer.first_joint_rad[0, found])
+    return seeds
+
+
+def tool_in_world(robot, q, pose=POSE, lift_m=LIFT_M):
+    """Tool points (N, 3) of arm configurations, by pinocchio FK, in the planning frame."""
+    world = world_T_base(pose)[0]
+    return np.array([(world @ robot.frame_pose(robot.configuration(row, lift_m),
+                                               robot.tool_link))[:3, 3] for row in q])
+
+
+@pytest.fixture(scope='module')
+def table(reference_robot, coarse_map):
+    centres, normals = table_patch()
+    path = plan_coverage_path(centres, normals, RADIUS_M, np.arange(len(centres)))
+    seeds = seeds_from_map(reference_robot, coarse_map, path, centres, normals)
+    solution = solve_path_ik(reference_robot, POSE, LIFT_M, path, seeds, OPTIONS)
+    trajectory = build_arm_trajectory(reference_robot, POSE, LIFT_M, path, solution, STOWED,
+                                      OPTIONS)
+    return path, seeds, solution, trajectory
+
+
+def test_every_waypoint_is_solved_without_jumps(table, reference_robot):
+    path, _, solution, _ = table
+    assert path.strip_count >= 2
+    assert solution.reachable.all()
+    targets = tool_in_world(reference_robot, solution.q)
+    assert np.all(np.linalg.norm(targets - path.positions, axis=1) <= 0.005)
+    same_strip = np.diff(path.strips) == 0
+    steps = np.max(np.abs(np.diff(solution.q, axis=0)), axis=1)[same_strip]
+    assert np.all(steps <= OPTIONS.max_joint_step_rad)
+
+
+def test_no_kept_strip_jumps(table, reference_robot):
+    # With a tight jump bound some waypoints must go; what is kept never jumps.
+    path, seeds, _, _ = table
+    tight = TrajectoryOptions(max_joint_step_rad=0.06)
+    solution = solve_path_ik(reference_robot, POSE, LIFT_M, path, seeds, tight)
+    assert 0 < solution.reachable.sum() < len(path)
+    kept = path.subset(solution.reachable)
+    q = solution.q[solution.reachable]
+    for strip in kept.strip_slices():
+        steps = np.abs(np.diff(q[strip], axis=0))
+        assert np.all(steps <= tight.max_joint_step_rad)
+
+
+def test_trajectory_reproduces_the_waypoints(table, reference_robot):
+    path, _, solution, trajectory = table
+    assert list(trajectory.waypoint_indices) == list(range(len(path)))
+    assert np.all(np.diff(trajectory.waypoint_times_s) > 0)
+    reached = tool_in_world(reference_robot, trajectory.position_at(trajectory.waypoint_times_s))
+    assert np.all(np.linalg.norm(reached - path.positions, axis=1) <= 0.005)
+    assert trajectory.cleaning_start_s == trajectory.waypoint_times_s[0]
+    assert trajectory.cleaning_end_s == trajectory.waypoint_times_s[-1]
+    # It starts where the arm is and ends lifted off the last waypoint, along its normal.
+    assert np.allclose(trajectory.positions[0], STOWED)
+    end = tool_in_world(reference_robot, trajectory.positions[-1:])[0] - path.positions[-1]
+    assert np.isclose(end @ path.normals[-1], path.options.transfer_clearance_m, atol=0.005)
+
+
+def test_trajectory_keeps_the_joint_limits(table, reference_robot):
+    trajectory = table[3]
+    low, high = reference_robot.arm_joint_limits.T
+    velocity = reference_robot.arm_joint_velocity_limits * OPTIONS.velocity_scale
+    assert np.all((trajectory.positions >= low - 1e-9) & (trajectory.positions <= high + 1e-9))
+    assert np.all(np.abs(trajectory.velocities) <= velocity * (1 + 1e-6) + 1e-9)
+    assert np.all(np.abs(trajectory.accelerations) <=
+                  OPTIONS.max_joint_acceleration_radps2 * (1 + 1e-6) + 1e-9)
+    # Continuity: no step between samples the velocity limit could not make.
+    gaps = np.diff(trajectory.times_s)
+    steps = np.abs(np.diff(trajectory.positions, axis=0))
+    assert np.all(steps <= velocity * gaps[:, None] * (1 + 1e-3) + 1e-9)
+    assert np.all(gaps <= OPTIONS.sample_period_s * 1.1 + 1e-9)
+    # The velocities are those of the positions (central differences, mid-segment).
+    middle = (gaps[:-1] < 0.06) & (gaps[1:] < 0.06)
+    central = (trajectory.positions[2:] - trajectory.positions[:-2]) / \
+        (gaps[:-1] + gaps[1:])[:, None]
+    assert np.allclose(central[middle], trajectory.velocities[1:-1][middle], atol=0.05)
+
+
+def test_trajectory_is_at_rest_at_both_ends_and_well_timed(table):
+    trajectory = table[3]
+    assert trajectory.times_s[0] == 0.0 and np.all(np.diff(trajectory.times_s) > 0)
+    assert np.all(trajectory.velocities[0] == 0.0) and np.all(trajectory.velocities[-1] == 0.0)
+    assert trajectory.duration_s == trajectory.times_s[-1]
+    # Every segment is rest to rest: the tool touches down and lifts off at rest.
+    for instant in (trajectory.cleaning_start_s, trajectory.cleaning_end_s):
+        assert np.all(trajectory.velocities[trajectory.times_s == instant] == 0.0)
+    assert trajectory.joint_names == ('shoulder_pan_joint', 'shoulder_lift_joint',
+                                      'elbow_joint', 'wrist_1_joint', 'wrist_2_joint',
+                                      'wrist_3_joint')
+
+
+def test_tool_keeps_its_speed_in_contact(table, reference_robot):
+    path, _, _, trajectory = table
+    tool = tool_in_world(reference_robot, trajectory.positions)
+    speed = np.linalg.norm(np.diff(tool, axis=0), axis=1) / np.diff(trajectory.times_s)
+    sweeping = np.diff(trajectory.contact_length_m) > 0
+    assert sweeping.sum() > 20
+    assert np.all(speed[sweeping] <= OPTIONS.cartesian_speed_mps * 1.05)
+    # ... and the contact length it reports is the path's, swept monotonically.
+    assert np.all(np.diff(trajectory.contact_length_m) >= 0)
+    assert np.isclose(trajectory.contact_length_m[-1], path.contact_length_m)
+    assert trajectory.contact_length_m[0] == 0.0
+    # The path's time model predicts the sweep (first to last contact) within 10 % (where
+    # the joints' limits do not bind: here 3 %; 12-19 % with the arm stretched, 5 cm
+    # farther away).
+    planned = cleaning_time_s(path, OPTIONS.cartesian_speed_mps, path.options)
+    swept = trajectory.cleaning_end_s - trajectory.cleaning_start_s
+    assert abs(swept - planned) <= 0.1 * planned
+
+
+def test_an_unreachable_waypoint_is_dropped_and_splits_its_strip(table, reference_robot):
+    path, seeds, _, _ = table
+    middle = path.strip_slices()[1]
+    far = (middle.start + middle.stop) // 2
+    positions = path.positions.copy()
+    positions[far] += [2.0, 0.0, 0.0]
+    moved = CoveragePath(positions, path.normals, path.strips, path.discs, path.options)
+    solution = solve_path_ik(reference_robot, POSE, LIFT_M, moved, seeds, OPTIONS)
+    assert not solution.reachable[far] and np.all(np.isnan(solution.q[far]))
+    assert solution.reachable[far - 1] and solution.reachable[far + 1]
+    trajectory = build_arm_trajectory(reference_robot, POSE, LIFT_M, moved, solution, STOWED,
+                                      OPTIONS)
+    assert far not in trajectory.waypoint_indices
+    kept = moved.subset(solution.reachable)
+    assert kept.strip_count == path.strip_count + 1
+    assert np.isclose(trajectory.contact_length_m[-1], kept.contact_length_m)
+    # Between its neighbours the tool leaves the surface: lifted over the dropped waypoint.
+    before, after = (trajectory.waypoint_times_s[np.searchsorted(trajectory.waypoint_indices,
+                                                                 w)] for w in (far - 1, far + 1))
+    between = (trajectory.times_s > before) & (trajectory.times_s < after)
+    heights = tool_in_world(reference_robot, trajectory.positions[between])[:, 2] - 0.75
+    assert heights.max() >= 0.8 * path.options.transfer_clearance_m
+
+
+def test_nothing_reachable_is_refused(table, reference_robot):
+    path = table[0]
+    nothing = PathSolution(np.full((len(path), 6), np.nan), np.zeros(len(path), dtype=bool))
+    with pytest.raises(InputError, match='no waypoint'):
+        build_arm_trajectory(reference_robot, POSE, LIFT_M, path, nothing, STOWED, OPTIONS)
+    with pytest.raises(InputError, match='seeds has shape'):
+        solve_path_ik(reference_robot, POSE, LIFT_M, path, np.zeros((2, 6)), OPTIONS)
+
+
+def test_joint_move_is_a_synchronised_trapezoid():
+    names = ('a', 'b')
+    start, goal = np.array([0.0, 1.0]), np.array([1.0, 1.5])
+    move = joint_move(names, start, goal, np.array([1.0, 1.0]), np.array([2.0, 2.0]), 0.05)
+    # Joint a leads: 1 rad at 1 rad/s and 2 rad/s^2 takes 1 / 1 + 1 / 2 = 1.5 s; b follows.
+    assert np.isclose(move.duration_s, 1.5)
+    assert np.allclose(move.positions[-1], goal) and np.allclose(move.positions[0], start)
+    assert np.all(move.velocities[0] == 0.0) and np.all(move.velocities[-1] == 0.0)
+    assert np.all(np.abs(move.velocities) <= [1.0 + 1e-9, 0.5 + 1e-9])
+    assert np.all(np.abs(move.accelerations) <= [2.0 + 1e-9, 1.0 + 1e-9])
+    assert np.all(np.diff(move.times_s) > 0) and np.all(np.diff(move.times_s) <= 0.0551)
+    assert np.all(move.contact_length_m == 0.0) and len(move.waypoint_indices) == 0
+    # Halfway in time, halfway there (symmetric profile).
+    assert np.allclose(move.position_at(0.75), start + 0.5 * (goal - start))
+    # Short: a triangle, 2 sqrt(0.1 / 2).
+    short = joint_move(('a',), [0.0], [0.1], [1.0], [2.0], 0.05)
+    assert np.isclose(short.duration_s, 2.0 * math.sqrt(0.05))
+    with pytest.raises(InputError, match='velocity_limits'):
+        joint_move(names, start, goal, [1.0], [2.0, 2.0], 0.05)
