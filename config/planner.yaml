@@ -71,6 +71,17 @@ planner_node:
       lift_levels: 11
       # fine-tuning rounds at most [0 .. 100]
       max_rounds: 8
+    coverage_path:
+      # width one pass of the tool cleans [m] [0.005 .. 1.0]
+      tool_width_m: 0.08
+      # share of the tool width neighbouring passes overlap [0.0 .. 0.9]
+      pass_overlap: 0.1
+      # spacing of tool waypoints along a pass [m] [0.001 .. 0.5]
+      waypoint_spacing_m: 0.02
+      # tool lifted off the surface along the normal between strips [m] [0.0 .. 0.5]
+      transfer_clearance_m: 0.05
+      # tool acceleration of the time model and the arm trajectories [m/s^2] [0.01 .. 10.0]
+      acceleration_mps2: 0.5
     planning:
       # fewest placements (NSGA-II runs per count) [1 .. 6]
       min_placements: 2

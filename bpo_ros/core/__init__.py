@@ -12,6 +12,8 @@ The ROS-free planning core of bpo_ros: one module per step of the method.
 - :mod:`optimization`: NSGA-II over sets of favoured placements.
 - :mod:`refinement`: local fine-tuning of the chosen placements and lift heights.
 - :mod:`verification`: IK check of a plan's claims.
+- :mod:`coverage_path`: raster passes over a placement's discs, and their cleaning time.
+- :mod:`trajectory`: IK of the coverage waypoints and the arm's joint trajectory (toppra).
 - :mod:`pipeline`: the whole plan (``plan``).
 - :mod:`config`: the one parameter table; :mod:`scenes`: synthetic fixtures.
 

@@ -11,6 +11,7 @@ and :func:`planner_options` turns the flat values into a validated
 from dataclasses import dataclass
 from pathlib import Path
 
+from bpo_ros.core.coverage_path import CoveragePathOptions
 from bpo_ros.core.errors import ConfigurationError
 from bpo_ros.core.optimization import NsgaOptions
 from bpo_ros.core.pipeline import PlannerOptions, SELECTION_POLICIES
@@ -88,6 +89,18 @@ PLANNER_PARAMETERS = (
     Parameter('refinement.steps', 1, 'fine-tuning moves per axis and side per round', 1, 10),
     Parameter('refinement.lift_levels', 11, 'lift positions tried over the travel', 1, 101),
     Parameter('refinement.max_rounds', 8, 'fine-tuning rounds at most', 0, 100),
+    # Coverage path: raster passes over each placement's discs, and their time model (the
+    # chosen plan's cleaning time; the execution sweeps the same path).
+    Parameter('coverage_path.tool_width_m', 0.08, 'width one pass of the tool cleans [m]',
+              0.005, 1.0),
+    Parameter('coverage_path.pass_overlap', 0.1, 'share of the tool width neighbouring '
+              'passes overlap', 0.0, 0.9),
+    Parameter('coverage_path.waypoint_spacing_m', 0.02, 'spacing of tool waypoints along '
+              'a pass [m]', 0.001, 0.5),
+    Parameter('coverage_path.transfer_clearance_m', 0.05, 'tool lifted off the surface '
+              'along the normal between strips [m]', 0.0, 0.5),
+    Parameter('coverage_path.acceleration_mps2', 0.5, 'tool acceleration of the time '
+              'model and the arm trajectories [m/s^2]', 0.01, 10.0),
     # The plan.
     Parameter('planning.min_placements', 2, 'fewest placements (NSGA-II runs per count)', 1, 6),
     Parameter('planning.max_placements', 4, 'most placements', 1, 6),
@@ -216,9 +229,12 @@ def planner_options(values: dict) -> PlannerOptions:
     planning = {name.split('.', 1)[1]: merged[name] for name in merged
                 if name.startswith('planning.')}
     lift = planning.pop('search_lift_m')
+    coverage_path = CoveragePathOptions(**{name.split('.', 1)[1]: merged[name]
+                                           for name in merged
+                                           if name.startswith('coverage_path.')})
     return PlannerOptions(surface=surface, placements=placements, optimization=optimization,
                           refinement=refinement, search_lift_m=None if lift < 0 else lift,
-                          **planning)
+                          coverage_path=coverage_path, **planning)
 
 
 def resolve_path(text: str) -> Path:

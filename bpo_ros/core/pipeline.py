@@ -11,6 +11,8 @@ from dataclasses import asdict, dataclass, field, fields, replace
 import math
 import time
 
+from bpo_ros.core.coverage_path import cleaning_time_s, CoveragePathOptions
+from bpo_ros.core.coverage_path import plan_coverage_path
 from bpo_ros.core.errors import ConfigurationError, InfeasibleRequestError, PlanningCancelled
 from bpo_ros.core.objectives import evaluate, PlacementProblem, TourCache
 from bpo_ros.core.optimization import nsga2, NsgaOptions
@@ -35,6 +37,9 @@ class PlannerOptions:
     placements: PlacementOptions = PlacementOptions()
     optimization: NsgaOptions = NsgaOptions()
     refinement: RefinementOptions = RefinementOptions()
+    #: Raster passes over each placement's discs: the chosen plan's cleaning time, and
+    #: the path the execution sweeps.
+    coverage_path: CoveragePathOptions = CoveragePathOptions()
     #: NSGA-II runs with m genes for m in [min_placements, max_placements].
     min_placements: int = 2
     max_placements: int = 4
@@ -79,7 +84,8 @@ class PlannerOptions:
     def from_mapping(cls, values: dict, source: str = 'options') -> 'PlannerOptions':
         """Build options from nested mappings (the YAML's layout); unknown keys refused."""
         sections = {'surface': SurfaceOptions, 'placements': PlacementOptions,
-                    'optimization': NsgaOptions, 'refinement': RefinementOptions}
+                    'optimization': NsgaOptions, 'refinement': RefinementOptions,
+                    'coverage_path': CoveragePathOptions}
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
@@ -137,9 +143,13 @@ class PlannedPlacement:
     disc_indices: np.ndarray
     manipulability: float
     tour_length_m: float
+    #: In the chosen plan: the coverage path's sweep time (coverage_path.cleaning_time_s);
+    #: in front members: the tour over the arm's speed.
     cleaning_time_s: float
     #: (n, 6) arm joints per disc from IK (NaN rows: not verified); None if not verified.
     joint_solutions: np.ndarray | None = None
+    #: Contact length of the coverage path over the discs [m]; None in front members.
+    path_length_m: float | None = None
 
 
 @dataclass
@@ -186,6 +196,7 @@ class PlanningResult:
                 'yaw_deg': round(math.degrees(float(p.pose[2])), 1),
                 'lift_m': round(p.lift_m, 3), 'discs': int(len(p.disc_indices)),
                 'tour_length_m': round(p.tour_length_m, 2),
+                'path_length_m': None if p.path_length_m is None else round(p.path_length_m, 2),
                 'cleaning_time_s': round(p.cleaning_time_s, 1)} for p in plan.placements],
             'front_size': len(self.front),
             'counts': self.stats,
@@ -371,6 +382,15 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
                             manipulability=refined.manipulability)
     final, rows = _plan_of_set(final_problem, TourCache(final_problem, polish=True),
                                np.arange(len(refined.poses)), refined.lifts_m)
+    # The chosen plan is timed by the path the execution will sweep (raster passes with
+    # lifted transfers), not by the search's tour through the disc centres.
+    for placement in final.placements:
+        path = plan_coverage_path(discs.centres, discs.normals, float(discs.radii.max()),
+                                  placement.disc_indices, options.coverage_path)
+        placement.path_length_m = path.contact_length_m
+        placement.cleaning_time_s = cleaning_time_s(path, robot.arm_cartesian_speed_mps,
+                                                    options.coverage_path)
+    final.time_s = sum(p.cleaning_time_s for p in final.placements) + final.driving_time_s
 
     if options.verify_with_ik:
         enter('ik_verification')
