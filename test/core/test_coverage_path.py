@@ -1,12 +1,15 @@
-"""Raster coverage paths against geometry computed here; the time model by hand."""
+"""Raster coverage paths against geometry computed here; the time model by hand; the planner."""
 
 import math
 
+from bpo_ros.core.config import planner_options
 from bpo_ros.core.coverage_path import cleaning_time_s, CoveragePath, CoveragePathOptions
 from bpo_ros.core.coverage_path import plan_coverage_path
 from bpo_ros.core.errors import ConfigurationError, InputError
+from bpo_ros.core.pipeline import plan, PlannerOptions
 import numpy as np
 import pytest
+import yaml
 
 RADIUS_M = 0.04
 PITCH_M = RADIUS_M * math.sqrt(2.0)
@@ -287,3 +290,33 @@ def test_options_out_of_range_are_named(name, value):
 def test_pass_spacing_is_the_tool_width_less_the_overlap():
     assert np.isclose(CoveragePathOptions(tool_width_m=0.1, pass_overlap=0.25).pass_spacing_m,
                       0.075)
+
+
+def test_the_planner_times_its_plan_with_the_coverage_path(reference_robot, coarse_map):
+    rng = np.random.default_rng(0)
+    xs, ys = np.meshgrid(np.arange(-0.4, 0.4, 0.01), np.arange(-0.25, 0.25, 0.01))
+    cloud = np.column_stack([xs.ravel(), ys.ravel(), 0.75 + rng.normal(0, 0.002, xs.size)])
+    values = {'optimization.population_size': 12, 'optimization.generations': 8,
+              'placements.step_x_m': 0.1, 'placements.step_y_m': 0.1,
+              'placements.region': [-1.3, -1.1, 1.3, 1.1], 'planning.min_placements': 1,
+              'planning.max_placements': 2, 'coverage_path.tool_width_m': 0.1,
+              'coverage_path.acceleration_mps2': 0.8}
+    options = planner_options(values)
+    assert options.coverage_path == CoveragePathOptions(tool_width_m=0.1,
+                                                        acceleration_mps2=0.8)
+    result = plan(cloud, reference_robot, coarse_map, options, seed=2)
+    discs = result.discs
+    for placement in result.plan.placements:
+        path = plan_coverage_path(discs.centres, discs.normals, RADIUS_M,
+                                  placement.disc_indices, options.coverage_path)
+        assert placement.path_length_m == pytest.approx(path.contact_length_m)
+        assert placement.cleaning_time_s == pytest.approx(cleaning_time_s(
+            path, reference_robot.arm_cartesian_speed_mps, options.coverage_path))
+        assert placement.path_length_m > 0.0
+    assert result.plan.time_s == pytest.approx(
+        sum(p.cleaning_time_s for p in result.plan.placements) + result.plan.driving_time_s)
+    # The options travel with the plan: the execution reads the same section back.
+    carried = yaml.safe_load(result.provenance['options_yaml'])['coverage_path']
+    assert CoveragePathOptions(**carried) == options.coverage_path
+    assert PlannerOptions.from_mapping(
+        yaml.safe_load(result.provenance['options_yaml'])).coverage_path == options.coverage_path
