@@ -383,6 +383,9 @@ class PlannerNode(Node):
         if error is None and self._stopping.is_set():
             error = PlanningCancelled('planner_node is shutting down; the plan is not '
                                       'published')
+        elif isinstance(error, PlanningCancelled) and self._stopping.is_set():
+            error = PlanningCancelled(f'planner_node is shutting down; the planning was '
+                                      f'cancelled ({error})')
         if error is None:
             try:
                 self._fill(result, response)

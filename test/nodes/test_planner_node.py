@@ -48,7 +48,8 @@ def table_points():
 @pytest.fixture(scope='module')
 def planner(tmp_path_factory):
     folder = tmp_path_factory.mktemp('planner')
-    (folder / 'quick.yaml').write_text(QUICK)
+    # The plan is kept in a data directory of the test's own, not in ~/.cache.
+    (folder / 'quick.yaml').write_text(QUICK + f"    data_directory: '{folder}'\n")
     node = NodeProcess('bpo_ros.nodes.planner', [ROOT / 'config' / 'planner.yaml',
                                                  folder / 'quick.yaml'], folder / 'node.log')
     yield node

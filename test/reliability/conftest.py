@@ -71,11 +71,11 @@ def table_points(offset=(0.0, 0.0, 0.0)):
     return points + np.asarray(offset)
 
 
-def start_planner(folder, generations=12, extra='', env=None):
+def start_planner(folder, generations=12, extra='', env=None, data=True):
     """Start planner_node with the quick settings; its data directory is folder/data."""
     (folder / 'data').mkdir(exist_ok=True)
     (folder / 'quick.yaml').write_text(
-        QUICK.format(data=folder / 'data', generations=generations) + extra)
+        QUICK.format(data=folder / 'data' if data else '', generations=generations) + extra)
     return PlannerProcess([ROOT / 'config' / 'planner.yaml', folder / 'quick.yaml'],
                           folder / f'node-{time.monotonic_ns()}.log', env=env)
 
