@@ -84,14 +84,17 @@ def main(argv=None):
             placements = result['placements']
             covered = execution['cleaned_discs'] + len(execution['not_cleaned_disc_indices'])
             cpu = result['usage']['processes'].get('execution_node', {})
+            times = [(p['planned_cleaning_time_s'], p['simulated_cleaning_time_s'])
+                     for p in placements]
             print(f'{scene} seed {seed}: code {execution["error_code"]}  path coverage per '
                   f'placement {[round(100 * p["path_coverage"], 1) for p in placements]} %  '
                   f'discs cleaned {execution["cleaned_discs"]}/{covered} (swept, ground truth '
                   f'{execution["swept_discs_ground_truth"]})  cleaning s planned/sim '
-                  f'{[(p["planned_cleaning_time_s"], p["simulated_cleaning_time_s"]) for p in placements]}  '
-                  f'reached error cm {[round(100 * p["reached_error_m"], 1) for p in placements]}  '
+                  f'{times}  reached error cm '
+                  f'{[round(100 * p["reached_error_m"], 1) for p in placements]}  '
                   f'execution_node CPU {100 * cpu.get("cpu_share", float("nan")):.0f} % '
-                  f'RSS {cpu.get("peak_rss_mb", float("nan")):.0f} MB  wall {result["wall_s"]:.0f} s',
+                  f'RSS {cpu.get("peak_rss_mb", float("nan")):.0f} MB  '
+                  f'wall {result["wall_s"]:.0f} s',
                   flush=True)
     print('\nmedians per scene')
     table = {}

@@ -10,7 +10,6 @@ node's resident memory after request 10 and after the last one.
 
 import argparse
 import json
-import os
 from pathlib import Path
 import signal
 import statistics
@@ -19,6 +18,7 @@ import sys
 import time
 
 from bpo_interfaces.srv import ComputeBasePlacements
+from bpo_ros.cli.ros_domain import claim_domain
 from bpo_ros.core.scenes import washbasin
 from bpo_ros.nodes.conversions import points_to_cloud
 import rclpy
@@ -40,8 +40,7 @@ def main(argv=None):
     parser.add_argument('--json', type=Path,
                         default=Path(__file__).parent / 'results' / 'planner_node.json')
     arguments = parser.parse_args(argv)
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    os.environ.setdefault('ROS_DOMAIN_ID', '48')
+    claim_domain(50, 101)           # loopback only, a domain of this run's own
     node = subprocess.Popen(
         [sys.executable, '-m', 'bpo_ros.nodes.planner', '--ros-args',
          '--params-file', str(ROOT / 'config' / 'planner.yaml'),

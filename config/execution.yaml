@@ -18,7 +18,7 @@ execution_node:
     # a trajectory must end within its duration + this + 10 % [s] [0.0 .. 600.0]
     goal_time_margin_s: 2.0
     # longest delay between sending a trajectory and the controller starting it (clock time; tracking compares with the best instant of this window) [s] [0.001 .. 10.0]
-    start_latency_s: 0.5
+    start_latency_s: 1.0
     # longest silence of joint_states while moving [s] [0.01 .. 60.0]
     joint_states_timeout_s: 0.5
     # longest silence of odometry while driving [s] [0.01 .. 60.0]
@@ -44,7 +44,7 @@ execution_node:
       # spacing of trajectory points [s] (the controller interpolates between them with their velocities) [0.005 .. 1.0]
       sample_period_s: 0.1
       # largest joint error while following (0 = unchecked) [rad] [0.0 .. 3.2]
-      path_tolerance_rad: 0.15
+      path_tolerance_rad: 0.3
       # largest joint error at the end [rad] [0.0001 .. 1.0]
       goal_tolerance_rad: 0.02
       # arm joints while the base drives [rad]; [] = leave the arm as it is

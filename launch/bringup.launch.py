@@ -1,6 +1,7 @@
 """
-Bring up bpo_ros on a ROS 2 Jazzy install: planner_node, execution_node and (optionally)
-sim_robot, with the parameter files of this package.
+Bring up bpo_ros on a ROS 2 Jazzy install: planner, execution and (optionally) sim robot.
+
+planner_node, execution_node and sim_robot, with the parameter files of this package.
 
     ros2 launch bpo_ros bringup.launch.py                 # against a real robot
     ros2 launch bpo_ros bringup.launch.py sim:=true       # against the simulated robot

@@ -1,40 +1,14 @@
 """Test-session setup: keep ROS traffic on loopback, in a DDS domain of this session's own."""
 
-import fcntl
-import os
 from pathlib import Path
-import tempfile
 
+from bpo_ros.cli.ros_domain import claim_domain
 import pytest
-
-_DOMAIN_LOCKS = Path(tempfile.gettempdir()) / 'bpo_ros_test_domains'
-_lock = None
-
-
-def _claim_domain() -> int:
-    """
-    Take the first free ROS domain in 50..101.
-
-    scripts/env.bash gives shells domains 1..49; ids above 101 overlap Linux's ephemeral
-    ports. A lock file per domain keeps two test sessions on one machine apart.
-    """
-    global _lock
-    _DOMAIN_LOCKS.mkdir(exist_ok=True)
-    for domain in range(50, 102):
-        stream = open(_DOMAIN_LOCKS / f'{domain}.lock', 'w')
-        try:
-            fcntl.flock(stream, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            stream.close()
-            continue
-        _lock = stream   # held (and the domain ours) until this process exits
-        return domain
-    raise RuntimeError(f'no free ROS domain: every lock in {_DOMAIN_LOCKS} is held')
 
 
 def pytest_configure(config):
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ['ROS_DOMAIN_ID'] = str(_claim_domain())
+    # Loopback only, and a domain of this session's own (50..101; shells take 1..49).
+    claim_domain(50, 101)
 
 
 @pytest.fixture(scope='session')

@@ -370,7 +370,8 @@ def report(plan, result, observer: Observer, robot, output: Path, wall_s: float,
             'correction_moves': int(placement.correction_moves)})
         print(f'{k:2d}   {planned[0]:6.3f} {planned[1]:6.3f} {math.degrees(planned[2]):6.1f}'
               f'      {100 * distance:5.1f} / {yaw:4.1f}        '
-              f'{len(placement.cleaned_disc_indices):4d} / {len(placement.planned_disc_indices):4d}'
+              f'{len(placement.cleaned_disc_indices):4d} / '
+              f'{len(placement.planned_disc_indices):4d}'
               f'            {100 * placement.path_coverage:5.1f} %   '
               f'{placement.planned_cleaning_time:6.1f} / {placement.cleaning_time:6.1f}')
     cleaned = len(result.cleaned_disc_indices)

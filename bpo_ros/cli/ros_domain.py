@@ -17,14 +17,37 @@ _LOCKS = Path(tempfile.gettempdir()) / 'bpo_ros_test_domains'
 _held = []
 
 
+def domains_in_use() -> set[int]:
+    """
+    Domains of the live processes of this machine (their ROS_DOMAIN_ID), where readable.
+
+    A node orphaned by a killed run keeps its domain after the run's lock is gone; a new
+    run in that domain would talk to it.
+    """
+    used = set()
+    for environ in Path('/proc').glob('[0-9]*/environ'):
+        try:
+            for entry in environ.read_bytes().split(b'\0'):
+                if entry.startswith(b'ROS_DOMAIN_ID='):
+                    used.add(int(entry.split(b'=', 1)[1] or -1))
+        except (OSError, ValueError):
+            continue
+    return used
+
+
 def claim_domain(first: int = 50, last: int = 101) -> int:
     """
     Take the first free domain in [first, last], set it (and loopback discovery) in os.environ.
 
+    Free: no other run holds its lock and no live process has it in its environment.
+
     :raises RuntimeError: every domain of the range is taken.
     """
     _LOCKS.mkdir(exist_ok=True)
+    busy = domains_in_use()
     for domain in range(first, last + 1):
+        if domain in busy:
+            continue
         stream = open(_LOCKS / f'{domain}.lock', 'w')
         try:
             fcntl.flock(stream, fcntl.LOCK_EX | fcntl.LOCK_NB)

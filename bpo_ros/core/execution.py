@@ -35,7 +35,6 @@ from bpo_ros.core.errors import InvalidPlanError, JointStatesTimeout, OdometryTi
 from bpo_ros.core.errors import PlacementCollisionError, RelocalizationFailed
 from bpo_ros.core.errors import RobotMismatchError, UnknownJointsError
 from bpo_ros.core.placements import polygons_overlap, transform_polygon, validate_keep_out
-from bpo_ros.core.reachability import world_T_base
 from bpo_ros.core.trajectory import ArmTrajectory, build_arm_trajectory, joint_move
 from bpo_ros.core.trajectory import solve_path_ik, TrajectoryOptions
 import numpy as np
@@ -60,7 +59,7 @@ class Clock(ABC):
 
     @abstractmethod
     def now(self) -> float:
-        """Current time [s]."""
+        """Return the current time [s]."""
 
     @abstractmethod
     def sleep_until(self, time_s: float) -> None:
@@ -179,7 +178,7 @@ class ExecutablePlan:
 
 def executable_plan(result, robot_hash: str, options=None) -> ExecutablePlan:
     """
-    The chosen plan of a planning result (:func:`bpo_ros.core.pipeline.plan`), to execute.
+    Make the chosen plan of a planning result (:func:`bpo_ros.core.pipeline.plan`) executable.
 
     :param options: the PlannerOptions it was made with (their coverage-path options are
         the execution's); None = the defaults.
@@ -220,14 +219,14 @@ class ExecutionOptions:
     redrive_distance_m: float = 0.05
     redrive_yaw_rad: float = 0.087
     #: Largest joint error while following (0 = unchecked) and at the end of a trajectory.
-    arm_path_tolerance_rad: float = 0.15
+    arm_path_tolerance_rad: float = 0.3
     arm_goal_tolerance_rad: float = 0.02
     lift_path_tolerance_m: float = 0.0
     lift_goal_tolerance_m: float = 0.005
     #: A trajectory must end within its duration + this + 10 % of its duration.
     goal_time_margin_s: float = 2.0
     #: Longest delay between sending a trajectory and the controller starting it.
-    start_latency_s: float = 0.5
+    start_latency_s: float = 1.0
     lift_speed_mps: float = 0.1
     lift_acceleration_mps2: float = 0.2
     #: Arm joints while the base drives [rad] (empty = leave the arm where it is).
@@ -269,7 +268,7 @@ class PlacementReport:
 
     @property
     def path_coverage(self) -> float:
-        """Executed over planned coverage-path length, before re-partition [0..1]."""
+        """Share of the planned coverage-path length executed, before re-partition [0..1]."""
         if self.planned_path_length_m <= 0.0:
             return 1.0
         return min(1.0, self.executed_path_length_m / self.planned_path_length_m)
@@ -287,7 +286,7 @@ class ExecutionReport:
 
     @property
     def path_coverage(self) -> float:
-        """Executed over planned path length, all placements, before re-partition [0..1]."""
+        """Share of the planned path length executed, all placements, before re-partition."""
         planned = sum(p.planned_path_length_m for p in self.placements)
         executed = sum(min(p.executed_path_length_m, p.planned_path_length_m)
                        for p in self.placements)
@@ -444,9 +443,9 @@ class Execution:
                                              f'{sorted(sample.positions)}')
                 return np.array([sample.positions[n] for n in names], dtype=float)
             if clock.now() >= deadline:
-                raise JointStatesTimeout(
-                    f'no joint_states within {timeout_s} s'
-                    + ('' if sample is None else f' (the last is {clock.now() - sample.stamp_s:.2f} s old)'))
+                age = '' if sample is None else \
+                    f' (the last is {clock.now() - sample.stamp_s:.2f} s old)'
+                raise JointStatesTimeout(f'no joint_states within {timeout_s} s{age}')
             self._tick(clock.now() + self.options.control_period_s)
 
     def _base_estimate(self) -> np.ndarray:
@@ -464,7 +463,7 @@ class Execution:
     # -- stages ---------------------------------------------------------------------------
 
     def _relocalise(self) -> np.ndarray:
-        """A fresh fix of the base; from then on odometry is read relative to it."""
+        """Get a fresh fix of the base; from then on odometry is read relative to it."""
         self._notify(STAGE_RELOCALIZING)
         options, clock = self.options, self.io.clock
         if self.io.localiser is None:
@@ -710,7 +709,7 @@ class Execution:
         return cleaned
 
     def _planned_path(self, task: PlacementTask) -> tuple[float, float]:
-        """The planner's path length and cleaning time of a placement (recomputed if absent)."""
+        """Return the planner's path length and cleaning time of a placement (or compute)."""
         if task.path_length_m > 0:
             return task.path_length_m, task.cleaning_time_s
         if not len(task.disc_indices):
@@ -747,7 +746,7 @@ class Execution:
 
     def _correct(self, report: PlacementReport, lift_m: float, remaining: np.ndarray,
                  reached: np.ndarray) -> np.ndarray:
-        """The paper's local base search for discs no later placement reaches."""
+        """Search locally around the base (the paper's) for discs no later placement reaches."""
         pose = reached
         for _ in range(self.options.correction_rounds):
             if not len(remaining):
@@ -838,7 +837,7 @@ class Execution:
 
 
 def _hold_trajectory(names, q: np.ndarray) -> ArmTrajectory:
-    """A one-segment trajectory to where the joints are now: the controller holds."""
+    """Make a one-segment trajectory to where the joints are now: the controller holds."""
     q = np.asarray(q, float)
     return ArmTrajectory(
         joint_names=tuple(names), times_s=np.array([0.0, 0.1]), positions=np.stack([q, q]),

@@ -28,7 +28,7 @@ EXECUTION_PARAMETERS = ParameterTable('execution_node', (
               read_only=True),
     Parameter('goal_time_margin_s', 2.0, 'a trajectory must end within its duration + '
               'this + 10 % [s]', 0.0, 600.0),
-    Parameter('start_latency_s', 0.5, 'longest delay between sending a trajectory and the '
+    Parameter('start_latency_s', 1.0, 'longest delay between sending a trajectory and the '
               'controller starting it (clock time; tracking compares with the best instant '
               'of this window) [s]', 0.001, 10.0),
     Parameter('joint_states_timeout_s', 0.5, 'longest silence of joint_states while '
@@ -56,7 +56,7 @@ EXECUTION_PARAMETERS = ParameterTable('execution_node', (
               "0 = the robot's arm_cartesian_speed_mps", 0.0, 2.0),
     Parameter('arm.sample_period_s', 0.1, 'spacing of trajectory points [s] (the controller '
               'interpolates between them with their velocities)', 0.005, 1.0),
-    Parameter('arm.path_tolerance_rad', 0.15, 'largest joint error while following (0 = '
+    Parameter('arm.path_tolerance_rad', 0.3, 'largest joint error while following (0 = '
               'unchecked) [rad]', 0.0, 3.2),
     Parameter('arm.goal_tolerance_rad', 0.02, 'largest joint error at the end [rad]',
               0.0001, 1.0),

@@ -122,9 +122,9 @@ class ParameterTable:
                 if name != 'use_sim_time'}
 
     def file_text(self, header: list[str]) -> str:
-        """The table as a ROS parameter file with every default (``header``: comment lines)."""
-        lines = [f'# {line}'.rstrip() for line in header] + [f'{self.node}:',
-                                                            '  ros__parameters:']
+        """Write the table as a ROS parameter file with every default (``header``: comments)."""
+        lines = [f'# {line}'.rstrip() for line in header]
+        lines += [f'{self.node}:', '  ros__parameters:']
         section, done = None, set()
         for spec in self.parameters:
             group, _, key = spec.name.rpartition('.')

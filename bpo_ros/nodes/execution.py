@@ -27,6 +27,7 @@ import traceback
 
 from bpo_interfaces.action import ExecuteBasePlacements
 from bpo_interfaces.msg import PlacementPlan
+from bpo_ros.core.config import resolve_path
 from bpo_ros.core.errors import ArmFailed, BpoError, ConfigurationError, ControllerTimeout
 from bpo_ros.core.errors import DriveFailed, ExecutionCancelled, InvalidPlanError
 from bpo_ros.core.errors import JointStatesTimeout, OdometryTimeout, PlacementCollisionError
@@ -35,8 +36,7 @@ from bpo_ros.core.errors import RobotDescriptionError, RobotMismatchError, Unkno
 from bpo_ros.core.execution import BaseDriver, Clock, ClockStalled, Execution
 from bpo_ros.core.execution import JointController, JointStateSample, JointStateSource
 from bpo_ros.core.execution import Localiser, PoseFix, PoseSample, RobotInterfaces
-from bpo_ros.core.execution_config import EXECUTION_PARAMETERS, execution_options
-from bpo_ros.core.config import resolve_path
+from bpo_ros.core.execution_config import execution_options, EXECUTION_PARAMETERS
 from bpo_ros.core.reachability import default_map_path, ReachabilityMap
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 from bpo_ros.nodes.conversions import execution_result, message_to_executable_plan, pose_yaw
@@ -116,7 +116,7 @@ class _Latest:
         self._lock = threading.Lock()
         self._value = None
 
-    def set(self, value):
+    def put(self, value):
         with self._lock:
             self._value = value
 
@@ -134,7 +134,7 @@ class _RosBase(BaseDriver):
                                  callback_group=group)
 
     def _on_odometry(self, message: Odometry):
-        self._odometry.set(PoseSample(_seconds(message.header.stamp),
+        self._odometry.put(PoseSample(_seconds(message.header.stamp),
                                       np.array(pose_yaw(message.pose.pose))))
 
     def command(self, linear_mps: float, angular_radps: float) -> None:
@@ -160,7 +160,7 @@ class _RosLocaliser(Localiser):
 
     def _on_fix(self, message: PoseWithCovarianceStamped):
         covariance = np.asarray(message.pose.covariance, float)
-        self._fix.set(PoseFix(_seconds(message.header.stamp),
+        self._fix.put(PoseFix(_seconds(message.header.stamp),
                               np.array(pose_yaw(message.pose.pose)),
                               std_xy_m=math.sqrt(max(covariance[0], covariance[7], 0.0)),
                               std_yaw_rad=math.sqrt(max(covariance[35], 0.0))))
@@ -197,7 +197,7 @@ class _RosJointStates(JointStateSource):
                                  callback_group=group)
 
     def _on_joint_states(self, message: JointState):
-        self._latest.set(JointStateSample(_seconds(message.header.stamp),
+        self._latest.put(JointStateSample(_seconds(message.header.stamp),
                                           dict(zip(message.name, message.position))))
 
     def latest(self) -> JointStateSample | None:
@@ -234,7 +234,7 @@ class ExecutionNode(Node):
             if values['localization.pose_topic'] else None)
         self._busy = threading.Lock()
         self._latest_plan = _Latest()
-        self.create_subscription(PlacementPlan, 'placement_plan', self._latest_plan.set,
+        self.create_subscription(PlacementPlan, 'placement_plan', self._latest_plan.put,
                                  LATCHED, callback_group=inputs)
         self._summary_publisher = self.create_publisher(String, '~/summary', LATCHED)
         self._action_server = ActionServer(
@@ -326,7 +326,7 @@ class ExecutionNode(Node):
 
 
 def _summary(report, result) -> dict:
-    """The figures a person wants from ``ros2 topic echo /execution_node/summary``."""
+    """Sum up what a person wants from ``ros2 topic echo /execution_node/summary``."""
     return {
         'error_code': int(result.error_code), 'error_msg': result.error_msg,
         'path_coverage': round(report.path_coverage, 4),

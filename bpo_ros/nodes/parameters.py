@@ -6,7 +6,7 @@ from rcl_interfaces.msg import ParameterType
 
 
 def descriptor(spec) -> ParameterDescriptor:
-    """A ParameterDescriptor (type, description, range, read-only) for one table entry."""
+    """Build the ParameterDescriptor (type, description, range, read-only) of a table entry."""
     result = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
     default = spec.default
     if isinstance(default, bool):

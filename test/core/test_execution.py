@@ -65,6 +65,8 @@ class World:
         self.fix_due = None
         self.fixes = []
         self.jump = 0.0
+        #: (time, true base pose, joints) every 5th step: what the robot really did.
+        self.history = []
 
     def advance(self, until_s):
         while self.time_s < until_s - 1e-12:
@@ -80,6 +82,8 @@ class World:
                     continue
                 at = min(self.time_s - started, trajectory.duration_s)
                 self.joints.update(zip(trajectory.joint_names, trajectory.position_at(at)))
+            if round(self.time_s / self.step_s) % 5 == 0:
+                self.history.append((self.time_s, self.pose.copy(), dict(self.joints)))
             if self.fix_due is not None and self.time_s >= self.fix_due:
                 sign = (-1) ** len(self.fixes)
                 self.fixes.append(PoseFix(self.time_s, self.pose + self.bias +
@@ -196,7 +200,7 @@ def test_the_stow_configuration_is_collision_free_and_over_the_base(reference_ro
 
 
 def test_a_plan_executes_and_every_covered_disc_is_cleaned(table_plan, reference_robot,
-                                                          coarse_map):
+                                                           coarse_map):
     world = World(reference_robot, start_pose(table_plan))
     feedback = []
     execution, execute = run(table_plan, reference_robot, coarse_map, world,
@@ -244,11 +248,19 @@ def test_lost_discs_move_to_a_later_placement(table_plan, reference_robot, coars
 
 def test_a_localisation_bias_is_recovered_by_the_later_placement_and_the_correction(
         table_plan, reference_robot, coarse_map):
-    world = World(reference_robot, start_pose(table_plan))
-    world.bias = np.array([0.0, 0.06, 0.0])        # the base parks 6 cm off every time
-    _, execute = run(table_plan, reference_robot, coarse_map, world)
-    report = execute()
-    assert len(report.cleaned) >= 0.95 * len(report.planned)
+    from dataclasses import replace
+    cleaned = {}
+    for rounds in (0, 2):
+        world = World(reference_robot, start_pose(table_plan))
+        world.bias = np.array([0.0, 0.06, 0.0])        # the base parks 6 cm off every time
+        _, execute = run(table_plan, reference_robot, coarse_map, world,
+                         replace(OPTIONS, correction_rounds=rounds))
+        report = execute()
+        cleaned[rounds] = len(report.cleaned)
+        moves = sum(p.correction_moves for p in report.placements)
+        assert moves == 0 if rounds == 0 else moves >= 1
+    # Without the local search a few discs are given up; with it, none.
+    assert cleaned[0] < cleaned[2] == len(report.planned)
 
 
 def test_cancel_stops_the_base_and_holds_the_arm(table_plan, reference_robot, coarse_map):
@@ -260,6 +272,40 @@ def test_cancel_stops_the_base_and_holds_the_arm(table_plan, reference_robot, co
     hold = world.sent['arm'][-1]
     here = np.array([world.joints[n] for n in hold.joint_names])
     assert np.allclose(hold.positions, here) and np.all(hold.velocities == 0.0)
+
+
+def test_a_cancel_mid_cleaning_reports_only_what_the_tool_swept(table_plan, reference_robot,
+                                                                coarse_map):
+    from bpo_ros.core.reachability import world_T_base
+    robot = reference_robot
+    world = World(robot, start_pose(table_plan))
+    state = {'cleaning': 0}
+
+    def feedback(index, stage, progress, coverage, pose):
+        if stage == 'cleaning' and progress >= 0.5:
+            state['cleaning'] += 1
+    execution = Execution(robot, coarse_map, table_plan, interfaces(world, robot), OPTIONS,
+                          feedback=feedback, cancelled=lambda: state['cleaning'] > 0)
+    with pytest.raises(ExecutionCancelled):
+        execution.run()
+    first = execution.report.placements[0]
+    planned = set(first.planned_discs.tolist())
+    cleaned = set(first.cleaned_discs.tolist())
+    assert cleaned and cleaned < planned
+    assert 0.2 < first.path_coverage < 0.9
+    # Oracle: the tool positions the fake robot really had (its joints, forward kinematics
+    # at its true pose) pass within a disc radius of every disc reported clean.
+    tool = []
+    for _, pose, joints in world.history:
+        q = robot.configuration(np.array([joints[n] for n in robot.arm_joints]),
+                                joints[robot.lift_joint])
+        world_T = world_T_base(pose[None])[0]
+        tip = robot.frame_pose(q, robot.tool_link)[:3, 3]
+        tool.append(world_T[:3, :3] @ tip + world_T[:3, 3])
+    tool = np.array(tool)
+    for disc in cleaned:
+        gap = np.min(np.linalg.norm(tool - table_plan.centres[disc], axis=1))
+        assert gap <= table_plan.radius_m, (disc, gap)
 
 
 @pytest.mark.parametrize('fault, error', [

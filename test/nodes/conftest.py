@@ -51,12 +51,13 @@ class Client:
         self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self._stopping = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
     def _spin(self):
         try:
-            while rclpy.ok(context=self.context):
+            while not self._stopping.is_set() and rclpy.ok(context=self.context):
                 self.executor.spin_once(timeout_sec=0.05)
         except ExternalShutdownException:
             pass      # close() shut the context down
@@ -69,9 +70,12 @@ class Client:
         return future.result()
 
     def close(self):
+        # Stop spinning before anything is destroyed: a wait set made on a context being
+        # shut down raises in the spinning thread.
+        self._stopping.set()
+        self._thread.join(timeout=5)
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
-        self._thread.join(timeout=5)
 
 
 @pytest.fixture

@@ -130,7 +130,7 @@ def washbasin_plan(planner, robot):
 
 
 def small_plan(plan, discs=12, lift_offset=0.0):
-    """The first placement of a plan with a few of its discs: quick to execute."""
+    """Keep the first placement of a plan with a few of its discs: quick to execute."""
     small = copy.deepcopy(plan)
     first = small.placements[0]
     first.disc_indices = list(first.disc_indices)[:discs]
@@ -141,7 +141,7 @@ def small_plan(plan, discs=12, lift_offset=0.0):
 
 
 def commanded_to_rest(robot, after: float) -> bool:
-    """The last twist commanded after ``after`` (monotonic time) is zero."""
+    """Tell whether the last twist commanded after ``after`` (monotonic time) is zero."""
     deadline = time.monotonic() + 2.0
     while time.monotonic() < deadline:
         late = [m for t, m in robot.watch.twists if t >= after]
