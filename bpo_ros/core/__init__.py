@@ -15,6 +15,8 @@ The ROS-free planning core of bpo_ros: one module per step of the method.
 - :mod:`coverage_path`: raster passes over a placement's discs, and their cleaning time.
 - :mod:`trajectory`: IK of the coverage waypoints and the arm's joint trajectory (toppra).
 - :mod:`pipeline`: the whole plan (``plan``).
+- :mod:`base_control`: the base's pose controller (turn, straight drive, turn).
+- :mod:`simulation`: the simulated robot's physics: base, joint controllers, localisation.
 - :mod:`config`: the one parameter table; :mod:`scenes`: synthetic fixtures.
 
 Transform convention, everywhere: ``a_T_b`` is the 4x4 pose of frame b expressed in

@@ -37,13 +37,15 @@ def arc(pose, v_mps: float, w_radps: float, dt_s: float) -> tuple[float, float, 
     """
     Move a pose along the exact arc of a constant twist for ``dt_s``.
 
-    The chord of the arc has length ``2 (v / w) sin(w dt / 2)`` and points along the mean
-    heading; written with ``sinc`` it needs no special case for straight motion.
+    The chord of the arc has length ``2 (v / w) sin(w dt / 2) = v dt sinc(w dt / 2)`` and
+    points along the mean heading.
     """
     x, y, yaw = pose
     turn = w_radps * dt_s
-    chord = v_mps * dt_s * np.sinc(turn / (2.0 * math.pi))
-    heading = yaw + 0.5 * turn
+    half = 0.5 * turn
+    sinc = math.sin(half) / half if half != 0.0 else 1.0
+    chord = v_mps * dt_s * sinc
+    heading = yaw + half
     return x + chord * math.cos(heading), y + chord * math.sin(heading), wrap_angle(yaw + turn)
 
 

@@ -25,9 +25,10 @@ def angle_difference(a_rad, b_rad):
 # -- base ------------------------------------------------------------------------------
 
 @pytest.mark.parametrize('dt_s', [0.01, 0.05, 0.2])
-def test_a_constant_twist_follows_its_circle_exactly(dt_s):
+@pytest.mark.parametrize('w', [0.5, -1.3, 0.002])      # the last one nearly straight
+def test_a_constant_twist_follows_its_circle_exactly(dt_s, w):
     x0, y0, yaw0 = 1.0, -2.0, 0.7
-    v, w, t = 0.4, 0.5, 4.0
+    v, t = 0.4, 4.0
     sim = DiffDriveSim((x0, y0, yaw0), INSTANT)
     run(sim, v, w, t, dt_s)
     radius = v / w
