@@ -62,6 +62,8 @@ START_TIME_S = 1.0
 STOWED_ARM_RAD = [0.0, -0.5236, -2.618, -1.5708, 1.5708, 0.0]
 #: Stepping further behind wall time than this [s] is given up, not caught up in a burst.
 MAX_LAG_S = 0.1
+#: Wall time over which the real-time factor achieved is checked (and a shortfall logged) [s].
+LAG_WINDOW_S = 10.0
 #: Twist below which the base counts as at rest (no periodic localisation fixes).
 AT_REST = 1e-6
 
@@ -356,17 +358,26 @@ class SimRobotNode(Node):
 
     def _run(self) -> None:
         step_s = self._values['step_period_s']
-        wall_per_step_s = step_s / self._values['real_time_factor']
+        rate = self._values['real_time_factor']
+        wall_per_step_s = step_s / rate
         reference_wall_s, steps = time.monotonic(), 0
+        window_wall_s, window_sim_s = reference_wall_s, self._time_s
         while not self._stop.is_set():
-            delay_s = reference_wall_s + steps * wall_per_step_s - time.monotonic()
+            now_wall_s = time.monotonic()
+            delay_s = reference_wall_s + steps * wall_per_step_s - now_wall_s
             if delay_s > 0.0:
                 if self._stop.wait(delay_s):
                     break
             elif delay_s < -MAX_LAG_S:
-                self._warn_once('lag', 'the simulation cannot keep up with real_time_factor '
-                                f'{self._values["real_time_factor"]}: it runs slower')
-                reference_wall_s, steps = time.monotonic(), 0
+                reference_wall_s, steps = now_wall_s, 0
+            if now_wall_s - window_wall_s >= LAG_WINDOW_S:
+                achieved = (self._time_s - window_sim_s) / (now_wall_s - window_wall_s)
+                if achieved < 0.9 * rate:
+                    self.get_logger().warn(
+                        f'the simulation ran at {achieved:.1f} x real time over the last '
+                        f'{LAG_WINDOW_S:.0f} s, not at real_time_factor {rate}: the machine is '
+                        'too busy or the factor too high')
+                window_wall_s, window_sim_s = now_wall_s, self._time_s
             outputs = self._step(step_s)
             steps += 1
             try:
