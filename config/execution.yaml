@@ -19,6 +19,8 @@ execution_node:
     goal_time_margin_s: 2.0
     # longest delay between sending a trajectory and the controller starting it (clock time; tracking compares with the best instant of this window) [s] [0.001 .. 10.0]
     start_latency_s: 1.0
+    # a sweep is sent in pieces of at most this, cut where the arm is at rest (a message of thousands of points arrives late) [s] [1.0 .. 3600.0]
+    longest_trajectory_s: 30.0
     # longest silence of joint_states while moving [s] [0.01 .. 60.0]
     joint_states_timeout_s: 0.5
     # longest silence of odometry while driving [s] [0.01 .. 60.0]
@@ -37,7 +39,7 @@ execution_node:
       joints: ['']
       # joint acceleration limit (URDFs carry none) [rad/s^2] [0.05 .. 50.0]
       max_joint_acceleration_radps2: 2.0
-      # share of the URDF's joint velocity limits used [0.01 .. 1.0]
+      # share of the URDF's joint velocity limits used (the planner times sweeps at 1.0) [0.01 .. 1.0]
       velocity_scale: 1.0
       # tool speed along the coverage path [m/s]; 0 = the robot's arm_cartesian_speed_mps [0.0 .. 2.0]
       cartesian_speed_mps: 0.0

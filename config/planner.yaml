@@ -95,6 +95,8 @@ planner_node:
       fine_tune: true
       # confirm the chosen plan with IK
       verify_with_ik: true
+      # time each chosen placement's sweep by its IK trajectory (what the execution sends; exact where joint limits bind, about 2 ms per waypoint) instead of the Cartesian model
+      time_with_trajectories: true
       # keep the arm out of the fixture voxels in the chosen plan
       environment_collision: true
       # fixture voxel size [m] [0.005 .. 0.2]

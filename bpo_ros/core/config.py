@@ -110,6 +110,9 @@ PLANNER_PARAMETERS = (
               0.01, 1.0),
     Parameter('planning.fine_tune', True, 'fine-tune the chosen placements'),
     Parameter('planning.verify_with_ik', True, 'confirm the chosen plan with IK'),
+    Parameter('planning.time_with_trajectories', True, "time each chosen placement's sweep "
+              'by its IK trajectory (what the execution sends; exact where joint limits '
+              'bind, about 2 ms per waypoint) instead of the Cartesian model'),
     Parameter('planning.environment_collision', True, 'keep the arm out of the fixture '
               'voxels in the chosen plan'),
     Parameter('planning.occupancy_resolution_m', 0.02, 'fixture voxel size [m]', 0.005, 0.2),

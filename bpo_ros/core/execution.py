@@ -35,8 +35,8 @@ from bpo_ros.core.errors import InvalidPlanError, JointStatesTimeout, OdometryTi
 from bpo_ros.core.errors import PlacementCollisionError, RelocalizationFailed
 from bpo_ros.core.errors import RobotMismatchError, UnknownJointsError
 from bpo_ros.core.placements import polygons_overlap, transform_polygon, validate_keep_out
-from bpo_ros.core.trajectory import ArmTrajectory, build_arm_trajectory, joint_move
-from bpo_ros.core.trajectory import solve_path_ik, TrajectoryOptions
+from bpo_ros.core.trajectory import ArmTrajectory, joint_move, plan_sweep, split_at_rest
+from bpo_ros.core.trajectory import TrajectoryOptions
 import numpy as np
 
 STAGE_DRIVING = 'driving'
@@ -225,6 +225,8 @@ class ExecutionOptions:
     lift_goal_tolerance_m: float = 0.005
     #: A trajectory must end within its duration + this + 10 % of its duration.
     goal_time_margin_s: float = 2.0
+    #: Longest piece of a sweep sent as one trajectory (cut where the arm is at rest).
+    longest_trajectory_s: float = 30.0
     #: Longest delay between sending a trajectory and the controller starting it.
     start_latency_s: float = 1.0
     lift_speed_mps: float = 0.1
@@ -240,8 +242,8 @@ class ExecutionOptions:
         for name in ('control_period_s', 'odometry_timeout_s', 'joint_states_timeout_s',
                      'drive_timeout_s', 'localization_timeout_s', 'localization_max_std_m',
                      'localization_max_std_yaw_rad', 'localization_max_jump_m',
-                     'goal_time_margin_s', 'start_latency_s', 'lift_speed_mps',
-                     'lift_acceleration_mps2'):
+                     'goal_time_margin_s', 'start_latency_s', 'longest_trajectory_s',
+                     'lift_speed_mps', 'lift_acceleration_mps2'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigurationError(f'execution option {name} = {value!r}; expected a '
@@ -533,10 +535,12 @@ class Execution:
 
     def _follow(self, controller: JointController, trajectory: ArmTrajectory,
                 path_tolerance: float, goal_tolerance: float, stage: str,
-                progress=None) -> float:
+                progress=None, total_s=None) -> float:
         """
         Send a trajectory and follow it on the joint states.
 
+        :param total_s: (offset, duration) of this piece in a longer trajectory, for the
+            stage progress fed back.
         :returns: how far along it the joints got [s of trajectory time].
         """
         options, clock = self.options, self.io.clock
@@ -572,7 +576,8 @@ class Execution:
             followed = max(followed, at)
             if progress is not None:
                 progress(followed)
-            self._notify(stage, followed / duration if duration > 0 else 1.0)
+            offset, whole = total_s if total_s is not None else (0.0, duration)
+            self._notify(stage, (offset + followed) / whole if whole > 0 else 1.0)
             final_error = float(np.max(np.abs(actual - trajectory.positions[-1])))
             if elapsed >= duration and final_error <= goal_tolerance:
                 return duration
@@ -656,26 +661,15 @@ class Execution:
         """
         self._notify(STAGE_REPLANNING)
         options = self.options
-        reachable, seeds = self._reachable(pose, lift_m, discs)
-        if not reachable.any():
-            return np.zeros(0, np.int64)
-        path = plan_coverage_path(self.plan.centres, self.plan.normals, self.plan.radius_m,
-                                  discs, self.plan.coverage_path)
-        seed_of = {int(d): s for d, s, ok in zip(discs, seeds, reachable) if ok}
-        usable = np.array([int(d) in seed_of for d in path.discs], dtype=bool)
-        if not usable.any():
-            return np.zeros(0, np.int64)
-        path = path.subset(usable)
-        waypoint_seeds = np.array([seed_of[int(d)] for d in path.discs])
-        trajectory_options = options.trajectory
-        solution = solve_path_ik(self.robot, pose, lift_m, path, waypoint_seeds,
-                                 trajectory_options)
-        if not solution.reachable.any():
+        # The arm stays stowed while the lift moves: its joints now are the sweep's start.
+        start_q = self._joint_positions(self.io.arm.joint_names, options.joint_states_timeout_s)
+        sweep = plan_sweep(self.robot, self.map, self.plan.centres, self.plan.normals,
+                           self.plan.radius_m, pose, lift_m, discs, self.plan.coverage_path,
+                           options.trajectory, start_q)
+        if sweep is None:
             return np.zeros(0, np.int64)
         self._move_lift(lift_m)
-        start_q = self._joint_positions(self.io.arm.joint_names, options.joint_states_timeout_s)
-        trajectory = build_arm_trajectory(self.robot, pose, lift_m, path, solution, start_q,
-                                          trajectory_options)
+        path, trajectory = sweep.path, sweep.trajectory
         waypoint_discs = path.discs[trajectory.waypoint_indices]
         segment = path.segment_lengths[trajectory.waypoint_indices]
         own = np.isin(waypoint_discs, report.planned_discs)
@@ -688,8 +682,15 @@ class Execution:
             report.executed_path_length_m = executed_before + float(segment[passed & own].sum())
 
         try:
-            self._follow(self.io.arm, trajectory, options.arm_path_tolerance_rad,
-                         options.arm_goal_tolerance_rad, STAGE_CLEANING, progress)
+            # Piece by piece, each from rest to rest: a long sweep as one message would
+            # reach the controller late.
+            offset = 0.0
+            for piece in split_at_rest(trajectory, options.longest_trajectory_s):
+                self._follow(self.io.arm, piece, options.arm_path_tolerance_rad,
+                             options.arm_goal_tolerance_rad, STAGE_CLEANING,
+                             lambda followed_s, offset=offset: progress(offset + followed_s),
+                             total_s=(offset, trajectory.duration_s))
+                offset += piece.duration_s
         finally:
             followed = done['t']
             swept_s = max(0.0, min(followed, trajectory.cleaning_end_s) -

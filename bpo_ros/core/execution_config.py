@@ -31,6 +31,9 @@ EXECUTION_PARAMETERS = ParameterTable('execution_node', (
     Parameter('start_latency_s', 1.0, 'longest delay between sending a trajectory and the '
               'controller starting it (clock time; tracking compares with the best instant '
               'of this window) [s]', 0.001, 10.0),
+    Parameter('longest_trajectory_s', 30.0, 'a sweep is sent in pieces of at most this, cut '
+              'where the arm is at rest (a message of thousands of points arrives late) [s]',
+              1.0, 3600.0),
     Parameter('joint_states_timeout_s', 0.5, 'longest silence of joint_states while '
               'moving [s]', 0.01, 60.0),
     Parameter('odometry_timeout_s', 0.5, 'longest silence of odometry while driving [s]',
@@ -50,7 +53,8 @@ EXECUTION_PARAMETERS = ParameterTable('execution_node', (
               'joints', read_only=True),
     Parameter('arm.max_joint_acceleration_radps2', 2.0, 'joint acceleration limit (URDFs '
               'carry none) [rad/s^2]', 0.05, 50.0),
-    Parameter('arm.velocity_scale', 1.0, "share of the URDF's joint velocity limits used",
+    Parameter('arm.velocity_scale', 1.0, "share of the URDF's joint velocity limits used "
+              '(the planner times sweeps at 1.0)',
               0.01, 1.0),
     Parameter('arm.cartesian_speed_mps', 0.0, 'tool speed along the coverage path [m/s]; '
               "0 = the robot's arm_cartesian_speed_mps", 0.0, 2.0),
@@ -150,6 +154,7 @@ def execution_options(values: dict, robot) -> ExecutionOptions:
         lift_goal_tolerance_m=merged['lift.goal_tolerance_m'],
         goal_time_margin_s=max(merged['goal_time_margin_s'], 1e-3),
         start_latency_s=merged['start_latency_s'],
+        longest_trajectory_s=merged['longest_trajectory_s'],
         lift_speed_mps=merged['lift.speed_mps'],
         lift_acceleration_mps2=merged['lift.acceleration_mps2'],
         stow_arm_positions=stow,

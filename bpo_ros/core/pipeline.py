@@ -22,6 +22,7 @@ from bpo_ros.core.reachability import Occupancy
 from bpo_ros.core.refinement import refine, RefinementOptions
 from bpo_ros.core.surface import fit_slds, fixture_points as obstacle_points, SurfaceDiscs
 from bpo_ros.core.surface import SurfaceOptions
+from bpo_ros.core.trajectory import plan_sweep, TrajectoryOptions
 from bpo_ros.core.verification import verify_assignment
 import numpy as np
 import yaml
@@ -50,6 +51,11 @@ class PlannerOptions:
     fine_tune: bool = True
     #: Confirm the chosen plan's discs with inverse kinematics.
     verify_with_ik: bool = True
+    #: Time each chosen placement's sweep by its IK trajectory (TOPP-RA within the joint
+    #: limits, what the execution sends), not by the coverage path's Cartesian model alone:
+    #: near a singularity the joints' speed limits slow the tool (on the L-shaped counter
+    #: one sweep took 542 s where the model said 299 s).
+    time_with_trajectories: bool = True
     #: Keep the arm out of the fixture's own voxels in the chosen plan (fine-tuning and
     #: final answer; the candidates are screened without it, for speed).
     environment_collision: bool = True
@@ -390,6 +396,20 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
         placement.path_length_m = path.contact_length_m
         placement.cleaning_time_s = cleaning_time_s(path, robot.arm_cartesian_speed_mps,
                                                     options.coverage_path)
+
+    if options.time_with_trajectories:
+        enter('sweep_timing')
+        trajectory_options = TrajectoryOptions(
+            cartesian_speed_mps=robot.arm_cartesian_speed_mps)
+        for placement, row in zip(final.placements, rows):
+            sweep = plan_sweep(robot, reachability_map, discs.centres, discs.normals,
+                               float(discs.radii.max()), refined.poses[row],
+                               float(refined.lifts_m[row]), placement.disc_indices,
+                               options.coverage_path, trajectory_options)
+            if sweep is not None:
+                trajectory = sweep.trajectory
+                placement.cleaning_time_s = trajectory.cleaning_end_s - \
+                    trajectory.cleaning_start_s
     final.time_s = sum(p.cleaning_time_s for p in final.placements) + final.driving_time_s
 
     if options.verify_with_ik:

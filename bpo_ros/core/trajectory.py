@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import logging
 import math
 
-from bpo_ros.core.coverage_path import CoveragePath, motion_time_s
+from bpo_ros.core.coverage_path import CoveragePath, CoveragePathOptions, motion_time_s
+from bpo_ros.core.coverage_path import plan_coverage_path
 from bpo_ros.core.errors import check_number, InputError
 from bpo_ros.core.inverse_kinematics import DiscIk, IkOptions
 from bpo_ros.core.reachability import world_T_base
@@ -611,3 +612,98 @@ def joint_move(joint_names, start, goal, velocity_limits, acceleration_limits,
     segment = _trapezoid(start, goal, velocity, acceleration)
     return _sample(names, [segment] if segment is not None else [], [], np.zeros(0, np.int64),
                    start, sample_period_s)
+
+
+def split_at_rest(trajectory: ArmTrajectory, longest_s: float) -> list[ArmTrajectory]:
+    """
+    Cut a trajectory where it is at rest into pieces of at most ``longest_s`` where possible.
+
+    A controller is better sent a long sweep piece by piece: a message of thousands of
+    points takes long to serialise (the controller would start it late), and each piece
+    starts and ends at rest, so sending the next one when the last has finished changes
+    nothing but a pause. Each piece's times start at 0; waypoint times and the cleaning
+    interval are its own; ``contact_length_m`` stays cumulative over the whole trajectory.
+    A stretch longer than ``longest_s`` without rest stays whole.
+    """
+    times = trajectory.times_s
+    at_rest = np.flatnonzero(np.all(trajectory.velocities == 0.0, axis=1))
+    if times[-1] <= longest_s or len(at_rest) < 2 or at_rest[-1] != len(times) - 1:
+        return [trajectory]
+    cuts, previous = [0], 0
+    for index in at_rest[1:]:
+        if times[index] - times[cuts[-1]] > longest_s:
+            cuts.append(previous if previous > cuts[-1] else index)
+        previous = index
+    if cuts[-1] != len(times) - 1:
+        cuts.append(len(times) - 1)
+    pieces = []
+    for first, last in zip(cuts[:-1], cuts[1:]):
+        offset = times[first]
+        window = slice(first, last + 1)
+        inside = (trajectory.waypoint_times_s >= offset - 1e-9) & \
+            (trajectory.waypoint_times_s <= times[last] + 1e-9)
+        # A waypoint on a cut belongs to the piece that reaches it.
+        if pieces:
+            inside &= trajectory.waypoint_times_s > offset + 1e-9
+        start_s = min(max(trajectory.cleaning_start_s - offset, 0.0), times[last] - offset)
+        end_s = min(max(trajectory.cleaning_end_s - offset, 0.0), times[last] - offset)
+        pieces.append(ArmTrajectory(
+            joint_names=trajectory.joint_names, times_s=times[window] - offset,
+            positions=trajectory.positions[window], velocities=trajectory.velocities[window],
+            accelerations=trajectory.accelerations[window],
+            contact_length_m=trajectory.contact_length_m[window],
+            waypoint_indices=trajectory.waypoint_indices[inside],
+            waypoint_times_s=trajectory.waypoint_times_s[inside] - offset,
+            cleaning_start_s=start_s, cleaning_end_s=end_s))
+    return pieces
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """What a placement's arm sweeps: the path, its IK and its timed trajectory."""
+
+    #: The coverage path over the discs the map reaches from the base pose.
+    path: CoveragePath
+    solution: PathSolution
+    trajectory: ArmTrajectory
+
+
+def plan_sweep(robot, reachability_map, centres, normals, radius_m: float, base_pose,
+               lift_m: float, disc_indices, path_options: CoveragePathOptions,
+               options: TrajectoryOptions, start_q=None) -> Sweep | None:
+    """
+    Plan the sweep of a placement's discs from a base pose: map, coverage path, IK, timing.
+
+    The planner times its chosen plan with this and the execution replans with it at the
+    pose actually reached, so planned and executed sweeps are the same computation.
+
+    :param base_pose: x [m], y [m], yaw [rad] of base_link in the planning frame.
+    :param disc_indices: the discs to sweep (indices into ``centres``).
+    :param start_q: the arm's joints before the sweep [rad]; None = already over the
+        first waypoint (no approach).
+    :returns: None when the map reaches none of the discs or IK none of the waypoints.
+    """
+    discs = np.asarray(disc_indices, dtype=np.int64)
+    if not len(discs):
+        return None
+    pose = np.asarray(base_pose, dtype=float)
+    answer = reachability_map.query(robot, pose[None], centres[discs], normals[discs], lift_m)
+    reachable = answer.reachable[0]
+    if not reachable.any():
+        return None
+    seeds = reachability_map.joint_configurations(answer.config_index[0, reachable],
+                                                  answer.first_joint_rad[0, reachable])
+    seed_of = dict(zip(discs[reachable].tolist(), seeds))
+    path = plan_coverage_path(centres, normals, radius_m, discs, path_options)
+    usable = np.array([int(d) in seed_of for d in path.discs], dtype=bool)
+    if not usable.any():
+        return None
+    path = path.subset(usable)
+    solution = solve_path_ik(robot, pose, lift_m, path,
+                             np.array([seed_of[int(d)] for d in path.discs]), options)
+    if not solution.reachable.any():
+        return None
+    if start_q is None:
+        start_q = solution.q[np.flatnonzero(solution.reachable)[0]]
+    trajectory = build_arm_trajectory(robot, pose, lift_m, path, solution, start_q, options)
+    return Sweep(path=path, solution=solution, trajectory=trajectory)

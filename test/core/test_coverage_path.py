@@ -300,7 +300,7 @@ def test_the_planner_times_its_plan_with_the_coverage_path(reference_robot, coar
               'placements.step_x_m': 0.1, 'placements.step_y_m': 0.1,
               'placements.region': [-1.3, -1.1, 1.3, 1.1], 'planning.min_placements': 1,
               'planning.max_placements': 2, 'coverage_path.tool_width_m': 0.1,
-              'coverage_path.acceleration_mps2': 0.8}
+              'coverage_path.acceleration_mps2': 0.8, 'planning.time_with_trajectories': False}
     options = planner_options(values)
     assert options.coverage_path == CoveragePathOptions(tool_width_m=0.1,
                                                         acceleration_mps2=0.8)
@@ -320,3 +320,34 @@ def test_the_planner_times_its_plan_with_the_coverage_path(reference_robot, coar
     assert CoveragePathOptions(**carried) == options.coverage_path
     assert PlannerOptions.from_mapping(
         yaml.safe_load(result.provenance['options_yaml'])).coverage_path == options.coverage_path
+
+
+def test_the_planner_times_its_plan_by_the_trajectories_the_execution_sends(
+        reference_robot, coarse_map):
+    from bpo_ros.core.trajectory import plan_sweep, TrajectoryOptions
+    rng = np.random.default_rng(0)
+    xs, ys = np.meshgrid(np.arange(-0.4, 0.4, 0.01), np.arange(-0.25, 0.25, 0.01))
+    cloud = np.column_stack([xs.ravel(), ys.ravel(), 0.75 + rng.normal(0, 0.002, xs.size)])
+    values = {'optimization.population_size': 12, 'optimization.generations': 8,
+              'placements.step_x_m': 0.1, 'placements.step_y_m': 0.1,
+              'placements.region': [-1.3, -1.1, 1.3, 1.1], 'planning.min_placements': 1,
+              'planning.max_placements': 2}
+    options = planner_options(values)
+    assert options.time_with_trajectories
+    result = plan(cloud, reference_robot, coarse_map, options, seed=2)
+    discs = result.discs
+    assert 'sweep_timing' in result.timings
+    for placement in result.plan.placements:
+        sweep = plan_sweep(reference_robot, coarse_map, discs.centres, discs.normals, RADIUS_M,
+                           placement.pose, placement.lift_m, placement.disc_indices,
+                           options.coverage_path, TrajectoryOptions(
+                               cartesian_speed_mps=reference_robot.arm_cartesian_speed_mps))
+        swept = sweep.trajectory.cleaning_end_s - sweep.trajectory.cleaning_start_s
+        assert placement.cleaning_time_s == pytest.approx(swept)
+        # On a flat table within easy reach the joint limits hardly bind: the Cartesian
+        # model and the trajectory agree.
+        path = plan_coverage_path(discs.centres, discs.normals, RADIUS_M,
+                                  placement.disc_indices, options.coverage_path)
+        model = cleaning_time_s(path, reference_robot.arm_cartesian_speed_mps,
+                                options.coverage_path)
+        assert abs(swept - model) <= 0.15 * model

@@ -198,3 +198,31 @@ def test_joint_move_is_a_synchronised_trapezoid():
     assert np.isclose(short.duration_s, 2.0 * math.sqrt(0.05))
     with pytest.raises(InputError, match='velocity_limits'):
         joint_move(names, start, goal, [1.0], [2.0, 2.0], 0.05)
+
+
+def test_a_long_trajectory_is_split_where_the_arm_rests(table):
+    from bpo_ros.core.trajectory import split_at_rest
+    trajectory = table[3]
+    longest = trajectory.duration_s / 4
+    pieces = split_at_rest(trajectory, longest)
+    assert len(pieces) >= 3
+    # Glued back together, the pieces are the trajectory: samples, waypoints, cleaning.
+    offsets = np.cumsum([0.0] + [p.duration_s for p in pieces[:-1]])
+    times = np.concatenate([pieces[0].times_s[:1]] + [p.times_s[1:] + o
+                                                      for p, o in zip(pieces, offsets)])
+    assert np.allclose(times, trajectory.times_s)
+    positions = np.vstack([pieces[0].positions[:1]] + [p.positions[1:] for p in pieces])
+    assert np.array_equal(positions, trajectory.positions)
+    waypoints = np.concatenate([p.waypoint_times_s + o for p, o in zip(pieces, offsets)])
+    assert np.allclose(waypoints, trajectory.waypoint_times_s)
+    assert np.array_equal(np.concatenate([p.waypoint_indices for p in pieces]),
+                          trajectory.waypoint_indices)
+    for piece in pieces:
+        assert piece.times_s[0] == 0.0
+        assert np.all(piece.velocities[0] == 0.0) and np.all(piece.velocities[-1] == 0.0)
+    swept = sum(p.cleaning_end_s - p.cleaning_start_s for p in pieces)
+    assert swept <= trajectory.cleaning_end_s - trajectory.cleaning_start_s + 1e-9
+    # Pieces are as long as rests allow: no two neighbours would fit in one.
+    for a, b in zip(pieces, pieces[1:]):
+        assert a.duration_s + b.duration_s > longest
+    assert split_at_rest(trajectory, 2 * trajectory.duration_s) == [trajectory]

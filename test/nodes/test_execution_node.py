@@ -58,9 +58,13 @@ def robot_nodes(tmp_path_factory):
 @pytest.fixture(scope='module')
 def planner(robot_nodes):
     folder = robot_nodes['folder']
+    # A data directory of its own: no plan of another run is republished at start.
+    (folder / 'planner.yaml').write_text(
+        f"planner_node:\n  ros__parameters:\n    data_directory: '{folder / 'planner'}'\n")
     node = NodeProcess('bpo_ros.nodes.planner', [CONFIG / 'planner.yaml',
                                                  CONFIG / 'washbasin.yaml',
-                                                 folder / 'sim_time.yaml'], folder / 'planner.log')
+                                                 folder / 'sim_time.yaml',
+                                                 folder / 'planner.yaml'], folder / 'planner.log')
     yield node
     node.stop()
 
