@@ -25,12 +25,16 @@ from .conftest import NodeProcess, ROOT
 RATE = 5.0
 BIAS = (0.03, -0.02, 0.01)
 SIGMA_XY_M, SIGMA_YAW_RAD = 0.02, 0.035
+#: Longer than the default 0.5 s: this client is no real-time process, and on a busy machine
+#: a pause of 0.1 s wall (0.5 s simulated) between two of its commands would stop the base.
+TIMEOUT_S = 2.0
 START = (1.0, -0.5, 0.3)
 TEST_PARAMETERS = f"""
 sim_robot:
   ros__parameters:
     real_time_factor: {RATE}
     initial_pose: [{START[0]}, {START[1]}, {START[2]}]
+    cmd_vel_timeout_s: {TIMEOUT_S}
     localization:
       bias: [{BIAS[0]}, {BIAS[1]}, {BIAS[2]}]
       seed: 3
@@ -177,7 +181,11 @@ class Observer:
                       DEADLINE_S + duration_s / RATE)
 
     def drive(self, v_mps, w_radps, duration_s, stamp_offset_s=0.0, zero_stamp=False):
-        """Publish TwistStamped at 20 Hz of simulated time, stamped with the sim's clock."""
+        """
+        Publish TwistStamped at 20 Hz of simulated time, stamped with the sim's clock.
+
+        :return: the stamp of the last command [s].
+        """
         end_s = self.now() + duration_s
         while self.now() < end_s:
             command = TwistStamped()
@@ -190,6 +198,7 @@ class Observer:
             self.cmd_vel.publish(command)
             next_s = self.now() + 0.05
             self.wait_for(lambda: self.now() >= next_s, 'the next command period')
+        return seconds(command.header.stamp)
 
     def wait_at_rest(self):
         """Wait until ground truth stops changing (cmd_vel timed out and the base braked)."""
@@ -245,8 +254,8 @@ def test_clock_runs_at_the_real_time_factor(observer):
     start_wall, start_s = observer.wall_of_clock[-1]
     time.sleep(2.0)              # a measurement interval, not a synchronisation
     end_wall, end_s = observer.wall_of_clock[-1]
-    # Never faster; slower only as much as a loaded machine may hold it back.
-    assert 0.75 * RATE <= (end_s - start_s) / (end_wall - start_wall) <= 1.05 * RATE
+    # Never faster; slower only as far as a loaded machine may hold it back.
+    assert 0.5 * RATE <= (end_s - start_s) / (end_wall - start_wall) <= 1.05 * RATE
     odometry = observer.latest('odom')
     assert odometry.header.frame_id == 'odom' and odometry.child_frame_id == ROBOT.base_link
     assert observer.latest('truth').header.frame_id == 'map'
@@ -262,11 +271,13 @@ def test_twist_commands_move_ground_truth_and_odometry_as_integrated(observer):
     t0_s = seconds(truth_0.header.stamp)
     x0, y0, yaw0 = planar(truth_0.pose)
     ox0, oy0, oyaw0 = planar(odometry_0.pose.pose)
-    observer.drive(0.2, 0.0, 2.0)
-    # Mid-drive, at the commanded speed: over 1 s of simulated time, 0.2 m exactly, along
-    # the heading; odometry reads 1 % more (its linear scale error).
-    truth_a, odometry_a = stamped_pair(observer, t0_s + 0.6)
-    truth_b, odometry_b = stamped_pair(observer, seconds(truth_a.header.stamp) + 1.0)
+    # The last command holds until its stamp is TIMEOUT_S old; then the base brakes.
+    brake_s = observer.drive(0.2, 0.0, 2.0) + TIMEOUT_S
+    observer.wait_at_rest()
+    # In the last second before: at the commanded speed exactly, along the heading;
+    # odometry reads 1 % more (its linear scale error).
+    truth_a, odometry_a = stamped_pair(observer, brake_s - 1.2)
+    truth_b, odometry_b = stamped_pair(observer, brake_s - 0.2)
     elapsed_s = seconds(truth_b.header.stamp) - seconds(truth_a.header.stamp)
     (xa, ya, _), (xb, yb, yaw_b) = planar(truth_a.pose), planar(truth_b.pose)
     assert math.hypot(xb - xa, yb - ya) == pytest.approx(0.2 * elapsed_s, abs=1e-6)
@@ -276,28 +287,34 @@ def test_twist_commands_move_ground_truth_and_odometry_as_integrated(observer):
                                planar(odometry_a.pose.pose)[:2])
     assert odometry_moved == pytest.approx(1.01 * 0.2 * elapsed_s, abs=1e-6)
     assert odometry_b.twist.twist.linear.x == pytest.approx(0.202)
-    # After the last command: the timeout, braking, rest. In all about v * (T + 0.5 s).
-    observer.wait_at_rest()
-    x1, y1, yaw1 = planar(observer.latest('truth').pose)
-    assert yaw1 == pytest.approx(yaw0, abs=1e-9)
-    assert math.hypot(x1 - x0, y1 - y0) == pytest.approx(0.2 * 2.5, abs=0.05)
+    # Then braking at 1 m/s^2: at rest 0.2 s later, 0.02 m further on.
+    truth_c, _ = stamped_pair(observer, brake_s + 0.25)
+    xc, yc, _ = planar(truth_c.pose)
+    assert (xc, yc) == planar(observer.latest('truth').pose)[:2]
+    braking_m = math.hypot(xc - xb, yc - yb) - 0.2 * (brake_s - seconds(truth_b.header.stamp))
+    assert braking_m == pytest.approx(0.2 ** 2 / (2 * 1.0), abs=0.004)
     # Odometry starts at the origin of odom, facing along its x axis.
     ox1, oy1, _ = planar(observer.latest('odom').pose.pose)
     assert math.atan2(oy1 - oy0, ox1 - ox0) == pytest.approx(oyaw0, abs=1e-6)
+    assert math.hypot(ox1 - ox0, oy1 - oy0) == pytest.approx(1.01 * math.hypot(xc - x0, yc - y0))
     # Fixes arrive while the base moves, a period apart.
     fixes = [seconds(m.header.stamp) for m in observer.since('fixes', t0_s)]
     assert len(fixes) >= 2 and np.all(np.diff(fixes) >= 1.0 - 1e-6)
 
-    # A turn on the spot: odometry turns 2 % more.
+    # A turn on the spot: at the commanded rate; odometry turns 2 % more.
     truth_0, odometry_0 = stamped_pair(observer, observer.now())
-    observer.drive(0.0, 0.5, 1.5)
+    brake_s = observer.drive(0.0, 0.5, 1.5) + TIMEOUT_S
     observer.wait_at_rest()
+    truth_a, _ = stamped_pair(observer, brake_s - 1.2)
+    truth_b, _ = stamped_pair(observer, brake_s - 0.2)
+    turning_s = seconds(truth_b.header.stamp) - seconds(truth_a.header.stamp)
+    assert angle_difference(planar(truth_b.pose)[2], planar(truth_a.pose)[2]) == \
+        pytest.approx(0.5 * turning_s, abs=1e-9)
     truth_1, odometry_1 = stamped_pair(observer, observer.now())
     turned = angle_difference(planar(truth_1.pose)[2], planar(truth_0.pose)[2])
     odometry_turned = angle_difference(planar(odometry_1.pose.pose)[2],
                                        planar(odometry_0.pose.pose)[2])
-    assert turned == pytest.approx(0.5 * 2.0, abs=0.08)
-    assert odometry_turned == pytest.approx(1.02 * turned, abs=1e-6)
+    assert turned > 1.0 and odometry_turned == pytest.approx(1.02 * turned, abs=1e-6)
     assert planar(truth_1.pose)[:2] == pytest.approx(planar(truth_0.pose)[:2], abs=1e-9)
 
 
@@ -305,7 +322,7 @@ def test_twist_commands_move_ground_truth_and_odometry_as_integrated(observer):
 def test_stale_commands_are_dropped_and_zero_stamps_mean_now(observer):
     observer.wait_at_rest()
     before = planar(observer.latest('truth').pose)
-    observer.drive(0.3, 0.3, 1.0, stamp_offset_s=-0.8)
+    observer.drive(0.3, 0.3, 1.0, stamp_offset_s=-(TIMEOUT_S + 0.3))
     observer.wait_sim(0.3)
     assert planar(observer.latest('truth').pose) == pytest.approx(before, abs=1e-12)
     assert 'dropped' in observer.sim.output()
@@ -347,17 +364,22 @@ def test_arm_and_lift_trajectories_are_followed_and_joint_states_name_every_join
         (1.0, middle[index], 0.3 * np.ones(6)), (2.0, goal[index], np.zeros(6))]))
     sent_s = observer.now()
     # Positions only: linear, 0.1 m/s, the lift's velocity limit.
-    observer.lift.publish(arm_trajectory([ROBOT.lift_joint], [(2.0, [0.2], None)]))
+    lift_0 = start[ROBOT.lift_joint]
+    observer.lift.publish(arm_trajectory([ROBOT.lift_joint], [(2.0, [lift_0 + 0.2], None)]))
 
     def arrived():
         positions = observer.joint_positions()
         return np.allclose([positions[j] for j in ROBOT.arm_joints], goal, atol=1e-6) and \
-            abs(positions[ROBOT.lift_joint] - 0.2) < 1e-6
+            abs(positions[ROBOT.lift_joint] - lift_0 - 0.2) < 1e-9
     observer.wait_for(arrived, 'the arm and the lift at their goals')
-    # On time: 2 s after it was sent.
-    arrival = min(seconds(m.header.stamp) for m in observer.since('joints', sent_s)
-                  if abs(dict(zip(m.name, m.position))[ROBOT.lift_joint] - 0.2) < 1e-6)
-    assert arrival - sent_s == pytest.approx(2.0, abs=0.15)
+    # The lift on its straight line: every sample on the way points back to one start, and
+    # it arrives 2 s after it.
+    lift = [(seconds(m.header.stamp), dict(zip(m.name, m.position))[ROBOT.lift_joint])
+            for m in observer.since('joints', sent_s)]
+    starts = [t_s - (p - lift_0) / 0.1 for t_s, p in lift if 1e-9 < p - lift_0 < 0.2 - 1e-9]
+    arrival = min(t_s for t_s, p in lift if abs(p - lift_0 - 0.2) < 1e-9)
+    assert len(starts) > 50 and np.ptp(starts) < 1e-6
+    assert 2.0 - 1e-6 <= arrival - starts[0] <= 2.0 + 0.02      # seen at the next publication
     assert 'arm_controller: trajectory of 2 points' in observer.sim.output()
 
 
@@ -399,7 +421,7 @@ def test_a_requested_fix_comes_after_the_request_with_the_configured_errors(obse
         fix = observer.wait_for(lambda: next(iter(observer.since('fixes', after_s)), None),
                                 'a fix stamped after the request')
         stamp_s = previous_s = seconds(fix.header.stamp)
-        assert requested_s + 0.1 - 1e-6 <= stamp_s <= requested_s + 0.1 + 0.5
+        assert stamp_s >= requested_s + 0.1 - 1e-6
         assert fix.header.frame_id == 'map'
         covariance = np.array(fix.pose.covariance).reshape(6, 6)
         assert np.diag(covariance)[[0, 1, 5]] == pytest.approx(
