@@ -1,15 +1,10 @@
 """
 Executing a plan: drive to each base placement, relocalise, replan, lift, clean.
 
-The paper's execution (section IV) as a sequence over small interfaces, so it runs the
-same against ROS controllers (``bpo_ros.nodes.execution``) and against in-process fakes
-(the unit tests):
-
-- :class:`Clock` — the time the robot runs on (sim time in simulation);
-- :class:`BaseDriver` — velocity commands out, odometry in (diff_drive_controller);
-- :class:`Localiser` — ask for a fix, read the latest (AMCL);
-- :class:`JointController` — stream a joint trajectory (joint_trajectory_controller);
-- :class:`JointStateSource` — measured joint positions by name (joint_states).
+The paper's execution (section IV) as a sequence over the small interfaces of
+:mod:`bpo_ros.core.robot_interfaces`, so it runs the same against ROS controllers
+(``bpo_ros.nodes.execution``) and against in-process fakes (the unit tests); the plan and
+the report are in :mod:`bpo_ros.core.execution_plan`.
 
 For each placement, in visiting order: drive there with
 :class:`~bpo_ros.core.base_control.PoseController` on odometry corrected by the last
@@ -22,19 +17,19 @@ them; those no later placement reaches get a short local base search (the paper'
 took its real robot from 87 %/93 % to 100 %) before they are given up.
 """
 
-from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import math
 
 from bpo_ros.core.base_control import DriveOptions, PoseController
-from bpo_ros.core.coverage_path import cleaning_time_s, CoveragePathOptions
-from bpo_ros.core.coverage_path import plan_coverage_path
+from bpo_ros.core.coverage_path import cleaning_time_s, plan_coverage_path
 from bpo_ros.core.errors import ArmFailed, ConfigurationError, ControllerTimeout, DriveFailed
 from bpo_ros.core.errors import ExecutionCancelled, ExecutionFault, InputError
-from bpo_ros.core.errors import InvalidPlanError, JointStatesTimeout, OdometryTimeout
-from bpo_ros.core.errors import PlacementCollisionError, RelocalizationFailed
-from bpo_ros.core.errors import RobotMismatchError, UnknownJointsError
+from bpo_ros.core.errors import JointStatesTimeout, OdometryTimeout, RelocalizationFailed
+from bpo_ros.core.errors import UnknownJointsError
+from bpo_ros.core.execution_plan import ExecutablePlan, ExecutionReport, PlacementReport
+from bpo_ros.core.execution_plan import PlacementTask, validate_plan
 from bpo_ros.core.placements import polygons_overlap, transform_polygon, validate_keep_out
+from bpo_ros.core.robot_interfaces import ClockStalled, JointController, RobotInterfaces
 from bpo_ros.core.trajectory import ArmTrajectory, joint_move, plan_sweep, split_at_rest
 from bpo_ros.core.trajectory import TrajectoryOptions
 import numpy as np
@@ -45,154 +40,6 @@ STAGE_REPLANNING = 'replanning'
 STAGE_LIFTING = 'lifting'
 STAGE_CLEANING = 'cleaning'
 STAGE_CORRECTING = 'correcting'
-
-
-# -- the interfaces ----------------------------------------------------------------------
-
-
-class ClockStalled(ExecutionFault):
-    """The robot's clock stopped advancing (e.g. the simulator died)."""
-
-
-class Clock(ABC):
-    """The time the robot runs on [s]."""
-
-    @abstractmethod
-    def now(self) -> float:
-        """Return the current time [s]."""
-
-    @abstractmethod
-    def sleep_until(self, time_s: float) -> None:
-        """
-        Return once ``now() >= time_s``.
-
-        :raises ClockStalled: the clock stopped advancing.
-        """
-
-
-@dataclass(frozen=True)
-class PoseSample:
-    """A base pose (x [m], y [m], yaw [rad]) measured at ``stamp_s``."""
-
-    stamp_s: float
-    pose: np.ndarray
-
-
-@dataclass(frozen=True)
-class PoseFix(PoseSample):
-    """A localisation fix in the planning frame, with its standard deviations."""
-
-    std_xy_m: float = 0.0
-    std_yaw_rad: float = 0.0
-
-
-class BaseDriver(ABC):
-    """A differential base: velocity commands, odometry in the ``odom`` frame."""
-
-    @abstractmethod
-    def command(self, linear_mps: float, angular_radps: float) -> None:
-        """Command a twist (stamped now by the adapter)."""
-
-    @abstractmethod
-    def odometry(self) -> PoseSample | None:
-        """Return the latest odometry pose, or None before any."""
-
-
-class Localiser(ABC):
-    """A localiser such as AMCL: on request, a fresh fix of the base in the planning frame."""
-
-    @abstractmethod
-    def request_update(self) -> None:
-        """Ask for a fix at the current pose (AMCL's request_nomotion_update)."""
-
-    @abstractmethod
-    def latest(self) -> PoseFix | None:
-        """Return the latest fix, or None before any."""
-
-
-class JointController(ABC):
-    """A joint trajectory controller for some of the robot's joints."""
-
-    joint_names: tuple[str, ...]
-
-    @abstractmethod
-    def send(self, trajectory: ArmTrajectory) -> None:
-        """Start ``trajectory`` now, replacing any running one."""
-
-
-@dataclass(frozen=True)
-class JointStateSample:
-    """Measured joint positions by name at ``stamp_s``."""
-
-    stamp_s: float
-    positions: dict
-
-
-class JointStateSource(ABC):
-    """The robot's joint states (any order, by name)."""
-
-    @abstractmethod
-    def latest(self) -> JointStateSample | None:
-        """Return the latest joint states, or None before any."""
-
-
-@dataclass
-class RobotInterfaces:
-    """What the execution talks to; ``localiser`` None = no relocalisation."""
-
-    clock: Clock
-    base: BaseDriver
-    arm: JointController
-    lift: JointController | None
-    joint_states: JointStateSource
-    localiser: Localiser | None
-
-
-# -- plan, options, report ---------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class PlacementTask:
-    """One placement of the plan to execute."""
-
-    #: x [m], y [m], yaw [rad] of base_link in the planning frame.
-    pose: np.ndarray
-    lift_m: float
-    disc_indices: np.ndarray
-    #: The planner's coverage-path length and cleaning time (0 = not given: recomputed).
-    path_length_m: float = 0.0
-    cleaning_time_s: float = 0.0
-
-
-@dataclass(frozen=True)
-class ExecutablePlan:
-    """A plan as the execution needs it (from a PlacementPlan message or the core's plan)."""
-
-    placements: tuple[PlacementTask, ...]
-    centres: np.ndarray
-    normals: np.ndarray
-    radius_m: float
-    robot_hash: str
-    coverage_path: CoveragePathOptions = CoveragePathOptions()
-
-
-def executable_plan(result, robot_hash: str, options=None) -> ExecutablePlan:
-    """
-    Make the chosen plan of a planning result (:func:`bpo_ros.core.pipeline.plan`) executable.
-
-    :param options: the PlannerOptions it was made with (their coverage-path options are
-        the execution's); None = the defaults.
-    """
-    coverage = getattr(options, 'coverage_path', None) or CoveragePathOptions()
-    placements = tuple(PlacementTask(
-        pose=np.asarray(p.pose, float).copy(), lift_m=float(p.lift_m),
-        disc_indices=np.asarray(p.disc_indices, np.int64),
-        path_length_m=float(getattr(p, 'path_length_m', 0.0)),
-        cleaning_time_s=float(p.cleaning_time_s) if getattr(p, 'path_length_m', 0.0) else 0.0)
-        for p in result.plan.placements)
-    return ExecutablePlan(placements=placements, centres=result.discs.centres,
-                          normals=result.discs.normals, radius_m=float(result.discs.radii[0]),
-                          robot_hash=robot_hash, coverage_path=coverage)
 
 
 @dataclass(frozen=True)
@@ -248,120 +95,6 @@ class ExecutionOptions:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigurationError(f'execution option {name} = {value!r}; expected a '
                                          'number > 0')
-
-
-@dataclass
-class PlacementReport:
-    """What happened at one placement (see bpo_interfaces/msg/PlacementExecution.msg)."""
-
-    planned_pose: np.ndarray
-    lift_m: float
-    planned_discs: np.ndarray
-    reached_pose: np.ndarray | None = None
-    cleaned_discs: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    planned_path_length_m: float = 0.0
-    executed_path_length_m: float = 0.0
-    planned_cleaning_time_s: float = 0.0
-    #: The sweep of the placement's own path (comparable with the planned time), and the
-    #: sweeps after local corrections.
-    cleaning_time_s: float = 0.0
-    correction_time_s: float = 0.0
-    correction_moves: int = 0
-
-    @property
-    def path_coverage(self) -> float:
-        """Share of the planned coverage-path length executed, before re-partition [0..1]."""
-        if self.planned_path_length_m <= 0.0:
-            return 1.0
-        return min(1.0, self.executed_path_length_m / self.planned_path_length_m)
-
-
-@dataclass
-class ExecutionReport:
-    """The execution so far; complete when :meth:`Execution.run` returns."""
-
-    placements: list[PlacementReport] = field(default_factory=list)
-    cleaned: set = field(default_factory=set)
-    planned: set = field(default_factory=set)
-    started_s: float = 0.0
-    finished_s: float = 0.0
-
-    @property
-    def path_coverage(self) -> float:
-        """Share of the planned path length executed, all placements, before re-partition."""
-        planned = sum(p.planned_path_length_m for p in self.placements)
-        executed = sum(min(p.executed_path_length_m, p.planned_path_length_m)
-                       for p in self.placements)
-        return 1.0 if planned <= 0.0 else executed / planned
-
-    @property
-    def not_cleaned(self) -> list[int]:
-        return sorted(self.planned - self.cleaned)
-
-    @property
-    def duration_s(self) -> float:
-        return self.finished_s - self.started_s
-
-
-# -- checks before anything moves --------------------------------------------------------
-
-
-def validate_plan(plan: ExecutablePlan, robot, keep_out=(), controllers=()) -> None:
-    """
-    Refuse a plan that cannot be executed by this robot, before anything moves.
-
-    :param controllers: the :class:`JointController` objects that will be commanded.
-    :raises InvalidPlanError: (or a subclass) naming what is wrong.
-    """
-    if plan.robot_hash != robot.description_hash:
-        raise RobotMismatchError(
-            f'the plan was made for robot description hash {plan.robot_hash or "(none)"!r}; '
-            f'this robot ({robot.description_path}) has {robot.description_hash}')
-    if not plan.placements:
-        raise InvalidPlanError('the plan has no placements')
-    count = len(plan.centres)
-    if count == 0 or plan.normals.shape != (count, 3) or \
-            not np.all(np.isfinite(plan.centres)) or not np.all(np.isfinite(plan.normals)):
-        raise InvalidPlanError(f'the plan has {count} discs with finite centres and normals; '
-                               'expected at least one')
-    if np.any(np.linalg.norm(plan.normals, axis=1) < 1e-9):
-        raise InvalidPlanError('a disc of the plan has a zero normal')
-    if not (math.isfinite(plan.radius_m) and plan.radius_m > 0):
-        raise InvalidPlanError(f'disc radius {plan.radius_m!r}; expected > 0')
-    low, high = robot.lift_limits_m
-    seen = set()
-    for k, task in enumerate(plan.placements):
-        if task.pose.shape != (3,) or not np.all(np.isfinite(task.pose)):
-            raise InvalidPlanError(f'placement {k} pose {task.pose!r} is not finite x, y, yaw')
-        if not low - 1e-9 <= task.lift_m <= high + 1e-9:
-            raise InvalidPlanError(f'placement {k} lift {task.lift_m} m is outside the lift '
-                                   f'range [{low}, {high}] m')
-        bad = [int(i) for i in task.disc_indices if not 0 <= i < count]
-        if bad:
-            raise InvalidPlanError(f'placement {k} names discs {bad[:5]} of {count}')
-        twice = seen.intersection(int(i) for i in task.disc_indices)
-        if twice:
-            raise InvalidPlanError(f'discs {sorted(twice)[:5]} are assigned to two placements')
-        seen.update(int(i) for i in task.disc_indices)
-    try:
-        polygons = validate_keep_out(keep_out)
-    except InputError as error:
-        raise InvalidPlanError(str(error)) from None
-    if polygons:
-        outlines = transform_polygon(robot.footprint,
-                                     np.array([t.pose for t in plan.placements]))
-        for index, polygon in enumerate(polygons):
-            hit = np.flatnonzero(polygons_overlap(outlines, polygon))
-            if len(hit):
-                raise PlacementCollisionError(
-                    f'placement {int(hit[0])} at {np.round(plan.placements[hit[0]].pose, 3)} '
-                    f'puts the footprint into keep-out polygon {index}')
-    known = set(robot.arm_joints) | ({robot.lift_joint} if robot.lift_joint else set())
-    for controller in controllers:
-        unknown = [j for j in controller.joint_names if j not in known]
-        if unknown:
-            raise UnknownJointsError(f'controller joints {unknown} are not joints of robot '
-                                     f'{robot.name} ({sorted(known)})')
 
 
 # -- the sequence ------------------------------------------------------------------------

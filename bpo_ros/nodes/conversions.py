@@ -194,7 +194,7 @@ def message_to_executable_plan(message: PlacementPlan):
     """
     from bpo_ros.core.coverage_path import CoveragePathOptions
     from bpo_ros.core.errors import BpoError, InvalidPlanError
-    from bpo_ros.core.execution import ExecutablePlan, PlacementTask
+    from bpo_ros.core.execution_plan import ExecutablePlan, PlacementTask
     import yaml
 
     if not message.discs:

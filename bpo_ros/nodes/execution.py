@@ -33,12 +33,13 @@ from bpo_ros.core.errors import DriveFailed, ExecutionCancelled, InvalidPlanErro
 from bpo_ros.core.errors import JointStatesTimeout, OdometryTimeout, PlacementCollisionError
 from bpo_ros.core.errors import ReachabilityMapError, RelocalizationFailed
 from bpo_ros.core.errors import RobotDescriptionError, RobotMismatchError, UnknownJointsError
-from bpo_ros.core.execution import BaseDriver, Clock, ClockStalled, Execution
-from bpo_ros.core.execution import JointController, JointStateSample, JointStateSource
-from bpo_ros.core.execution import Localiser, PoseFix, PoseSample, RobotInterfaces
+from bpo_ros.core.execution import Execution
 from bpo_ros.core.execution_config import execution_options, EXECUTION_PARAMETERS
 from bpo_ros.core.reachability import default_map_path, ReachabilityMap
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
+from bpo_ros.core.robot_interfaces import BaseDriver, Clock, ClockStalled, JointController
+from bpo_ros.core.robot_interfaces import JointStateSample, JointStateSource, Localiser
+from bpo_ros.core.robot_interfaces import PoseFix, PoseSample, RobotInterfaces
 from bpo_ros.nodes.conversions import execution_result, message_to_executable_plan, pose_yaw
 from bpo_ros.nodes.conversions import polygons_to_arrays, trajectory_to_message, yaw_pose
 from bpo_ros.nodes.parameters import declare_table
