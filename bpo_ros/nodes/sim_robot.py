@@ -30,21 +30,22 @@ The physics is :mod:`bpo_ros.core.simulation`; this node only steps it in a thre
 by wall time and converts messages.
 """
 
-from dataclasses import dataclass
+from dataclasses import replace
 import math
 from pathlib import Path
 import threading
 import time
 
 from bpo_ros.core.errors import ConfigurationError, RobotDescriptionError
+from bpo_ros.core.parameters import Parameter, ParameterTable
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 from bpo_ros.core.simulation import BaseLimits, DiffDriveSim, JointTrajectoryFollower
 from bpo_ros.core.simulation import LocalisationModel
+from bpo_ros.nodes.parameters import declare_table
 from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -68,82 +69,69 @@ LAG_WINDOW_S = 10.0
 AT_REST = 1e-6
 
 
-@dataclass(frozen=True)
-class Spec:
-    """One parameter: name, default (its type is the parameter's), meaning, range."""
+#: Everything but the fault switches is read at start.
+SIM_ROBOT_PARAMETERS = ParameterTable('sim_robot', tuple(replace(
+    spec, read_only=not spec.name.startswith('fault.')) for spec in (
+    Parameter('robot_description', '', 'robot.yaml of the robot; empty = the bundled reference '
+              'robot'),
+    Parameter('planning_frame', 'map', 'frame of localisation fixes and ground truth'),
+    Parameter('real_time_factor', 1.0, 'simulated seconds per wall second', 0.1, 50.0),
+    Parameter('step_period_s', 0.01, 'simulated time per physics step [s]', 0.001, 0.05),
+    Parameter('publish_period_s', 0.02, 'period of odom, joint_states and ground truth '
+              '(simulated) [s]', 0.001, 1.0),
+    Parameter('cmd_vel_timeout_s', 0.5, 'commands older than this are dropped and the base '
+              'brakes [s]', 0.01, 10.0),
+    Parameter('initial_pose', [0.0, 0.0, 0.0], 'true base pose at start in the planning frame: '
+              'x [m], y [m], yaw [rad]'),
+    Parameter('initial_lift_m', 0.0, 'lift position at start [m] (within the URDF limits)',
+              0.0, 10.0),
+    Parameter('initial_arm_positions', STOWED_ARM_RAD, 'arm joint positions at start, base to '
+              'tool [rad]; default: stowed over the base of the reference robot'),
+    Parameter('base.max_linear_speed_mps', 0.5, 'base speed limit [m/s]', 0.01, 10.0),
+    Parameter('base.max_angular_speed_radps', 1.5, 'base turn rate limit [rad/s]', 0.01, 20.0),
+    Parameter('base.max_linear_acceleration_mps2', 1.0, 'base acceleration limit [m/s^2]',
+              0.01, 100.0),
+    Parameter('base.max_angular_acceleration_radps2', 3.0, 'base angular acceleration limit '
+              '[rad/s^2]', 0.01, 100.0),
+    Parameter('odometry.linear_scale_error', 0.01, 'odometry distance error (wheel radius), '
+              'relative', -0.5, 0.5),
+    Parameter('odometry.angular_scale_error', 0.02, 'odometry turning error (track width), '
+              'relative', -0.5, 0.5),
+    Parameter('localization.sigma_xy_m', 0.02, 'fix noise, standard deviation in x and y [m]',
+              0.0, 1.0),
+    Parameter('localization.sigma_yaw_rad', 0.035, 'fix noise, standard deviation in yaw [rad]',
+              0.0, 1.0),
+    Parameter('localization.bias', [0.0, 0.0, 0.0], 'constant fix error: dx [m], dy [m], '
+              'dyaw [rad] in the planning frame'),
+    Parameter('localization.update_delay_s', 0.1, 'delay of a fix after request_nomotion_update '
+              '[s]', 0.0, 10.0),
+    Parameter('localization.period_s', 1.0, 'period of fixes while the base moves [s]',
+              0.01, 100.0),
+    Parameter('localization.seed', 0, 'seed of the fix noise', 0, 2 ** 31 - 1),
+    Parameter('fault.odometry_silent', False, 'stop publishing odometry'),
+    Parameter('fault.joint_states_frozen', False, 'stop publishing joint_states'),
+    Parameter('fault.localization_silent', False, 'publish no localisation fixes'),
+    Parameter('fault.localization_jump_m', 0.0, 'move every fix this far along the planning '
+              'frame x axis [m]', -10.0, 10.0),
+    Parameter('fault.arm_stalled', False, 'arm trajectories are accepted, the arm does not '
+              'move'),
+    Parameter('fault.lift_stalled', False, 'lift trajectories are accepted, the lift does not '
+              'move'),
+)))
 
-    name: str
-    default: object
-    description: str
-    low: float | None = None
-    high: float | None = None
-    #: Settable while running (the fault switches); the rest are read at start.
-    dynamic: bool = False
 
+def parameter_file_text() -> str:
+    """config/sim_robot.yaml: every parameter at its default."""
+    return SIM_ROBOT_PARAMETERS.file_text([
+        'Parameters of sim_robot, in ROS 2 parameter-file layout:',
+        '  sim_robot --ros-args --params-file config/sim_robot.yaml -p real_time_factor:=10.0',
+        'Generated from the parameter table SIM_ROBOT_PARAMETERS in bpo_ros/nodes/sim_robot.py',
+        '(parameter_file_text; a test keeps the two equal). The fault.* switches can be set',
+        'while the node runs (ros2 param set /sim_robot fault.arm_stalled true).'])
 
-SIM_ROBOT_PARAMETERS = (
-    Spec('robot_description', '', 'robot.yaml of the robot; empty = the bundled reference '
-         'robot'),
-    Spec('planning_frame', 'map', 'frame of localisation fixes and ground truth'),
-    Spec('real_time_factor', 1.0, 'simulated seconds per wall second', 0.1, 50.0),
-    Spec('step_period_s', 0.01, 'simulated time per physics step [s]', 0.001, 0.05),
-    Spec('publish_period_s', 0.02, 'period of odom, joint_states and ground truth '
-         '(simulated) [s]', 0.001, 1.0),
-    Spec('cmd_vel_timeout_s', 0.5, 'commands older than this are dropped and the base '
-         'brakes [s]', 0.01, 10.0),
-    Spec('initial_pose', [0.0, 0.0, 0.0], 'true base pose at start in the planning frame: '
-         'x [m], y [m], yaw [rad]'),
-    Spec('initial_lift_m', 0.0, 'lift position at start [m] (within the URDF limits)',
-         0.0, 10.0),
-    Spec('initial_arm_positions', STOWED_ARM_RAD, 'arm joint positions at start, base to '
-         'tool [rad]; default: stowed over the base of the reference robot'),
-    Spec('base.max_linear_speed_mps', 0.5, 'base speed limit [m/s]', 0.01, 10.0),
-    Spec('base.max_angular_speed_radps', 1.5, 'base turn rate limit [rad/s]', 0.01, 20.0),
-    Spec('base.max_linear_acceleration_mps2', 1.0, 'base acceleration limit [m/s^2]',
-         0.01, 100.0),
-    Spec('base.max_angular_acceleration_radps2', 3.0, 'base angular acceleration limit '
-         '[rad/s^2]', 0.01, 100.0),
-    Spec('odometry.linear_scale_error', 0.01, 'odometry distance error (wheel radius), '
-         'relative', -0.5, 0.5),
-    Spec('odometry.angular_scale_error', 0.02, 'odometry turning error (track width), '
-         'relative', -0.5, 0.5),
-    Spec('localization.sigma_xy_m', 0.02, 'fix noise, standard deviation in x and y [m]',
-         0.0, 1.0),
-    Spec('localization.sigma_yaw_rad', 0.035, 'fix noise, standard deviation in yaw [rad]',
-         0.0, 1.0),
-    Spec('localization.bias', [0.0, 0.0, 0.0], 'constant fix error: dx [m], dy [m], '
-         'dyaw [rad] in the planning frame'),
-    Spec('localization.update_delay_s', 0.1, 'delay of a fix after request_nomotion_update '
-         '[s]', 0.0, 10.0),
-    Spec('localization.period_s', 1.0, 'period of fixes while the base moves [s]',
-         0.01, 100.0),
-    Spec('localization.seed', 0, 'seed of the fix noise', 0, 2 ** 31 - 1),
-    Spec('fault.odometry_silent', False, 'stop publishing odometry', dynamic=True),
-    Spec('fault.joint_states_frozen', False, 'stop publishing joint_states', dynamic=True),
-    Spec('fault.localization_silent', False, 'publish no localisation fixes', dynamic=True),
-    Spec('fault.localization_jump_m', 0.0, 'move every fix this far along the planning '
-         'frame x axis [m]', -10.0, 10.0, dynamic=True),
-    Spec('fault.arm_stalled', False, 'arm trajectories are accepted, the arm does not move',
-         dynamic=True),
-    Spec('fault.lift_stalled', False, 'lift trajectories are accepted, the lift does not '
-         'move', dynamic=True),
-)
 
 ARRAY_LENGTHS = {'initial_pose': 3, 'localization.bias': 3}
 STALL_FAULTS = {'arm_controller': 'fault.arm_stalled', 'lift_controller': 'fault.lift_stalled'}
-
-
-def _descriptor(spec: Spec) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=spec.description, read_only=not spec.dynamic)
-    if spec.low is None:
-        return descriptor
-    if isinstance(spec.default, int) and not isinstance(spec.default, bool):
-        descriptor.integer_range = [IntegerRange(from_value=int(spec.low),
-                                                 to_value=int(spec.high), step=0)]
-    else:
-        descriptor.floating_point_range = [FloatingPointRange(
-            from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
-    return descriptor
 
 
 def _robot_path(text: str) -> Path:
@@ -235,16 +223,11 @@ class SimRobotNode(Node):
     # -- parameters ------------------------------------------------------------------------
 
     def _declare_parameters(self) -> dict:
-        values = {}
-        for spec in SIM_ROBOT_PARAMETERS:
-            value = self.declare_parameter(spec.name, spec.default, _descriptor(spec)).value
-            if isinstance(spec.default, list):
-                value = [float(v) for v in value]
-                length = ARRAY_LENGTHS.get(spec.name)
-                if length is not None and len(value) != length:
-                    raise ConfigurationError(f'parameter {spec.name} = {value}; expected '
-                                             f'{length} numbers')
-            values[spec.name] = value
+        values = declare_table(self, SIM_ROBOT_PARAMETERS)
+        for name, length in ARRAY_LENGTHS.items():
+            if len(values[name]) != length:
+                raise ConfigurationError(f'parameter {name} = {values[name]}; expected '
+                                         f'{length} numbers')
         if values['publish_period_s'] < values['step_period_s']:
             raise ConfigurationError(
                 f'parameter publish_period_s = {values["publish_period_s"]} is shorter than '

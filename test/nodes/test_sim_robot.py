@@ -5,7 +5,8 @@ import threading
 import time
 
 from bpo_ros.core.robot import load_robot
-from bpo_ros.nodes.sim_robot import SIM_ROBOT_PARAMETERS, STOWED_ARM_RAD
+from bpo_ros.nodes.sim_robot import parameter_file_text, SIM_ROBOT_PARAMETERS
+from bpo_ros.nodes.sim_robot import STOWED_ARM_RAD
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -76,7 +77,8 @@ def test_the_parameter_file_holds_every_default():
     assert flat == {spec.name: spec.default for spec in SIM_ROBOT_PARAMETERS}
     for spec in SIM_ROBOT_PARAMETERS:
         assert spec.low is None or spec.low <= spec.default <= spec.high, spec.name
-        assert spec.dynamic == spec.name.startswith('fault.'), spec.name
+        assert (not spec.read_only) == spec.name.startswith('fault.'), spec.name
+    assert (ROOT / 'config' / 'sim_robot.yaml').read_text() == parameter_file_text()
 
 
 def test_the_stowed_arm_is_collision_free_over_the_base():
