@@ -1,11 +1,11 @@
 """Objectives by hand on a three-disc case; NSGA-II against brute force; selection."""
 
-from itertools import combinations
+from itertools import combinations, permutations
 
 from bpo_ros.core.errors import InfeasibleRequestError, PlanningCancelled
 from bpo_ros.core.objectives import evaluate, PlacementProblem, TourCache
 from bpo_ros.core.optimization import greedy_cover, nsga2, NsgaOptions
-from bpo_ros.core.pipeline import Plan, select
+from bpo_ros.core.pipeline import _non_dominated, Plan, select
 import numpy as np
 import pytest
 
@@ -115,3 +115,97 @@ def test_selection_policies():
     assert select(front, 'knee', 0.95) == 1
     front[4] = plan(0.97, 100)
     assert select(front, 'max_coverage', 0.95) == 4     # ties on coverage: the faster
+
+
+def two_placement_problem():
+    """
+    Two placements, four discs of areas 1, 2, 3, 4 (by hand; the arm mount is off centre).
+
+    Mount offset (0.2, 0.1) m in base_link: placement 0 at (0, 0), yaw 90 deg has its mount
+    at (-0.1, 0.2); placement 1 at (1.0, 0.2), yaw 180 deg at (0.8, 0.1).
+    """
+    return PlacementProblem(
+        poses=np.array([[0.0, 0.0, np.pi / 2], [1.0, 0.2, np.pi]]),
+        reachable=np.array([[1, 1, 1, 0], [0, 1, 1, 1]], dtype=bool),
+        manipulability=np.array([[0.5, 0.3, 0.2, 0.0], [0.0, 0.1, 0.4, 0.6]]),
+        centres=np.array([[0.0, 0.2, 0.8], [0.4, 0.2, 0.8], [0.5, 0.1, 0.8],
+                          [0.9, 0.1, 0.8]]),
+        areas=np.array([1.0, 2.0, 3.0, 4.0]), pitch_m=0.1, arm_speed_mps=0.1,
+        base_speed_mps=0.2, mount_offset_m=(0.2, 0.1))
+
+
+def test_partition_and_objectives_with_unequal_areas_by_hand():
+    problem = two_placement_problem()
+    assert np.allclose(problem.mount_positions(np.arange(2)), [[-0.1, 0.2], [0.8, 0.1]])
+    # Disc 1 at (0.4, 0.2): 0.5 m from mount 0, 0.41 m from mount 1 (from the bases it
+    # is the other way round: 0.45 against 0.6 m), so placement 1 cleans it.
+    assert np.allclose(problem.mount_gaps[:, 1], [0.5, np.hypot(0.4, 0.1)])
+    result = evaluate(problem, np.array([[0, 1], [1, 0], [0, -1], [-1, 1], [1, -1]]))
+    assert result.owner.tolist() == [[0, 1, 1, 1], [1, 0, 0, 0], [0, 0, 0, -1],
+                                     [-1, 1, 1, 1], [-1, 0, 0, 0]]
+    # Coverage by area, not by count: 6 / 10 and 9 / 10 (both cover three discs).
+    assert np.allclose(result.coverage, [1.0, 1.0, 0.6, 0.9, 0.9])
+    # Manipulability of the disc's owner (the best per disc would be 1.8).
+    assert np.allclose(result.manipulability, [0.5 + 0.1 + 0.4 + 0.6] * 2 + [1.0, 1.1, 1.1])
+    # Tours (n - 1) x 0.1 m at 0.1 m/s; driving 1.0198 m at 0.2 m/s.
+    drive = np.hypot(1.0, 0.2) / 0.2
+    assert np.allclose(result.driving_s, [drive, drive, 0.0, 0.0, 0.0])
+    assert np.allclose(result.time_s, [2.0 + drive, 2.0 + drive, 2.0, 2.0, 2.0])
+    assert result.visiting_order[2].tolist() == [0, -1]
+    assert result.visiting_order[3].tolist() == [1, -1]
+    # The greedy cover weighs by area: placement 1 alone (9) before placement 0 (6).
+    assert greedy_cover(problem, 1, np.ones(2, bool), 0.0) == [1]
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_driving_order_is_the_shortest_by_enumeration(seed):
+    rng = np.random.default_rng(seed)
+    count = 7
+    problem = PlacementProblem(
+        poses=np.column_stack([rng.uniform(0, 3, count), rng.uniform(0, 3, count),
+                               np.zeros(count)]),
+        reachable=np.ones((count, 1), bool), manipulability=np.ones((count, 1)),
+        centres=np.zeros((1, 3)), areas=np.ones(1), pitch_m=0.1, arm_speed_mps=0.1,
+        base_speed_mps=0.25)
+    genes = np.array([rng.permutation(count)[:4] for _ in range(20)])
+    genes[::3, 3] = -1
+    genes[::4, 1] = -1
+    result = evaluate(problem, genes)
+    for row, order in zip(genes, result.visiting_order):
+        active = [g for g in row if g >= 0]
+        best = min(sum(np.linalg.norm(problem.poses[a, :2] - problem.poses[b, :2])
+                       for a, b in zip(p, p[1:])) for p in permutations(active))
+        length = sum(np.linalg.norm(problem.poses[a, :2] - problem.poses[b, :2])
+                     for a, b in zip(order[:len(active)], order[1:len(active)]))
+        assert sorted(order[:len(active)]) == sorted(active)
+        assert np.all(order[len(active):] == -1)
+        assert np.isclose(length, best)
+    assert np.allclose(result.driving_s, [
+        min(sum(np.linalg.norm(problem.poses[a, :2] - problem.poses[b, :2])
+                for a, b in zip(p, p[1:])) for p in permutations([g for g in row if g >= 0]))
+        for row in genes] / np.float64(0.25))
+
+
+def brute_force_non_dominated(values):
+    """Plain loops: a row is kept unless another is no worse in all three, better in one."""
+    keep = []
+    for i, a in enumerate(values):
+        dominated = False
+        for j, b in enumerate(values):
+            no_worse = b[0] >= a[0] and b[1] <= a[1] and b[2] >= a[2]
+            better = b[0] > a[0] or b[1] < a[1] or b[2] > a[2]
+            dominated = dominated or (j != i and no_worse and better)
+        keep.append(not dominated)
+    return np.array(keep)
+
+
+@pytest.mark.parametrize('seed', range(40))
+def test_non_dominated_filter_matches_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    rows = int(rng.integers(1, 40))
+    if seed % 2:    # few distinct values: ties and duplicates
+        values = rng.integers(0, 3, (rows, 3)).astype(float)
+    else:
+        values = np.column_stack([rng.uniform(0.5, 1.0, rows), rng.uniform(50, 300, rows),
+                                  rng.uniform(0, 5, rows)])
+    assert np.array_equal(_non_dominated(values), brute_force_non_dominated(values))

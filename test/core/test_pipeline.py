@@ -1,5 +1,6 @@
 """The whole plan on a small scene, end to end; fine-tuning; the parameter table."""
 
+from dataclasses import replace
 from pathlib import Path
 
 from bpo_ros.core.config import defaults, load_parameter_file, planner_options
@@ -10,7 +11,7 @@ from bpo_ros.core.pipeline import plan, PlannerOptions
 from bpo_ros.core.placements import collision_free, FloorFootprint, PlacementOptions
 from bpo_ros.core.placements import polygons_overlap, transform_polygon
 from bpo_ros.core.scenes import washbasin
-from bpo_ros.core.surface import load_cloud
+from bpo_ros.core.surface import load_cloud, SurfaceOptions
 import numpy as np
 import pytest
 
@@ -136,3 +137,34 @@ def test_washbasin_yaml_matches_the_bundled_scene():
 def test_bad_parameters_are_named(name, value, message):
     with pytest.raises(ConfigurationError, match=message):
         planner_options({name: value})
+
+
+def test_an_obstacle_over_part_of_the_table_takes_exactly_the_discs_beneath(
+        reference_robot, coarse_map):
+    # A slab 0.2..0.32 m over the table's end x > 0.2 m (a shelf): within the 20 deg cone
+    # the arm's last checked joint is 0.24..0.29 m above a disc (the unchecked tool
+    # segment's length), so it cannot reach a disc well under the slab by any way;
+    # the map alone, which knows nothing of the slab, says it can.
+    xs, ys, zs = np.meshgrid(np.arange(0.2, 0.8, 0.02), np.arange(-0.5, 0.5, 0.02),
+                             np.arange(0.95, 1.08, 0.02))
+    slab = np.column_stack([xs.ravel(), ys.ravel(), zs.ravel()])
+    # Discs only on the table top (the slab is an obstacle, not a surface to clean).
+    surface = SurfaceOptions(region_of_interest=((-1.0, -1.0, 0.7), (1.0, 1.0, 0.8)))
+    options = replace(QUICK, surface=surface, time_with_trajectories=False)
+    cloud = np.vstack([small_table(), slab])
+    checked = plan(cloud, reference_robot, coarse_map, options, seed=2)
+    unchecked = plan(cloud, reference_robot, coarse_map,
+                     replace(options, environment_collision=False), seed=2)
+    discs = checked.discs
+    beneath = (discs.centres[:, 0] > 0.2 + 0.15) & (np.abs(discs.centres[:, 1]) < 0.3)
+    elsewhere = discs.centres[:, 0] < 0.2 - 0.15
+
+    def covered(result):
+        return np.concatenate([p.disc_indices for p in result.plan.placements])
+
+    assert beneath.sum() > 10
+    assert np.any(beneath[covered(unchecked)])
+    assert not np.any(beneath[covered(checked)])
+    assert checked.stats['environment_collision_lost_coverage'] > 0.0
+    # Away from the slab, the check takes nothing: (nearly) every disc there is covered.
+    assert np.mean(np.isin(np.flatnonzero(elsewhere), covered(checked))) > 0.95

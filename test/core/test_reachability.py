@@ -311,3 +311,37 @@ def test_worker_processes_build_the_same_map(reference_robot):
     assert alone.content_hash == shared.content_hash
     with pytest.raises(ConfigurationError, match='jobs = 0'):
         ReachabilityMap.build(reference_robot, options, jobs=0)
+
+
+def test_an_obstacle_across_the_only_way_to_a_disc_removes_exactly_that_disc(
+        reference_robot, small_map):
+    # Discs on a counter in front of the base, 0.3 m apart, facing up (where the coarse
+    # map reaches them).
+    centres = np.array([[0.45, y, 0.75] for y in (-0.45, -0.15, 0.15, 0.45)])
+    normals = np.tile([0.0, 0.0, 1.0], (len(centres), 1))
+    bases, lift = np.zeros((1, 3)), 0.0
+    free = small_map.query(reference_robot, bases, centres, normals, lift)
+    assert free.reachable[0].all()
+    # The arm's last checked joint (the skeleton's second to last point) is the length of
+    # the unchecked tool segment from the tool point, inside the 20 deg cone about the
+    # normal, give or take a map cell (the map answers a cell, not the point): points
+    # filling that cap block every way to disc 3, and no other.
+    chain = arm_chain(reference_robot)
+    skeleton = forward_kinematics(chain, np.zeros((1, 6))).skeleton[0]
+    tool_m = float(np.linalg.norm(skeleton[-1] - skeleton[-2]))
+    assert chain.segment_radii[-1] == 0.0 and np.all(chain.segment_radii[:-1] > 0)
+    slop = small_map.resolution_m * math.sqrt(2.0)
+    across = tool_m * math.sin(math.radians(20.0)) + slop
+    grid = np.arange(-across, across + 1e-9, 0.02)
+    cap = np.array([[centres[3, 0] + dx, centres[3, 1] + dy, centres[3, 2] + dz]
+                    for dx in grid for dy in grid
+                    for dz in np.arange(tool_m * math.cos(math.radians(20.0)) - slop,
+                                        tool_m + slop + 1e-9, 0.02)])
+    occupancy = Occupancy(cap, resolution_m=0.02)
+    blocked = small_map.query(reference_robot, bases, centres, normals, lift,
+                              occupancy=occupancy)
+    assert blocked.reachable[0].tolist() == [True, True, True, False]
+    # The same obstacle off the flange's cap, below the counter, takes nothing.
+    below = Occupancy(cap - [0.0, 0.0, 0.5], resolution_m=0.02)
+    assert small_map.query(reference_robot, bases, centres, normals, lift,
+                           occupancy=below).reachable[0].all()

@@ -1,0 +1,177 @@
+"""
+Disc IK against an oracle that shares none of its code: the published UR5e DH parameters.
+
+Targets come from the textbook DH product at random joint values (FK -> IK round trips);
+every answer is checked with the same product, so an IK that reports a success it did
+not have fails here, and so does one that refuses what it can reach.
+"""
+
+import math
+
+from bpo_ros.core.inverse_kinematics import DiscIk, IkOptions
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from .test_robot import dh_flange
+
+#: The reference robot's tool point on the flange's z axis [m] (robot.urdf).
+TOOL_OFFSET_M = 0.15
+#: Farthest the tool point gets from the shoulder joint: every link stretched out [m].
+REACH_M = 0.425 + 0.3922 + 0.1333 + 0.0997 + 0.0996 + TOOL_OFFSET_M
+
+
+def tool_in_base(robot, q, lift_m):
+    """Tool point and approach axis in base_link by the DH product (no pinocchio)."""
+    mount_T_flange = dh_flange(q)
+    base_T_flange = robot.base_T_mount(lift_m) @ mount_T_flange
+    approach = base_T_flange[:3, 2]
+    return base_T_flange[:3, 3] + TOOL_OFFSET_M * approach, approach
+
+
+def self_colliding(robot, q, lift_m):
+    data, geometry_data = robot.model.createData(), pin.GeometryData(robot.collision_model)
+    return pin.computeCollisions(robot.model, data, robot.collision_model, geometry_data,
+                                 robot.configuration(np.asarray(q), lift_m), True)
+
+
+def angle_deg(a, b):
+    return math.degrees(math.acos(float(np.clip(a @ b / np.linalg.norm(b), -1.0, 1.0))))
+
+
+def random_free_configurations(robot, lift_m, count, seed):
+    """Joint values inside the limits, clear of self-collision by a margin of 0.3 rad."""
+    rng = np.random.default_rng(seed)
+    found = []
+    while len(found) < count:
+        q = rng.uniform(-math.pi, math.pi, 6)
+        q[2] = rng.uniform(-2.5, 2.5)
+        near = q + rng.uniform(-0.3, 0.3, (6, 6))
+        if not any(self_colliding(robot, p, lift_m) for p in np.vstack([q, near])):
+            found.append(q)
+    return np.array(found)
+
+
+@pytest.mark.parametrize('lift_m', [0.0, 0.35])
+def test_fk_ik_round_trips_from_random_configurations(reference_robot, lift_m):
+    robot = reference_robot
+    options = IkOptions()
+    solver = DiscIk(robot, lift_m, options)
+    rng = np.random.default_rng(7)
+    for q_true in random_free_configurations(robot, lift_m, 12, seed=int(lift_m * 100)):
+        target, approach = tool_in_base(robot, q_true, lift_m)
+        # Tilt the asked direction inside the cone: the IK must accept it as it is.
+        tilt = np.cross(approach, rng.normal(size=3))
+        direction = approach + math.tan(math.radians(10.0)) * tilt / np.linalg.norm(tilt)
+        seed = q_true + rng.normal(0.0, 0.1, 6)
+        solution = solver.solve(target, direction, seed[None])
+        assert solution.success, (q_true, solution)
+        low, high = robot.arm_joint_limits[:, 0], robot.arm_joint_limits[:, 1]
+        assert np.all(solution.arm_q >= low) and np.all(solution.arm_q <= high)
+        reached, reached_approach = tool_in_base(robot, solution.arm_q, lift_m)
+        error_m = np.linalg.norm(reached - target)
+        assert error_m <= options.position_tolerance_m
+        assert angle_deg(reached_approach, direction) <= options.approach_cone_deg
+        # What it reports is what the oracle measures.
+        assert solution.position_error_m == pytest.approx(error_m, abs=1e-7)
+        assert solution.approach_angle_deg == pytest.approx(
+            angle_deg(reached_approach, direction), abs=1e-5)
+        assert not solution.self_collision
+        assert not self_colliding(robot, solution.arm_q, lift_m)
+
+
+def test_the_asked_lift_is_the_one_solved_for(reference_robot):
+    robot = reference_robot
+    q_true = random_free_configurations(robot, 0.4, 1, seed=3)[0]
+    target, approach = tool_in_base(robot, q_true, 0.4)
+    assert DiscIk(robot, 0.4).solve(target, approach, q_true[None]).success
+    # The same target 0.4 m higher than the lift puts it is another problem: seeded at the
+    # answer for the other lift, the solver must move the arm (or fail), not agree.
+    solution = DiscIk(robot, 0.0).solve(target, approach, q_true[None])
+    reached, _ = tool_in_base(robot, solution.arm_q, 0.0)
+    assert solution.success == (np.linalg.norm(reached - target) <= 0.005)
+    assert not np.allclose(solution.arm_q, q_true)
+
+
+def test_a_target_beyond_the_stretched_arm_is_refused(reference_robot):
+    robot = reference_robot
+    shoulder = robot.base_T_mount(0.2)[:3, 3] + [0.0, 0.0, 0.1625]
+    solver = DiscIk(robot, 0.2)
+    seeds = random_free_configurations(robot, 0.2, 3, seed=11)
+    for heading in np.linspace(0.0, 2.0 * math.pi, 5, endpoint=False):
+        outward = np.array([math.cos(heading), math.sin(heading), -0.3])
+        outward /= np.linalg.norm(outward)
+        # Out of reach by 5 cm; the approach asked is along the stretched arm, so only
+        # the position can be missed.
+        target = shoulder + (REACH_M + 0.05) * outward
+        solution = solver.solve(target, outward, seeds)
+        assert not solution.success
+        reached, _ = tool_in_base(robot, solution.arm_q, 0.2)
+        assert solution.position_error_m == pytest.approx(np.linalg.norm(reached - target),
+                                                          abs=1e-7)
+        assert solution.position_error_m >= 0.05 - 1e-6
+
+
+def test_an_approach_outside_the_cone_is_refused(reference_robot):
+    robot = reference_robot
+    q_true = random_free_configurations(robot, 0.1, 1, seed=5)[0]
+    target, approach = tool_in_base(robot, q_true, 0.1)
+    # A cone of 0.5 deg around a direction 30 deg off the one found: refused when the
+    # solver is not allowed to move (no iterations), and the angle is the oracle's.
+    tilt = np.cross(approach, [0.3, -0.5, 0.8])
+    direction = approach + math.tan(math.radians(30.0)) * tilt / np.linalg.norm(tilt)
+    frozen = DiscIk(robot, 0.1, IkOptions(approach_cone_deg=25.0, max_iterations=0))
+    solution = frozen.solve(target, direction, q_true[None])
+    assert not solution.success
+    assert solution.position_error_m == pytest.approx(0.0, abs=1e-7)
+    assert solution.approach_angle_deg == pytest.approx(30.0, abs=1e-4)
+    wide = DiscIk(robot, 0.1, IkOptions(approach_cone_deg=31.0, max_iterations=0))
+    assert wide.solve(target, direction, q_true[None]).success
+
+
+def test_a_self_colliding_answer_is_refused(reference_robot):
+    robot = reference_robot
+    folded = np.array([0.0, -math.pi / 2, math.pi, 0.0, 0.0, 0.0])   # forearm on the shoulder
+    assert self_colliding(robot, folded, 0.3)
+    target, approach = tool_in_base(robot, folded, 0.3)
+    solution = DiscIk(robot, 0.3, IkOptions(max_iterations=0)).solve(target, approach,
+                                                                     folded[None])
+    assert solution.position_error_m <= 1e-6
+    assert solution.self_collision and not solution.success
+
+
+def test_seeds_are_tried_in_order_until_one_succeeds(reference_robot):
+    robot = reference_robot
+    q_true = random_free_configurations(robot, 0.2, 1, seed=8)[0]
+    target, approach = tool_in_base(robot, q_true, 0.2)
+    solver = DiscIk(robot, 0.2, IkOptions(max_iterations=0))
+    far = q_true + np.array([1.5, -1.0, 0.8, 0.5, 0.0, 0.0])
+    # The first seed (no iterations) misses; the second is the answer itself.
+    solution = solver.solve(target, approach, np.array([far, q_true]))
+    assert solution.success and np.allclose(solution.arm_q, q_true)
+    # All seeds missing: the closest miss is reported.
+    farther = q_true + np.array([2.5, -1.5, 1.2, 0.5, 0.0, 0.0])
+    misses = [solver.solve(target, approach, s[None]) for s in (farther, far)]
+    both = solver.solve(target, approach, np.array([farther, far]))
+    assert not both.success
+    assert both.position_error_m == pytest.approx(min(m.position_error_m for m in misses))
+
+
+def test_seeds_outside_the_limits_are_brought_inside(reference_robot):
+    robot = reference_robot
+    q_true = random_free_configurations(robot, 0.0, 1, seed=9)[0]
+    target, approach = tool_in_base(robot, q_true, 0.0)
+    # Joints with a turn or more of travel (all of this arm's) wrap: the same pose.
+    wrapped = q_true + np.array([4 * math.pi, -4 * math.pi, 0.0, 4 * math.pi, 0.0, 0.0])
+    solution = DiscIk(robot, 0.0, IkOptions(max_iterations=0)).solve(target, approach,
+                                                                     wrapped[None])
+    assert solution.success
+    low, high = robot.arm_joint_limits[:, 0], robot.arm_joint_limits[:, 1]
+    assert np.all(solution.arm_q >= low) and np.all(solution.arm_q <= high)
+    turns = (solution.arm_q - q_true) / (2 * math.pi)
+    assert np.allclose(turns, np.round(turns)) and np.all(np.abs(turns) <= 1 + 1e-9)
+    beyond = q_true.copy()
+    beyond[2] = 5.0
+    clipped = DiscIk(robot, 0.0, IkOptions(max_iterations=0)).solve(target, approach,
+                                                                    beyond[None])
+    assert clipped.arm_q[2] == pytest.approx(5.0 - 2 * math.pi)
