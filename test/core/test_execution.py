@@ -94,7 +94,7 @@ class World:
 
     @property
     def odometry_pose(self):
-        """The pose in the odom frame (its origin: the start pose)."""
+        """Return the pose in the odom frame (its origin: the start pose)."""
         c, s = math.cos(self.start[2]), math.sin(self.start[2])
         d = self.pose[:2] - self.start[:2]
         return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1],
