@@ -53,7 +53,6 @@ class DiscIk:
         self._data = robot.model.createData()
         self._geometry_data = pin.GeometryData(robot.collision_model)
         self._tool = robot.model.getFrameId(robot.tool_link)
-        self._arm = robot.arm_q_indices
         self._arm_v = np.array([robot.model.idx_vs[robot.model.getJointId(j)]
                                 for j in robot.arm_joints])
         self._low, self._high = robot.arm_joint_limits[:, 0], robot.arm_joint_limits[:, 1]
@@ -61,7 +60,6 @@ class DiscIk:
         revolute = np.array([robot.model.joints[robot.model.getJointId(j)].shortname()
                              .startswith('JointModelR') for j in robot.arm_joints])
         self._wraps = revolute & (self._high - self._low >= 2.0 * math.pi - 1e-9)
-        self._cos_cone = math.cos(math.radians(options.approach_cone_deg))
         # Aim a degree inside the cone so that the final angle is not on its edge.
         self._aim_rad = max(0.0, math.radians(options.approach_cone_deg - 1.0))
 

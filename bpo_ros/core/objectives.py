@@ -98,7 +98,6 @@ def _driving(problem: PlacementProblem, genes: np.ndarray) -> tuple[np.ndarray, 
         better = length < best - 1e-12
         best[better] = length[better]
         best_order[better] = order
-    best[~np.isfinite(best)] = 0.0
     return best / problem.base_speed_mps, np.take_along_axis(genes, best_order, axis=1)
 
 

@@ -175,3 +175,83 @@ def test_seeds_outside_the_limits_are_brought_inside(reference_robot):
     clipped = DiscIk(robot, 0.0, IkOptions(max_iterations=0)).solve(target, approach,
                                                                     beyond[None])
     assert clipped.arm_q[2] == pytest.approx(5.0 - 2 * math.pi)
+
+
+def test_an_approach_off_by_30_deg_is_turned_into_the_cone(reference_robot):
+    robot = reference_robot
+    for seed in range(4):
+        q_true = random_free_configurations(robot, 0.1, 1, seed=30 + seed)[0]
+        target, approach = tool_in_base(robot, q_true, 0.1)
+        tilt = np.cross(approach, np.random.default_rng(seed).normal(size=3))
+        direction = approach + math.tan(math.radians(30.0)) * tilt / np.linalg.norm(tilt)
+        solution = DiscIk(robot, 0.1).solve(target, direction, q_true[None])
+        assert solution.success
+        reached, reached_approach = tool_in_base(robot, solution.arm_q, 0.1)
+        assert np.linalg.norm(reached - target) <= 0.005
+        assert angle_deg(reached_approach, direction) <= 20.0
+
+
+def test_a_seed_approaching_from_the_opposite_side_is_turned_round(reference_robot):
+    robot = reference_robot
+    for seed in range(4):
+        q_true = random_free_configurations(robot, 0.2, 1, seed=40 + seed)[0]
+        target, approach = tool_in_base(robot, q_true, 0.2)
+        # Half a turn of wrist 2 (its axis is across the approach) flips the approach
+        # exactly: the solver starts 180 deg off, where the turning axis is undefined.
+        flipped = q_true + [0.0, 0.0, 0.0, 0.0, math.pi, 0.0]
+        _, start = tool_in_base(robot, flipped, 0.2)
+        assert start @ approach == pytest.approx(-1.0)
+        solution = DiscIk(robot, 0.2).solve(target, approach, flipped[None])
+        reached, reached_approach = tool_in_base(robot, solution.arm_q, 0.2)
+        assert solution.success
+        assert np.linalg.norm(reached - target) <= 0.005
+        assert angle_deg(reached_approach, approach) <= 20.0
+
+
+def test_joint_steps_are_limited(reference_robot):
+    robot = reference_robot
+    q_true = random_free_configurations(robot, 0.0, 1, seed=50)[0]
+    target, approach = tool_in_base(robot, q_true, 0.0)
+    seed = q_true + [0.5, -0.5, 0.5, 0.0, 0.0, 0.0]
+    options = IkOptions(max_iterations=10, max_step_rad=0.01)
+    solution = DiscIk(robot, 0.0, options).solve(target, approach, seed[None])
+    moved = np.abs(solution.arm_q - seed)
+    assert np.all(moved <= 10 * 0.01 + 1e-9) and moved.max() > 0.05
+    assert not solution.success
+
+
+def test_limited_joints_stop_and_full_turn_joints_wrap(tmp_path):
+    from bpo_ros.core.robot import load_robot
+    from ..conftest import DATA
+    # The planar test arm with its yaw joint given one turn off centre and its last
+    # pitch joint less than a turn.
+    urdf = (DATA / 'planar_robot.urdf').read_text()
+    full = 'lower="-3.141592653589793" upper="3.141592653589793"'
+    assert urdf.count(full) == 3
+    urdf = urdf.replace(full, f'lower="-1.0" upper="{2 * math.pi - 1.0}"', 1)
+    head, _, tail = urdf.rpartition(full)
+    urdf = head + 'lower="-1.0" upper="2.0"' + tail
+    (tmp_path / 'planar_robot.urdf').write_text(urdf)
+    (tmp_path / 'planar_robot.yaml').write_text((DATA / 'planar_robot.yaml').read_text())
+    robot = load_robot(tmp_path / 'planar_robot.yaml')
+    solver = DiscIk(robot, 0.0, IkOptions(max_iterations=0))
+    target, direction = np.array([0.3, 0.0, 0.3]), np.array([1.0, 0.0, 0.0])
+    q = solver.solve(target, direction, np.array([[7.0, 0.5, 2.5]])).arm_q
+    assert q[0] == pytest.approx(-1.0 + math.fmod(8.0, 2 * math.pi))    # wrapped
+    assert q[1] == pytest.approx(0.5)
+    assert q[2] == pytest.approx(2.0)                                    # stopped
+    assert solver.solve(target, direction, np.array([[-1.5, 0.0, -3.0]])).arm_q[[0, 2]] == \
+        pytest.approx([-1.5 + 2 * math.pi, -1.0])
+
+
+def test_an_approach_exactly_opposite_along_x_takes_the_other_turning_axis(reference_robot):
+    robot = reference_robot
+    # At zero joints the approach is -y; a quarter turn of the first joint makes it +x,
+    # where the first fallback axis (x) is parallel to it too.
+    seed = np.array([math.pi / 2, -0.3, 0.6, 0.0, 0.0, 0.0])
+    target, approach = tool_in_base(robot, seed, 0.2)
+    assert np.allclose(approach, [1.0, 0.0, 0.0])      # the pitch joints turn about it
+    solution = DiscIk(robot, 0.2, IkOptions(max_iterations=1)).solve(
+        target, -approach, seed[None])
+    assert np.all(np.isfinite(solution.arm_q))
+    assert solution.approach_angle_deg < 179.0         # it turned

@@ -209,3 +209,25 @@ def test_non_dominated_filter_matches_brute_force(seed):
         values = np.column_stack([rng.uniform(0.5, 1.0, rows), rng.uniform(50, 300, rows),
                                   rng.uniform(0, 5, rows)])
     assert np.array_equal(_non_dominated(values), brute_force_non_dominated(values))
+
+
+def test_one_gene_and_one_placement():
+    problem = two_placement_problem()
+    single = PlacementProblem(problem.poses[1:], problem.reachable[1:],
+                              problem.manipulability[1:], problem.centres, problem.areas,
+                              0.1, 0.1, 0.2, (0.2, 0.1))
+    result = evaluate(single, np.array([[0], [-1]]))
+    assert np.allclose(result.coverage, [0.9, 0.0])
+    assert result.owner.tolist() == [[-1, 0, 0, 0], [-1, -1, -1, -1]]
+    assert np.allclose(result.time_s, [2.0, 0.0]) and np.allclose(result.driving_s, 0.0)
+    assert np.allclose(evaluate(single, np.array([[0, -1]])).coverage, [0.9])
+
+
+def test_tours_skip_empty_genes_and_carry_their_placement():
+    problem = two_placement_problem()
+    owner = evaluate(problem, np.array([[-1, 1]])).owner[0]
+    tours = TourCache(problem).placement_tours(np.array([-1, 1]), owner)
+    assert len(tours) == 1 and tours[0].favoured_index == 1
+    assert sorted(tours[0].disc_indices.tolist()) == [1, 2, 3]
+    assert np.isclose(tours[0].manipulability, 0.1 + 0.4 + 0.6)
+    assert np.isclose(tours[0].tour_length_m, np.hypot(0.1, 0.1) + 0.4)

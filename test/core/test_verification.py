@@ -9,6 +9,7 @@ reaches must not.
 
 import math
 
+from bpo_ros.core import verification
 from bpo_ros.core.verification import verify_assignment
 import numpy as np
 
@@ -73,7 +74,7 @@ def test_claimed_discs_are_verified_only_where_a_configuration_reaches(reference
     assigned = [np.array([2, 0, 1]), np.array([5, 6, 3, 4])]
     verified, solutions = verify_assignment(robot, ClaimingMap(stored), discs, poses, lifts_m,
                                             assigned, config_index, first_joint, 20.0)
-    assert verified.tolist() == [True] * 6 + [False]
+    assert verified.dtype == bool and verified.tolist() == [True] * 6 + [False]
     assert [s.shape for s in solutions] == [(3, 6), (4, 6)]
     assert np.all(np.isnan(solutions[1][1]))
     for slot, rows in enumerate(assigned):
@@ -104,3 +105,19 @@ def test_a_disc_is_checked_at_its_own_placement_and_lift(reference_robot):
     assert verify([[0.0, 0.0, 0.0]], [0.2])
     # Another placement puts the disc out of reach: the claim is checked where it was made.
     assert not verify([[-1.5, 0.0, 0.0]], [0.2])
+
+
+def test_the_plans_cone_is_the_one_checked(reference_robot, monkeypatch):
+    asked = []
+
+    class Recording(verification.DiscIk):
+        def __init__(self, robot, lift_m, options):
+            asked.append((lift_m, options.approach_cone_deg))
+            super().__init__(robot, lift_m, options)
+
+    monkeypatch.setattr(verification, 'DiscIk', Recording)
+    discs = Discs([[0.5, 0.0, 0.8]], [[0.0, 0.0, 1.0]])
+    verify_assignment(reference_robot, ClaimingMap(np.zeros((1, 6))), discs,
+                      np.zeros((2, 3)), np.array([0.1, 0.3]), [np.array([0]), np.array([0])],
+                      np.zeros((2, 1), int), np.zeros((2, 1)), 12.5)
+    assert asked == [(0.1, 12.5), (0.3, 12.5)]
