@@ -75,6 +75,8 @@ execution_node:
       max_std_m: 0.05
       # largest accepted yaw spread of a fix [rad] [0.001 .. 3.2]
       max_std_yaw_rad: 0.1
+      # fixes averaged at each relocalisation (the base stands still; independent fixes average out their noise) [1 .. 20]
+      fixes: 3
       # a fix farther than this from where odometry puts the base is refused as a jump [m] [0.01 .. 10.0]
       max_jump_m: 0.25
     drive:

@@ -62,6 +62,8 @@ class ExecutionOptions:
     #: A fix farther than this from where odometry since the last fix puts the base is a
     #: localisation jump (a wrong fix would drive the base into the fixture).
     localization_max_jump_m: float = 0.25
+    #: Fixes averaged at each relocalisation (the base stands still meanwhile).
+    localization_fixes: int = 3
     #: A reached pose farther than this from the placement is driven to once more.
     redrive_distance_m: float = 0.05
     redrive_yaw_rad: float = 0.087
@@ -197,15 +199,9 @@ class Execution:
 
     # -- stages ---------------------------------------------------------------------------
 
-    def _relocalise(self) -> np.ndarray:
-        """Get a fresh fix of the base; from then on odometry is read relative to it."""
-        self._notify(STAGE_RELOCALIZING)
+    def _fresh_fix(self):
+        """Ask for a fix and wait for one newer than the request and certain enough."""
         options, clock = self.options, self.io.clock
-        if self.io.localiser is None:
-            if self._odom_T_world is None:
-                # No localiser: odometry's origin is taken as the planning frame's.
-                self._odom_T_world = np.zeros(3)
-            return self._base_estimate()
         requested = clock.now()
         self.io.localiser.request_update()
         deadline = requested + options.localization_timeout_s
@@ -216,21 +212,7 @@ class Execution:
                 last = fix
                 if fix.std_xy_m <= options.localization_max_std_m and \
                         fix.std_yaw_rad <= options.localization_max_std_yaw_rad:
-                    odometry = self.io.base.odometry()
-                    if odometry is None:
-                        raise OdometryTimeout('no odometry to anchor the localisation fix to')
-                    if self._odom_T_world is not None:
-                        predicted = _compose(_inverse(self._odom_T_world), odometry.pose)
-                        jump = float(np.hypot(*(fix.pose[:2] - predicted[:2])))
-                        if jump > options.localization_max_jump_m:
-                            raise RelocalizationFailed(
-                                f'the localisation jumped {jump:.2f} m from where odometry '
-                                f'puts the base (at most {options.localization_max_jump_m} m)'
-                                f': fix {np.round(fix.pose, 3)}, odometry '
-                                f'{np.round(predicted, 3)}')
-                    self._odom_T_world = _compose(odometry.pose, _inverse(fix.pose))
-                    self._estimate = fix.pose.copy()
-                    return fix.pose.copy()
+                    return fix
             self._tick(clock.now() + options.control_period_s)
         if last is None:
             raise RelocalizationFailed(f'no localisation fix newer than the request within '
@@ -239,6 +221,39 @@ class Execution:
             f'the newest fix has std {last.std_xy_m:.3f} m / {last.std_yaw_rad:.3f} rad; '
             f'expected <= {options.localization_max_std_m} m / '
             f'{options.localization_max_std_yaw_rad} rad')
+
+    def _relocalise(self) -> np.ndarray:
+        """Get a fresh fix of the base; from then on odometry is read relative to it."""
+        self._notify(STAGE_RELOCALIZING)
+        options = self.options
+        if self.io.localiser is None:
+            if self._odom_T_world is None:
+                # No localiser: odometry's origin is taken as the planning frame's.
+                self._odom_T_world = np.zeros(3)
+            return self._base_estimate()
+        # The base stands still: the mean of a few fixes is steadier than one.
+        poses = np.array([self._fresh_fix().pose for _ in range(options.localization_fixes)])
+        pose = np.array([poses[:, 0].mean(), poses[:, 1].mean(),
+                         math.atan2(np.sin(poses[:, 2]).mean(), np.cos(poses[:, 2]).mean())])
+        spread = float(np.max(np.hypot(*(poses[:, :2] - pose[:2]).T)))
+        if spread > options.localization_max_jump_m:
+            raise RelocalizationFailed(
+                f'the localisation jumped: fixes taken where the base stood still lie '
+                f'{spread:.2f} m from their mean (at most {options.localization_max_jump_m} m)')
+        odometry = self.io.base.odometry()
+        if odometry is None:
+            raise OdometryTimeout('no odometry to anchor the localisation fix to')
+        if self._odom_T_world is not None:
+            predicted = _compose(_inverse(self._odom_T_world), odometry.pose)
+            jump = float(np.hypot(*(pose[:2] - predicted[:2])))
+            if jump > options.localization_max_jump_m:
+                raise RelocalizationFailed(
+                    f'the localisation jumped {jump:.2f} m from where odometry puts the base '
+                    f'(at most {options.localization_max_jump_m} m): fix {np.round(pose, 3)}, '
+                    f'odometry {np.round(predicted, 3)}')
+        self._odom_T_world = _compose(odometry.pose, _inverse(pose))
+        self._estimate = pose.copy()
+        return pose
 
     def _drive(self, goal: np.ndarray):
         """Drive to ``goal`` (x, y, yaw) on odometry corrected by the last fix."""

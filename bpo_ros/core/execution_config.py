@@ -89,6 +89,8 @@ EXECUTION_PARAMETERS = ParameterTable('execution_node', (
               '[m]', 0.001, 1.0),
     Parameter('localization.max_std_yaw_rad', 0.1, 'largest accepted yaw spread of a fix '
               '[rad]', 0.001, 3.2),
+    Parameter('localization.fixes', 3, 'fixes averaged at each relocalisation (the base '
+              'stands still; independent fixes average out their noise)', 1, 20),
     Parameter('localization.max_jump_m', 0.25, 'a fix farther than this from where '
               'odometry puts the base is refused as a jump [m]', 0.01, 10.0),
     # Driving to a placement.
@@ -146,6 +148,7 @@ def execution_options(values: dict, robot) -> ExecutionOptions:
         localization_max_std_m=merged['localization.max_std_m'],
         localization_max_std_yaw_rad=merged['localization.max_std_yaw_rad'],
         localization_max_jump_m=merged['localization.max_jump_m'],
+        localization_fixes=merged['localization.fixes'],
         redrive_distance_m=merged['drive.redrive_distance_m'],
         redrive_yaw_rad=merged['drive.redrive_yaw_rad'],
         arm_path_tolerance_rad=merged['arm.path_tolerance_rad'],
