@@ -28,7 +28,7 @@ import sys
 import threading
 import time
 
-from bpo_ros.cli.ros_domain import claim_domain
+from bpo_ros.cli.ros_domain import claim_domain, die_with_parent
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -65,7 +65,8 @@ class Processes:
         log = open(self.logs / f'{name}.log', 'w')
         process = subprocess.Popen([sys.executable, '-m', module, '--ros-args', *arguments],
                                    stdout=log, stderr=subprocess.STDOUT,
-                                   env=dict(os.environ, PYTHONUNBUFFERED='1'))
+                                   env=dict(os.environ, PYTHONUNBUFFERED='1'),
+                                   preexec_fn=die_with_parent)
         self._started.append((name, process, log))
         return process
 
@@ -443,8 +444,14 @@ def _plot(path: Path, plan, result, centres, tool, contact, swept, covered, robo
     plt.close(figure)
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None):
     arguments = parse_arguments(sys.argv[1:] if argv is None else argv)
+    # SIGTERM (e.g. from `timeout`) stops the nodes as Ctrl-C does.
+    signal.signal(signal.SIGTERM, _interrupt)
     sys.exit(run_demo(arguments))
 
 

@@ -59,3 +59,18 @@ def claim_domain(first: int = 50, last: int = 101) -> int:
         os.environ['ROS_DOMAIN_ID'] = str(domain)
         return domain
     raise RuntimeError(f'no free ROS domain in {first}..{last}: every lock in {_LOCKS} is held')
+
+
+def die_with_parent():
+    """
+    Ask Linux to stop this process when its parent dies (``preexec_fn`` of a node).
+
+    A node started by a script or a test that is killed outright would otherwise live on,
+    orphaned, in a domain the next run may take.
+    """
+    import ctypes
+    import signal
+    try:
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)    # PR_SET_PDEATHSIG
+    except OSError:
+        pass        # not Linux: the lock files and domains_in_use() still keep runs apart

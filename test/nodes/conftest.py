@@ -8,6 +8,7 @@ import sys
 import threading
 import time
 
+from bpo_ros.cli.ros_domain import die_with_parent
 import pytest
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -25,7 +26,8 @@ class NodeProcess:
         self.log = log
         self._stream = open(log, 'w')
         self.process = subprocess.Popen(arguments, stdout=self._stream, stderr=subprocess.STDOUT,
-                                        env=dict(os.environ, PYTHONUNBUFFERED='1'))
+                                        env=dict(os.environ, PYTHONUNBUFFERED='1'),
+                                        preexec_fn=die_with_parent)
 
     def output(self) -> str:
         return self.log.read_text()
