@@ -13,24 +13,10 @@ from pathlib import Path
 import sys
 
 from bpo_ros.core.errors import BpoError
-from bpo_ros.core.reachability import default_map_path, load_map_options, MapOptions
+from bpo_ros.core.reachability import default_map_options, default_map_path, load_map_options
+from bpo_ros.core.reachability import MapOptions
 from bpo_ros.core.reachability import ReachabilityMap, ReachabilityMapError
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
-
-DEFAULT_OPTIONS = Path(__file__).resolve().parents[2] / 'config' / 'reachability_map.yaml'
-
-
-def _default_options_file() -> Path | None:
-    """config/reachability_map.yaml of the source tree, else of the installed share dir."""
-    if DEFAULT_OPTIONS.is_file():
-        return DEFAULT_OPTIONS
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        installed = Path(get_package_share_directory('bpo_ros')) / 'config' / \
-            'reachability_map.yaml'
-        return installed if installed.is_file() else None
-    except (ImportError, LookupError, ValueError):
-        return None
 
 
 def parse_arguments(argv):
@@ -64,8 +50,8 @@ def main(argv=None) -> int:
     arguments = parse_arguments(sys.argv[1:] if argv is None else argv)
     try:
         robot = load_robot(arguments.robot)
-        config = arguments.config or _default_options_file()
-        options = load_map_options(config) if config else MapOptions()
+        options = load_map_options(arguments.config) if arguments.config \
+            else default_map_options()
         overrides = {name: getattr(arguments, name)
                      for name in ('resolution_m', 'samples_per_joint', 'approach_cone_deg')
                      if getattr(arguments, name) is not None}

@@ -15,10 +15,11 @@ import math
 from pathlib import Path
 import sys
 
-from bpo_ros.core.config import load_parameter_file, planner_options, resolve_path
+from bpo_ros.core.config import load_parameter_file, planner_options, reachability_map_path
+from bpo_ros.core.config import resolve_path
 from bpo_ros.core.errors import BpoError
 from bpo_ros.core.pipeline import plan
-from bpo_ros.core.reachability import default_map_path, ReachabilityMap
+from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 from bpo_ros.core.surface import load_cloud
 import numpy as np
@@ -147,9 +148,8 @@ def main(argv=None) -> int:
         robot_file = arguments.robot or (resolve_path(values['robot_description'])
                                          if values.get('robot_description') else REFERENCE_ROBOT)
         robot = load_robot(robot_file)
-        map_file = arguments.map or (resolve_path(values['reachability_map'])
-                                     if values.get('reachability_map') else
-                                     default_map_path(robot))
+        map_file = arguments.map or reachability_map_path(values.get('reachability_map', ''),
+                                                          robot)
         reachability_map = ReachabilityMap.load(map_file, robot)
         cloud_name = arguments.cloud or values.get('default_cloud')
         if not cloud_name:

@@ -34,13 +34,26 @@ class Parameter:
 class ParameterTable:
     """The parameters of one node, with their checks and their parameter file."""
 
-    def __init__(self, node: str, parameters: tuple[Parameter, ...]):
+    def __init__(self, node: str, parameters: tuple[Parameter, ...],
+                 finite_lists: bool = True, list_noun: str = 'values'):
+        """
+        Hold a node's parameters.
+
+        :param finite_lists: refuse a non-finite number in a list here; False leaves it to
+            the options the values become (the planner's name the box or vector it is in).
+        :param list_noun: what a list's entries are called in the length message.
+        """
         self.node = node
         self.parameters = parameters
+        self.finite_lists = finite_lists
+        self.list_noun = list_noun
         self._by_name = {p.name: p for p in parameters}
 
     def __iter__(self):
         return iter(self.parameters)
+
+    def __len__(self) -> int:
+        return len(self.parameters)
 
     def __contains__(self, name: str) -> bool:
         return name in self._by_name
@@ -76,14 +89,14 @@ class ParameterTable:
                                          f'{what}')
             if kinds != (str,):
                 value = [float(v) for v in value]
-                if not all(math.isfinite(v) for v in value):
+                if self.finite_lists and not all(math.isfinite(v) for v in value):
                     raise ConfigurationError(f'{source}: {name} = {value!r}; expected finite '
                                              'numbers')
             else:
                 value = list(value)
             if spec.group and len(value) % spec.group:
-                raise ConfigurationError(f'{source}: {name} has {len(value)} values; expected '
-                                         f'a multiple of {spec.group}')
+                raise ConfigurationError(f'{source}: {name} has {len(value)} {self.list_noun}; '
+                                         f'expected a multiple of {spec.group}')
         if spec.low is not None and not spec.low <= value <= spec.high:
             raise ConfigurationError(
                 f'{source}: {name} = {value!r}; expected a value in [{spec.low}, {spec.high}]')

@@ -31,6 +31,7 @@ import math
 import multiprocessing
 import os
 from pathlib import Path
+import sys
 import tempfile
 import time
 import zipfile
@@ -1035,14 +1036,46 @@ def world_T_base(bases: np.ndarray) -> np.ndarray:
     return poses
 
 
-def default_map_path(robot: Robot, options: MapOptions = MapOptions()) -> Path:
+#: The default map's build parameters in the source tree (installed: the share directory).
+DEFAULT_MAP_OPTIONS_FILE = Path(__file__).resolve().parents[2] / 'config' / \
+    'reachability_map.yaml'
+
+
+def default_map_options_file() -> Path | None:
+    """
+    Return ``config/reachability_map.yaml``: of the source tree, else of the installed package.
+
+    The installed one is ``<prefix>/share/bpo_ros/config/`` of the first prefix in
+    ``$AMENT_PREFIX_PATH`` that has it (where ament_index finds the package), or of
+    ``sys.prefix``; None if there is none.
+    """
+    if DEFAULT_MAP_OPTIONS_FILE.is_file():
+        return DEFAULT_MAP_OPTIONS_FILE
+    prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    for prefix in prefixes + [sys.prefix]:
+        installed = Path(prefix) / 'share' / 'bpo_ros' / 'config' / 'reachability_map.yaml'
+        if installed.is_file():
+            return installed
+    return None
+
+
+def default_map_options() -> MapOptions:
+    """Build parameters of the default map: :func:`default_map_options_file`, else defaults."""
+    path = default_map_options_file()
+    return load_map_options(path) if path is not None else MapOptions()
+
+
+def default_map_path(robot: Robot, options: MapOptions | None = None) -> Path:
     """
     Where the map of ``robot`` built with ``options`` is cached.
 
     ``$BPO_ROS_CACHE`` (default ``$XDG_CACHE_HOME/bpo_ros``, ``~/.cache/bpo_ros``) /
     ``maps/<robot name>-<hash of robot, options and format>.npz``: another robot or other
-    build parameters get another file.
+    build parameters get another file. Without ``options``, those of the default map
+    (:func:`default_map_options`, what ``build_reachability_map`` builds): the nodes, the
+    ``plan`` command and setup all find the default map through here.
     """
+    options = default_map_options() if options is None else options
     root = os.environ.get('BPO_ROS_CACHE') or os.path.join(
         os.environ.get('XDG_CACHE_HOME') or os.path.expanduser('~/.cache'), 'bpo_ros')
     key = hashlib.sha256(json.dumps([FORMAT_VERSION, robot.description_hash, asdict(options)],
@@ -1063,5 +1096,6 @@ def load_map_options(path: str | Path) -> MapOptions:
 
 
 __all__ = ['MapOptions', 'ReachabilityMap', 'QueryResult', 'Occupancy', 'default_map_path',
-           'load_map_options', 'direction_bin', 'direction_bin_geometry', 'world_T_base',
+           'default_map_options', 'default_map_options_file', 'load_map_options',
+           'direction_bin', 'direction_bin_geometry', 'world_T_base',
            'FORMAT_VERSION']

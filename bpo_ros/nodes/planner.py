@@ -37,23 +37,23 @@ import traceback
 from bpo_interfaces.action import PlanBasePlacements
 from bpo_interfaces.msg import PlacementPlan
 from bpo_interfaces.srv import ComputeBasePlacements
-from bpo_ros.core.config import check_value, defaults, planner_options, PLANNER_PARAMETERS
+from bpo_ros.core.config import planner_options, PLANNER_PARAMETERS, reachability_map_path
 from bpo_ros.core.config import resolve_path
 from bpo_ros.core.errors import BpoError, CloudError, ConfigurationError
 from bpo_ros.core.errors import InfeasibleRequestError, InputError, NoFavouredPlacementError
 from bpo_ros.core.errors import PlanningCancelled, ReachabilityMapError, RobotDescriptionError
 from bpo_ros.core.pipeline import plan
 from bpo_ros.core.placements import validate_keep_out
-from bpo_ros.core.reachability import default_map_path, ReachabilityMap
+from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 from bpo_ros.core.surface import check_cloud, load_cloud
 from bpo_ros.nodes.conversions import cloud_to_points, placements_to_pose_array
 from bpo_ros.nodes.conversions import plan_to_message, polygons_to_arrays, timings_to_messages
 from bpo_ros.nodes.conversions import yaw_pose
+from bpo_ros.nodes.parameters import declare_table
 from geometry_msgs.msg import Point, PoseArray
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rcl_interfaces.msg import ParameterType, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
@@ -133,33 +133,6 @@ def check_node_value(name: str, value) -> None:
             '(not empty, no leading /, no spaces)')
 
 
-def _descriptor(spec) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
-    default = spec.default
-    if isinstance(default, bool):
-        descriptor.type = ParameterType.PARAMETER_BOOL
-    elif isinstance(default, int):
-        descriptor.type = ParameterType.PARAMETER_INTEGER
-        if spec.low is not None:
-            descriptor.integer_range = [IntegerRange(from_value=int(spec.low),
-                                                     to_value=int(spec.high), step=0)]
-    elif isinstance(default, float):
-        descriptor.type = ParameterType.PARAMETER_DOUBLE
-        if spec.low is not None:
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
-    elif isinstance(default, list):
-        # Any array type: `ros2 param set ... "[]"` sends an empty bool array, and
-        # "[1, 2, 3, 4]" an integer one; the table's check turns both into numbers.
-        descriptor.dynamic_typing = True
-        descriptor.additional_constraints = 'a list of numbers'
-    else:
-        descriptor.type = ParameterType.PARAMETER_STRING
-        if spec.choices:
-            descriptor.additional_constraints = 'one of: ' + ', '.join(spec.choices)
-    return descriptor
-
-
 def default_data_directory() -> Path:
     """``$BPO_ROS_CACHE/planner_node`` (default ``~/.cache/bpo_ros/planner_node``)."""
     root = os.environ.get('BPO_ROS_CACHE') or os.path.join(
@@ -175,8 +148,7 @@ class PlannerNode(Node):
         self._values = self._declare_parameters()
         self._robot = load_robot(resolve_path(self._values['robot_description'])
                                  if self._values['robot_description'] else REFERENCE_ROBOT)
-        map_path = resolve_path(self._values['reachability_map']) \
-            if self._values['reachability_map'] else default_map_path(self._robot)
+        map_path = reachability_map_path(self._values['reachability_map'], self._robot)
         self._map = ReachabilityMap.load(map_path, self._robot)
         self.get_logger().info(
             f'robot {self._robot.name}, reachability map {map_path} '
@@ -224,19 +196,9 @@ class PlannerNode(Node):
     # -- parameters ------------------------------------------------------------------------
 
     def _declare_parameters(self) -> dict:
-        values = defaults()
-        for spec in PLANNER_PARAMETERS:
-            descriptor = _descriptor(spec)
-            value = self.declare_parameter(spec.name, spec.default, descriptor).value
-            if isinstance(spec.default, list):
-                value = [] if value is None else list(value)
-                if not value:
-                    # Declared with a value of an array type (an empty list alone would be
-                    # a byte array): `ros2 param dump` then lists it.
-                    self.set_parameters([rclpy.Parameter(
-                        spec.name, rclpy.Parameter.Type.DOUBLE_ARRAY, [])])
-            values[spec.name] = check_value(spec.name, value, 'parameter')
-            check_node_value(spec.name, values[spec.name])
+        values = declare_table(self, PLANNER_PARAMETERS, any_array_type=True)
+        for name, value in values.items():
+            check_node_value(name, value)
         planner_options(values)       # cross-field rules, e.g. min <= max placements
         return values
 
@@ -247,7 +209,8 @@ class PlannerNode(Node):
                 value = parameter.value
                 if isinstance(value, (list, tuple)) or hasattr(value, 'tolist'):
                     value = list(value)
-                proposed[parameter.name] = check_value(parameter.name, value, 'parameter')
+                proposed[parameter.name] = PLANNER_PARAMETERS.check(parameter.name, value,
+                                                                    'parameter')
                 check_node_value(parameter.name, proposed[parameter.name])
             planner_options(proposed)
         except ConfigurationError as error:

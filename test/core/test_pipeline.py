@@ -3,7 +3,7 @@
 from dataclasses import replace
 from pathlib import Path
 
-from bpo_ros.core.config import defaults, load_parameter_file, planner_options
+from bpo_ros.core.config import load_parameter_file, planner_options
 from bpo_ros.core.config import parameter_file_text, PLANNER_PARAMETERS, resolve_path
 from bpo_ros.core.errors import ConfigurationError, InfeasibleRequestError
 from bpo_ros.core.optimization import NsgaOptions
@@ -111,7 +111,7 @@ def test_infeasible_requests_are_named(reference_robot, coarse_map):
 def test_planner_yaml_holds_every_default():
     assert (ROOT / 'config' / 'planner.yaml').read_text() == parameter_file_text()
     values = load_parameter_file(ROOT / 'config' / 'planner.yaml')
-    assert values == defaults()
+    assert values == PLANNER_PARAMETERS.defaults()
     assert len(values) == len(PLANNER_PARAMETERS)
     assert planner_options(values) == PlannerOptions()
 
