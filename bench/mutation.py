@@ -46,8 +46,40 @@ TARGETS = {
 }
 
 #: Surviving mutants judged equivalent (same behaviour for every input the code can
-#: receive), by mutant name: why.
-EQUIVALENT = {}
+#: receive, or differing only on a boundary of measure zero), by mutant name: why.
+#: The names are those of mutmut and shift when a function changes: judge again.
+_IK = 'bpo_ros.core.inverse_kinematics.xǁDiscIkǁ'
+EQUIVALENT = {
+    _IK + '__init____mutmut_27': 'no joint range is exactly 2 pi - 1e-9: > and >= agree',
+    _IK + '__init____mutmut_31': 'real joint ranges are over 1 rad or under a turn',
+    _IK + '__init____mutmut_40': 'the aim is a margin; the cone decides success',
+    _IK + '_limit__mutmut_24': 'q == low: the wrap gives low itself',
+    _IK + '_limit__mutmut_25': 'q == high: the wrap gives low, the same pose for a wrapping joint',
+    _IK + 'solve__mutmut_14': 'seeds are float arrays; asarray of them is float either way',
+    _IK + 'solve__mutmut_16': 'as _14',
+    _IK + 'solve__mutmut_5': 'as _14, for the direction (divided by its norm: float anyway)',
+    _IK + 'solve__mutmut_7': 'as _5',
+    _IK + 'solve__mutmut_129': 'a step exactly max_step_rad is scaled by 1',
+    _IK + 'solve__mutmut_152': 'a unit-vector cosine is never below -1 by more than rounding',
+    _IK + 'solve__mutmut_158': 'as _152',
+    _IK + 'solve__mutmut_162': 'an error exactly at the tolerance: a boundary of measure zero',
+    _IK + 'solve__mutmut_163': 'as _162, for the angle',
+    _IK + 'solve__mutmut_172': 'stop_at_first_collision: speed, not answer',
+    _IK + 'solve__mutmut_178': 'as _172',
+    _IK + 'solve__mutmut_179': 'as _172',
+    _IK + 'solve__mutmut_195': 'ties in the miss distance: either miss is as good',
+    _IK + 'solve__mutmut_42': 'the early stop at exactly half the tolerance: measure zero',
+    _IK + 'solve__mutmut_45': 'as _42, for the aim angle',
+    _IK + 'solve__mutmut_46': 'a 1e-9 rad slack of the early stop; the final check decides',
+    _IK + 'solve__mutmut_57': 'angle == aim: the rotation error is zero either way',
+    _IK + 'solve__mutmut_58': 'norm == 1e-9 exactly: measure zero',
+    _IK + 'solve__mutmut_64': 'angle == aim with opposite vectors cannot occur (aim < 180 deg)',
+    _IK + 'solve__mutmut_70': 'any axis across the approach works; the error is renormalised',
+    _IK + 'solve__mutmut_74': 'as _58',
+    _IK + 'solve__mutmut_81': 'as _70',
+    _IK + 'solve__mutmut_82': 'as _70',
+    _IK + 'solve__mutmut_83': 'as _70',
+}
 
 
 def copy_tree(destination: Path):
@@ -112,13 +144,17 @@ def _regex(glob: str) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('targets', nargs='*', default=list(TARGETS), choices=list(TARGETS),
-                        metavar='target', help=f'of {", ".join(TARGETS)} (default: all)')
+    parser.add_argument('targets', nargs='*', metavar='target',
+                        help=f'of {", ".join(TARGETS)} (default: all)')
     parser.add_argument('--jobs', type=int, default=2, help='mutants run at once (default 2)')
     parser.add_argument('--keep', type=Path, help='move each run directory here (mutmut '
                         'browse / show work there)')
     parser.add_argument('--list', action='store_true', help='print the targets and exit')
     arguments = parser.parse_args(argv)
+    unknown = sorted(set(arguments.targets) - set(TARGETS))
+    if unknown:
+        parser.error(f'unknown target(s) {unknown}; known: {", ".join(TARGETS)}')
+    arguments.targets = arguments.targets or list(TARGETS)
     if arguments.list:
         for name, (module, globs, tests) in TARGETS.items():
             print(f'{name}: bpo_ros/core/{module}.py {" ".join(globs)}; tests {" ".join(tests)}')
@@ -129,7 +165,8 @@ def main(argv=None) -> int:
         total = sum(counts.values())
         caught = counts['killed'] + counts['timeout']
         score = 100.0 * caught / total if total else float('nan')
-        rows.append((name, counts, total, score))
+        rows.append((name, counts, total, score,
+                     sum(mutant in EQUIVALENT for mutant, _ in survivors)))
         print(f'{name}: {score:.1f} % of {total} mutants killed '
               f'({dict(sorted(counts.items()))})', flush=True)
         for mutant, diff in survivors:
@@ -137,11 +174,13 @@ def main(argv=None) -> int:
             print(f'  survived {mutant}: {verdict}\n' +
                   '\n'.join('    ' + line for line in diff.strip().splitlines()[2:]))
     print('\ntarget               mutants  killed  survived  timeout  score')
-    for name, counts, total, score in rows:
-        equivalent = sum(1 for m in EQUIVALENT if m.startswith(f'bpo_ros.core.{name}.'))
+    for name, counts, total, score, equivalent in rows:
+        caught = counts['killed'] + counts['timeout']
+        judged = 100.0 * caught / (total - equivalent) if total > equivalent else float('nan')
         print(f'{name:20s} {total:7d} {counts["killed"]:7d} {counts["survived"]:9d} '
               f'{counts["timeout"]:8d}  {score:5.1f} %'
-              + (f'  ({equivalent} survivors judged equivalent)' if equivalent else ''))
+              + (f'  ({equivalent} judged equivalent: {judged:.1f} % of the rest)'
+                 if equivalent else ''))
     return 0
 
 
