@@ -13,6 +13,8 @@ sim_robot:
     real_time_factor: 1.0
     # simulated time per physics step [s] [0.001 .. 0.05] (read at start)
     step_period_s: 0.01
+    # period of /clock (simulated) [s]: every node on sim time wakes for each message, so a period of one physics step at a high real-time factor costs each of them a large share of a core [0.001 .. 0.1] (read at start)
+    clock_period_s: 0.02
     # period of odom, joint_states and ground truth (simulated) [s] [0.001 .. 1.0] (read at start)
     publish_period_s: 0.02
     # commands older than this are dropped and the base brakes [s] [0.01 .. 10.0] (read at start)

@@ -77,6 +77,9 @@ SIM_ROBOT_PARAMETERS = ParameterTable('sim_robot', tuple(replace(
     Parameter('planning_frame', 'map', 'frame of localisation fixes and ground truth'),
     Parameter('real_time_factor', 1.0, 'simulated seconds per wall second', 0.1, 50.0),
     Parameter('step_period_s', 0.01, 'simulated time per physics step [s]', 0.001, 0.05),
+    Parameter('clock_period_s', 0.02, 'period of /clock (simulated) [s]: every node on sim '
+              'time wakes for each message, so a period of one physics step at a high '
+              'real-time factor costs each of them a large share of a core', 0.001, 0.1),
     Parameter('publish_period_s', 0.02, 'period of odom, joint_states and ground truth '
               '(simulated) [s]', 0.001, 1.0),
     Parameter('cmd_vel_timeout_s', 0.5, 'commands older than this are dropped and the base '
@@ -189,6 +192,7 @@ class SimRobotNode(Node):
         self._fix_requests = []        # simulated times at which fixes are due
         self._next_periodic_fix_s = self._time_s
         self._next_publish_s = self._time_s
+        self._next_clock_s = self._time_s
         self._warned = set()
         self._joint_names = sorted(name for controller in self._controllers.values()
                                    for name in controller.joint_names)
@@ -383,6 +387,9 @@ class SimRobotNode(Node):
             for controller in self._controllers.values():
                 controller.step(now_s)
             outputs = {'time_s': now_s}
+            if now_s >= self._next_clock_s - 1e-9:
+                self._next_clock_s += self._values['clock_period_s']
+                outputs['clock'] = True
             if now_s >= self._next_publish_s - 1e-9:
                 self._next_publish_s += self._values['publish_period_s']
                 outputs['truth'] = self._base.pose
@@ -408,7 +415,8 @@ class SimRobotNode(Node):
 
     def _publish(self, outputs: dict) -> None:
         stamp = _stamp(outputs['time_s'])
-        self._clock_publisher.publish(Clock(clock=stamp))
+        if 'clock' in outputs:
+            self._clock_publisher.publish(Clock(clock=stamp))
         frame = self._values['planning_frame']
         if 'truth' in outputs:
             truth = PoseStamped()
