@@ -345,3 +345,64 @@ def test_an_obstacle_across_the_only_way_to_a_disc_removes_exactly_that_disc(
     below = Occupancy(cap - [0.0, 0.0, 0.5], resolution_m=0.02)
     assert small_map.query(reference_robot, bases, centres, normals, lift,
                            occupancy=below).reachable[0].all()
+
+
+def _dilated_collides(points, resolution_m, skeletons, radii):
+    """Check as it was (oracle): segments sampled in a grid dilated by the widest radius."""
+    collides = np.zeros(len(skeletons), dtype=bool)
+    radius = float(radii.max())
+    steps = int(math.ceil(radius / resolution_m))
+    offsets = np.array([(i, j, k) for i in range(-steps, steps + 1)
+                        for j in range(-steps, steps + 1) for k in range(-steps, steps + 1)
+                        if (np.linalg.norm((i, j, k)) - math.sqrt(3)) * resolution_m <= radius])
+    cells = np.unique(np.floor(points / resolution_m).astype(np.int64), axis=0)
+    occupied = {tuple(c) for c in (cells[:, None] + offsets[None]).reshape(-1, 3)}
+    for k in np.flatnonzero(radii > 0):
+        start, end = skeletons[:, k], skeletons[:, k + 1]
+        length = float(np.max(np.linalg.norm(end - start, axis=-1)))
+        count = max(2, int(math.ceil(length / resolution_m)) + 1)
+        samples = start[:, None] + np.linspace(0, 1, count)[None, :, None] * (end - start)[:, None]
+        index = np.floor(samples / resolution_m).astype(np.int64)
+        collides |= np.array([any(tuple(c) in occupied for c in row) for row in index])
+    return collides
+
+
+def test_occupancy_distance_field_agrees_with_the_dilated_grid():
+    rng = np.random.default_rng(11)
+    points = rng.uniform([-0.3, -0.3, 0.0], [0.3, 0.3, 0.4], (300, 3))
+    radii = np.array([0.06, 0.05, 0.0, 0.04])
+    starts = rng.uniform([-0.6, -0.6, -0.3], [0.6, 0.6, 0.7], (400, 1, 3))
+    skeletons = starts + np.cumsum(rng.normal(scale=0.12, size=(400, 5, 3)), axis=1)
+    occupancy = Occupancy(points, resolution_m=0.02)
+    got = occupancy.collides(skeletons, radii)
+    assert 50 < got.sum() < 350
+    # The same answer within a voxel: never a hit the dilated grid would not give a voxel
+    # farther out, never a miss it would give a voxel nearer in; and all but a few alike.
+    assert not np.any(got & ~_dilated_collides(points, 0.02, skeletons, radii + 0.02))
+    assert not np.any(~got & _dilated_collides(points, 0.02, skeletons, radii - 0.02))
+    assert np.mean(got == _dilated_collides(points, 0.02, skeletons, radii)) > 0.98
+    # Far from the voxels nothing collides, and no radius checks nothing.
+    assert not occupancy.collides(skeletons + [5.0, 0.0, 0.0], radii).any()
+    assert not occupancy.collides(skeletons, np.zeros(4)).any()
+
+
+def test_occupancy_refuses_a_voxel_grid_beyond_its_bound():
+    with pytest.raises(InputError, match='occupancy voxels span'):
+        Occupancy(np.array([[0.0, 0.0, 0.0], [30.0, 30.0, 2.0]]), resolution_m=0.02)
+
+
+def test_query_skeletons_are_the_chain_of_each_pair(reference_robot, small_map):
+    rng = np.random.default_rng(5)
+    config = rng.integers(0, small_map.metadata['stored_configurations'], 50)
+    q1 = rng.uniform(-math.pi, math.pi, 50)
+    world_T_mount = np.tile(np.eye(4), (50, 1, 1))
+    yaw = rng.uniform(-math.pi, math.pi, 50)
+    world_T_mount[:, 0, 0], world_T_mount[:, 0, 1] = np.cos(yaw), -np.sin(yaw)
+    world_T_mount[:, 1, 0], world_T_mount[:, 1, 1] = np.sin(yaw), np.cos(yaw)
+    world_T_mount[:, :3, 3] = rng.uniform(-2.0, 2.0, (50, 3))
+    skeleton = forward_kinematics(arm_chain(reference_robot),
+                                  small_map.joint_configurations(config, q1)).skeleton
+    expected = np.einsum('pij,psj->psi', world_T_mount[:, :3, :3], skeleton) + \
+        world_T_mount[:, None, :3, 3]
+    got = small_map._world_skeletons(reference_robot, config, q1, world_T_mount)
+    assert np.allclose(got, expected, atol=1e-5)
