@@ -200,6 +200,20 @@ def _wait(future, timeout_s: float, what: str, processes: Processes):
     return future.result()
 
 
+def _execution_parameters(arguments, path: Path):
+    """
+    Timeouts of the execution node in sim time that allow a 0.2 s hiccup of wall time.
+
+    At real_time_factor 10 the defaults (0.5 s, for a real robot) would be 50 ms of wall
+    time: less than a busy 2-core machine may keep a Python process waiting.
+    """
+    timeout_s = max(0.5, 0.2 * float(arguments.real_time_factor))
+    path.write_text(
+        'execution_node:\n  ros__parameters:\n'
+        f'    joint_states_timeout_s: {timeout_s}\n    odometry_timeout_s: {timeout_s}\n'
+        f'    start_latency_s: {max(1.0, timeout_s)}\n')
+
+
 def _sim_parameters(arguments, path: Path):
     start = [float(v) for v in arguments.start]
     bias = [float(v) for v in arguments.localization_bias]
@@ -223,6 +237,7 @@ def run_demo(arguments) -> int:
     output.mkdir(parents=True, exist_ok=True)
     domain = claim_domain(1, 49)
     _sim_parameters(arguments, output / 'sim_robot.demo.yaml')
+    _execution_parameters(arguments, output / 'execution_node.demo.yaml')
     processes = Processes(output / 'logs')
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -248,7 +263,8 @@ def run_demo(arguments) -> int:
             '--params-file', str(CONFIG / 'planner.yaml'),
             '--params-file', str(arguments.fixture), *sim_time])
         processes.start('execution_node', 'bpo_ros.nodes.execution', [
-            '--params-file', str(CONFIG / 'execution.yaml'), *sim_time])
+            '--params-file', str(CONFIG / 'execution.yaml'),
+            '--params-file', str(output / 'execution_node.demo.yaml'), *sim_time])
         print(f'started sim_robot (real_time_factor {arguments.real_time_factor:g}), '
               f'planner_node, execution_node on ROS domain {domain} (loopback only); logs in '
               f'{processes.logs}')
