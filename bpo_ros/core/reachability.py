@@ -827,10 +827,18 @@ class ReachabilityMap:
         turn = np.asarray(q1, dtype=float) - held
         turned = np.eye(3) + np.sin(turn)[:, None, None] * cross + \
             (1.0 - np.cos(turn))[:, None, None] * (cross @ cross)
-        rotation = world_T_mount[:, :3, :3] @ turned                          # (P, 3, 3)
-        offset = world_T_mount[:, :3, 3] + world_T_mount[:, :3, :3] @ origin - rotation @ origin
-        return reference.astype(np.float32)[inverse] @ \
-            rotation.astype(np.float32).transpose(0, 2, 1) + offset.astype(np.float32)[:, None]
+        # Sums of broadcast products: numpy's batched matmul of 3 x 3 blocks costs more.
+        world_R = world_T_mount[:, :3, :3]
+        rotation = (world_R[:, :, :, None] * turned[:, None, :, :]).sum(axis=2)   # (P, 3, 3)
+        offset = world_T_mount[:, :3, 3] + world_R @ origin - rotation @ origin
+        rotation, offset = rotation.astype(np.float32), offset.astype(np.float32)
+        points = reference.astype(np.float32)[inverse]                         # (P, n + 1, 3)
+        world = np.empty_like(points)
+        for i in range(3):
+            world[..., i] = points[..., 0] * rotation[:, None, i, 0] + \
+                points[..., 1] * rotation[:, None, i, 1] + \
+                points[..., 2] * rotation[:, None, i, 2] + offset[:, None, i]
+        return world
 
     def _chain(self, robot: Robot) -> ArmChain:
         cached = self.__dict__.get('_cached_chain')
