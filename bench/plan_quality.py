@@ -2,16 +2,15 @@
 Plan quality against the exact optimum, greedy and random placements; planning wall time.
 
 For each scene (the washbasin, a table, an L-shaped counter) and m = 2, 3, 4 placements,
-over several seeds: the chosen plan's coverage (NSGA-II + fine-tuning), the best coverage
-on the NSGA-II front before fine-tuning, per-generation coverage (mean/std/best over the
-population, averaged over seeds: the paper's Fig. 3), time, manipulability and stage
-times; side by side with the exact maximum coverage of m favoured placements (an ILP over
-the exported favoured x disc matrix, HiGHS through scipy; no spacing constraint, so an
-upper bound for the search), greedy set cover, and the best of 1000 random sets. These
-runs leave out the environment check (the arm against the fixture's own voxels), which
-the matrix the optimum is computed on does not have either. Then the whole washbasin
-plan with the default options (m = 2..4, environment check, fine-tuning, IK
-verification) is timed.
+over several seeds: the chosen plan's coverage (NSGA-II + fine-tuning, default options:
+environment check, IK), the best coverage on the NSGA-II front before fine-tuning,
+per-generation coverage (mean/std/best over the population, averaged over seeds: the
+paper's Fig. 3), time, manipulability and stage times; side by side with the exact maximum
+coverage of m favoured placements on the very matrix NSGA-II searched (what
+``--export-problem`` writes: environment check included; an area-weighted ILP, HiGHS
+through scipy; no spacing constraint, so an upper bound for the search), the gap of the
+worst seed to it, greedy set cover, and the best of 1000 random sets. Then the whole
+washbasin plan with the default options (m = 2..4) is timed.
 
     python bench/plan_quality.py                    # 10 seeds, all scenes
     python bench/plan_quality.py --seeds 3 --scenes washbasin
@@ -28,11 +27,11 @@ from bpo_ros.core.config import load_parameter_file, planner_options
 from bpo_ros.core.objectives import evaluate, PlacementProblem
 from bpo_ros.core.optimization import greedy_cover
 from bpo_ros.core.pipeline import plan, PlannerOptions
-from bpo_ros.core.placements import favoured_placements, PlacementOptions
+from bpo_ros.core.placements import PlacementOptions
 from bpo_ros.core.reachability import default_map_path, ReachabilityMap
 from bpo_ros.core.robot import load_robot
 from bpo_ros.core.scenes import SCENES
-from bpo_ros.core.surface import fit_slds, fixture_points, SurfaceOptions
+from bpo_ros.core.surface import SurfaceOptions
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -80,29 +79,25 @@ def random_best(problem: PlacementProblem, m: int, rng, draws: int = 1000) -> fl
 def run_scene(name, robot, reachability_map, seeds, placements_counts):
     scene = SCENES[name]()
     options = scene_options(scene)
-    discs = fit_slds(scene.points, options.surface)
-    obstacles = fixture_points(scene.points, options.surface)
-    favoured, answer = favoured_placements(robot, reachability_map, discs, obstacles,
-                                           options.placements)
-    problem = PlacementProblem(favoured.poses, answer.reachable, answer.manipulability,
-                               discs.centres, discs.areas, discs.pitch_m,
-                               robot.arm_cartesian_speed_mps, robot.base_speed_mps,
-                               tuple(robot.base_T_mount_at_zero_lift[:2, 3]))
     rows = []
     for m in placements_counts:
-        optimum, ilp_s = exact_max_coverage(answer.reachable, discs.areas, m)
-        greedy = evaluate(problem, np.array([greedy_cover(
-            problem, m, np.ones(len(favoured), bool), options.optimization.min_spacing_m)
-        ])).coverage[0]
-        rnd = random_best(problem, m, np.random.default_rng(0))
+        run_options = PlannerOptions(**{**options.__dict__, 'min_placements': m,
+                                        'max_placements': m})
         chosen, front_best, times, manips, walls, stages, curves = [], [], [], [], [], [], []
+        optimum = None
         for seed in range(seeds):
-            run_options = PlannerOptions(**{**options.__dict__, 'min_placements': m,
-                                            'max_placements': m,
-                                            'environment_collision': False})
             started = time.perf_counter()
             result = plan(scene.points, robot, reachability_map, run_options, seed=seed)
             walls.append(time.perf_counter() - started)
+            if optimum is None:
+                # The matrix NSGA-II searched (what --export-problem writes): the same for
+                # every seed, since the screening draws nothing at random.
+                problem = result.problem
+                optimum, ilp_s = exact_max_coverage(problem.reachable, problem.areas, m)
+                greedy = evaluate(problem, np.array([greedy_cover(
+                    problem, m, np.ones(len(problem.poses), bool),
+                    options.optimization.min_spacing_m)])).coverage[0]
+                rnd = random_best(problem, m, np.random.default_rng(0))
             chosen.append(result.plan.coverage)
             front_best.append(max(p.coverage for p in result.front))
             times.append(result.plan.time_s)
@@ -113,9 +108,11 @@ def run_scene(name, robot, reachability_map, seeds, placements_counts):
         generations = curve.shape[1] - 1
         marks = sorted({0, min(10, generations), generations // 2, generations})
         rows.append({
-            'scene': name, 'm': m, 'discs': len(discs), 'favoured': len(favoured),
-            'candidates': favoured.stats['candidates'],
+            'scene': name, 'm': m, 'discs': len(result.discs),
+            'favoured': len(result.favoured_poses),
+            'candidates': result.stats['candidates'],
             'exact_optimum': round(optimum, 4), 'ilp_s': round(ilp_s, 2),
+            'gap_pp_min': round(100 * (min(chosen) - optimum), 2),
             'greedy': round(float(greedy), 4), 'random_best_of_1000': round(rnd, 4),
             'chosen_coverage_median': round(statistics.median(chosen), 4),
             'chosen_coverage_min': round(min(chosen), 4),
@@ -125,7 +122,7 @@ def run_scene(name, robot, reachability_map, seeds, placements_counts):
             'time_s_median': round(statistics.median(times), 1),
             'manipulability_median': round(statistics.median(manips), 3),
             'wall_s_median': round(statistics.median(walls), 3),
-            'stage_s_median': {k: round(statistics.median(s[k] for s in stages), 3)
+            'stage_s_median': {k: round(statistics.median(s.get(k, 0.0) for s in stages), 3)
                                for k in stages[0]},
             'coverage_by_generation': {
                 str(g): {'mean': round(float(curve[:, g, 0].mean()), 4),
@@ -133,14 +130,15 @@ def run_scene(name, robot, reachability_map, seeds, placements_counts):
                          'best': round(float(curve[:, g, 2].mean()), 4)} for g in marks},
         })
         row = rows[-1]
-        print(f'{name:10s} m={m} discs {len(discs):4d} favoured {len(favoured):5d} | '
+        sweep = row['stage_s_median'].get('sweep_timing', 0.0)
+        print(f'{name:10s} m={m} discs {row["discs"]:4d} favoured {row["favoured"]:5d} | '
               f'optimum {100 * optimum:6.2f}  '
               f'chosen median {100 * row["chosen_coverage_median"]:6.2f} '
-              f'(min {100 * row["chosen_coverage_min"]:6.2f})  '
+              f'(min {100 * row["chosen_coverage_min"]:6.2f}, gap {row["gap_pp_min"]:+5.2f} pp)  '
               f'front {100 * row["front_best_before_fine_tuning_median"]:6.2f}  '
               f'greedy {100 * greedy:6.2f}  random {100 * rnd:6.2f} | '
-              f'time {row["time_s_median"]:6.1f} s  wall {row["wall_s_median"]:.2f} s  '
-              f'ilp {ilp_s:.1f} s', flush=True)
+              f'plan {row["wall_s_median"]:.2f} s (sweep timing {sweep:.2f} s)  '
+              f'milp {ilp_s:.2f} s', flush=True)
     return rows
 
 

@@ -87,15 +87,18 @@ def print_summary(result, stream=sys.stdout):
 
 
 def export_problem(path: Path, result, robot, reachability_map):
-    """Favoured poses, discs and the (favoured x disc) reachability at the search lift."""
-    answer = reachability_map.query(robot, result.favoured_poses, result.discs.centres,
-                                    result.discs.normals,
-                                    lift_heights_m=result.stats['search_lift_m'])
-    np.savez_compressed(path, favoured_poses=result.favoured_poses,
+    """
+    Write the problem NSGA-II searched: favoured poses and lifts x discs, reachability.
+
+    The matrix is the search's own (environment check included when it was on), so the
+    exact optimum of the file bounds the plan's coverage before fine-tuning.
+    """
+    problem = result.problem
+    lifts = np.full(len(problem.poses), result.stats['search_lift_m'])
+    np.savez_compressed(path, favoured_poses=problem.poses, lift_m=lifts,
                         disc_centres=result.discs.centres, disc_normals=result.discs.normals,
-                        disc_areas=result.discs.areas, reachable=answer.reachable,
-                        manipulability=answer.manipulability,
-                        lift_m=result.stats['search_lift_m'])
+                        disc_areas=problem.areas, reachable=problem.reachable,
+                        manipulability=problem.manipulability)
 
 
 def plot_plan(path: Path, result, robot, cloud: np.ndarray):

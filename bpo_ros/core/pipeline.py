@@ -56,8 +56,8 @@ class PlannerOptions:
     #: near a singularity the joints' speed limits slow the tool (on the L-shaped counter
     #: one sweep took 542 s where the model said 299 s).
     time_with_trajectories: bool = True
-    #: Keep the arm out of the fixture's own voxels in the chosen plan (fine-tuning and
-    #: final answer; the candidates are screened without it, for speed).
+    #: Keep the arm out of the fixture's own voxels: in the matrix the candidates are
+    #: screened and searched on, in fine-tuning and in the final answer.
     environment_collision: bool = True
     occupancy_resolution_m: float = 0.02
     #: Lift height during the search [m]; None = the level reaching most (candidate,
@@ -185,6 +185,9 @@ class PlanningResult:
     stats: dict
     provenance: dict
     history: dict
+    #: The problem NSGA-II searched: favoured poses (at ``stats['search_lift_m']``) x discs,
+    #: reachability with every check the plan is judged by (``--export-problem`` writes it).
+    problem: PlacementProblem | None = None
 
     def summary(self) -> dict:
         """Return a readable summary: what the plan command prints and ~/summary carries."""
@@ -313,9 +316,14 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
     placement_options = options.placements
     fixture = FloorFootprint(fixture_points, placement_options.footprint_resolution_m,
                              placement_options.clearance_m)
+    # The search works on the matrix the plan is judged by, so fine-tuning refines rather
+    # than repairs and the exported problem's optimum bounds the answer.
+    occupancy = Occupancy(fixture_points, options.occupancy_resolution_m) \
+        if options.environment_collision else None
     favoured, answer = favoured_placements(robot, reachability_map, discs, fixture_points,
                                            placement_options, keep_out,
-                                           lift_m=options.search_lift_m, fixture=fixture)
+                                           lift_m=options.search_lift_m, occupancy=occupancy,
+                                           fixture=fixture)
     lift = favoured.stats['search_lift_m']
     stats.update(favoured.stats)
 
@@ -359,30 +367,18 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
     stats['front_size'] = len(front)
     enter('fine_tuning' if options.fine_tune else 'final_check')
 
-    # Fine-tuning queries the map hundreds of times: first without the fixture's voxels
-    # (ten times faster), then the result is checked with them, and tuned again with
-    # them only if they cost coverage.
     refined = refine(robot, reachability_map, discs,
                      np.array([p.pose for p in chosen.placements]),
                      np.array([p.lift_m for p in chosen.placements]), fixture, keep_out,
-                     problem, options.refinement, fine_tune=options.fine_tune)
-    if options.environment_collision:
-        occupancy = Occupancy(fixture_points, options.occupancy_resolution_m)
-        unchecked = refined
-        refined = refine(robot, reachability_map, discs, unchecked.poses, unchecked.lifts_m,
-                         fixture, keep_out, problem, options.refinement, occupancy=occupancy,
-                         fine_tune=False)
-        lost = _covered_area(unchecked, discs) - _covered_area(refined, discs)
-        stats['environment_collision_lost_coverage'] = float(lost / discs.areas.sum())
-        if options.fine_tune and lost > 1e-9:
-            refined = refine(robot, reachability_map, discs, refined.poses, refined.lifts_m,
-                             fixture, keep_out, problem,
-                             replace(options.refinement,
-                                     max_rounds=min(2, options.refinement.max_rounds)),
-                             occupancy=occupancy)
-            refined.moves += unchecked.moves
-        else:
-            refined.moves = unchecked.moves
+                     problem, options.refinement, occupancy=occupancy,
+                     fine_tune=options.fine_tune)
+    if occupancy is not None:
+        # What the check takes from the chosen placements: the map's answer without it.
+        unchecked = reachability_map.query(robot, refined.poses, discs.centres, discs.normals,
+                                           lift_heights_m=refined.lifts_m)
+        lost = float(discs.areas[unchecked.reachable.any(axis=0)].sum()) - \
+            _covered_area(refined, discs)
+        stats['environment_collision_lost_coverage'] = lost / float(discs.areas.sum())
     stats['fine_tuning_moves'] = refined.moves
     final_problem = replace(problem, poses=refined.poses, reachable=refined.reachable,
                             manipulability=refined.manipulability)
@@ -432,4 +428,5 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
         'options_yaml': yaml.safe_dump(options.to_mapping(), sort_keys=False),
     }
     return PlanningResult(plan=final, front=front, discs=discs, favoured_poses=favoured.poses,
-                          timings=timings, stats=stats, provenance=provenance, history=history)
+                          timings=timings, stats=stats, provenance=provenance, history=history,
+                          problem=problem)

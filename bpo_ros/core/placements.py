@@ -368,6 +368,8 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
     :param keep_out: floor polygons (K, 2) the footprint must not overlap.
     :param lift_m: lift height of the query [m]; None = the level (of six over the lift's
         travel) that reaches most (candidate, disc) pairs of a sample of 150 candidates.
+    :param occupancy: the fixture's voxels the arm must keep out of, in the query and the
+        lift choice (:class:`~bpo_ros.core.reachability.Occupancy`), or None.
     :param fixture: the fixture's floor footprint, if the caller has it already.
     :returns: the favoured placements and the map's answer for them x the discs.
     :raises InputError: no favoured placement (the fixture is out of reach or the region
@@ -399,7 +401,7 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
             f'{MAX_PLACEMENT_DISC_PAIRS:.3g}: shrink placements.region, take larger '
             'placement steps or larger discs (surface.disc_radius_m)')
     if lift_m is None:
-        lift_m = _busiest_lift(robot, reachability_map, discs, kept)
+        lift_m = _busiest_lift(robot, reachability_map, discs, kept, occupancy)
     stats['search_lift_m'] = float(lift_m)
     if len(kept):
         result = reachability_map.query(robot, kept, discs.centres, discs.normals,
@@ -417,7 +419,8 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
     return favoured, _select_rows(result, useful)
 
 
-def _busiest_lift(robot, reachability_map, discs, candidates: np.ndarray) -> float:
+def _busiest_lift(robot, reachability_map, discs, candidates: np.ndarray,
+                  occupancy=None) -> float:
     low, high = robot.lift_limits_m
     if high <= low or not len(candidates):
         return low
@@ -425,7 +428,8 @@ def _busiest_lift(robot, reachability_map, discs, candidates: np.ndarray) -> flo
     sample = candidates[np.linspace(0, len(candidates) - 1, min(150, len(candidates))).astype(int)]
     levels = np.linspace(low, high, 6)
     counts = [reachability_map.query(robot, sample, discs.centres, discs.normals,
-                                     lift_heights_m=level).reachable.sum() for level in levels]
+                                     lift_heights_m=level, occupancy=occupancy).reachable.sum()
+              for level in levels]
     return float(levels[int(np.argmax(counts))])
 
 

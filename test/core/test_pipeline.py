@@ -168,3 +168,26 @@ def test_an_obstacle_over_part_of_the_table_takes_exactly_the_discs_beneath(
     assert checked.stats['environment_collision_lost_coverage'] > 0.0
     # Away from the slab, the check takes nothing: (nearly) every disc there is covered.
     assert np.mean(np.isin(np.flatnonzero(elsewhere), covered(checked))) > 0.95
+
+
+def test_the_search_matrix_has_the_environment_check(reference_robot, coarse_map):
+    # The slab over the table's end: the matrix NSGA-II searched (what --export-problem
+    # writes) is the map's answer for the favoured poses with the fixture's voxels, and so
+    # never claims a disc the chosen plan's own check would refuse.
+    from bpo_ros.core.reachability import Occupancy
+    from bpo_ros.core.surface import fixture_points
+    xs, ys, zs = np.meshgrid(np.arange(0.2, 0.8, 0.02), np.arange(-0.5, 0.5, 0.02),
+                             np.arange(0.95, 1.08, 0.02))
+    cloud = np.vstack([small_table(), np.column_stack([xs.ravel(), ys.ravel(), zs.ravel()])])
+    surface = SurfaceOptions(region_of_interest=((-1.0, -1.0, 0.7), (1.0, 1.0, 0.8)))
+    options = replace(QUICK, surface=surface, time_with_trajectories=False, fine_tune=False)
+    result = plan(cloud, reference_robot, coarse_map, options, seed=2)
+    problem, discs = result.problem, result.discs
+    assert np.array_equal(problem.poses, result.favoured_poses)
+    expected = coarse_map.query(reference_robot, problem.poses, discs.centres, discs.normals,
+                                result.stats['search_lift_m'],
+                                occupancy=Occupancy(fixture_points(cloud, surface))).reachable
+    assert np.array_equal(problem.reachable, expected)
+    # Without fine-tuning the plan is a front member of that matrix: nothing to repair.
+    best = max(p.coverage for p in result.front)
+    assert result.plan.coverage == pytest.approx(best, abs=1e-9)
