@@ -97,33 +97,47 @@ def main(argv=None):
           f'{len(poses) * len(discs)} pairs, lift {arguments.lift} m')
     checks = {'none': None, 'dilated grid (before)': DilatedOccupancy(obstacles),
               'distance field (after)': Occupancy(obstacles)}
-    times, answers = {name: [] for name in checks}, {}
+    times = {name: [] for name in checks}
+    # The check's own time (skeletons + voxel test), timed where it runs: the whole
+    # query's time swings too much on a shared machine for a difference to mean much.
+    own = {name: [] for name in checks}
+    answers = {}
     for _ in range(arguments.repeats):
         for name, occupancy in checks.items():
+            spent = [0.0]
+            skeletons = partial(_chain_per_pair, reachability_map) \
+                if isinstance(occupancy, DilatedOccupancy) else reachability_map._world_skeletons
             if occupancy is not None:
                 occupancy = type(occupancy)(obstacles)      # nothing cached between runs
-            # The reference also takes the old way to the skeletons: a chain per pair.
-            if isinstance(occupancy, DilatedOccupancy):
-                reachability_map._world_skeletons = partial(_chain_per_pair, reachability_map)
+                occupancy.collides = _timed(occupancy.collides, spent)
+                reachability_map._world_skeletons = _timed(skeletons, spent)
             started = time.perf_counter()
             answers[name] = reachability_map.query(
                 robot, poses, discs.centres, discs.normals, arguments.lift,
                 occupancy=occupancy).reachable
             times[name].append(time.perf_counter() - started)
+            own[name].append(spent[0])
             reachability_map.__dict__.pop('_world_skeletons', None)
-    base = statistics.median(times['none'])
     for name, values in times.items():
-        median = statistics.median(values)
-        print(f'  {name:24s} median {median:7.2f} s  check alone {median - base:7.2f} s  '
-              f'reachable pairs {int(answers[name].sum())}  runs {[round(v, 2) for v in values]}')
-    # The check's own time, run by run against the query without it beside it.
-    before = statistics.median(np.subtract(times['dilated grid (before)'], times['none']))
-    after = statistics.median(np.subtract(times['distance field (after)'], times['none']))
+        print(f'  {name:24s} query median {statistics.median(values):6.2f} s, the check '
+              f'{statistics.median(own[name]):6.2f} s  reachable pairs '
+              f'{int(answers[name].sum())}  query runs {[round(v, 2) for v in values]}')
+    ratios = np.divide(own['dilated grid (before)'], own['distance field (after)'])
     differ = int((answers['dilated grid (before)'] != answers['distance field (after)']).sum())
-    print(f'  check alone, median of runs: {before:.2f} s before, {after:.2f} s after, '
-          f'{before / max(after, 1e-9):.1f}x faster; pairs answered '
-          f'differently: {differ} of {answers["none"].sum()} reachable without the check')
+    print(f'  the check: {statistics.median(ratios):.1f}x faster (median of per-run ratios '
+          f'{[round(r, 1) for r in ratios]}); pairs answered differently: {differ} of '
+          f'{int(answers["none"].sum())} reachable without the check')
 
+
+def _timed(function, spent: list):
+    """Wrap ``function`` to add its wall time to ``spent[0]``."""
+    def timed(*args, **kwargs):
+        started = time.perf_counter()
+        try:
+            return function(*args, **kwargs)
+        finally:
+            spent[0] += time.perf_counter() - started
+    return timed
 
 if __name__ == '__main__':
     main()
