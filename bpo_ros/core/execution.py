@@ -411,9 +411,11 @@ class Execution:
         options = self.options
         # The arm stays stowed while the lift moves: its joints now are the sweep's start.
         start_q = self._joint_positions(self.io.arm.joint_names, options.joint_states_timeout_s)
+        planned = self.plan.placements[self._index].pose
         sweep = plan_sweep(self.robot, self.map, self.plan.centres, self.plan.normals,
                            self.plan.radius_m, pose, lift_m, discs, self.plan.coverage_path,
-                           options.trajectory, start_q)
+                           options.trajectory, start_q,
+                           seed_poses=() if np.allclose(pose, planned) else (planned,))
         if sweep is None:
             return np.zeros(0, np.int64)
         self._move_lift(lift_m)

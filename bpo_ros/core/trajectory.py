@@ -670,7 +670,7 @@ class Sweep:
 
 def plan_sweep(robot, reachability_map, centres, normals, radius_m: float, base_pose,
                lift_m: float, disc_indices, path_options: CoveragePathOptions,
-               options: TrajectoryOptions, start_q=None) -> Sweep | None:
+               options: TrajectoryOptions, start_q=None, seed_poses=()) -> Sweep | None:
     """
     Plan the sweep of a placement's discs from a base pose: map, coverage path, IK, timing.
 
@@ -681,29 +681,46 @@ def plan_sweep(robot, reachability_map, centres, normals, radius_m: float, base_
     :param disc_indices: the discs to sweep (indices into ``centres``).
     :param start_q: the arm's joints before the sweep [rad]; None = already over the
         first waypoint (no approach).
+    :param seed_poses: other base poses whose map configurations seed the IK too (the
+        execution passes the planned pose): a few centimetres move the map's seeds onto
+        another branch of the arm, and near a singularity one branch sweeps twice as slowly
+        as another. The sweep that reaches the most waypoints, then the fastest, is kept.
     :returns: None when the map reaches none of the discs or IK none of the waypoints.
     """
     discs = np.asarray(disc_indices, dtype=np.int64)
     if not len(discs):
         return None
     pose = np.asarray(base_pose, dtype=float)
-    answer = reachability_map.query(robot, pose[None], centres[discs], normals[discs], lift_m)
-    reachable = answer.reachable[0]
-    if not reachable.any():
+
+    def map_seeds(at_pose) -> dict:
+        answer = reachability_map.query(robot, np.asarray(at_pose, float)[None],
+                                        centres[discs], normals[discs], lift_m)
+        reachable = answer.reachable[0]
+        if not reachable.any():
+            return {}
+        seeds = reachability_map.joint_configurations(answer.config_index[0, reachable],
+                                                      answer.first_joint_rad[0, reachable])
+        return dict(zip(discs[reachable].tolist(), seeds))
+
+    seed_of = map_seeds(pose)
+    if not seed_of:
         return None
-    seeds = reachability_map.joint_configurations(answer.config_index[0, reachable],
-                                                  answer.first_joint_rad[0, reachable])
-    seed_of = dict(zip(discs[reachable].tolist(), seeds))
     path = plan_coverage_path(centres, normals, radius_m, discs, path_options)
     usable = np.array([int(d) in seed_of for d in path.discs], dtype=bool)
     if not usable.any():
         return None
     path = path.subset(usable)
-    solution = solve_path_ik(robot, pose, lift_m, path,
-                             np.array([seed_of[int(d)] for d in path.discs]), options)
-    if not solution.reachable.any():
-        return None
-    if start_q is None:
-        start_q = solution.q[np.flatnonzero(solution.reachable)[0]]
-    trajectory = build_arm_trajectory(robot, pose, lift_m, path, solution, start_q, options)
-    return Sweep(path=path, solution=solution, trajectory=trajectory)
+    best, best_key = None, None
+    for seeds in [seed_of] + [{**seed_of, **map_seeds(other)} for other in seed_poses]:
+        solution = solve_path_ik(robot, pose, lift_m, path,
+                                 np.array([seeds[int(d)] for d in path.discs]), options)
+        if not solution.reachable.any():
+            continue
+        first_q = solution.q[np.flatnonzero(solution.reachable)[0]]
+        trajectory = build_arm_trajectory(robot, pose, lift_m, path, solution,
+                                          first_q if start_q is None else start_q, options)
+        key = (-int(solution.reachable.sum()),
+               trajectory.cleaning_end_s - trajectory.cleaning_start_s)
+        if best_key is None or key < best_key:
+            best, best_key = Sweep(path=path, solution=solution, trajectory=trajectory), key
+    return best
