@@ -18,7 +18,7 @@ import sys
 from bpo_ros.core.config import load_parameter_file, planner_options, reachability_map_path
 from bpo_ros.core.config import resolve_path
 from bpo_ros.core.errors import BpoError
-from bpo_ros.core.pipeline import plan
+from bpo_ros.core.pipeline import plan, ROBUST_ERROR_DEG, ROBUST_ERROR_M
 from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 from bpo_ros.core.surface import load_cloud
@@ -50,7 +50,7 @@ def plan_to_json(result) -> dict:
     def plan_data(p):
         return {
             'coverage': p.coverage, 'verified_coverage': p.verified_coverage,
-            'time_s': p.time_s, 'driving_time_s': p.driving_time_s,
+            'robust_coverage': p.robust_coverage, 'time_s': p.time_s, 'driving_time_s': p.driving_time_s,
             'manipulability': p.manipulability, 'uncovered': p.uncovered.tolist(),
             'unverified': p.unverified.tolist(),
             'placements': [{
@@ -72,7 +72,10 @@ def print_summary(result, stream=sys.stdout):
     print(f'discs: {len(result.discs)}   favoured placements: {len(result.favoured_poses)} '
           f'(of {result.stats["candidates"]} candidates)   front: {len(result.front)} plans',
           file=stream)
-    print(f'coverage {100 * p.coverage:.1f} % (IK-verified {verified})   time {p.time_s:.1f} s '
+    robust = 'n/a' if p.robust_coverage is None else f'{100 * p.robust_coverage:.1f} %'
+    print(f'coverage {100 * p.coverage:.1f} % (IK-verified {verified}, robust to '
+          f'{100 * ROBUST_ERROR_M:.0f} cm / {ROBUST_ERROR_DEG:.0f} deg {robust})   '
+          f'time {p.time_s:.1f} s '
           f'(driving {p.driving_time_s:.1f} s)   manipulability {p.manipulability:.2f}',
           file=stream)
     print(f'{"#":>2} {"x m":>7} {"y m":>7} {"yaw deg":>8} {"lift m":>7} {"discs":>6} '

@@ -28,6 +28,11 @@ import numpy as np
 import yaml
 
 SELECTION_POLICIES = ('max_coverage', 'min_time', 'knee')
+#: Base placement error a robustly covered disc must stay reachable under: the simulated
+#: localisation's sigma (x and y [m], yaw [deg]); the paper's robot lost 7-13 % path
+#: coverage to such errors.
+ROBUST_ERROR_M = 0.02
+ROBUST_ERROR_DEG = 2.0
 
 
 @dataclass(frozen=True)
@@ -171,6 +176,9 @@ class Plan:
     manipulability: float
     uncovered: np.ndarray
     unverified: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    #: Share of the area some placement reaches from each of its perturbed poses
+    #: (:func:`robust_reachability`); None when not computed (front members).
+    robust_coverage: float | None = None
 
 
 @dataclass
@@ -196,6 +204,8 @@ class PlanningResult:
             'coverage': round(plan.coverage, 4),
             'verified_coverage': None if plan.verified_coverage is None
             else round(plan.verified_coverage, 4),
+            'robust_coverage': None if plan.robust_coverage is None
+            else round(plan.robust_coverage, 4),
             'time_s': round(plan.time_s, 1), 'driving_time_s': round(plan.driving_time_s, 1),
             'manipulability': round(plan.manipulability, 3),
             'discs': len(self.discs), 'uncovered': [int(i) for i in plan.uncovered],
@@ -272,6 +282,31 @@ def _plan_of_set(problem: PlacementProblem, tours: TourCache, genes: np.ndarray,
                 verified_coverage=None, time_s=cleaning + driving, driving_time_s=driving,
                 manipulability=float(evaluation.manipulability[0]),
                 uncovered=np.flatnonzero(owner < 0)), rows
+
+
+def robust_reachability(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarray,
+                        occupancy=None, error_m: float = ROBUST_ERROR_M,
+                        error_deg: float = ROBUST_ERROR_DEG) -> np.ndarray:
+    """
+    (k, M) bool: the discs each placement reaches from its pose and six perturbed ones.
+
+    The perturbed poses are the pose moved by ``error_m`` forwards, backwards and to either
+    side (in the base frame) and turned by ``error_deg`` either way: a disc counts only if
+    the map (with ``occupancy``, when given) reaches it from all seven.
+    """
+    poses = np.asarray(poses, dtype=float)
+    yaw = math.radians(error_deg)
+    offsets = np.array([[0.0, 0.0, 0.0], [error_m, 0.0, 0.0], [-error_m, 0.0, 0.0],
+                        [0.0, error_m, 0.0], [0.0, -error_m, 0.0], [0.0, 0.0, yaw],
+                        [0.0, 0.0, -yaw]])
+    cos, sin = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    perturbed = np.stack([poses[:, None, 0] + cos * offsets[:, 0] - sin * offsets[:, 1],
+                          poses[:, None, 1] + sin * offsets[:, 0] + cos * offsets[:, 1],
+                          poses[:, None, 2] + offsets[:, 2]], axis=-1).reshape(-1, 3)
+    answer = reachability_map.query(robot, perturbed, discs.centres, discs.normals,
+                                    lift_heights_m=np.repeat(lifts_m, len(offsets)),
+                                    occupancy=occupancy)
+    return answer.reachable.reshape(len(poses), len(offsets), -1).all(axis=1)
 
 
 def _covered_area(refined, discs) -> float:
@@ -384,6 +419,9 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
                             manipulability=refined.manipulability)
     final, rows = _plan_of_set(final_problem, TourCache(final_problem, polish=True),
                                np.arange(len(refined.poses)), refined.lifts_m)
+    robust = robust_reachability(robot, reachability_map, discs, refined.poses[rows],
+                                 refined.lifts_m[rows], occupancy).any(axis=0)
+    final.robust_coverage = float(discs.areas[robust].sum() / discs.areas.sum())
     # The chosen plan is timed by the path the execution will sweep (raster passes with
     # lifted transfers), not by the search's tour through the disc centres.
     for placement in final.placements:

@@ -191,3 +191,25 @@ def test_the_search_matrix_has_the_environment_check(reference_robot, coarse_map
     # Without fine-tuning the plan is a front member of that matrix: nothing to repair.
     best = max(p.coverage for p in result.front)
     assert result.plan.coverage == pytest.approx(best, abs=1e-9)
+
+
+def test_robust_coverage_counts_discs_reachable_under_placement_error(
+        table_plan, reference_robot, coarse_map):
+    from bpo_ros.core.pipeline import robust_reachability
+    result = table_plan
+    plan_ = result.plan
+    assert 0.0 < plan_.robust_coverage <= plan_.coverage + 1e-9
+    assert result.summary()['robust_coverage'] == round(plan_.robust_coverage, 4)
+    poses = np.array([p.pose for p in plan_.placements])
+    lifts = np.array([p.lift_m for p in plan_.placements])
+    # No error: the nominal answer; an error is an AND over perturbed poses, so it can only
+    # take discs away (a large one many).
+    nominal = coarse_map.query(reference_robot, poses, result.discs.centres,
+                               result.discs.normals, lifts).reachable
+    assert np.array_equal(robust_reachability(reference_robot, coarse_map, result.discs, poses,
+                                              lifts, error_m=0.0, error_deg=0.0), nominal)
+    small = robust_reachability(reference_robot, coarse_map, result.discs, poses, lifts)
+    large = robust_reachability(reference_robot, coarse_map, result.discs, poses, lifts,
+                                error_m=0.1, error_deg=10.0)
+    assert not np.any(small & ~nominal) and not np.any(large & ~nominal)
+    assert large.sum() < small.sum() <= nominal.sum()
