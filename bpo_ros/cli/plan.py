@@ -97,7 +97,8 @@ def export_problem(path: Path, result, robot, reachability_map):
     exact optimum of the file bounds the plan's coverage before fine-tuning.
     """
     problem = result.problem
-    np.savez_compressed(path, favoured_poses=problem.poses, lift_m=result.lifts_m,
+    lifts = np.full(len(problem.poses), result.stats['search_lift_m'])
+    np.savez_compressed(path, favoured_poses=problem.poses, lift_m=lifts,
                         disc_centres=result.discs.centres, disc_normals=result.discs.normals,
                         disc_areas=problem.areas, reachable=problem.reachable,
                         manipulability=problem.manipulability)

@@ -65,8 +65,8 @@ class PlannerOptions:
     #: screened and searched on, in fine-tuning and in the final answer.
     environment_collision: bool = True
     occupancy_resolution_m: float = 0.02
-    #: Lift height during the search [m]; None = per candidate, the best of the three
-    #: levels reaching most (candidate, disc) pairs. Fine-tuning then tunes each lift.
+    #: Lift height during the search [m]; None = the level reaching most (candidate,
+    #: disc) pairs. Fine-tuning then sets each placement's own lift.
     search_lift_m: float | None = None
 
     def __post_init__(self):
@@ -193,11 +193,9 @@ class PlanningResult:
     stats: dict
     provenance: dict
     history: dict
-    #: The problem NSGA-II searched: favoured poses (at ``lifts_m``) x discs, reachability
-    #: with every check the plan is judged by (``--export-problem`` writes it).
+    #: The problem NSGA-II searched: favoured poses (at ``stats['search_lift_m']``) x discs,
+    #: reachability with every check the plan is judged by (``--export-problem`` writes it).
     problem: PlacementProblem | None = None
-    #: (F,) lift height of each favoured placement in ``problem`` [m].
-    lifts_m: np.ndarray | None = None
 
     def summary(self) -> dict:
         """Return a readable summary: what the plan command prints and ~/summary carries."""
@@ -361,6 +359,7 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
                                            placement_options, keep_out,
                                            lift_m=options.search_lift_m, occupancy=occupancy,
                                            fixture=fixture)
+    lift = favoured.stats['search_lift_m']
     stats.update(favoured.stats)
 
     if options.min_placements > len(favoured):
@@ -393,7 +392,7 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
 
     sets = np.unique(np.sort(np.vstack(all_sets), axis=1), axis=0)
     tours = TourCache(problem)
-    lifts = favoured.lifts_m
+    lifts = np.full(len(favoured), lift)
     front = [_plan_of_set(problem, tours, genes, lifts)[0] for genes in sets]
     values = np.array([[p.coverage, p.time_s, p.manipulability] for p in front])
     keep = _non_dominated(values)
@@ -468,4 +467,4 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
     }
     return PlanningResult(plan=final, front=front, discs=discs, favoured_poses=favoured.poses,
                           timings=timings, stats=stats, provenance=provenance, history=history,
-                          problem=problem, lifts_m=favoured.lifts_m)
+                          problem=problem)

@@ -77,9 +77,6 @@ class FavouredPlacements:
     poses: np.ndarray
     #: Counts per filter step: candidates, collision-free, favoured.
     stats: dict = field(default_factory=dict)
-    #: (F,) lift height of each placement's row in the map's answer [m]; None = all at
-    #: ``stats['search_lift_m']``.
-    lifts_m: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.poses)
@@ -369,9 +366,8 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
     :param discs: the :class:`~bpo_ros.core.surface.SurfaceDiscs` to cover.
     :param fixture_points: the fixture's cloud (its floor projection is an obstacle).
     :param keep_out: floor polygons (K, 2) the footprint must not overlap.
-    :param lift_m: lift height of the query [m]; None = for each candidate, the one of the
-        three levels (of six over the lift's travel) that reach most (candidate, disc)
-        pairs of a sample of 150 candidates under which it reaches the most disc area.
+    :param lift_m: lift height of the query [m]; None = the level (of six over the lift's
+        travel) that reaches most (candidate, disc) pairs of a sample of 150 candidates.
     :param occupancy: the fixture's voxels the arm must keep out of, in the query and the
         lift choice (:class:`~bpo_ros.core.reachability.Occupancy`), or None.
     :param fixture: the fixture's floor footprint, if the caller has it already.
@@ -404,26 +400,12 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
             f'{float(len(kept)) * len(discs):.3g} pairs to ask the map; expected at most '
             f'{MAX_PLACEMENT_DISC_PAIRS:.3g}: shrink placements.region, take larger '
             'placement steps or larger discs (surface.disc_radius_m)')
-    levels = [lift_m] if lift_m is not None else \
-        _busiest_lifts(robot, reachability_map, discs, kept, occupancy)
-    stats['search_lift_m'] = float(levels[0])
-    stats['search_lift_levels_m'] = [float(level) for level in levels]
-    lifts = np.full(len(kept), float(levels[0]))
+    if lift_m is None:
+        lift_m = _busiest_lift(robot, reachability_map, discs, kept, occupancy)
+    stats['search_lift_m'] = float(lift_m)
     if len(kept):
         result = reachability_map.query(robot, kept, discs.centres, discs.normals,
-                                        lift_heights_m=levels[0], occupancy=occupancy)
-        # Each candidate keeps the level reaching most disc area: one height does not
-        # suit every place (on the washbasin the optimum of 2 placements is 96.7 % at the
-        # busiest level alone, and fine-tuning a set found there does not leave it).
-        area = result.reachable.astype(float) @ discs.areas
-        for level in levels[1:]:
-            other = reachability_map.query(robot, kept, discs.centres, discs.normals,
-                                           lift_heights_m=level, occupancy=occupancy)
-            other_area = other.reachable.astype(float) @ discs.areas
-            better = other_area > area + 1e-12
-            result = _merge_rows(result, other, better)
-            area = np.where(better, other_area, area)
-            lifts[better] = level
+                                        lift_heights_m=lift_m, occupancy=occupancy)
         useful = result.reachable.any(axis=1)
     else:
         result, useful = None, np.zeros(0, dtype=bool)
@@ -433,32 +415,22 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
             f'no favoured base placement: {stats["candidates"]} candidates in region '
             f'{stats["region"]}, {stats["collision_free"]} collision-free, {stats["near"]} '
             'within reach, none reaches a disc (fixture out of reach or region too small)')
-    favoured = FavouredPlacements(poses=kept[useful], stats=stats, lifts_m=lifts[useful])
+    favoured = FavouredPlacements(poses=kept[useful], stats=stats)
     return favoured, _select_rows(result, useful)
 
 
-def _busiest_lifts(robot, reachability_map, discs, candidates: np.ndarray, occupancy=None,
-                   count: int = 3) -> list[float]:
-    """Return the ``count`` lift levels of six reaching most pairs of a sample, busiest first."""
+def _busiest_lift(robot, reachability_map, discs, candidates: np.ndarray,
+                  occupancy=None) -> float:
     low, high = robot.lift_limits_m
     if high <= low or not len(candidates):
-        return [low]
+        return low
     # A fixed stride through the candidates: deterministic and spread over the region.
     sample = candidates[np.linspace(0, len(candidates) - 1, min(150, len(candidates))).astype(int)]
     levels = np.linspace(low, high, 6)
     counts = [reachability_map.query(robot, sample, discs.centres, discs.normals,
                                      lift_heights_m=level, occupancy=occupancy).reachable.sum()
               for level in levels]
-    order = np.argsort(-np.array(counts), kind='stable')[:count]
-    return [float(levels[i]) for i in order]
-
-
-def _merge_rows(result, other, rows: np.ndarray):
-    """Take the rows marked in ``rows`` from ``other``, the others from ``result``."""
-    names = ('reachable', 'manipulability', 'config_index', 'first_joint_rad',
-             'approach_angle_deg')
-    return replace(result, **{name: np.where(rows[:, None], getattr(other, name),
-                                             getattr(result, name)) for name in names})
+    return float(levels[int(np.argmax(counts))])
 
 
 def _select_rows(result, rows: np.ndarray):

@@ -185,7 +185,7 @@ def test_the_search_matrix_has_the_environment_check(reference_robot, coarse_map
     problem, discs = result.problem, result.discs
     assert np.array_equal(problem.poses, result.favoured_poses)
     expected = coarse_map.query(reference_robot, problem.poses, discs.centres, discs.normals,
-                                result.lifts_m,
+                                result.stats['search_lift_m'],
                                 occupancy=Occupancy(fixture_points(cloud, surface))).reachable
     assert np.array_equal(problem.reachable, expected)
     # Without fine-tuning the plan is a front member of that matrix: nothing to repair.
