@@ -379,7 +379,10 @@ class Execution:
         target = np.asarray(target, float)
         if np.max(np.abs(current - target)) <= self.options.arm_goal_tolerance_rad:
             return
-        limits = self.robot.arm_joint_velocity_limits * self.options.trajectory.velocity_scale
+        # Half the joints' speed limits: a move at the limits leaves a controller that
+        # clamps velocities no margin (a benchmark run left the path tolerance so).
+        limits = 0.5 * self.robot.arm_joint_velocity_limits * \
+            self.options.trajectory.velocity_scale
         trajectory = joint_move(names, current, target, limits,
                                 np.full(len(names),
                                         self.options.trajectory.max_joint_acceleration_radps2),
