@@ -139,5 +139,6 @@ def _timed(function, spent: list):
             spent[0] += time.perf_counter() - started
     return timed
 
+
 if __name__ == '__main__':
     main()

@@ -50,7 +50,8 @@ def plan_to_json(result) -> dict:
     def plan_data(p):
         return {
             'coverage': p.coverage, 'verified_coverage': p.verified_coverage,
-            'robust_coverage': p.robust_coverage, 'time_s': p.time_s, 'driving_time_s': p.driving_time_s,
+            'robust_coverage': p.robust_coverage, 'time_s': p.time_s,
+            'driving_time_s': p.driving_time_s,
             'manipulability': p.manipulability, 'uncovered': p.uncovered.tolist(),
             'unverified': p.unverified.tolist(),
             'placements': [{
