@@ -209,9 +209,10 @@ def test_a_two_placement_plan_executes(robot, washbasin_plan):
         planned = np.array(pose_yaw(placement.planned_pose))
         assert np.hypot(*(reached - planned)[:2]) < 0.1
         assert placement.cleaning_time > 0 and placement.executed_path_length > 0
-        # The planner's cleaning time and the executed trajectory's agree.
-        assert abs(placement.cleaning_time - placement.planned_cleaning_time) <= \
-            0.1 * placement.planned_cleaning_time + 1.0
+        # Never much slower than the planner's sweep: the execution also tries the planned
+        # pose's IK seeds. (It can be faster: a few centimetres off, the IK may find a
+        # faster branch of the arm than the planner did.)
+        assert placement.cleaning_time <= 1.1 * placement.planned_cleaning_time + 1.0
     stages = [f.stage for f in feedback]
     for stage in ('driving', 'relocalizing', 'replanning', 'cleaning'):
         assert stage in stages
