@@ -11,9 +11,8 @@ and :func:`planner_options` turns the flat values into a validated
 from pathlib import Path
 
 from bpo_ros.core.coverage_path import CoveragePathOptions
-from bpo_ros.core.errors import ConfigurationError
 from bpo_ros.core.optimization import NsgaOptions
-from bpo_ros.core.parameters import Parameter, ParameterTable
+from bpo_ros.core.parameters import Parameter, ParameterTable, resolve_path
 from bpo_ros.core.pipeline import PlannerOptions, SELECTION_POLICIES
 from bpo_ros.core.placements import PlacementOptions
 from bpo_ros.core.reachability import default_map_path
@@ -177,22 +176,6 @@ def planner_options(values: dict) -> PlannerOptions:
     return PlannerOptions(surface=surface, placements=placements, optimization=optimization,
                           refinement=refinement, search_lift_m=None if lift < 0 else lift,
                           coverage_path=coverage_path, **planning)
-
-
-def resolve_path(text: str) -> Path:
-    """
-    Resolve a file path, or ``package://bpo_ros/<path>`` for a file shipped in bpo_ros.
-
-    :raises ConfigurationError: a ``package://`` URI of another package (resolve those
-        with ROS tools before passing them here).
-    """
-    prefix = 'package://'
-    if not text.startswith(prefix):
-        return Path(text).expanduser()
-    package, _, relative = text[len(prefix):].partition('/')
-    if package != 'bpo_ros':
-        raise ConfigurationError(f'{text}: only package://bpo_ros/... is resolved here')
-    return Path(__file__).resolve().parent.parent / relative
 
 
 def reachability_map_path(text: str, robot) -> Path:

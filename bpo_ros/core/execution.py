@@ -20,7 +20,7 @@ took its real robot from 87 %/93 % to 100 %) before they are given up.
 from dataclasses import dataclass
 import math
 
-from bpo_ros.core.base_control import DriveOptions, PoseController
+from bpo_ros.core.base_control import DriveOptions, PoseController, wrap_angle
 from bpo_ros.core.coverage_path import cleaning_time_s, plan_coverage_path
 from bpo_ros.core.errors import ArmFailed, ConfigurationError, ControllerTimeout, DriveFailed
 from bpo_ros.core.errors import ExecutionCancelled, ExecutionFault, InputError
@@ -106,16 +106,12 @@ def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Floor pose a ∘ b: b (in a's frame) expressed in a's parent frame."""
     c, s = math.cos(a[2]), math.sin(a[2])
     return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1],
-                     _wrap(a[2] + b[2])])
+                     wrap_angle(a[2] + b[2])])
 
 
 def _inverse(a: np.ndarray) -> np.ndarray:
     c, s = math.cos(a[2]), math.sin(a[2])
     return np.array([-c * a[0] - s * a[1], s * a[0] - c * a[1], -a[2]])
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class Execution:
@@ -555,7 +551,7 @@ class Execution:
                 reached = self._relocalise()
                 error = reached - task.pose
                 if math.hypot(error[0], error[1]) > self.options.redrive_distance_m or \
-                        abs(_wrap(error[2])) > self.options.redrive_yaw_rad:
+                        abs(wrap_angle(error[2])) > self.options.redrive_yaw_rad:
                     self._log(f'placement {index}: reached {np.round(reached, 3)}, '
                               f'{math.hypot(error[0], error[1]):.3f} m off: driving again')
                     self._drive(task.pose)

@@ -184,3 +184,19 @@ def flatten(tree: dict, prefix: str = '') -> dict:
         else:
             flat[name] = value
     return flat
+
+
+def resolve_path(text: str) -> Path:
+    """
+    Resolve a file path, or ``package://bpo_ros/<path>`` for a file shipped in bpo_ros.
+
+    :raises ConfigurationError: a ``package://`` URI of another package (resolve those
+        with ROS tools before passing them here).
+    """
+    prefix = 'package://'
+    if not text.startswith(prefix):
+        return Path(text).expanduser()
+    package, _, relative = text[len(prefix):].partition('/')
+    if package != 'bpo_ros':
+        raise ConfigurationError(f'{text}: only package://bpo_ros/... is resolved here')
+    return Path(__file__).resolve().parent.parent / relative

@@ -27,7 +27,6 @@ import traceback
 
 from bpo_interfaces.action import ExecuteBasePlacements
 from bpo_interfaces.msg import PlacementPlan
-from bpo_ros.core.config import resolve_path
 from bpo_ros.core.errors import ArmFailed, BpoError, ConfigurationError, ControllerTimeout
 from bpo_ros.core.errors import DriveFailed, ExecutionCancelled, InvalidPlanError
 from bpo_ros.core.errors import JointStatesTimeout, OdometryTimeout, PlacementCollisionError
@@ -35,6 +34,7 @@ from bpo_ros.core.errors import ReachabilityMapError, RelocalizationFailed
 from bpo_ros.core.errors import RobotDescriptionError, RobotMismatchError, UnknownJointsError
 from bpo_ros.core.execution import Execution
 from bpo_ros.core.execution_config import execution_options, EXECUTION_PARAMETERS
+from bpo_ros.core.parameters import resolve_path
 from bpo_ros.core.reachability import default_map_path, ReachabilityMap
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 from bpo_ros.core.robot_interfaces import BaseDriver, Clock, ClockStalled, JointController

@@ -32,12 +32,11 @@ by wall time and converts messages.
 
 from dataclasses import replace
 import math
-from pathlib import Path
 import threading
 import time
 
 from bpo_ros.core.errors import ConfigurationError, RobotDescriptionError
-from bpo_ros.core.parameters import Parameter, ParameterTable
+from bpo_ros.core.parameters import Parameter, ParameterTable, resolve_path
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 from bpo_ros.core.simulation import BaseLimits, DiffDriveSim, JointTrajectoryFollower
 from bpo_ros.core.simulation import LocalisationModel
@@ -137,23 +136,6 @@ ARRAY_LENGTHS = {'initial_pose': 3, 'localization.bias': 3}
 STALL_FAULTS = {'arm_controller': 'fault.arm_stalled', 'lift_controller': 'fault.lift_stalled'}
 
 
-def _robot_path(text: str) -> Path:
-    """
-    Resolve robot_description: a path, ``package://bpo_ros/...``, or '' (the reference).
-
-    As :func:`bpo_ros.core.config.resolve_path` does, without importing the planner.
-    """
-    if not text:
-        return REFERENCE_ROBOT
-    prefix = 'package://bpo_ros/'
-    if text.startswith(prefix):
-        return Path(__file__).resolve().parents[1] / text[len(prefix):]
-    if text.startswith('package://'):
-        raise ConfigurationError(f'robot_description {text}: only package://bpo_ros/... is '
-                                 'resolved here')
-    return Path(text).expanduser()
-
-
 def _stamp(t_s: float) -> TimeMsg:
     nanoseconds = int(round(t_s * 1e9))
     return TimeMsg(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
@@ -176,7 +158,8 @@ class SimRobotNode(Node):
         super().__init__('sim_robot', **kwargs)
         values = self._declare_parameters()
         self._values = values
-        self._robot = load_robot(_robot_path(values['robot_description']))
+        self._robot = load_robot(resolve_path(values['robot_description'])
+                                 if values['robot_description'] else REFERENCE_ROBOT)
         self._lock = threading.Lock()
         self._time_s = START_TIME_S
         self._base = DiffDriveSim(values['initial_pose'], BaseLimits(
