@@ -118,13 +118,14 @@ class Observer:
         node.create_subscription(JointState, 'joint_states', self._on_joints, 50)
 
     def _on_truth(self, message):
-        from bpo_ros.nodes.conversions import pose_yaw
-        stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+        from bpo_ros.nodes.conversions import pose_yaw, stamp_seconds
+        stamp = stamp_seconds(message.header.stamp)
         with self._lock:
             self.truth.append((stamp, *pose_yaw(message.pose)))
 
     def _on_joints(self, message):
-        stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+        from bpo_ros.nodes.conversions import stamp_seconds
+        stamp = stamp_seconds(message.header.stamp)
         with self._lock:
             self.joints.append((stamp, dict(zip(message.name, message.position))))
 

@@ -122,6 +122,11 @@ def arrays_to_polygon(polygon: np.ndarray) -> Polygon:
     return Polygon(points=[Point32(x=float(x), y=float(y), z=0.0) for x, y in polygon])
 
 
+def stamp_seconds(stamp) -> float:
+    """builtin_interfaces/Time -> seconds."""
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
 def yaw_pose(x: float, y: float, yaw: float) -> Pose:
     """Make a floor pose (z = 0, rotation about z only)."""
     pose = Pose()

@@ -41,7 +41,8 @@ from bpo_ros.core.robot_interfaces import BaseDriver, Clock, ClockStalled, Joint
 from bpo_ros.core.robot_interfaces import JointStateSample, JointStateSource, Localiser
 from bpo_ros.core.robot_interfaces import PoseFix, PoseSample, RobotInterfaces
 from bpo_ros.nodes.conversions import execution_result, message_to_executable_plan, pose_yaw
-from bpo_ros.nodes.conversions import polygons_to_arrays, trajectory_to_message, yaw_pose
+from bpo_ros.nodes.conversions import polygons_to_arrays, stamp_seconds
+from bpo_ros.nodes.conversions import trajectory_to_message, yaw_pose
 from bpo_ros.nodes.parameters import declare_table
 from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
 from nav_msgs.msg import Odometry
@@ -78,10 +79,6 @@ def error_code(error: BaseException) -> int:
         if isinstance(error, kind):
             return code
     return Result.INTERNAL_ERROR
-
-
-def _seconds(stamp) -> float:
-    return stamp.sec + 1e-9 * stamp.nanosec
 
 
 class _RosClock(Clock):
@@ -135,7 +132,7 @@ class _RosBase(BaseDriver):
                                  callback_group=group)
 
     def _on_odometry(self, message: Odometry):
-        self._odometry.put(PoseSample(_seconds(message.header.stamp),
+        self._odometry.put(PoseSample(stamp_seconds(message.header.stamp),
                                       np.array(pose_yaw(message.pose.pose))))
 
     def command(self, linear_mps: float, angular_radps: float) -> None:
@@ -161,7 +158,7 @@ class _RosLocaliser(Localiser):
 
     def _on_fix(self, message: PoseWithCovarianceStamped):
         covariance = np.asarray(message.pose.covariance, float)
-        self._fix.put(PoseFix(_seconds(message.header.stamp),
+        self._fix.put(PoseFix(stamp_seconds(message.header.stamp),
                               np.array(pose_yaw(message.pose.pose)),
                               std_xy_m=math.sqrt(max(covariance[0], covariance[7], 0.0)),
                               std_yaw_rad=math.sqrt(max(covariance[35], 0.0))))
@@ -198,7 +195,7 @@ class _RosJointStates(JointStateSource):
                                  callback_group=group)
 
     def _on_joint_states(self, message: JointState):
-        self._latest.put(JointStateSample(_seconds(message.header.stamp),
+        self._latest.put(JointStateSample(stamp_seconds(message.header.stamp),
                                           dict(zip(message.name, message.position))))
 
     def latest(self) -> JointStateSample | None:

@@ -40,6 +40,7 @@ from bpo_ros.core.parameters import Parameter, ParameterTable, resolve_path
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 from bpo_ros.core.simulation import BaseLimits, DiffDriveSim, JointTrajectoryFollower
 from bpo_ros.core.simulation import LocalisationModel
+from bpo_ros.nodes.conversions import stamp_seconds
 from bpo_ros.nodes.parameters import declare_table
 from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, TwistStamped
@@ -139,10 +140,6 @@ STALL_FAULTS = {'arm_controller': 'fault.arm_stalled', 'lift_controller': 'fault
 def _stamp(t_s: float) -> TimeMsg:
     nanoseconds = int(round(t_s * 1e9))
     return TimeMsg(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
-
-
-def _seconds(stamp: TimeMsg) -> float:
-    return stamp.sec + 1e-9 * stamp.nanosec
 
 
 def _set_planar_pose(pose_msg, x: float, y: float, yaw: float) -> None:
@@ -267,7 +264,7 @@ class SimRobotNode(Node):
         if not (math.isfinite(v) and math.isfinite(w)):
             self._warn_once('nan', 'cmd_vel with a non-finite value: ignored')
             return
-        stamp_s = _seconds(message.header.stamp)
+        stamp_s = stamp_seconds(message.header.stamp)
         timeout_s = self._values['cmd_vel_timeout_s']
         with self._lock:
             now_s = self._time_s
@@ -297,7 +294,7 @@ class SimRobotNode(Node):
                 len(points), joints)
             velocities = np.array([p.velocities for p in points], dtype=float).reshape(
                 len(points), joints) if points and all(with_velocities) else None
-            stamp_s = _seconds(message.header.stamp)
+            stamp_s = stamp_seconds(message.header.stamp)
             with self._lock:
                 accepted, reason = self._controllers[controller_name].accept(
                     message.joint_names, times, positions, velocities, now_s=self._time_s,
