@@ -197,8 +197,11 @@ def test_a_two_placement_plan_executes(robot, washbasin_plan):
     assert result.error_code == Result.NONE, result.error_msg
     count = len(washbasin_plan.placements)
     assert len(result.placements) == count == len(result.path_coverage_per_placement)
-    assert all(0.9 <= c <= 1.0 for c in result.path_coverage_per_placement), \
+    # Per placement, before re-partition: localisation noise (sigma 2 cm) can cost one
+    # placement of the now 4-placement washbasin plan 11 % (seen once in four runs).
+    assert all(0.85 <= c <= 1.0 for c in result.path_coverage_per_placement), \
         result.path_coverage_per_placement
+    assert result.path_coverage >= 0.95, result.path_coverage
     covered = set(range(len(washbasin_plan.discs))) - \
         set(washbasin_plan.uncovered_disc_indices)
     cleaned = set(result.cleaned_disc_indices)
