@@ -164,6 +164,8 @@ def plan_to_message(plan, discs, header: Header, provenance: dict | None,
     message.coverage = float(plan.coverage)
     message.verified_coverage = -1.0 if plan.verified_coverage is None else \
         float(plan.verified_coverage)
+    message.robust_coverage = -1.0 if plan.robust_coverage is None else \
+        float(plan.robust_coverage)
     message.time = float(plan.time_s)
     message.driving_time = float(plan.driving_time_s)
     message.manipulability = float(plan.manipulability)

@@ -351,7 +351,7 @@ class PlannerNode(Node):
                                       f'cancelled ({error})')
         if error is None:
             try:
-                self._fill(result, response)
+                self._fill(request, result, response)
             except Exception as failure:   # a conversion failure must not kill the node
                 self.get_logger().error(f'plan conversion failed: {traceback.format_exc()}')
                 error = failure
@@ -364,15 +364,16 @@ class PlannerNode(Node):
             return False
         return True
 
-    def _fill(self, result, response):
+    def _fill(self, request, result, response):
         header = Header(frame_id=self._values['planning_frame'],
                         stamp=self.get_clock().now().to_msg())
         plan_message = plan_to_message(result.plan, result.discs, header, result.provenance)
         placements = placements_to_pose_array(result.plan, header)
         summary = String(data=yaml.safe_dump(result.summary(), sort_keys=False))
         markers = _markers(result, header, self._robot.footprint)
-        response.pareto_front = [plan_to_message(p, result.discs, header, None,
-                                                 with_discs=False) for p in result.front]
+        if not request.omit_pareto_front:
+            response.pareto_front = [plan_to_message(p, result.discs, header, None,
+                                                     with_discs=False) for p in result.front]
         response.timings = timings_to_messages(result.timings)
         response.plan = plan_message
         response.placements = placements

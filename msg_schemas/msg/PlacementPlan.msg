@@ -12,6 +12,9 @@ float64 coverage
 # Share of the surface whose assigned pose was confirmed by inverse kinematics [0..1];
 # -1 = not verified (Pareto-front members).
 float64 verified_coverage
+# Share of the surface that stays reachable when each base is off its pose by the expected
+# localisation error (the planner's robustness parameters) [0..1]; -1 = not computed.
+float64 robust_coverage
 # Total time: cleaning time of all placements + driving between them [s].
 float64 time
 # Driving part of time, at the base speed, in visiting order [s].

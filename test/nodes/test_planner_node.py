@@ -122,7 +122,13 @@ def test_a_published_cloud_is_planned_and_latched(client, client_factory):
     assert plan.seed == 4 and len(plan.reachability_map_hash) == 64
     assert 'min_placements: 1' in plan.parameters_yaml
     assert {t.stage for t in answer.timings} >= {'surface_discs', 'optimization', 'total'}
-    assert all(p.verified_coverage == -1.0 and not p.discs for p in answer.pareto_front)
+    assert answer.pareto_front and all(p.verified_coverage == -1.0 and not p.discs
+                                       for p in answer.pareto_front)
+    assert 0.0 <= plan.robust_coverage <= plan.coverage + 1e-9 or plan.robust_coverage == -1.0
+    brief = client.call(seed=4, omit_pareto_front=True)
+    assert brief.error_code == Codes.NONE and not brief.pareto_front
+    assert [pose_yaw(p) for p in brief.placements.poses] == \
+        [pose_yaw(p) for p in answer.placements.poses]
     assigned = [i for p in plan.placements for i in p.disc_indices]
     assert len(assigned) == len(set(assigned))
 
