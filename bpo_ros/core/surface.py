@@ -288,7 +288,8 @@ def fit_slds(points: np.ndarray, options: SurfaceOptions = SurfaceOptions()) -> 
             keep[i] = False     # an isolated speck, not a surface patch
             continue
         patch = kept[np.asarray(neighbours)]
-        normal = np.linalg.svd(patch - patch.mean(axis=0))[2][2]
+        # full_matrices=False: the full U of a dense patch (k x k) took 25 ms per disc.
+        normal = np.linalg.svd(patch - patch.mean(axis=0), full_matrices=False)[2][2]
         normals[i] = normal if normal @ hint >= 0 else -normal
     centres, normals = centres[keep], normals[keep]
     if len(centres) == 0:
