@@ -18,10 +18,12 @@ import math
 import statistics
 import time
 
+from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.kinematics import forward_kinematics
 from bpo_ros.core.placements import candidate_placements, collision_free, default_region
 from bpo_ros.core.placements import FloorFootprint
-from bpo_ros.core.reachability import default_map_path, Occupancy, ReachabilityMap
+from bpo_ros.core.reachability import ReachabilityMap
+from bpo_ros.core.reachability_format import default_map_path
 from bpo_ros.core.robot import load_robot
 from bpo_ros.core.scenes import SCENES
 from bpo_ros.core.surface import fit_slds, fixture_points, SurfaceOptions

@@ -28,7 +28,8 @@ from bpo_ros.core.objectives import evaluate, PlacementProblem
 from bpo_ros.core.optimization import greedy_cover
 from bpo_ros.core.pipeline import plan, PlannerOptions
 from bpo_ros.core.placements import PlacementOptions
-from bpo_ros.core.reachability import default_map_path, ReachabilityMap
+from bpo_ros.core.reachability import ReachabilityMap
+from bpo_ros.core.reachability_format import default_map_path
 from bpo_ros.core.robot import load_robot
 from bpo_ros.core.scenes import SCENES
 from bpo_ros.core.surface import SurfaceOptions

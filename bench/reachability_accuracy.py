@@ -25,7 +25,8 @@ import tempfile
 import time
 
 from bpo_ros.core.inverse_kinematics import DiscIk, IkOptions
-from bpo_ros.core.reachability import MapOptions, ReachabilityMap
+from bpo_ros.core.reachability import ReachabilityMap
+from bpo_ros.core.reachability_format import MapOptions
 from bpo_ros.core.robot import load_robot
 import numpy as np
 

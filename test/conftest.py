@@ -20,7 +20,8 @@ def reference_robot():
 @pytest.fixture(scope='session')
 def coarse_map(reference_robot):
     """Build a small, quick map of the reference robot (seconds; tests only)."""
-    from bpo_ros.core.reachability import MapOptions, ReachabilityMap
+    from bpo_ros.core.reachability import ReachabilityMap
+    from bpo_ros.core.reachability_format import MapOptions
     return ReachabilityMap.build(reference_robot, MapOptions(samples_per_joint=18,
                                                              resolution_m=0.05))
 

@@ -12,10 +12,10 @@ import json
 from pathlib import Path
 import sys
 
-from bpo_ros.core.errors import BpoError
-from bpo_ros.core.reachability import default_map_options, default_map_path, load_map_options
-from bpo_ros.core.reachability import MapOptions
-from bpo_ros.core.reachability import ReachabilityMap, ReachabilityMapError
+from bpo_ros.core.errors import BpoError, ReachabilityMapError
+from bpo_ros.core.reachability import ReachabilityMap
+from bpo_ros.core.reachability_format import default_map_options, default_map_path
+from bpo_ros.core.reachability_format import load_map_options, MapOptions
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 
 

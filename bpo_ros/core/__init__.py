@@ -3,7 +3,10 @@ The ROS-free planning core of bpo_ros: one module per step of the method.
 
 - :mod:`robot`: the robot description (URDF + robot.yaml) in pinocchio and coal.
 - :mod:`kinematics`: batched forward kinematics, Jacobian and manipulability.
-- :mod:`reachability`: the offline reachability map: build, save, load, query.
+- :mod:`reachability`: the offline reachability map and its query;
+  :mod:`reachability_build` builds it, :mod:`reachability_format` is its file, options
+  and default path, :mod:`collision_split` the robot's collision pairs split between the
+  build and queries, :mod:`environment` the fixture's occupancy the arm keeps out of.
 - :mod:`inverse_kinematics`: IK for a tool on a disc (position + approach cone).
 - :mod:`surface`: Scale-Like Discs from a point cloud (``fit_slds``).
 - :mod:`placements`: candidate and favoured base placements.

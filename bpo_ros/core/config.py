@@ -15,7 +15,7 @@ from bpo_ros.core.optimization import NsgaOptions
 from bpo_ros.core.parameters import Parameter, ParameterTable, resolve_path
 from bpo_ros.core.pipeline import PlannerOptions, SELECTION_POLICIES
 from bpo_ros.core.placements import PlacementOptions
-from bpo_ros.core.reachability import default_map_path
+from bpo_ros.core.reachability_format import default_map_path
 from bpo_ros.core.refinement import RefinementOptions
 from bpo_ros.core.surface import SurfaceOptions
 

@@ -7,6 +7,8 @@ error codes of their services and actions in one place.
 
 import math
 
+import numpy as np
+
 
 class BpoError(Exception):
     """Base of every error the core raises on purpose."""
@@ -104,3 +106,24 @@ def check_number(name: str, value, low: float, high: float, whole: bool = False,
             not math.isfinite(value) or not low <= value <= high:
         raise ConfigurationError(f'{prefix}{name} = {value!r}; expected {kind} in '
                                  f'[{low}, {high}]')
+
+
+def finite_array(name: str, value, shape: tuple) -> np.ndarray:
+    """
+    Return ``value`` as a float array of ``shape`` (None: any length) with finite values.
+
+    :raises InputError: naming the input, the shape found or the first non-finite value.
+    """
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f'{name} must be numbers; got {type(value).__name__}') from None
+    if array.ndim != len(shape) or any(s is not None and a != s
+                                       for a, s in zip(array.shape, shape)):
+        expected = ' x '.join('N' if s is None else str(s) for s in shape)
+        raise InputError(f'{name} has shape {array.shape}; expected {expected}')
+    if not np.all(np.isfinite(array)):
+        bad = np.argwhere(~np.isfinite(array))[0]
+        raise InputError(f'{name} has a non-finite value {array[tuple(bad)]} at index '
+                         f'{tuple(int(i) for i in bad)}')
+    return array

@@ -13,12 +13,12 @@ import time
 
 from bpo_ros.core.coverage_path import cleaning_time_s, CoveragePathOptions
 from bpo_ros.core.coverage_path import plan_coverage_path
+from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.errors import ConfigurationError, InfeasibleRequestError, PlanningCancelled
 from bpo_ros.core.objectives import evaluate, PlacementProblem, TourCache
 from bpo_ros.core.optimization import nsga2, NsgaOptions
 from bpo_ros.core.placements import favoured_placements, FloorFootprint, PlacementOptions
 from bpo_ros.core.placements import validate_keep_out
-from bpo_ros.core.reachability import Occupancy
 from bpo_ros.core.refinement import refine, RefinementOptions
 from bpo_ros.core.surface import fit_slds, fixture_points as obstacle_points, SurfaceDiscs
 from bpo_ros.core.surface import SurfaceOptions

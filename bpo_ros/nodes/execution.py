@@ -35,7 +35,8 @@ from bpo_ros.core.errors import RobotDescriptionError, RobotMismatchError, Unkno
 from bpo_ros.core.execution import Execution
 from bpo_ros.core.execution_config import execution_options, EXECUTION_PARAMETERS
 from bpo_ros.core.parameters import resolve_path
-from bpo_ros.core.reachability import default_map_path, ReachabilityMap
+from bpo_ros.core.reachability import ReachabilityMap
+from bpo_ros.core.reachability_format import default_map_path
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 from bpo_ros.core.robot_interfaces import BaseDriver, Clock, ClockStalled, JointController
 from bpo_ros.core.robot_interfaces import JointStateSample, JointStateSource, Localiser

@@ -3,11 +3,11 @@
 from dataclasses import fields
 
 from bpo_ros.cli import build_reachability_map
-from bpo_ros.core import reachability
+from bpo_ros.core import reachability_format as reachability
 from bpo_ros.core.config import planner_options, PLANNER_PARAMETERS, reachability_map_path
 from bpo_ros.core.pipeline import PlannerOptions
-from bpo_ros.core.reachability import default_map_options, default_map_path
-from bpo_ros.core.reachability import load_map_options, MapOptions
+from bpo_ros.core.reachability_format import default_map_options, default_map_path
+from bpo_ros.core.reachability_format import load_map_options, MapOptions
 import pytest
 
 

@@ -174,7 +174,7 @@ def test_the_search_matrix_has_the_environment_check(reference_robot, coarse_map
     # The slab over the table's end: the matrix NSGA-II searched (what --export-problem
     # writes) is the map's answer for the favoured poses with the fixture's voxels, and so
     # never claims a disc the chosen plan's own check would refuse.
-    from bpo_ros.core.reachability import Occupancy
+    from bpo_ros.core.environment import Occupancy
     from bpo_ros.core.surface import fixture_points
     xs, ys, zs = np.meshgrid(np.arange(0.2, 0.8, 0.02), np.arange(-0.5, 0.5, 0.02),
                              np.arange(0.95, 1.08, 0.02))

@@ -3,11 +3,12 @@
 import json
 import math
 
+from bpo_ros.core.collision_split import split_collisions
+from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.errors import ConfigurationError, InputError, ReachabilityMapError
 from bpo_ros.core.kinematics import arm_chain, forward_kinematics
-from bpo_ros.core.reachability import _split_collisions, direction_bin
-from bpo_ros.core.reachability import direction_bin_geometry, MapOptions, Occupancy
 from bpo_ros.core.reachability import ReachabilityMap
+from bpo_ros.core.reachability_format import direction_bin, direction_bin_geometry, MapOptions
 from bpo_ros.core.robot import load_robot
 import numpy as np
 import pinocchio as pin
@@ -94,7 +95,7 @@ def test_planar_arm_matches_its_closed_form(planar_robot, planar_map):
 
 def brute_force(reachability_map, robot, base, lift, centres, normals, cone_deg):
     """Scan every stored configuration: same cell, inside the cone, best manipulability."""
-    arrays = reachability_map._arrays
+    arrays = reachability_map.arrays
     count = len(arrays['config_azimuth'])
     q = reachability_map.joint_configurations(np.arange(count), np.zeros(count))
     tool = forward_kinematics(arm_chain(robot), q).tool_positions
@@ -179,7 +180,7 @@ def test_self_colliding_configurations_are_removed(reference_robot):
     assert np.allclose(grid[1], [-0.75 * math.pi, -0.25 * math.pi, 0.25 * math.pi,
                                  0.75 * math.pi])
     data = reference_robot.model.createData()
-    split = _split_collisions(reference_robot)
+    split = split_collisions(reference_robot)
     geometry_data = pin.GeometryData(split.build_model)
     colliding = 0
     for index in np.ndindex(4, 4, 4, 4):
@@ -194,9 +195,9 @@ def test_save_and_load_round_trip(tmp_path, reference_robot, small_map):
     path = small_map.save(tmp_path / 'map.npz')
     loaded = ReachabilityMap.load(path, reference_robot)
     assert loaded.metadata == json.loads(json.dumps(small_map.metadata))
-    for name, array in small_map._arrays.items():
-        assert np.array_equal(loaded._arrays[name], array)
-        assert loaded._arrays[name].dtype == array.dtype
+    for name, array in small_map.arrays.items():
+        assert np.array_equal(loaded.arrays[name], array)
+        assert loaded.arrays[name].dtype == array.dtype
     assert list(tmp_path.iterdir()) == [path]          # no temporary file left behind
 
 
@@ -216,7 +217,7 @@ def test_another_format_version_is_refused(tmp_path, small_map):
     metadata = dict(small_map.metadata, format_version=999)
     path = tmp_path / 'future.npz'
     np.savez(path, metadata=np.frombuffer(json.dumps(metadata).encode(), np.uint8),
-             **small_map._arrays)
+             **small_map.arrays)
     with pytest.raises(ReachabilityMapError, match='format version 999'):
         ReachabilityMap.load(path)
 
@@ -404,5 +405,5 @@ def test_query_skeletons_are_the_chain_of_each_pair(reference_robot, small_map):
                                   small_map.joint_configurations(config, q1)).skeleton
     expected = np.einsum('pij,psj->psi', world_T_mount[:, :3, :3], skeleton) + \
         world_T_mount[:, None, :3, 3]
-    got = small_map._world_skeletons(reference_robot, config, q1, world_T_mount)
+    got = small_map.world_skeletons(reference_robot, config, q1, world_T_mount)
     assert np.allclose(got, expected, atol=1e-5)

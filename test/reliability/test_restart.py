@@ -4,7 +4,7 @@ import signal
 import time
 
 from bpo_interfaces.msg import PlacementPlan
-from bpo_ros.core.reachability import default_map_path
+from bpo_ros.core.reachability_format import default_map_path
 from bpo_ros.core.robot import load_robot
 from bpo_ros.nodes.conversions import points_to_cloud, pose_yaw
 from geometry_msgs.msg import PoseArray
