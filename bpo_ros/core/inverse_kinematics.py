@@ -62,8 +62,18 @@ class DiscIk:
         self._wraps = revolute & (self._high - self._low >= 2.0 * math.pi - 1e-9)
         # Aim a degree inside the cone so that the final angle is not on its edge.
         self._aim_rad = max(0.0, math.radians(options.approach_cone_deg - 1.0))
+        # The configuration vector at this lift with the arm at zero: each iteration only
+        # writes the arm's entries (robot.configuration rebuilds it, and its indices, per
+        # call; this loop runs tens of thousands of times per plan).
+        self._template = robot.configuration(np.zeros(len(robot.arm_joints)), self.lift_m)
+        self._arm_q = robot.arm_q_indices
+        self._approach_axis = np.asarray(robot.approach_axis, dtype=float)
+        self._identity = (np.eye(3), options.damping * np.eye(6))
 
     def _limit(self, q: np.ndarray) -> np.ndarray:
+        # Inside the limits clipping and wrapping change nothing: the common case, cheaply.
+        if not ((q < self._low).any() or (q > self._high).any()):
+            return q
         wrapped = self._low + np.mod(q - self._low, 2.0 * math.pi)
         return np.clip(np.where(self._wraps & ((q < self._low) | (q > self._high)), wrapped, q),
                        self._low, self._high)
@@ -84,44 +94,64 @@ class DiscIk:
         """
         options = self.options
         direction = np.asarray(direction, float) / np.linalg.norm(direction)
+        dx, dy, dz = (float(c) for c in direction)
+        model, data, tool = self.robot.model, self._data, self._tool
+        arm_q, arm_v, axis_in_tool = self._arm_q, self._arm_v, self._approach_axis
+        eye3, damping = self._identity
+        target_m = np.asarray(target_m, dtype=float)
+        converge_m, aim = 0.5 * options.position_tolerance_m, self._aim_rad
+        task, error = np.empty((6, len(arm_v))), np.empty(6)
         best = None
         for seed in np.atleast_2d(seeds):
-            q = self._limit(np.asarray(seed, float))
+            q = self._limit(np.array(seed, dtype=float))
+            full = self._template.copy()
+            fresh = False       # whether position and approach belong to the current q
             for _ in range(options.max_iterations):
-                full = self.robot.configuration(q, self.lift_m)
-                position, approach = self._tool_state(full)
+                full[arm_q] = q
+                # One call gives the Jacobian and the tool's placement (the same numbers as
+                # framesForwardKinematics first; the Python around it is what costs).
+                jacobian = pin.computeFrameJacobian(model, data, full, tool,
+                                                    pin.LOCAL_WORLD_ALIGNED)
+                pose = data.oMf[tool]
+                position = pose.translation.copy()
+                approach = pose.rotation @ axis_in_tool
                 position_error = target_m - position
-                cosine = float(np.clip(approach @ direction, -1.0, 1.0))
+                ax, ay, az = float(approach[0]), float(approach[1]), float(approach[2])
+                cosine = min(max(float(approach @ direction), -1.0), 1.0)
                 angle = math.acos(cosine)
-                if np.linalg.norm(position_error) <= 0.5 * options.position_tolerance_m and \
-                        angle <= self._aim_rad + 1e-9:
+                if math.sqrt(position_error @ position_error) <= converge_m and \
+                        angle <= aim + 1e-9:
+                    fresh = True
                     break
-                axis = np.cross(approach, direction)
-                norm = np.linalg.norm(axis)
-                if angle > self._aim_rad and norm > 1e-9:
-                    rotation_error = axis / norm * (angle - self._aim_rad)
-                elif angle > self._aim_rad:     # opposite: any axis across the approach
+                # approach x direction, written out (np.cross costs more than this whole
+                # line on 3-vectors)
+                axis = np.array([ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx])
+                norm = math.sqrt(axis @ axis)
+                if angle > aim and norm > 1e-9:
+                    rotation_error = axis / norm * (angle - aim)
+                elif angle > aim:     # opposite: any axis across the approach
                     rotation_error = np.cross(approach, [1.0, 0.0, 0.0])
                     if np.linalg.norm(rotation_error) < 1e-6:
                         rotation_error = np.cross(approach, [0.0, 1.0, 0.0])
                     rotation_error *= angle / np.linalg.norm(rotation_error)
                 else:
                     rotation_error = np.zeros(3)
-                jacobian = pin.computeFrameJacobian(self.robot.model, self._data, full,
-                                                    self._tool, pin.LOCAL_WORLD_ALIGNED)
-                jacobian = jacobian[:, self._arm_v]
+                jacobian = jacobian[:, arm_v]
                 # The roll about the approach axis is free: drop it from the angular rows.
-                free_roll = np.eye(3) - np.outer(approach, approach)
-                task = np.vstack([jacobian[:3], free_roll @ jacobian[3:]])
-                error = np.concatenate([position_error, rotation_error])
-                step = task.T @ np.linalg.solve(task @ task.T + options.damping * np.eye(6),
-                                                error)
-                largest = np.max(np.abs(step))
+                free_roll = eye3 - approach[:, None] * approach[None, :]
+                task[:3] = jacobian[:3]
+                task[3:] = free_roll @ jacobian[3:]
+                error[:3], error[3:] = position_error, rotation_error
+                step = task.T @ np.linalg.solve(task @ task.T + damping, error)
+                largest = abs(step).max()
                 if largest > options.max_step_rad:
                     step *= options.max_step_rad / largest
                 q = self._limit(q + step)
-            full = self.robot.configuration(q, self.lift_m)
-            position, approach = self._tool_state(full)
+            full[arm_q] = q
+            if not fresh:
+                pin.framesForwardKinematics(model, data, full)
+                pose = data.oMf[tool]
+                position, approach = pose.translation.copy(), pose.rotation @ axis_in_tool
             error_m = float(np.linalg.norm(target_m - position))
             angle_deg = math.degrees(math.acos(float(np.clip(approach @ direction, -1, 1))))
             reached = error_m <= options.position_tolerance_m and \

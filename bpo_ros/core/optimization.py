@@ -15,9 +15,13 @@ random. Randomness comes from one ``random.Random(seed)``: DEAP's own operators,
 draw from the global ``random``, are not used, so runs are reproducible and independent.
 """
 
+import concurrent.futures
 from dataclasses import dataclass, field
+import functools
 import math
+import multiprocessing
 import random
+import threading
 
 from bpo_ros.core.errors import check_number, InfeasibleRequestError, InputError
 from bpo_ros.core.errors import PlanningCancelled
@@ -47,11 +51,14 @@ class NsgaOptions:
     min_spacing_m: float = 0.1
     #: Greedy set-cover seeds in the initial population (0 = all random).
     greedy_seeds: int = 4
+    #: Processes the runs for different m share (:func:`nsga2_runs`); 1 = all in this one.
+    #: The fronts are the same whatever the number: each run has its own seed.
+    workers: int = 1
 
     def __post_init__(self):
         for name, low, high in (('population_size', 4, 10000), ('generations', 0, 100000),
                                 ('mutated_genes', 1, 16), ('tournament_size', 1, 10000),
-                                ('greedy_seeds', 0, 10000)):
+                                ('greedy_seeds', 0, 10000), ('workers', 1, 64)):
             check_number(name, getattr(self, name), low, high, whole=True)
         for name in ('mutation_probability', 'crossover_probability'):
             check_number(name, getattr(self, name), 0.0, 1.0)
@@ -89,6 +96,11 @@ def greedy_cover(problem: PlacementProblem, m: int, allowed: np.ndarray,
     """
     reach = problem.reachable
     areas = problem.areas
+    # Gains as one matrix-vector product on a float copy made once: masking the (F, M)
+    # boolean matrix per step and casting it to float (what ``(reach & ~covered) @ areas``
+    # does) cost 0.15 s per call on the washbasin's 3809 x 239; the products are the same
+    # numbers (an area or 0), summed alike.
+    weights = reach.astype(np.float64)
     positions = problem.poses[:, :2]
     chosen: list[int] = []
     covered = np.zeros(reach.shape[1], dtype=bool)
@@ -107,7 +119,7 @@ def greedy_cover(problem: PlacementProblem, m: int, allowed: np.ndarray,
         if step == 0 and first is not None:
             pick = first
         else:
-            gain = (reach & ~covered) @ areas
+            gain = weights @ np.where(covered, 0.0, areas)
             gain[~ok] = -1.0
             pick = int(np.argmax(gain))
             if gain[pick] <= 0:
@@ -124,7 +136,7 @@ def greedy_cover(problem: PlacementProblem, m: int, allowed: np.ndarray,
         for slot in range(len(chosen)):
             others = chosen[:slot] + chosen[slot + 1:]
             rest = reach[others].any(axis=0) if others else np.zeros(reach.shape[1], bool)
-            gain = (reach & ~rest) @ areas
+            gain = weights @ np.where(rest, 0.0, areas)
             ok = spaced(allowed.copy(), others)
             ok[others] = False
             gain[~ok] = -1.0
@@ -342,3 +354,74 @@ def nsga2(problem: PlacementProblem, m: int, options: NsgaOptions, seed: int,
     unique = sorted({tuple(sorted(ind)) for ind in front})
     genes = np.array([[g - 1 for g in ind] for ind in unique], dtype=np.int64)
     return NsgaResult(front=genes, history=history, evaluations=run.evaluations)
+
+
+#: Worker processes kept between plans (a planner node plans many times): (count, pool).
+_POOL: dict = {}
+_POOL_LOCK = threading.Lock()
+
+
+def _pool(workers: int) -> concurrent.futures.ProcessPoolExecutor:
+    """
+    Return the process pool of ``workers`` processes, made on first use and kept.
+
+    Its processes come from a fork server that has imported this module once: forking the
+    planner itself could copy another thread's held lock (a node's executor threads), and
+    starting fresh interpreters per plan would cost more than a run.
+    """
+    with _POOL_LOCK:
+        count, pool = _POOL.get('pool', (0, None))
+        if pool is None or count != workers:
+            if pool is not None:
+                pool.shutdown(wait=False, cancel_futures=True)
+            context = multiprocessing.get_context('forkserver')
+            context.set_forkserver_preload([__name__])
+            pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers,
+                                                          mp_context=context)
+            _POOL['pool'] = (workers, pool)
+        return pool
+
+
+def nsga2_runs(problem: PlacementProblem, counts, options: NsgaOptions, seeds,
+               progress=None, cancelled=None) -> list[NsgaResult]:
+    """
+    One NSGA-II run per number of placements in ``counts``, each with its own seed.
+
+    With ``options.workers`` > 1 the runs go to that many worker processes; a run's result
+    depends only on the problem, m, the options and its seed, so the fronts are the same
+    bit for bit whatever the number of workers. Progress is then reported per generation
+    when a run has finished (in the order of ``counts``), and a cancel is honoured within
+    50 ms while waiting (a run in a worker finishes in the background).
+
+    :param progress: ``progress(m, statistics)`` after each generation of the run with m.
+    :param cancelled: returns True to stop: :class:`PlanningCancelled` is raised.
+    """
+    counts, seeds = [int(m) for m in counts], [int(s) for s in seeds]
+    if len(counts) != len(seeds):
+        raise InputError(f'{len(counts)} placement counts but {len(seeds)} seeds')
+    workers = min(options.workers, len(counts))
+    if workers <= 1:
+        return [nsga2(problem, m, options, seed, cancelled=cancelled,
+                      progress=None if progress is None else functools.partial(progress, m))
+                for m, seed in zip(counts, seeds)]
+    pool = _pool(workers)
+    futures = [pool.submit(nsga2, problem, m, options, seed) for m, seed in zip(counts, seeds)]
+    results = []
+    try:
+        for m, future in zip(counts, futures):
+            while True:
+                if cancelled is not None and cancelled():
+                    raise PlanningCancelled(f'cancelled during the NSGA-II run with m = {m}')
+                try:
+                    result = future.result(timeout=0.05)
+                    break
+                except concurrent.futures.TimeoutError:
+                    continue
+            if progress is not None:
+                for statistics in result.history:
+                    progress(m, statistics)
+            results.append(result)
+    finally:
+        for future in futures:
+            future.cancel()
+    return results

@@ -16,7 +16,7 @@ from bpo_ros.core.coverage_path import plan_coverage_path
 from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.errors import ConfigurationError, InfeasibleRequestError, PlanningCancelled
 from bpo_ros.core.objectives import evaluate, PlacementProblem, TourCache
-from bpo_ros.core.optimization import nsga2, NsgaOptions
+from bpo_ros.core.optimization import nsga2_runs, NsgaOptions
 from bpo_ros.core.placements import favoured_placements, FloorFootprint, PlacementOptions
 from bpo_ros.core.placements import validate_keep_out
 from bpo_ros.core.refinement import refine, RefinementOptions
@@ -374,16 +374,18 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
     enter('optimization')
     runs = list(range(options.min_placements, min(options.max_placements, len(favoured)) + 1))
     all_sets, history = [], {}
-    for m in runs:
-        def generation_done(statistics, m=m):
-            if progress:
-                progress('optimization', {
-                    'placements': m, 'generation': statistics.generation,
-                    'generations': options.optimization.generations,
-                    'best_coverage': statistics.coverage[2],
-                    'front_size': statistics.front_size})
-        result = nsga2(problem, m, options.optimization, seed=seed * 1009 + m,
-                       progress=generation_done, cancelled=cancelled)
+
+    def generation_done(m, statistics):
+        if progress:
+            progress('optimization', {
+                'placements': m, 'generation': statistics.generation,
+                'generations': options.optimization.generations,
+                'best_coverage': statistics.coverage[2],
+                'front_size': statistics.front_size})
+    # One run per m (on optimization.workers processes; the same fronts whatever the count).
+    results = nsga2_runs(problem, runs, options.optimization, [seed * 1009 + m for m in runs],
+                         progress=generation_done, cancelled=cancelled)
+    for m, result in zip(runs, results):
         history[m] = [asdict(h) for h in result.history]
         padded = np.full((len(result.front), options.max_placements), -1, dtype=np.int64)
         padded[:, :m] = result.front

@@ -15,6 +15,7 @@ cleaning_time_s`). :func:`joint_move` is the plain point-to-point move (lift, st
 """
 
 from dataclasses import dataclass
+import functools
 import logging
 import math
 
@@ -203,8 +204,19 @@ def solve_path_ik(robot, base_pose, lift_m: float, path: CoveragePath, seeds: np
     targets, directions = ik.to_base(path.positions, path.normals)
     own_seed = np.all(np.isfinite(seeds), axis=1)
 
+    # A run depends only on where it starts, where its strip ends and its first seed: the
+    # branches below solve the same runs from the same map seeds again (half the IK work
+    # of a sweep on the washbasin), so each is solved once.
+    runs: dict[tuple[int, int, bytes], list[np.ndarray]] = {}
+
     def run_from(first: int, stop: int, start_seed: np.ndarray) -> list[np.ndarray]:
         """Solutions of waypoints first, first + 1, ... up to the first that fails."""
+        key = (first, stop, np.asarray(start_seed, dtype=float).tobytes())
+        if key not in runs:
+            runs[key] = _run_from(first, stop, start_seed)
+        return runs[key]
+
+    def _run_from(first: int, stop: int, start_seed: np.ndarray) -> list[np.ndarray]:
         solution = ik.solve(targets[first], directions[first], start_seed)
         if solution is None:
             return []
@@ -315,6 +327,23 @@ def _trapezoid(start: np.ndarray, goal: np.ndarray, velocity_limits: np.ndarray,
     return _Segment(evaluate, duration, np.zeros(0), 0.0, False)
 
 
+@functools.lru_cache(maxsize=16)
+def _constraints(velocity: tuple, acceleration: tuple) -> list:
+    """
+    Return toppra's joint velocity and acceleration constraints for these limits.
+
+    Made once per set of limits: building them formats every limit into a description
+    string, which cost as much as solving the segment (a sweep has 40 segments or more);
+    the constraints hold no state of a path.
+    """
+    velocity, acceleration = np.array(velocity), np.array(acceleration)
+    return [
+        toppra.constraint.JointVelocityConstraint(np.column_stack([-velocity, velocity])),
+        toppra.constraint.JointAccelerationConstraint(
+            np.column_stack([-acceleration, acceleration]),
+            discretization_scheme=toppra.constraint.DiscretizationType.Interpolation)]
+
+
 def _toppra_segment(knots: np.ndarray, ss: np.ndarray, tool_m: np.ndarray,
                     velocity_limits: np.ndarray, acceleration_limits: np.ndarray,
                     tool_speed_mps: float, tool_acceleration_mps2: float) -> _Segment:
@@ -330,11 +359,7 @@ def _toppra_segment(knots: np.ndarray, ss: np.ndarray, tool_m: np.ndarray,
     grid = np.sort(np.concatenate([ss, 0.5 * (ss[1:] + ss[:-1])]))
     velocity = np.append(velocity_limits, tool_speed_mps)
     acceleration = np.append(acceleration_limits, tool_acceleration_mps2)
-    constraints = [
-        toppra.constraint.JointVelocityConstraint(np.column_stack([-velocity, velocity])),
-        toppra.constraint.JointAccelerationConstraint(
-            np.column_stack([-acceleration, acceleration]),
-            discretization_scheme=toppra.constraint.DiscretizationType.Interpolation)]
+    constraints = _constraints(tuple(velocity.tolist()), tuple(acceleration.tolist()))
     solver = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid,
                                      solver_wrapper='seidel')
     _, sd, _ = solver.compute_parameterization(0.0, 0.0)
