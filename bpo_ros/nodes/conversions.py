@@ -8,6 +8,7 @@ sizes disagree with the data, a field named twice, or more than :data:`MAX_CLOUD
 points are refused before anything is allocated.
 """
 
+from collections import Counter
 import math
 
 from bpo_interfaces.msg import BasePlacement, PlacementPlan, StageTiming, SurfaceDisc
@@ -39,10 +40,13 @@ def cloud_to_points(cloud) -> np.ndarray:
                       for f in cloud.fields[:20]) or 'none'
     if len(cloud.fields) > 20:
         found += f', ... ({len(cloud.fields)} fields)'
-    names = [f.name for f in cloud.fields]
-    repeated = sorted({_plain(name) for name in names if names.count(name) > 1})
+    # Counted once (not names.count per field): a message of 30 000 fields took 32 s.
+    counts = Counter(f.name for f in cloud.fields)
+    repeated = sorted(_plain(name) for name, count in counts.items() if count > 1)
     if repeated:
-        raise CloudError(f'PointCloud2 names field(s) {", ".join(repeated)} more than once; '
+        named = ', '.join(repeated[:10]) + (f', ... ({len(repeated)} names)'
+                                            if len(repeated) > 10 else '')
+        raise CloudError(f'PointCloud2 names field(s) {named} more than once; '
                          f'expected each field once (fields: {found})')
     for axis in 'xyz':
         field = fields.get(axis)
@@ -103,8 +107,10 @@ def points_to_cloud(points: np.ndarray, frame_id: str, stamp=None):
 
 def _plain(name: str) -> str:
     """Make a field name fit for a message: printable characters only, at most 32."""
-    text = ''.join(c if c.isprintable() else '?' for c in str(name))
-    return text[:32] + ('...' if len(text) > 32 else '')
+    # Cut before looking at each character: a name may be megabytes long.
+    name = str(name)
+    text = ''.join(c if c.isprintable() else '?' for c in name[:32])
+    return text + ('...' if len(name) > 32 else '')
 
 
 def polygons_to_arrays(polygons) -> list[np.ndarray]:
