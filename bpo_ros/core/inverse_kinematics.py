@@ -92,76 +92,117 @@ class DiscIk:
         :param direction: desired approach direction in base_link (unit; e.g. -normal).
         :param seeds: (S, n) arm configurations to start from, tried in order.
         """
-        options = self.options
         direction = np.asarray(direction, float) / np.linalg.norm(direction)
+        tolerance = self.options.position_tolerance_m
+        best = None
+        for seed in np.atleast_2d(seeds):
+            solution = self._finish(target_m, direction,
+                                    self._iterate(target_m, direction, seed, [tolerance])[0],
+                                    tolerance)
+            if solution.success:
+                return solution
+            if best is None or solution.position_error_m < best.position_error_m:
+                best = solution
+        return best
+
+    def solve_tiers(self, target_m: np.ndarray, direction: np.ndarray, seed: np.ndarray,
+                    tolerances_m) -> IkSolution | None:
+        """
+        Return the solution of the tightest tolerance that succeeds from one seed, or None.
+
+        The same as solving with ``position_tolerance_m`` = each of ``tolerances_m``
+        (ascending) in turn until one succeeds, for the price of one solve: the iterates do
+        not depend on the tolerance, only where they stop does, so a looser solve is the
+        tighter one's run cut where it first met its own criterion.
+        """
+        direction = np.asarray(direction, float) / np.linalg.norm(direction)
+        tolerances_m = [float(t) for t in tolerances_m]
+        for state, tolerance in zip(self._iterate(target_m, direction, seed, tolerances_m),
+                                    tolerances_m):
+            solution = self._finish(target_m, direction, state, tolerance)
+            if solution.success:
+                return solution
+        return None
+
+    def _iterate(self, target_m, direction, seed, tolerances_m) -> list:
+        """
+        Damped least squares from ``seed``; where a solve with each tolerance would stop.
+
+        The run goes on until the first (tightest) tolerance's criterion holds or the
+        iterations are spent; for each tolerance the state (q, tool position, approach) of
+        the first iterate that met its criterion, or the last one (position None: not yet
+        computed).
+        """
+        options = self.options
         dx, dy, dz = (float(c) for c in direction)
         model, data, tool = self.robot.model, self._data, self._tool
         arm_q, arm_v, axis_in_tool = self._arm_q, self._arm_v, self._approach_axis
         eye3, damping = self._identity
         target_m = np.asarray(target_m, dtype=float)
-        converge_m, aim = 0.5 * options.position_tolerance_m, self._aim_rad
+        levels, aim = [0.5 * t for t in tolerances_m], self._aim_rad
+        stops = [None] * len(levels)
         task, error = np.empty((6, len(arm_v))), np.empty(6)
-        best = None
-        for seed in np.atleast_2d(seeds):
-            q = self._limit(np.array(seed, dtype=float))
-            full = self._template.copy()
-            fresh = False       # whether position and approach belong to the current q
-            for _ in range(options.max_iterations):
-                full[arm_q] = q
-                # One call gives the Jacobian and the tool's placement (the same numbers as
-                # framesForwardKinematics first; the Python around it is what costs).
-                jacobian = pin.computeFrameJacobian(model, data, full, tool,
-                                                    pin.LOCAL_WORLD_ALIGNED)
-                pose = data.oMf[tool]
-                position = pose.translation.copy()
-                approach = pose.rotation @ axis_in_tool
-                position_error = target_m - position
-                ax, ay, az = float(approach[0]), float(approach[1]), float(approach[2])
-                cosine = min(max(float(approach @ direction), -1.0), 1.0)
-                angle = math.acos(cosine)
-                if math.sqrt(position_error @ position_error) <= converge_m and \
-                        angle <= aim + 1e-9:
-                    fresh = True
-                    break
-                # approach x direction, written out (np.cross costs more than this whole
-                # line on 3-vectors)
-                axis = np.array([ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx])
-                norm = math.sqrt(axis @ axis)
-                if angle > aim and norm > 1e-9:
-                    rotation_error = axis / norm * (angle - aim)
-                elif angle > aim:     # opposite: any axis across the approach
-                    rotation_error = np.cross(approach, [1.0, 0.0, 0.0])
-                    if np.linalg.norm(rotation_error) < 1e-6:
-                        rotation_error = np.cross(approach, [0.0, 1.0, 0.0])
-                    rotation_error *= angle / np.linalg.norm(rotation_error)
-                else:
-                    rotation_error = np.zeros(3)
-                jacobian = jacobian[:, arm_v]
-                # The roll about the approach axis is free: drop it from the angular rows.
-                free_roll = eye3 - approach[:, None] * approach[None, :]
-                task[:3] = jacobian[:3]
-                task[3:] = free_roll @ jacobian[3:]
-                error[:3], error[3:] = position_error, rotation_error
-                step = task.T @ np.linalg.solve(task @ task.T + damping, error)
-                largest = abs(step).max()
-                if largest > options.max_step_rad:
-                    step *= options.max_step_rad / largest
-                q = self._limit(q + step)
+        q = self._limit(np.array(seed, dtype=float))
+        full = self._template.copy()
+        for _ in range(options.max_iterations):
             full[arm_q] = q
-            if not fresh:
-                pin.framesForwardKinematics(model, data, full)
-                pose = data.oMf[tool]
-                position, approach = pose.translation.copy(), pose.rotation @ axis_in_tool
-            error_m = float(np.linalg.norm(target_m - position))
-            angle_deg = math.degrees(math.acos(float(np.clip(approach @ direction, -1, 1))))
-            reached = error_m <= options.position_tolerance_m and \
-                angle_deg <= options.approach_cone_deg
-            collision = bool(reached and pin.computeCollisions(
-                self.robot.model, self._data, self.robot.collision_model,
-                self._geometry_data, full, True))
-            solution = IkSolution(reached and not collision, q, error_m, angle_deg, collision)
-            if solution.success:
-                return solution
-            if best is None or error_m < best.position_error_m:
-                best = solution
-        return best
+            # One call gives the Jacobian and the tool's placement (the same numbers as
+            # framesForwardKinematics first; the Python around it is what costs).
+            jacobian = pin.computeFrameJacobian(model, data, full, tool,
+                                                pin.LOCAL_WORLD_ALIGNED)
+            pose = data.oMf[tool]
+            position = pose.translation.copy()
+            approach = pose.rotation @ axis_in_tool
+            position_error = target_m - position
+            ax, ay, az = float(approach[0]), float(approach[1]), float(approach[2])
+            cosine = min(max(float(approach @ direction), -1.0), 1.0)
+            angle = math.acos(cosine)
+            if angle <= aim + 1e-9:
+                distance = math.sqrt(position_error @ position_error)
+                for k, level in enumerate(levels):
+                    if stops[k] is None and distance <= level:
+                        stops[k] = (q, position, approach)
+                if stops[0] is not None:
+                    break
+            # approach x direction, written out (np.cross costs more than this whole
+            # line on 3-vectors)
+            axis = np.array([ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx])
+            norm = math.sqrt(axis @ axis)
+            if angle > aim and norm > 1e-9:
+                rotation_error = axis / norm * (angle - aim)
+            elif angle > aim:     # opposite: any axis across the approach
+                rotation_error = np.cross(approach, [1.0, 0.0, 0.0])
+                if np.linalg.norm(rotation_error) < 1e-6:
+                    rotation_error = np.cross(approach, [0.0, 1.0, 0.0])
+                rotation_error *= angle / np.linalg.norm(rotation_error)
+            else:
+                rotation_error = np.zeros(3)
+            jacobian = jacobian[:, arm_v]
+            # The roll about the approach axis is free: drop it from the angular rows.
+            free_roll = eye3 - approach[:, None] * approach[None, :]
+            task[:3] = jacobian[:3]
+            task[3:] = free_roll @ jacobian[3:]
+            error[:3], error[3:] = position_error, rotation_error
+            step = task.T @ np.linalg.solve(task @ task.T + damping, error)
+            largest = abs(step).max()
+            if largest > options.max_step_rad:
+                step *= options.max_step_rad / largest
+            q = self._limit(q + step)
+        return [stop if stop is not None else (q, None, None) for stop in stops]
+
+    def _finish(self, target_m, direction, state, tolerance_m: float) -> IkSolution:
+        """Check a stopped run: position and cone within the tolerance, no self-collision."""
+        q, position, approach = state
+        full = self._template.copy()
+        full[self._arm_q] = q
+        if position is None:
+            pin.framesForwardKinematics(self.robot.model, self._data, full)
+            pose = self._data.oMf[self._tool]
+            position, approach = pose.translation.copy(), pose.rotation @ self._approach_axis
+        error_m = float(np.linalg.norm(np.asarray(target_m, dtype=float) - position))
+        angle_deg = math.degrees(math.acos(float(np.clip(approach @ direction, -1, 1))))
+        reached = error_m <= tolerance_m and angle_deg <= self.options.approach_cone_deg
+        collision = bool(reached and pin.computeCollisions(
+            self.robot.model, self._data, self.robot.collision_model,
+            self._geometry_data, full, True))
+        return IkSolution(reached and not collision, q, error_m, angle_deg, collision)

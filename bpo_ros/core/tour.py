@@ -17,7 +17,15 @@ EXACT_LIMIT = 12
 def distance_matrix(points: np.ndarray) -> np.ndarray:
     """Euclidean distances between all points (n, d) -> (n, n)."""
     points = np.asarray(points, dtype=float)
-    return np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
+    if points.ndim != 2 or points.shape[1] < 1:
+        return np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
+    # Coordinate by coordinate, summed in the order np.linalg.norm sums them (the same
+    # numbers) without the (n, n, d) temporaries.
+    squares = np.zeros((len(points), len(points)))
+    for column in points.T:
+        gap = column[:, None] - column[None, :]
+        squares += gap * gap
+    return np.sqrt(squares)
 
 
 def path_length(distances: np.ndarray, order) -> float:
@@ -89,14 +97,18 @@ def two_opt(distances: np.ndarray, order: list[int], max_rounds: int = 1000) -> 
     if n < 3:
         return order.tolist()
     i_idx, j_idx = np.triu_indices(n, k=1)
-    has_prev, has_next = i_idx > 0, j_idx < n - 1
+    upper = np.triu(np.ones((n, n), dtype=bool), k=1)
+    before_i = np.zeros((n, n))         # the removed edge (i-1, i) less the new (i-1, j)
+    after_j = np.zeros((n, n))          # the removed edge (j, j+1) less the new (i, j+1)
     for _ in range(max_rounds):
-        a = order
-        prev_i = a[np.maximum(i_idx - 1, 0)]
-        next_j = a[np.minimum(j_idx + 1, n - 1)]
-        ai, aj = a[i_idx], a[j_idx]
-        gain = np.where(has_prev, distances[prev_i, ai] - distances[prev_i, aj], 0.0) + \
-            np.where(has_next, distances[aj, next_j] - distances[ai, next_j], 0.0)
+        # Every move's gain from the distances in path order (one gather of the matrix,
+        # then whole rows and columns), the same numbers as gathering each move's four
+        # distances: on a 400-disc patch this is most of a tour's time.
+        path = distances[np.ix_(order, order)]
+        edges = np.diagonal(path, offset=1)                     # (i, i + 1)
+        np.subtract(edges[:, None], path[:-1], out=before_i[1:])
+        np.subtract(edges[None, :], path[:, 1:], out=after_j[:, :-1])
+        gain = (before_i + after_j)[upper]
         improving = np.flatnonzero(gain > 1e-12)
         if not len(improving):
             break

@@ -132,10 +132,9 @@ class _Ik:
             raise InputError(f'base_pose = {base_pose!r}; expected finite (x, y, yaw)')
         self.base_T_world = np.linalg.inv(world_T_base(pose)[0])
         tolerance, cone = options.position_tolerance_m, options.approach_cone_deg
-        self._fine = DiscIk(robot, lift_m, IkOptions(position_tolerance_m=0.2 * tolerance,
-                                                     approach_cone_deg=cone))
-        self._coarse = DiscIk(robot, lift_m, IkOptions(position_tolerance_m=tolerance,
+        self._solver = DiscIk(robot, lift_m, IkOptions(position_tolerance_m=0.2 * tolerance,
                                                        approach_cone_deg=cone))
+        self._tolerances = (0.2 * tolerance, tolerance)
         self.low, self.high = robot.arm_joint_limits[:, 0], robot.arm_joint_limits[:, 1]
         # Revolute joints with a turn or more of travel: the same pose a turn apart.
         revolute = np.array([robot.model.joints[robot.model.getJointId(j)].shortname()
@@ -148,11 +147,9 @@ class _Ik:
 
     def solve(self, target: np.ndarray, direction: np.ndarray, seed: np.ndarray):
         """Return arm joints for a target (base frame) from one seed, or None; turns near it."""
-        for solver in (self._fine, self._coarse):
-            solution = solver.solve(target, direction, seed[None])
-            if solution.success:
-                return self.nearest_turn(solution.arm_q, seed)
-        return None
+        # Fine first, else the tolerance itself: one run of the solver answers both.
+        solution = self._solver.solve_tiers(target, direction, seed, self._tolerances)
+        return None if solution is None else self.nearest_turn(solution.arm_q, seed)
 
     def strip_turns(self, q_strip: np.ndarray, reference: np.ndarray) -> np.ndarray:
         """Shift a strip's freely turning joints by whole turns to start near ``reference``."""
