@@ -11,6 +11,8 @@ execution_node:
     reachability_map: ''
     # frame of plans and localisation fixes
     planning_frame: 'map'
+    # directory of the progress record (a goal with resume continues the recorded run of its plan); nothing is written outside it; empty = $BPO_ROS_CACHE/execution_node (default ~/.cache/bpo_ros/execution_node) (read at start)
+    data_directory: ''
     # period of base commands and progress checks [s] (diff_drive_controller wants >= 20 Hz) [0.005 .. 0.1]
     control_period_s: 0.05
     # JointState of every joint (read at start)

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import math
 
 from bpo_ros.core.errors import check_number, ConfigurationError, InputError
+import numpy as np
 
 #: Heading error below which the straight drive starts [rad]; heading correction takes
 #: the rest out while driving.
@@ -59,6 +60,19 @@ PHASES = ('turn_to_path', 'drive', 'turn_to_goal', 'done')
 def wrap_angle(angle_rad: float) -> float:
     """Return an angle wrapped into [-pi, pi) [rad]."""
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def compose_floor_poses(a_T_b, b_T_c) -> np.ndarray:
+    """Return the floor pose a_T_c = a_T_b ∘ b_T_c, each (x [m], y [m], yaw [rad])."""
+    c, s = math.cos(a_T_b[2]), math.sin(a_T_b[2])
+    return np.array([a_T_b[0] + c * b_T_c[0] - s * b_T_c[1],
+                     a_T_b[1] + s * b_T_c[0] + c * b_T_c[1], wrap_angle(a_T_b[2] + b_T_c[2])])
+
+
+def invert_floor_pose(a_T_b) -> np.ndarray:
+    """Return b_T_a for a floor pose a_T_b (x [m], y [m], yaw [rad])."""
+    c, s = math.cos(a_T_b[2]), math.sin(a_T_b[2])
+    return np.array([-c * a_T_b[0] - s * a_T_b[1], s * a_T_b[0] - c * a_T_b[1], -a_T_b[2]])
 
 
 @dataclass(frozen=True)
@@ -154,6 +168,9 @@ class PoseController:
     def update(self, pose, dt_s: float) -> tuple[float, float]:
         """
         Return the next command for a pose estimate.
+
+        (One function on purpose: the phase changes read top to bottom in the order they
+        can happen within one control cycle.)
 
         :param pose: (x [m], y [m], yaw [rad]) of the base in the goal's frame.
         :param dt_s: time since the previous update [s]; bounds the change of the command.

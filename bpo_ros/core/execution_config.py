@@ -22,6 +22,10 @@ EXECUTION_PARAMETERS = ParameterTable('execution_node', (
     Parameter('reachability_map', '', 'reachability map file; empty = the default map of '
               'the robot', read_only=True),
     Parameter('planning_frame', 'map', 'frame of plans and localisation fixes'),
+    Parameter('data_directory', '', 'directory of the progress record (a goal with resume '
+              'continues the recorded run of its plan); nothing is written outside it; '
+              'empty = $BPO_ROS_CACHE/execution_node (default ~/.cache/bpo_ros/'
+              'execution_node)', read_only=True),
     Parameter('control_period_s', 0.05, 'period of base commands and progress checks [s] '
               '(diff_drive_controller wants >= 20 Hz)', 0.005, 0.1),
     Parameter('joint_states_topic', 'joint_states', 'JointState of every joint',

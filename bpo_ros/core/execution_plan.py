@@ -96,6 +96,10 @@ class ExecutionReport:
     planned: set = field(default_factory=set)
     started_s: float = 0.0
     finished_s: float = 0.0
+    #: Placements a resumed run skipped because the progress record had them finished.
+    resumed: list = field(default_factory=list)
+    #: Why a resume asked for started anew ('' = resumed, or no resume asked for).
+    resume_note: str = ''
 
     @property
     def path_coverage(self) -> float:

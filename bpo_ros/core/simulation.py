@@ -226,6 +226,8 @@ class JointTrajectoryFollower:
         ``time_from_start`` negative or not strictly increasing, a last point with a
         velocity above float epsilon, an end that is already past. An accepted trajectory
         replaces the running one and starts from the joints' state at ``now_s``.
+        (Longer than most functions on purpose: the rules read in the controller's order,
+        each a few lines over the same parsed arrays.)
 
         :param joint_names: the trajectory's joint order (any order of the controller's).
         :param times_from_start_s: one per point [s].

@@ -17,6 +17,18 @@ interfaces to the controllers a real robot has (names relative to the node's nam
 
 Run it with ``use_sim_time:=true`` against ``sim_robot``: it has no other shortcut for
 simulation. One execution at a time; a goal meanwhile is aborted with BUSY.
+
+Progress is recorded in ``data_directory`` (one file, ``execution_progress.json``,
+written atomically after each swept piece, each finished placement and when a run stops
+for any reason; removed when a run succeeds; nothing is written elsewhere). A goal with
+``resume: true`` and the same plan (same placements, discs and robot hash) continues the
+recorded run: the placements it finished are skipped and listed in
+``resumed_placement_indices``, and no disc it cleaned is cleaned again. The result covers
+both runs: ``placements`` holds the recorded reports of the skipped placements (and the
+interrupted one continues its own), the discs the record has cleaned count as cleaned,
+and path coverage is taken over what this run executed plus what the record says. With no
+record, or a record of another plan, the goal starts anew and ``error_msg`` says so (the
+log too). A goal without ``resume`` starts anew and replaces any record.
 """
 
 import math
@@ -34,6 +46,7 @@ from bpo_ros.core.errors import ReachabilityMapError, RelocalizationFailed
 from bpo_ros.core.errors import RobotDescriptionError, RobotMismatchError, UnknownJointsError
 from bpo_ros.core.execution import Execution
 from bpo_ros.core.execution_config import execution_options, EXECUTION_PARAMETERS
+from bpo_ros.core.execution_progress import default_progress_directory, ProgressStore
 from bpo_ros.core.parameters import resolve_path
 from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.reachability_format import default_map_path
@@ -216,6 +229,9 @@ class ExecutionNode(Node):
             else default_map_path(self._robot)
         self._map = ReachabilityMap.load(map_path, self._robot)
         self._options = execution_options(values, self._robot)
+        self._progress = ProgressStore(resolve_path(values['data_directory'])
+                                       if values['data_directory']
+                                       else default_progress_directory())
         arm_joints = [j for j in values['arm.joints'] if j] or list(self._robot.arm_joints)
         lift_joints = [j for j in values['lift.joints'] if j] or \
             ([self._robot.lift_joint] if self._robot.lift_joint else [])
@@ -245,6 +261,7 @@ class ExecutionNode(Node):
         self.get_logger().info(
             f'robot {self._robot.name}, map {map_path}; arm {arm_joints} on '
             f'{values["arm.controller"]}, lift {lift_joints} on {values["lift.controller"]}; '
+            f'progress recorded in {self._progress.directory}; '
             'ready: action execute_base_placements')
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
@@ -295,7 +312,8 @@ class ExecutionNode(Node):
             execution = Execution(self._robot, self._map, plan, self._interfaces,
                                   self._options, keep_out=keep_out, feedback=feedback,
                                   cancelled=lambda: goal_handle.is_cancel_requested,
-                                  log=lambda text: self.get_logger().info(text))
+                                  log=lambda text: self.get_logger().info(text),
+                                  progress=self._progress, resume=goal_handle.request.resume)
             self.get_logger().info(f'executing a plan of {len(plan.placements)} placements')
             execution.run()
             result.error_code = Result.NONE
@@ -313,6 +331,10 @@ class ExecutionNode(Node):
             self._busy.release()
         if execution is not None:
             execution_result(execution.report, result)
+            result.resumed_placement_indices = [int(i) for i in execution.report.resumed]
+            note = execution.report.resume_note
+            if note:
+                result.error_msg = f'{result.error_msg} ({note})' if result.error_msg else note
             self._summary_publisher.publish(String(data=yaml.safe_dump(
                 _summary(execution.report, result), sort_keys=False)))
         if result.error_code == Result.NONE:
@@ -331,6 +353,7 @@ def _summary(report, result) -> dict:
         'path_coverage': round(report.path_coverage, 4),
         'discs_cleaned': len(report.cleaned), 'discs_not_cleaned': report.not_cleaned,
         'duration_s': round(report.duration_s, 1),
+        'resumed_placements': [int(i) for i in report.resumed],
         'placements': [{
             'planned': [round(float(v), 3) for v in p.planned_pose],
             'reached': None if p.reached_pose is None

@@ -16,6 +16,7 @@ from bpo_ros.core.errors import RobotMismatchError, UnknownJointsError
 from bpo_ros.core.execution import Execution, ExecutionOptions
 from bpo_ros.core.execution_config import REFERENCE_STOW
 from bpo_ros.core.execution_plan import executable_plan, validate_plan
+from bpo_ros.core.local_base_search import reachable_discs, repartition
 from bpo_ros.core.optimization import NsgaOptions
 from bpo_ros.core.pipeline import plan, PlannerOptions
 from bpo_ros.core.placements import PlacementOptions
@@ -62,6 +63,8 @@ class World:
         self.sent = {'arm': [], 'lift': []}
         self.faults = set()
         self.bias = np.zeros(3)
+        #: The bias applies from this fix on (0: from the first, which anchors odometry).
+        self.bias_from_fix = 0
         self.fix_std = 0.01
         self.fix_due = None
         self.fixes = []
@@ -87,7 +90,8 @@ class World:
                 self.history.append((self.time_s, self.pose.copy(), dict(self.joints)))
             if self.fix_due is not None and self.time_s >= self.fix_due:
                 sign = (-1) ** len(self.fixes)
-                self.fixes.append(PoseFix(self.time_s, self.pose + self.bias +
+                bias = self.bias if len(self.fixes) >= self.bias_from_fix else 0.0
+                self.fixes.append(PoseFix(self.time_s, self.pose + bias +
                                           [sign * self.jump, 0.0, 0.0], self.fix_std,
                                           self.fix_std))
                 self.fix_due = None
@@ -243,14 +247,12 @@ def test_a_plan_executes_and_every_covered_disc_is_cleaned(table_plan, reference
 
 
 def test_lost_discs_move_to_a_later_placement(table_plan, reference_robot, coarse_map):
-    world = World(reference_robot, start_pose(table_plan))
-    execution, _ = run(table_plan, reference_robot, coarse_map, world)
     second = table_plan.placements[1]
-    reachable, _ = execution._reachable(second.pose, second.lift_m,
-                                        np.arange(len(table_plan.centres)))
+    reachable, _ = reachable_discs(reference_robot, coarse_map, table_plan, second.pose,
+                                   second.lift_m, np.arange(len(table_plan.centres)))
     lost = np.array(table_plan.placements[0].disc_indices)
     carried = {0: np.zeros(0, np.int64), 1: np.zeros(0, np.int64)}
-    rest = execution._repartition(0, lost, carried)
+    rest = repartition(reference_robot, coarse_map, table_plan, 0, lost, carried)
     assert set(carried[1]) == set(lost[reachable[lost]])
     assert set(rest) == set(lost[~reachable[lost]])
 
@@ -261,9 +263,13 @@ def test_a_localisation_bias_is_recovered_by_the_later_placement_and_the_correct
     cleaned = {}
     for rounds in (0, 2):
         world = World(reference_robot, start_pose(table_plan))
-        world.bias = np.array([0.0, 0.06, 0.0])        # the base parks 6 cm off every time
+        # Fixes 6 cm off from the first placement on (the start's three anchor odometry):
+        # the base stands 6 cm from where the plan put it (not driven again: a redrive
+        # distance beyond it), as a plan robust to the usual 2 cm may not cover.
+        world.bias = np.array([0.0, 0.06, 0.0])
+        world.bias_from_fix = OPTIONS.localization_fixes
         _, execute = run(table_plan, reference_robot, coarse_map, world,
-                         replace(OPTIONS, correction_rounds=rounds))
+                         replace(OPTIONS, correction_rounds=rounds, redrive_distance_m=0.5))
         report = execute()
         cleaned[rounds] = len(report.cleaned)
         moves = sum(p.correction_moves for p in report.placements)
@@ -331,13 +337,13 @@ def test_each_fault_ends_with_its_error_and_the_base_at_rest(table_plan, referen
     execution, execute = run(table_plan, reference_robot, coarse_map, world, options)
     if fault not in ('odometry', 'localization'):
         # Strike once the base stands at the first placement, lifting or cleaning.
-        original = execution._notify
+        original = execution.stages.notify
 
         def notify(stage, progress=0.0):
             if stage in ('lifting', 'cleaning') or (fault == 'clock' and stage == 'cleaning'):
                 world.faults.add(fault)
             original(stage, progress)
-        execution._notify = notify
+        execution.stages.notify = notify
     started = world.time_s
     with pytest.raises(error):
         execute()
@@ -403,3 +409,127 @@ def test_execution_yaml_holds_every_default(reference_robot):
         execution_options({'drive.max_linear_speed_mps': 0.0}, reference_robot)
     with pytest.raises(ConfigurationError, match='stow_positions has 2 values'):
         execution_options({'arm.stow_positions': [0.0, 1.0]}, reference_robot)
+
+
+def tool_positions(robot, history):
+    """Return the fake robot's true tool points: forward kinematics at its true poses."""
+    from bpo_ros.core.reachability import world_T_base
+    tool = []
+    for _, pose, joints in history:
+        q = robot.configuration(np.array([joints[n] for n in robot.arm_joints]),
+                                joints[robot.lift_joint])
+        world_T = world_T_base(pose[None])[0]
+        tip = robot.frame_pose(q, robot.tool_link)[:3, 3]
+        tool.append(world_T[:3, :3] @ tip + world_T[:3, 3])
+    return np.array(tool)
+
+
+def test_a_run_stopped_at_placement_1_resumes_without_placement_0(table_plan, reference_robot,
+                                                                  coarse_map, tmp_path):
+    from bpo_ros.core.execution_progress import ProgressStore, RECORD_FILE
+    robot = reference_robot
+    store = ProgressStore(tmp_path / 'progress')
+    world = World(robot, start_pose(table_plan))
+    state = {'stop': False}
+
+    def feedback(index, stage, progress, coverage, pose):
+        state['stop'] |= index == 1 and stage == 'cleaning' and progress >= 0.7
+    first = Execution(robot, coarse_map, table_plan, interfaces(world, robot), OPTIONS,
+                      feedback=feedback, cancelled=lambda: state['stop'], progress=store)
+    with pytest.raises(ExecutionCancelled):
+        first.run()
+    # What the first run did, as the record keeps it: placement 0 finished, part of 1.
+    assert (tmp_path / 'progress' / RECORD_FILE).is_file()
+    assert sorted(p.name for p in (tmp_path / 'progress').iterdir()) == [RECORD_FILE]
+    done_before = set(first.report.cleaned)
+    zero = set(first.report.placements[0].cleaned_discs.tolist())
+    partial = set(first.report.placements[1].cleaned_discs.tolist())
+    assert zero and partial and zero | partial == done_before
+    # The robot stands where the first run stopped, near placement 1.
+    again = World(robot, world.pose)
+    again.joints = dict(world.joints)
+    indices = []
+    second = Execution(robot, coarse_map, table_plan, interfaces(again, robot), OPTIONS,
+                       feedback=lambda index, *rest: indices.append(index), progress=store,
+                       resume=True)
+    report = second.run()
+    assert report.resumed == [0] and report.resume_note == ''
+    assert 0 not in indices and set(indices) == {1}
+    # Placement 0 is not driven to again (true base poses of the resumed run).
+    poses = np.array([pose for _, pose, _ in again.history])
+    gap = np.hypot(*(table_plan.placements[0].pose[:2] - table_plan.placements[1].pose[:2]))
+    assert gap > 0.2
+    assert np.min(np.hypot(*(poses[:, :2] - table_plan.placements[0].pose[:2]).T)) > gap / 2
+    # Its discs are not cleaned again. Oracle: the resumed run's true tool path never
+    # touches a disc the first run cleaned that lies away from the discs left to clean.
+    left = np.array(sorted(report.planned - done_before))
+    tool = tool_positions(robot, again.history)
+    centres, radius = table_plan.centres, table_plan.radius_m
+    clear_of_left = [d for d in done_before
+                     if np.min(np.linalg.norm(centres[left] - centres[d], axis=1)) > 2 * radius]
+    assert clear_of_left
+    for disc in clear_of_left:
+        assert np.min(np.linalg.norm(tool - centres[disc], axis=1)) > radius, disc
+    # The result covers both runs: every disc cleaned, placement 0 as recorded, and the
+    # record gone after the success.
+    assert report.cleaned == report.planned
+    assert len(report.placements) == 2
+    assert set(report.placements[0].cleaned_discs.tolist()) == zero
+    assert partial <= set(report.placements[1].cleaned_discs.tolist())
+    assert report.path_coverage > 0.9
+    assert not store.path.exists()
+
+
+def test_a_resume_without_a_record_of_this_plan_starts_anew(table_plan, reference_robot,
+                                                            coarse_map, tmp_path):
+    from dataclasses import replace
+    from bpo_ros.core.execution_progress import plan_key, ProgressRecord, ProgressStore
+    robot = reference_robot
+    store = ProgressStore(tmp_path)
+    other = replace(table_plan, placements=table_plan.placements[::-1])
+    assert plan_key(other) != plan_key(table_plan)
+    store.save(ProgressRecord(plan_key=plan_key(other), finished=[0]))
+    world = World(robot, start_pose(table_plan))
+    execution = Execution(robot, coarse_map, table_plan, interfaces(world, robot), OPTIONS,
+                          progress=store, resume=True, cancelled=lambda: world.time_s > 8.0)
+    with pytest.raises(ExecutionCancelled):
+        execution.run()
+    assert execution.report.resumed == []
+    assert 'another plan' in execution.report.resume_note
+    assert 'started anew' in execution.report.resume_note
+    # The record now is this plan's (nothing finished yet), replacing the other's.
+    record, note = store.load(table_plan, plan_key(table_plan))
+    assert record is not None and record.finished == [], note
+
+
+def test_a_damaged_or_foreign_record_is_not_trusted(table_plan, tmp_path):
+    import json
+    from bpo_ros.core.execution_progress import plan_key, ProgressRecord, ProgressStore
+    from bpo_ros.core.execution_progress import record_to_json
+    from bpo_ros.core.execution_plan import PlacementReport
+    key = plan_key(table_plan)
+    store = ProgressStore(tmp_path / 'data')
+    assert store.load(table_plan, key)[0] is None
+    task = table_plan.placements[0]
+    done = PlacementReport(planned_pose=task.pose, lift_m=task.lift_m,
+                           planned_discs=np.asarray(task.disc_indices),
+                           cleaned_discs=np.asarray(task.disc_indices[:3]))
+    store.save(ProgressRecord(plan_key=key, finished=[0], placements=[done]))
+    record, _ = store.load(table_plan, key)
+    assert record.finished == [0] and record.cleaned == set(task.disc_indices[:3].tolist())
+    good = json.loads(store.path.read_text())
+    first = good['placements'][0]
+    for damage in ('{"format": 1, "plan_key": "' + key + '", "placem',
+                   json.dumps(dict(good, finished=[5])),
+                   json.dumps(dict(good, placements=[dict(first, cleaned_discs=[10 ** 6])])),
+                   json.dumps(dict(good, placements=[dict(first, planned_pose=[9, 9, 0])]))):
+        store.path.write_text(damage)
+        record, note = store.load(table_plan, key)
+        assert record is None and 'unusable' in note, damage
+    # A symlink in the data directory is not followed.
+    outside = tmp_path / 'outside.json'
+    outside.write_text(json.dumps(record_to_json(ProgressRecord(plan_key=key))))
+    store.path.unlink()
+    store.path.symlink_to(outside)
+    record, note = store.load(table_plan, key)
+    assert record is None and 'not a regular file' in note

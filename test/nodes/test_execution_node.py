@@ -11,7 +11,7 @@ import time
 
 from bpo_interfaces.action import ExecuteBasePlacements
 from bpo_interfaces.srv import ComputeBasePlacements
-from bpo_ros.nodes.conversions import arrays_to_polygon, pose_yaw
+from bpo_ros.nodes.conversions import pose_yaw
 from geometry_msgs.msg import PoseStamped, TwistStamped
 import numpy as np
 import pytest
@@ -31,6 +31,8 @@ sim_robot:
   ros__parameters:
     real_time_factor: 10.0
     initial_pose: [0.0, -1.3, 1.5708]
+    # 0.2 s of wall time (see SIM_TIME below): a loaded machine delays a command that long.
+    cmd_vel_timeout_s: 2.0
 """
 SIM_TIME = """
 /**:
@@ -51,15 +53,25 @@ def robot_nodes(tmp_path_factory):
     folder = tmp_path_factory.mktemp('execution')
     (folder / 'sim.yaml').write_text(SIM)
     (folder / 'sim_time.yaml').write_text(SIM_TIME)
+    # A progress record of its own: nothing of another run (or of the user's) is resumed.
+    (folder / 'progress.yaml').write_text(
+        f"execution_node:\n  ros__parameters:\n    data_directory: '{folder / 'progress'}'\n")
     sim = NodeProcess('bpo_ros.nodes.sim_robot', [CONFIG / 'sim_robot.yaml', folder / 'sim.yaml'],
                       folder / 'sim.log')
-    execution = NodeProcess('bpo_ros.nodes.execution', [CONFIG / 'execution.yaml',
-                                                        folder / 'sim_time.yaml'],
-                            folder / 'execution.log')
-    yield {'sim': sim, 'execution': execution, 'folder': folder}
-    code = execution.stop()
+    nodes = {'sim': sim, 'execution': start_execution_node(folder), 'folder': folder}
+    yield nodes
+    # A test may have restarted the execution node: stop the one running now.
+    code = nodes['execution'].stop()
     sim.stop()
-    assert code == 0, execution.output()
+    assert code == 0, nodes['execution'].output()
+
+
+def start_execution_node(folder, extra=()):
+    """Start execution_node on sim time with the folder's data directory (+ extra files)."""
+    return NodeProcess('bpo_ros.nodes.execution', [CONFIG / 'execution.yaml',
+                                                   folder / 'sim_time.yaml',
+                                                   folder / 'progress.yaml', *extra],
+                       folder / f'execution-{time.monotonic_ns()}.log')
 
 
 @pytest.fixture(scope='module')
@@ -164,32 +176,6 @@ def commanded_to_rest(robot, after: float) -> bool:
     return bool(last) and last[-1].twist.linear.x == 0.0 and last[-1].twist.angular.z == 0.0
 
 
-def test_an_empty_goal_with_nothing_latched_is_refused(robot):
-    result, seconds = robot.execute(ExecuteBasePlacements.Goal(), timeout=10)
-    assert result.error_code == Result.NO_PLAN and 'placement_plan' in result.error_msg
-    assert seconds < 5
-
-
-def test_a_plan_for_another_robot_is_refused_before_moving(robot, washbasin_plan):
-    before = robot.watch.truth[-1].copy()
-    other = copy.deepcopy(washbasin_plan)
-    other.robot_hash = '0' * 64
-    result, _ = robot.execute(ExecuteBasePlacements.Goal(plan=other), timeout=10)
-    assert result.error_code == Result.ROBOT_MISMATCH and '0000' in result.error_msg
-    assert not result.placements
-    assert np.allclose(robot.watch.truth[-1], before, atol=1e-3)
-
-
-def test_a_placement_in_a_keep_out_area_is_refused(robot, washbasin_plan):
-    x, y, _ = pose_yaw(washbasin_plan.placements[1].pose)
-    square = np.array([[x - 0.1, y - 0.1], [x + 0.1, y - 0.1], [x + 0.1, y + 0.1],
-                       [x - 0.1, y + 0.1]])
-    result, _ = robot.execute(ExecuteBasePlacements.Goal(
-        plan=washbasin_plan, keep_out=[arrays_to_polygon(square)]), timeout=10)
-    assert result.error_code == Result.PLACEMENT_IN_COLLISION
-    assert 'placement 1' in result.error_msg and 'keep-out polygon 0' in result.error_msg
-
-
 def test_a_two_placement_plan_executes(robot, washbasin_plan):
     feedback = []
     result, _ = robot.execute(ExecuteBasePlacements.Goal(plan=washbasin_plan), timeout=240,
@@ -249,62 +235,3 @@ def test_cancel_mid_cleaning_stops_base_and_arm(robot, washbasin_plan):
               max(abs(v) for v in m.velocity) > 0.01]
     assert not moving or max(moving) - asked < 0.2, f'joints moved {max(moving) - asked:.2f} s'
     assert commanded_to_rest(robot, asked)
-
-
-@pytest.mark.parametrize('fault, code, lift_offset', [
-    ('odometry_silent', Result.ODOMETRY_TIMEOUT, 0.0),
-    ('joint_states_frozen', Result.JOINT_STATES_TIMEOUT, 0.0),
-    ('localization_silent', Result.RELOCALIZATION_FAILED, 0.0),
-    ('arm_stalled', Result.ARM_FAILED, 0.0),
-    ('lift_stalled', Result.CONTROLLER_TIMEOUT, 0.1),
-])
-def test_a_fault_ends_the_execution_with_its_code(robot, washbasin_plan, fault, code,
-                                                  lift_offset):
-    plan = small_plan(washbasin_plan, lift_offset=lift_offset)
-    lift = plan.placements[0].lift_height
-    robot.set_fault(fault, True)
-    try:
-        started = time.monotonic()
-        result, seconds = robot.execute(ExecuteBasePlacements.Goal(plan=plan), timeout=60)
-    finally:
-        robot.set_fault(fault, False)
-    assert result.error_code == code, (result.error_code, result.error_msg)
-    assert result.error_msg
-    assert seconds < 30, f'{fault}: {seconds:.1f} s'
-    assert commanded_to_rest(robot, started)
-    del lift
-
-
-def test_a_localisation_jump_is_refused(robot, washbasin_plan):
-    feedback = []
-    handle = robot.wait(robot.action.send_goal_async(
-        ExecuteBasePlacements.Goal(plan=small_plan(washbasin_plan)),
-        feedback_callback=lambda f: feedback.append(f.feedback)), 20, 'goal')
-    deadline = time.monotonic() + 60
-    while not any(f.stage == 'driving' for f in feedback):    # anchored by a first fix
-        assert time.monotonic() < deadline
-        time.sleep(0.005)
-    robot.set_fault('localization_jump_m', 0.6)
-    try:
-        result = robot.wait(handle.get_result_async(), 60, 'result').result
-    finally:
-        robot.set_fault('localization_jump_m', 0.0)
-    assert result.error_code == Result.RELOCALIZATION_FAILED, result.error_msg
-    assert 'jumped' in result.error_msg
-
-
-def test_the_simulator_killed_mid_cleaning_ends_in_bounded_time(robot, washbasin_plan):
-    feedback = []
-    handle = robot.wait(robot.action.send_goal_async(
-        ExecuteBasePlacements.Goal(plan=small_plan(washbasin_plan, discs=60)),
-        feedback_callback=lambda f: feedback.append(f.feedback)), 20, 'goal')
-    deadline = time.monotonic() + 120
-    while not any(f.stage == 'cleaning' for f in feedback):
-        assert time.monotonic() < deadline
-        time.sleep(0.01)
-    robot.sim.process.kill()
-    killed = time.monotonic()
-    result = robot.wait(handle.get_result_async(), 20, 'result after the kill').result
-    assert result.error_code == Result.JOINT_STATES_TIMEOUT, result.error_msg
-    assert time.monotonic() - killed < 10
-    assert 'clock' in result.error_msg

@@ -1,0 +1,176 @@
+"""
+Cancel latency of execution_node: cancel request to CANCELLED result, and to a zero twist.
+
+Starts sim_robot and execution_node in their own processes (sim time x 10, DDS on
+loopback in a domain of this run's own), makes a quick two-placement plan of a small table
+in this process, then cancels ``--cancels`` goals while the base drives (half a metre to
+go) and as many while the arm cleans, and prints the median and the largest wall time
+from the cancel request to the CANCELLED result and to the first zero twist the node
+commands after it (the target is 0.2 s).
+
+    python bench/execution_cancel.py               # 5 cancels while driving, 5 cleaning
+    python bench/execution_cancel.py --cancels 10 --replanning   # and while replanning
+"""
+
+import argparse
+import copy
+import json
+from pathlib import Path
+import statistics
+import sys
+import tempfile
+import time
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+SIM = """
+sim_robot:
+  ros__parameters:
+    real_time_factor: 10.0
+    initial_pose: [0.0, -1.3, 1.5708]
+    cmd_vel_timeout_s: 2.0
+"""
+EXECUTION = """
+/**:
+  ros__parameters:
+    use_sim_time: true
+execution_node:
+  ros__parameters:
+    joint_states_timeout_s: 2.0
+    odometry_timeout_s: 2.0
+    start_latency_s: 2.0
+    data_directory: '{data}'
+"""
+
+
+def quick_plan():
+    """Plan the core tests' small table (two placements) with the default map."""
+    from bpo_ros.core.config import reachability_map_path
+    from bpo_ros.core.pipeline import plan
+    from bpo_ros.core.reachability import ReachabilityMap
+    from bpo_ros.core.robot import load_robot
+    from bpo_ros.nodes.conversions import plan_to_message
+    from std_msgs.msg import Header
+    from test.core.test_execution import QUICK, small_table
+    robot = load_robot()
+    result = plan(small_table(), robot,
+                  ReachabilityMap.load(reachability_map_path('', robot), robot), QUICK, seed=1)
+    return plan_to_message(result.plan, result.discs, Header(frame_id='map'),
+                           result.provenance)
+
+
+def one_placement(plan, discs: int, shift_y_m: float = 0.0):
+    """Keep the first placement with ``discs`` discs, moved ``shift_y_m`` along y."""
+    small = copy.deepcopy(plan)
+    first = small.placements[0]
+    first.disc_indices = list(first.disc_indices)[:discs]
+    first.path_length = 0.0
+    first.pose.position.y += shift_y_m
+    small.placements = [first]
+    return small
+
+
+def cancel_once(client, goal, stage: str, twists: list, done: float = 0.2) -> dict:
+    """Send ``goal``, cancel it once ``stage`` is more than ``done`` done, time the answers."""
+    from bpo_interfaces.action import ExecuteBasePlacements
+    feedback = []
+    handle = client.wait(client.action.send_goal_async(
+        goal, feedback_callback=lambda f: feedback.append(f.feedback)), 20, 'goal')
+    deadline = time.monotonic() + 120
+    while not any(f.stage == stage and f.stage_progress > done for f in feedback):
+        if time.monotonic() > deadline:
+            raise RuntimeError(f'no {stage} within 120 s')
+        time.sleep(0.001)
+    asked = time.monotonic()
+    cancel = handle.cancel_goal_async()
+    result = client.wait(handle.get_result_async(), 20, 'cancelled result').result
+    answered = time.monotonic() - asked
+    client.wait(cancel, 5, 'cancel response')
+    deadline = time.monotonic() + 2.0
+    zero = None
+    while zero is None and time.monotonic() < deadline:
+        zero = next((t - asked for t, v, w in list(twists) if t > asked and v == 0 and w == 0),
+                    None)
+        time.sleep(0.005)
+    return {'stage': stage, 'result_s': answered, 'zero_twist_s': zero,
+            'cancelled': result.error_code == ExecuteBasePlacements.Result.CANCELLED}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--cancels', type=int, default=5, help='per stage (>= 1)')
+    parser.add_argument('--replanning', action='store_true',
+                        help='also cancel while the sweep is replanned (IK, seconds)')
+    parser.add_argument('--json', type=Path,
+                        default=ROOT / 'bench' / 'results' / 'execution_cancel.json')
+    arguments = parser.parse_args(argv)
+    from bpo_ros.cli.ros_domain import claim_domain
+    claim_domain(50, 101)           # loopback only, a domain of this run's own
+    from bpo_interfaces.action import ExecuteBasePlacements
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.action import ActionClient
+    from test.nodes.conftest import Client, NodeProcess
+    folder = Path(tempfile.mkdtemp(prefix='execution_cancel_'))
+    (folder / 'sim.yaml').write_text(SIM)
+    (folder / 'execution.yaml').write_text(EXECUTION.format(data=folder / 'progress'))
+    config = ROOT / 'config'
+    sim = NodeProcess('bpo_ros.nodes.sim_robot', [config / 'sim_robot.yaml',
+                                                  folder / 'sim.yaml'], folder / 'sim.log')
+    execution = NodeProcess('bpo_ros.nodes.execution', [config / 'execution.yaml',
+                                                        folder / 'execution.yaml'],
+                            folder / 'execution.log')
+    client = None
+    try:
+        plan = quick_plan()
+        client = Client('execution_cancel_bench')
+        twists = []
+        client.node.create_subscription(
+            TwistStamped, 'diff_drive_controller/cmd_vel',
+            lambda m: twists.append((time.monotonic(), m.twist.linear.x, m.twist.angular.z)),
+            100)
+        client.action = ActionClient(client.node, ExecuteBasePlacements,
+                                     'execute_base_placements')
+        if not client.action.wait_for_server(timeout_sec=60):
+            raise RuntimeError(execution.output())
+        runs = []
+        for k in range(max(1, arguments.cancels)):
+            # Back and forth between the placement and half a metre behind it.
+            goal = ExecuteBasePlacements.Goal(plan=one_placement(plan, 2, -0.5 * (k % 2 == 0)))
+            runs.append(cancel_once(client, goal, 'driving', twists))
+        for _ in range(max(1, arguments.cancels)):
+            goal = ExecuteBasePlacements.Goal(plan=one_placement(plan, 40))
+            runs.append(cancel_once(client, goal, 'cleaning', twists))
+        if arguments.replanning:
+            for _ in range(max(1, arguments.cancels)):
+                goal = ExecuteBasePlacements.Goal(plan=one_placement(plan, 40))
+                runs.append(cancel_once(client, goal, 'replanning', twists, done=-1.0))
+    finally:
+        if client is not None:
+            client.close()
+        execution.stop()
+        sim.stop()
+    figures = {}
+    for stage in ('driving', 'cleaning', 'replanning'):
+        mine = [r for r in runs if r['stage'] == stage]
+        if not mine:
+            continue
+        results = [r['result_s'] for r in mine]
+        zeros = [r['zero_twist_s'] for r in mine if r['zero_twist_s'] is not None]
+        figures[stage] = {'cancels': len(mine), 'all_cancelled': all(r['cancelled'] for r in mine),
+                          'result_median_s': statistics.median(results),
+                          'result_max_s': max(results),
+                          'zero_twist_median_s': statistics.median(zeros) if zeros else None,
+                          'zero_twist_max_s': max(zeros) if zeros else None}
+        f = figures[stage]
+        print(f'{stage:9s} {len(mine)} cancels (all CANCELLED: {f["all_cancelled"]}): result '
+              f'median {f["result_median_s"]:.3f} s, max {f["result_max_s"]:.3f} s; zero twist '
+              f'median {f["zero_twist_median_s"] or float("nan"):.3f} s, max '
+              f'{f["zero_twist_max_s"] or float("nan"):.3f} s')
+    arguments.json.parent.mkdir(parents=True, exist_ok=True)
+    arguments.json.write_text(json.dumps({'figures': figures, 'runs': runs}, indent=1))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
