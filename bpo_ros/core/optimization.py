@@ -6,7 +6,8 @@ placement" (so a run with m genes also finds sets of fewer placements). Genes of
 chromosome are distinct and at least ``min_spacing_m`` apart, when created and when
 mutated. Mating: tournaments of ``tournament_size`` by crowded comparison (Pareto rank,
 then crowding distance); uniform crossover; mutation of ``mutated_genes`` genes with
-probability ``mutation_probability``; environmental selection: DEAP's ``selNSGA2``.
+probability ``mutation_probability``; environmental selection: DEAP's ``selNSGA2`` (its
+log-time non-dominated sort redone on a dominance matrix, same fronts, same order).
 Objectives (DEAP weights): coverage (max), time (min), manipulability (max).
 
 The initial population is seeded with greedy set-cover solutions (greedy + 1-swap local
@@ -244,7 +245,7 @@ class _Run:
 
     def rank(self, population):
         """Pareto rank and crowding distance on every individual (for mating)."""
-        fronts = tools.sortLogNondominated(population, len(population))
+        fronts = sort_nondominated(population, len(population))
         for rank, front in enumerate(fronts):
             tools.emo.assignCrowdingDist(front)
             for ind in front:
@@ -280,6 +281,61 @@ def _neighbours(poses: np.ndarray, count: int) -> np.ndarray:
     for i, point in enumerate(embedded):
         found[i] = np.asarray(tree.search_knn_vector_xd(point, count + 1)[1])[1:count + 1]
     return found
+
+
+def sort_nondominated(individuals, k: int, first_front_only: bool = False):
+    """
+    Return the Pareto fronts of ``individuals`` as DEAP's ``sortLogNondominated`` does.
+
+    The same fronts in the same order (fitnesses lexicographically descending, equal
+    fitnesses in their order of appearance; fronts until k individuals are held), from a
+    dominance matrix of the distinct fitnesses: for the 80 individuals of a generation
+    that is a few numpy operations where DEAP's divide and conquer costs 2 ms of Python,
+    a third of a run.
+    """
+    if k == 0:
+        return []
+    unique: dict[tuple, list] = {}
+    for individual in individuals:
+        unique.setdefault(individual.fitness.wvalues, []).append(individual)
+    fitnesses = sorted(unique, reverse=True)
+    values = np.array(fitnesses, dtype=float)
+    # dominates[a, b]: a is no worse than b in every weighted objective and better in one.
+    dominates = np.all(values[:, None, :] >= values[None, :, :], axis=2) & \
+        np.any(values[:, None, :] > values[None, :, :], axis=2)
+    rank = np.full(len(fitnesses), -1, dtype=np.int64)
+    dominators = dominates.sum(axis=0)
+    level = 0
+    while (rank < 0).any():
+        current = (rank < 0) & (dominators == 0)
+        rank[current] = level
+        dominators = dominators - dominates[current].sum(axis=0)
+        dominators[rank >= 0] = -1
+        level += 1
+    fronts = [[] for _ in range(level)]
+    for fitness, index in zip(fitnesses, rank.tolist()):
+        fronts[index].extend(unique[fitness])
+    if first_front_only:
+        return fronts[0]
+    count = 0
+    for index, front in enumerate(fronts):
+        count += len(front)
+        if count >= k:
+            return fronts[:index + 1]
+    return fronts
+
+
+def select_nsga2(individuals, k: int):
+    """Return DEAP's ``selNSGA2(individuals, k, nd='log')``, on :func:`sort_nondominated`."""
+    fronts = sort_nondominated(individuals, k)
+    for front in fronts:
+        tools.emo.assignCrowdingDist(front)
+    chosen = [individual for front in fronts[:-1] for individual in front]
+    k -= len(chosen)
+    if k > 0:
+        chosen.extend(sorted(fronts[-1], key=lambda ind: ind.fitness.crowding_dist,
+                             reverse=True)[:k])
+    return chosen
 
 
 def _stats(generation: int, population, front_size: int) -> GenerationStats:
@@ -345,8 +401,8 @@ def nsga2(problem: PlacementProblem, m: int, options: NsgaOptions, seed: int,
             offspring.extend([first, second])
         offspring = offspring[:options.population_size]
         run.assign_fitness(offspring)
-        population = tools.selNSGA2(population + offspring, options.population_size, nd='log')
-    front = tools.sortLogNondominated(population, len(population), first_front_only=True)
+        population = select_nsga2(population + offspring, options.population_size)
+    front = sort_nondominated(population, len(population), first_front_only=True)
     if options.generations:
         history.append(_stats(options.generations, population, len(front)))
         if progress:
