@@ -26,4 +26,15 @@ def coarse_map(reference_robot):
                                                              resolution_m=0.05))
 
 
+@pytest.fixture(scope='session')
+def small_table():
+    """Return a 1 x 0.6 m table top at 0.75 m, 1 cm grid, 2 mm noise (read-only)."""
+    import numpy as np
+    rng = np.random.default_rng(0)
+    xs, ys = np.meshgrid(np.arange(-0.5, 0.5, 0.01), np.arange(-0.3, 0.3, 0.01))
+    points = np.column_stack([xs.ravel(), ys.ravel(), 0.75 + rng.normal(0, 0.002, xs.size)])
+    points.flags.writeable = False      # shared by the session's tests
+    return points
+
+
 DATA = Path(__file__).resolve().parent / 'data'
