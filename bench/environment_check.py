@@ -2,11 +2,20 @@
 The environment check (arm against the fixture's voxels) in the map query, timed.
 
 On the L-shaped counter: every candidate placement within reach (footprint free) x every
-disc, at the search lift, queried without the check, with the voxel dilation it replaced
-(sampled segments looked up in a grid dilated by the widest link radius; kept here as the
-reference) and with :class:`~bpo_ros.core.reachability.Occupancy` (a distance field of the
-voxels, segments far from the fixture skipped). Medians of ``--repeats`` runs side by side,
-and how many pairs the two checks answer differently.
+disc, at the search lift, queried without the check and with three versions of it, side
+by side in one run:
+
+- old: forward kinematics per pair, every segment sample looked up in a grid dilated by
+  the widest link radius (the check before the distance field; kept here as reference);
+- previous: one skeleton per stored configuration turned about joint 1 (rotations as
+  broadcast sums), every sample looked up in the distance field's blocked voxels (kept
+  here as reference);
+- now: :class:`~bpo_ros.core.environment.Occupancy`, which looks up only the samples of
+  segment parts inside the grid's box that the distance field cannot prove clear.
+
+Medians of ``--repeats`` runs of CPU time (query, and the check: skeletons + voxel test),
+the speed-up of now over old and over previous (median of per-run ratios), and how many
+pairs each answers differently from now.
 
     python bench/environment_check.py
     python bench/environment_check.py --scene washbasin --repeats 3
@@ -19,9 +28,9 @@ import statistics
 import time
 
 from bpo_ros.core.environment import Occupancy
-from bpo_ros.core.kinematics import forward_kinematics
+from bpo_ros.core.kinematics import arm_chain, forward_kinematics
 from bpo_ros.core.placements import candidate_placements, collision_free, default_region
-from bpo_ros.core.placements import FloorFootprint
+from bpo_ros.core.placements import FloorFootprint, PlacementOptions
 from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.reachability_format import default_map_path
 from bpo_ros.core.robot import load_robot
@@ -32,6 +41,10 @@ import numpy as np
 
 class DilatedOccupancy(Occupancy):
     """The check as it was: every segment sampled, looked up in a dilated voxel grid."""
+
+    def collides_points(self, points: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """(P,) bool: :meth:`collides` of skeletons given point by point (n + 1, 3, P)."""
+        return self.collides(np.moveaxis(points, -1, 0), radii)
 
     def collides(self, skeletons: np.ndarray, radii: np.ndarray) -> np.ndarray:
         """(P,) bool: which skeletons (P, n + 1, 3) have a checked segment in the grid."""
@@ -67,9 +80,74 @@ class DilatedOccupancy(Occupancy):
         return collides
 
 
+class EverySample(Occupancy):
+    """The distance-field check as it was: every sample of every segment looked up."""
+
+    def collides_points(self, points: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """(P,) bool: :meth:`collides` of skeletons given point by point (n + 1, 3, P)."""
+        return self.collides(np.moveaxis(points, -1, 0), radii)
+
+    def collides(self, skeletons: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """(P,) bool: which skeletons (P, n + 1, 3) have a checked segment in the grid."""
+        collides = np.zeros(len(skeletons), dtype=bool)
+        checked = np.flatnonzero(radii > 0)
+        if not len(checked) or not len(self._cells) or not len(skeletons):
+            return collides
+        origin, shape, _, blocked, _ = self._field(float(radii.max()))
+        strides = (int(shape[1] * shape[2]), int(shape[2]), 1)
+        voxels = (skeletons / np.float32(self.resolution_m) - origin.astype(np.float32)).astype(
+            np.float32)
+        for k in checked:
+            rows = np.flatnonzero(~collides)
+            if not len(rows):
+                break
+            start, end = voxels[rows, k], voxels[rows, k + 1]
+            count = max(2, int(math.ceil(float(np.max(np.linalg.norm(end - start, axis=-1))))) + 1)
+            fractions = np.linspace(0.0, 1.0, count, dtype=np.float32)[None]
+            block = max(1, (1 << 20) // count)
+            for first in range(0, len(rows), block):
+                part = slice(first, first + block)
+                index = 0
+                for axis in range(3):
+                    value = fractions * (end[part, axis] - start[part, axis])[:, None]
+                    value += start[part, axis, None]
+                    np.clip(value, 0.0, float(shape[axis] - 1), out=value)
+                    index = index + value.astype(np.int32) * np.int32(strides[axis])
+                collides[rows[part]] |= blocked.take(index).any(axis=1)
+        return collides
+
+
+def _turned_skeletons(reachability_map, robot, config, q1, world_T_mount):
+    """Skeletons as the previous query computed them: rotations as broadcast sums."""
+    chain = arm_chain(robot)
+    unique, inverse = np.unique(config, return_inverse=True)
+    held = float(reachability_map.metadata['held_joints'][robot.arm_joints[0]])
+    reference = forward_kinematics(chain, reachability_map.joint_configurations(
+        unique, np.full(len(unique), held))).skeleton
+    axis = chain.placements[0][:3, :3] @ chain.axes[0]
+    axis = axis / np.linalg.norm(axis)
+    origin = chain.placements[0][:3, 3]
+    cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
+                      [-axis[1], axis[0], 0.0]])
+    turn = np.asarray(q1, dtype=float) - held
+    turned = np.eye(3) + np.sin(turn)[:, None, None] * cross + \
+        (1.0 - np.cos(turn))[:, None, None] * (cross @ cross)
+    world_R = world_T_mount[:, :3, :3]
+    rotation = (world_R[:, :, :, None] * turned[:, None, :, :]).sum(axis=2)
+    offset = world_T_mount[:, :3, 3] + world_R @ origin - rotation @ origin
+    rotation, offset = rotation.astype(np.float32), offset.astype(np.float32)
+    points = reference.astype(np.float32)[inverse]
+    world = np.empty_like(points)
+    for i in range(3):
+        world[..., i] = points[..., 0] * rotation[:, None, i, 0] + \
+            points[..., 1] * rotation[:, None, i, 1] + \
+            points[..., 2] * rotation[:, None, i, 2] + offset[:, None, i]
+    return world
+
+
 def _chain_per_pair(reachability_map, robot, config, q1, world_T_mount):
     """Skeletons as the query computed them before: forward kinematics for every pair."""
-    skeleton = forward_kinematics(reachability_map._chain(robot),
+    skeleton = forward_kinematics(arm_chain(robot),
                                   reachability_map.joint_configurations(config, q1)).skeleton
     return np.einsum('pij,psj->psi', world_T_mount[:, :3, :3], skeleton) + \
         world_T_mount[:, None, :3, 3]
@@ -87,58 +165,67 @@ def main(argv=None):
     surface = SurfaceOptions(exclusion_boxes=scene.exclusion_boxes)
     discs = fit_slds(scene.points, surface)
     obstacles = fixture_points(scene.points, surface)
-    reach = reachability_map.radial_cells * reachability_map.resolution_m + \
-        float(np.hypot(*robot.base_T_mount_at_zero_lift[:2, 3]))
+    reach = reachability_map.reach_m + float(np.hypot(*robot.base_T_mount_at_zero_lift[:2, 3]))
     region = scene.placement_region or default_region(obstacles, reach)
-    from bpo_ros.core.placements import PlacementOptions
     options = PlacementOptions(region=region)
     candidates = candidate_placements(region, options)
     fixture = FloorFootprint(obstacles, options.footprint_resolution_m, options.clearance_m)
     poses = candidates[collision_free(candidates, robot.footprint, fixture, [])]
     print(f'{arguments.scene}: {len(poses)} placements x {len(discs)} discs = '
           f'{len(poses) * len(discs)} pairs, lift {arguments.lift} m')
-    checks = {'none': None, 'dilated grid (before)': DilatedOccupancy(obstacles),
-              'distance field (after)': Occupancy(obstacles)}
+    old, previous, now = 'old (per pair, dilated)', 'previous (every sample)', 'now'
+    checks = {'none': None, old: DilatedOccupancy, previous: EverySample, now: Occupancy}
     times = {name: [] for name in checks}
-    # The check's own time (skeletons + voxel test), timed where it runs: the whole
-    # query's time swings too much on a shared machine for a difference to mean much.
+    # The check's own CPU time (skeletons + voxel test), timed where it runs: wall times
+    # swing too much on a shared machine (other processes) for a ratio to mean much.
     own = {name: [] for name in checks}
     answers = {}
     for _ in range(arguments.repeats):
-        for name, occupancy in checks.items():
-            spent = [0.0]
-            skeletons = partial(_chain_per_pair, reachability_map) \
-                if isinstance(occupancy, DilatedOccupancy) else reachability_map._world_skeletons
-            if occupancy is not None:
-                occupancy = type(occupancy)(obstacles)      # nothing cached between runs
-                occupancy.collides = _timed(occupancy.collides, spent)
-                reachability_map._world_skeletons = _timed(skeletons, spent)
-            started = time.perf_counter()
+        for name, kind in checks.items():
+            spent, occupancy = [0.0], None
+            if kind is not None:
+                occupancy = kind(obstacles)                 # nothing cached between runs
+                occupancy.collides_points = _timed(occupancy.collides_points, spent)
+                if name == now:
+                    skeletons = _timed(reachability_map.world_skeleton_points, spent)
+                else:
+                    skeletons = partial(_point_by_point, _timed(partial(
+                        _chain_per_pair if name == old else _turned_skeletons,
+                        reachability_map), spent))
+                reachability_map.world_skeleton_points = skeletons
+            started = time.thread_time()
             answers[name] = reachability_map.query(
                 robot, poses, discs.centres, discs.normals, arguments.lift,
                 occupancy=occupancy).reachable
-            times[name].append(time.perf_counter() - started)
+            times[name].append(time.thread_time() - started)
             own[name].append(spent[0])
-            reachability_map.__dict__.pop('_world_skeletons', None)
+            reachability_map.__dict__.pop('world_skeleton_points', None)
     for name, values in times.items():
+        differ = int((answers[name] != answers[now]).sum())
         print(f'  {name:24s} query median {statistics.median(values):6.2f} s, the check '
-              f'{statistics.median(own[name]):6.2f} s  reachable pairs '
-              f'{int(answers[name].sum())}  query runs {[round(v, 2) for v in values]}')
-    ratios = np.divide(own['dilated grid (before)'], own['distance field (after)'])
-    differ = int((answers['dilated grid (before)'] != answers['distance field (after)']).sum())
-    print(f'  the check: {statistics.median(ratios):.1f}x faster (median of per-run ratios '
-          f'{[round(r, 1) for r in ratios]}); pairs answered differently: {differ} of '
-          f'{int(answers["none"].sum())} reachable without the check')
+              f'{statistics.median(own[name]):6.2f} s (CPU)  reachable pairs '
+              f'{int(answers[name].sum())} ({differ} answered otherwise than now)  '
+              f'query runs {[round(v, 2) for v in values]}')
+    for name in (old, previous):
+        ratios = np.divide(own[name], own[now])
+        print(f'  the check now: {statistics.median(ratios):.1f}x faster than {name} (median '
+              f'of per-run ratios {[round(float(r), 1) for r in ratios]})')
+
+
+def _point_by_point(skeletons, robot, config, q1, world_T_mount, base_index=None):
+    """Call ``skeletons`` with a pose per pair (gathered untimed); answer point by point."""
+    per_pair = world_T_mount if base_index is None else world_T_mount[base_index]
+    return np.moveaxis(skeletons(robot, config, q1, per_pair), 0, -1)
 
 
 def _timed(function, spent: list):
-    """Wrap ``function`` to add its wall time to ``spent[0]``."""
+    """Wrap ``function`` to add its CPU time (this thread's) to ``spent[0]``."""
     def timed(*args, **kwargs):
-        started = time.perf_counter()
+        started = time.thread_time()
         try:
             return function(*args, **kwargs)
         finally:
-            spent[0] += time.perf_counter() - started
+            spent[0] += time.thread_time() - started
     return timed
 
 

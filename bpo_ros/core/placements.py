@@ -369,14 +369,14 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
     :param lift_m: lift height of the query [m]; None = the level (of six over the lift's
         travel) that reaches most (candidate, disc) pairs of a sample of 150 candidates.
     :param occupancy: the fixture's voxels the arm must keep out of, in the query and the
-        lift choice (:class:`~bpo_ros.core.reachability.Occupancy`), or None.
+        lift choice (:class:`~bpo_ros.core.environment.Occupancy`), or None.
     :param fixture: the fixture's floor footprint, if the caller has it already.
     :returns: the favoured placements and the map's answer for them x the discs.
     :raises InputError: no favoured placement (the fixture is out of reach or the region
         too small); the message gives the counts of each step.
     """
     keep_out = validate_keep_out(keep_out)
-    reach = reachability_map.radial_cells * reachability_map.resolution_m + \
+    reach = reachability_map.reach_m + \
         float(np.hypot(*robot.base_T_mount_at_zero_lift[:2, 3]))
     region = options.region if options.region is not None else \
         default_region(fixture_points, reach)

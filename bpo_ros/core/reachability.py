@@ -319,23 +319,40 @@ class ReachabilityMap:
             free[low] = self._free_of_robot(robot, config[low], q1[low], lifts[base_index[low]])
         if occupancy is not None and np.any(free):
             check = np.flatnonzero(free)
-            skeleton = self.world_skeletons(robot, config[check], q1[check],
-                                            world_T_mount[base_index[check]])
-            free[check] = ~occupancy.collides(skeleton, self._chain(robot).segment_radii)
+            points = self.world_skeleton_points(robot, config[check], q1[check], world_T_mount,
+                                                base_index[check])
+            free[check] = ~occupancy.collides_points(points, self._chain(robot).segment_radii)
         return free
 
     def world_skeletons(self, robot: Robot, config: np.ndarray, q1: np.ndarray,
                         world_T_mount: np.ndarray) -> np.ndarray:
+        """Arm skeletons (P, n + 1, 3) in the world of stored configurations at joint 1."""
+        return np.moveaxis(self.world_skeleton_points(robot, config, q1, world_T_mount), -1, 0)
+
+    def world_skeleton_points(self, robot: Robot, config: np.ndarray, q1: np.ndarray,
+                              world_T_mount: np.ndarray,
+                              base_index: np.ndarray | None = None) -> np.ndarray:
         """
-        Arm skeletons (P, n + 1, 3) in the world of stored configurations at joint 1.
+        Arm skeletons, point by point (n + 1, 3, P) in the world, float32.
+
+        :param config: stored configuration of each pair (P,); ``q1`` its joint 1 [rad].
+        :param world_T_mount: the arm mount's pose per pair (P, 4, 4), or per base pose
+            (N, 4, 4) with ``base_index`` (P,) naming each pair's.
 
         Forward kinematics runs once per distinct stored configuration (pairs share few), at
         the held joint 1; turning joint 1 about its axis (the map's symmetry) and placing
         the mount then make one rigid motion per pair, exact and far cheaper than a chain
-        per pair. float32: its error (~1e-7 m) is far below a voxel.
+        per pair. Point by point, each coordinate is one contiguous (P,) array. float32:
+        its error (~1e-7 m) is far below a voxel.
         """
         chain = self._chain(robot)
-        unique, inverse = np.unique(config, return_inverse=True)
+        config = np.asarray(config, dtype=np.int64)
+        # The distinct configurations in order, and each pair's among them (np.unique's
+        # answer, by a table over the stored configurations instead of a sort).
+        present = np.zeros(self.stored_configurations + 1, dtype=np.int64)
+        present[config] = 1
+        unique = np.flatnonzero(present)
+        inverse = (np.cumsum(present) - 1)[config]
         held = self._held_first
         reference = forward_kinematics(
             chain, self.joint_configurations(unique, np.full(len(unique), held))).skeleton
@@ -346,19 +363,30 @@ class ReachabilityMap:
         cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
                           [-axis[1], axis[0], 0.0]])
         turn = np.asarray(q1, dtype=float) - held
-        turned = np.eye(3) + np.sin(turn)[:, None, None] * cross + \
-            (1.0 - np.cos(turn))[:, None, None] * (cross @ cross)
-        # Sums of broadcast products: numpy's batched matmul of 3 x 3 blocks costs more.
-        world_R = world_T_mount[:, :3, :3]
-        rotation = (world_R[:, :, :, None] * turned[:, None, :, :]).sum(axis=2)   # (P, 3, 3)
-        offset = world_T_mount[:, :3, 3] + world_R @ origin - rotation @ origin
-        rotation, offset = rotation.astype(np.float32), offset.astype(np.float32)
-        points = reference.astype(np.float32)[inverse]                         # (P, n + 1, 3)
-        world = np.empty_like(points)
-        for i in range(3):
-            world[..., i] = points[..., 0] * rotation[:, None, i, 0] + \
-                points[..., 1] * rotation[:, None, i, 1] + \
-                points[..., 2] * rotation[:, None, i, 2] + offset[:, None, i]
+        sine, versine = np.sin(turn), 1.0 - np.cos(turn)
+        square = cross @ cross
+        turned = [[(float(i == j) + sine * cross[i, j]) + versine * square[i, j]
+                   for j in range(3)] for i in range(3)]
+        mount = world_T_mount if base_index is None else world_T_mount[:, :3, :4]
+        pick = slice(None) if base_index is None else base_index
+        world_R = [[mount[:, i, j][pick] for j in range(3)] for i in range(3)]
+        # world_R @ turned, entry by entry over (P,) arrays (sums of a broadcast
+        # (P, 3, 3, 3) product cost three times as much, to the same bits).
+        rotation = [[world_R[i][0] * turned[0][j] + world_R[i][1] * turned[1][j] +
+                     world_R[i][2] * turned[2][j] for j in range(3)] for i in range(3)]
+        offset = [mount[:, i, 3][pick] for i in range(3)]
+        if np.any(origin):      # joint 1 off the mount's origin: turning it moves the mount
+            offset = [offset[i] + sum(world_R[i][j] * origin[j] for j in range(3)) -
+                      sum(rotation[i][j] * origin[j] for j in range(3)) for i in range(3)]
+        rotation = [[entry.astype(np.float32) for entry in line] for line in rotation]
+        offset = [entry.astype(np.float32) for entry in offset]
+        reference = reference.astype(np.float32)
+        world = np.empty((chain.dof + 1, 3, len(config)), dtype=np.float32)
+        for k in range(chain.dof + 1):
+            p = [reference[:, k, j][inverse] for j in range(3)]
+            for i in range(3):
+                world[k, i] = p[0] * rotation[i][0] + p[1] * rotation[i][1] + \
+                    p[2] * rotation[i][2] + offset[i]
         return world
 
     def _chain(self, robot: Robot) -> ArmChain:

@@ -2,6 +2,7 @@
 
 import json
 import math
+import threading
 
 from bpo_ros.core.collision_split import split_collisions
 from bpo_ros.core.environment import Occupancy
@@ -10,9 +11,11 @@ from bpo_ros.core.kinematics import arm_chain, forward_kinematics
 from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.reachability_format import direction_bin, direction_bin_geometry, MapOptions
 from bpo_ros.core.robot import load_robot
+import coal
 import numpy as np
 import pinocchio as pin
 import pytest
+from scipy.spatial import cKDTree
 
 from ..conftest import DATA
 
@@ -222,6 +225,103 @@ def test_another_format_version_is_refused(tmp_path, small_map):
         ReachabilityMap.load(path)
 
 
+def _write(path, arrays, metadata):
+    np.savez(path, metadata=np.frombuffer(json.dumps(metadata).encode(), np.uint8), **arrays)
+    return path
+
+
+def _low_discs(count, seed):
+    """Discs around and below the arm mount: queries meet the base and the environment."""
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform([-0.3, -0.9, 0.2], [1.1, 0.9, 1.2], (count, 3))
+    normals = [0.0, 0.0, 1.0] + rng.normal(scale=0.6, size=(count, 3))
+    return centres, normals / np.linalg.norm(normals, axis=1, keepdims=True)
+
+
+def test_a_missing_metadata_key_is_a_map_error_not_a_key_error(
+        tmp_path, reference_robot, small_map):
+    centres, normals = _low_discs(60, 12)
+    bases = np.array([[0.0, 0.0, 0.0], [0.2, -0.1, 1.0]])
+    wall = Occupancy(np.random.default_rng(3).uniform([0.3, -0.3, 0.5], [0.5, 0.3, 1.5],
+                                                      (400, 3)))
+    expected = small_map.query(reference_robot, bases, centres, normals, 0.2, wall).reachable
+    metadata = small_map.metadata
+    held = {k: v for k, v in metadata['held_joints'].items()
+            if k != metadata['arm_joints'][0]}
+    variants = {f'no {key}': {k: v for k, v in metadata.items() if k != key}
+                for key in metadata}
+    variants.update({f'no options.{key}': dict(metadata, options={
+        k: v for k, v in metadata['options'].items() if k != key})
+        for key in metadata['options']})
+    variants['held_joints without joint 1'] = dict(metadata, held_joints=held)
+    variants['joint_limits of one joint'] = dict(metadata, joint_limits=[[-3.0, 3.0]])
+    variants['a list, not a mapping'] = [metadata]
+    refused = 0
+    for index, (name, damaged) in enumerate(variants.items()):
+        path = _write(tmp_path / f'{index}.npz', dict(small_map.arrays), damaged)
+        try:
+            loaded = ReachabilityMap.load(path, reference_robot)
+        except ReachabilityMapError as error:
+            refused += 1
+            assert 'build_reachability_map' in str(error), name
+            continue
+        # What loads answers as the intact map does (the key was one the map does not read).
+        got = loaded.query(reference_robot, bases, centres, normals, 0.2, wall).reachable
+        assert np.array_equal(got, expected), name
+    assert refused >= 20
+    # Wrapping arrays and metadata directly: the same typed error.
+    with pytest.raises(ReachabilityMapError, match='radial_cells'):
+        ReachabilityMap(dict(small_map.arrays), variants['no radial_cells'])
+
+
+def test_concurrent_queries_from_two_threads_answer_as_sequential_ones(reference_robot,
+                                                                       small_map):
+    wall = Occupancy(np.random.default_rng(6).uniform([0.3, -0.3, 0.5], [0.5, 0.3, 1.5],
+                                                      (400, 3)))
+    inputs = []
+    for seed in range(2):
+        centres, normals = _low_discs(200, 20 + seed)
+        bases = np.random.default_rng(seed).uniform([-0.2, -0.2, -3.0], [0.2, 0.2, 3.0],
+                                                    (8, 3))
+        inputs.append((bases, centres, normals, 0.1 + 0.2 * seed))
+    fresh = ReachabilityMap(dict(small_map.arrays), small_map.metadata)
+
+    def ask(bases, centres, normals, lift):
+        result = fresh.query(reference_robot, bases, centres, normals, lift, wall)
+        return result.reachable, result.config_index, result.first_joint_rad
+
+    sequential = [ask(*one) for one in inputs]
+    # The base is in reach of these discs: the per-thread collision data is exercised.
+    assert all(answer[0].sum() > 40 for answer in sequential)
+    for _ in range(3):
+        answers, start = [None, None], threading.Barrier(2)
+
+        def run(i):
+            start.wait()
+            answers[i] = [ask(*inputs[i]) for _ in range(3)]
+
+        threads = [threading.Thread(target=run, args=(i,)) for i in range(2)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+        for i in range(2):
+            for answer in answers[i]:
+                for got, want in zip(answer, sequential[i]):
+                    assert np.array_equal(got, want)
+    # CPython runs pinocchio's collision calls under the GIL, so a shared scratch would
+    # rarely show above; each thread must have its own (the node runs queries unlocked).
+    scratch = []
+    worker = threading.Thread(target=lambda: scratch.append(
+        fresh._query_collisions(reference_robot)))
+    worker.start()
+    worker.join()
+    mine = fresh._query_collisions(reference_robot)
+    assert mine[0] is scratch[0][0]                    # the collision pairs are shared
+    assert mine[1] is not scratch[0][1] and mine[2] is not scratch[0][2]
+    assert fresh._query_collisions(reference_robot)[2] is mine[2]
+
+
 @pytest.mark.parametrize('damage', ['truncate', 'garbage', 'missing'])
 def test_damaged_files_give_a_clear_error(tmp_path, small_map, damage):
     path = small_map.save(tmp_path / 'map.npz')
@@ -385,6 +485,83 @@ def test_occupancy_distance_field_agrees_with_the_dilated_grid():
     # Far from the voxels nothing collides, and no radius checks nothing.
     assert not occupancy.collides(skeletons + [5.0, 0.0, 0.0], radii).any()
     assert not occupancy.collides(skeletons, np.zeros(4)).any()
+
+
+def _random_skeletons(seed, count):
+    """Skeletons of 4 segments wandering in and out of a 0.6 x 0.6 x 0.4 m box of points."""
+    rng = np.random.default_rng(seed)
+    points = rng.uniform([-0.3, -0.3, 0.0], [0.3, 0.3, 0.4], (60, 3))
+    starts = rng.uniform([-0.6, -0.6, -0.3], [0.6, 0.6, 0.7], (count, 1, 3))
+    steps = rng.normal(scale=0.15, size=(count, 5, 3))
+    return points, (starts + np.cumsum(steps, axis=1)).astype(np.float32)
+
+
+def test_occupancy_looks_up_what_sampling_every_point_would():
+    """Oracle: every sample of the documented rule, distances from a k-d tree of voxels."""
+    radii = np.array([0.06, 0.05, 0.0, 0.04])
+    for seed in range(10):
+        points, skeletons = _random_skeletons(seed, 2000)
+        occupancy = Occupancy(points, resolution_m=0.02)
+        got = occupancy.collides(skeletons, radii)
+        cells = np.unique(np.floor(points / 0.02).astype(np.int64), axis=0)
+        tree = cKDTree(cells + 0.5)
+        bound = 0.06 / 0.02 + math.sqrt(3.0)
+        pad = int(math.ceil(bound)) + 1
+        low, high = cells.min(axis=0) - pad, cells.max(axis=0) + pad
+        expected = np.zeros(len(skeletons), dtype=bool)
+        for k in np.flatnonzero(radii > 0):
+            voxels = skeletons / np.float32(0.02) - low.astype(np.float32)
+            rows = np.flatnonzero(~expected)
+            start, end = voxels[rows, k], voxels[rows, k + 1]
+            # Samples a voxel apart at most along the longest segment left, as many for all.
+            count = max(2, int(math.ceil(float(np.max(np.linalg.norm(end - start, axis=-1))))) + 1)
+            fractions = np.linspace(0, 1, count, dtype=np.float32)[None, :, None]
+            samples = start[:, None] + fractions * (end - start)[:, None]
+            index = np.clip(samples, 0.0, (high - low).astype(np.float32)).astype(np.int64)
+            distance, _ = tree.query((index + low + 0.5).reshape(-1, 3))
+            expected[rows] = (distance.reshape(len(rows), count) <= bound).any(axis=1)
+        assert 200 < expected.sum() < 1800
+        assert np.array_equal(got, expected)
+
+
+def test_occupancy_against_the_exact_capsule_check_of_coal():
+    """
+    Oracle: coal's distance of each segment to each occupied voxel (a box).
+
+    The check refuses every skeleton with a segment closer than the widest radius less
+    half a voxel (its samples are a voxel apart at most) to an occupied voxel, and none
+    whose segments all stay farther than the radius plus 1.5 voxel diagonals.
+    """
+    radii = np.array([0.06, 0.05, 0.0, 0.04])
+    points, skeletons = _random_skeletons(40, 300)
+    resolution = 0.02
+    got = Occupancy(points, resolution_m=resolution).collides(skeletons, radii)
+    cells = np.unique(np.floor(points / resolution).astype(np.int64), axis=0)
+    box = coal.Box(resolution, resolution, resolution)
+    placed = []
+    for cell in cells:
+        pose = coal.Transform3s()
+        pose.setTranslation((cell + 0.5) * resolution)
+        placed.append(pose)
+    thin = 1e-4
+    nearest = np.full(len(skeletons), np.inf)
+    for p, skeleton in enumerate(skeletons.astype(float)):
+        for k in np.flatnonzero(radii > 0):
+            a, b = skeleton[k], skeleton[k + 1]
+            length = float(np.linalg.norm(b - a))
+            pose = coal.Transform3s()
+            pose.setTranslation(0.5 * (a + b))
+            pose.setRotation(pin.Quaternion.FromTwoVectors(
+                np.array([0.0, 0.0, 1.0]), (b - a) / length).matrix())
+            segment = coal.Capsule(thin, length)
+            for voxel in placed:
+                distance = coal.distance(segment, pose, box, voxel, coal.DistanceRequest(),
+                                         coal.DistanceResult()) + thin
+                nearest[p] = min(nearest[p], distance)
+    radius = float(radii.max())
+    assert not np.any(~got & (nearest < radius - 0.5 * resolution - 1e-6))
+    assert not np.any(got & (nearest > radius + 1.5 * math.sqrt(3.0) * resolution + 1e-6))
+    assert 50 < got.sum() < 250
 
 
 def test_occupancy_refuses_a_voxel_grid_beyond_its_bound():

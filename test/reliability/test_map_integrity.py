@@ -75,7 +75,7 @@ CASES = {
 def map_files(tmp_path_factory, coarse_map):
     folder = tmp_path_factory.mktemp('maps')
     good = coarse_map.save(folder / 'good.npz')
-    arrays, metadata = dict(coarse_map._arrays), dict(coarse_map.metadata)
+    arrays, metadata = dict(coarse_map.arrays), dict(coarse_map.metadata)
     files = {}
     for name, (damage, _) in CASES.items():
         damaged, meta, rehash = damage(arrays, metadata)
