@@ -158,6 +158,115 @@ def _self_collision_model(model: pin.Model, collision_model: pin.GeometryModel,
     return collision_model
 
 
+def _read_yaml(source: Path) -> tuple[dict, bytes]:
+    """Return robot.yaml's mapping and its bytes (hashed into the description hash)."""
+    if not source.is_file():
+        raise RobotDescriptionError(f'robot description {source} does not exist')
+    yaml_bytes = source.read_bytes()
+    try:
+        config = yaml.safe_load(yaml_bytes)
+    except yaml.YAMLError as error:
+        raise RobotDescriptionError(f'{source}: not valid YAML: {error}') from None
+    if not isinstance(config, dict):
+        raise RobotDescriptionError(f'{source}: expected a mapping of keys, got {config!r}')
+    return config, yaml_bytes
+
+
+def _read_urdf(config: dict, source: Path) -> tuple[Path, bytes, pin.Model, pin.GeometryModel]:
+    """Return the URDF's path and bytes, and its kinematic and collision models."""
+    urdf_path = (source.parent / _require(config, 'urdf', str, source)).resolve()
+    if not urdf_path.is_file():
+        raise RobotDescriptionError(f'{source}: urdf {urdf_path} does not exist')
+    urdf_bytes = urdf_path.read_bytes()
+    try:
+        model, collision_model = pin.buildModelsFromUrdf(
+            str(urdf_path), geometry_types=[pin.GeometryType.COLLISION])[:2]
+    except (RuntimeError, ValueError) as error:
+        raise RobotDescriptionError(f'{urdf_path}: pinocchio cannot parse it: {error}') from None
+    return urdf_path, urdf_bytes, model, collision_model
+
+
+def _joint_id(model: pin.Model, name, key: str, source: Path, urdf: Path) -> int:
+    if not isinstance(name, str) or not model.existJointName(name):
+        raise RobotDescriptionError(
+            f'{source}: {key} {name!r} is not a moving joint of {urdf.name}')
+    return model.getJointId(name)
+
+
+def _arm(model: pin.Model, config: dict, source: Path, urdf: Path) -> tuple:
+    """Return the arm joints, their position limits (n, 2) and velocity limits (n,)."""
+    arm_joints = tuple(_require(config, 'arm_joints', list, source))
+    if len(arm_joints) < 2:
+        raise RobotDescriptionError(f'{source}: arm_joints {arm_joints!r}: expected 2 or more')
+    arm_ids = [_joint_id(model, name, 'arm joint', source, urdf) for name in arm_joints]
+    for name, jid in zip(arm_joints, arm_ids):
+        if model.nqs[jid] != 1:
+            raise RobotDescriptionError(
+                f'{source}: arm joint {name!r} has {model.nqs[jid]} coordinates; expected a '
+                'revolute or prismatic joint (continuous joints are not supported)')
+    arm_indices = [model.idx_qs[jid] for jid in arm_ids]
+    arm_limits = np.stack([model.lowerPositionLimit[arm_indices],
+                           model.upperPositionLimit[arm_indices]], axis=1)
+    arm_velocity = np.asarray(model.velocityLimit[[model.idx_vs[j] for j in arm_ids]], float)
+    return arm_joints, arm_limits, arm_velocity
+
+
+def _lift_limits(model: pin.Model, lift_joint, source: Path, urdf: Path) -> tuple[float, float]:
+    if lift_joint is None:
+        return (0.0, 0.0)
+    lift_index = model.idx_qs[_joint_id(model, lift_joint, 'lift_joint', source, urdf)]
+    return (float(model.lowerPositionLimit[lift_index]),
+            float(model.upperPositionLimit[lift_index]))
+
+
+def _approach_axis(config: dict, source: Path) -> np.ndarray:
+    approach = np.asarray(_require(config, 'approach_axis', list, source), dtype=float)
+    if approach.shape != (3,) or not np.all(np.isfinite(approach)) or \
+            np.linalg.norm(approach) < 1e-9:
+        raise RobotDescriptionError(
+            f'{source}: approach_axis {config["approach_axis"]!r}: expected a non-zero [x, y, z]')
+    return approach / np.linalg.norm(approach)
+
+
+def _links(model: pin.Model, config: dict, source: Path, urdf: Path) -> tuple:
+    """Return the environment collision links and the disabled collision pairs of links."""
+    links = _require(config, 'environment_collision_links', list, source)
+    for link in links:
+        if not isinstance(link, str) or not model.existFrame(link):
+            raise RobotDescriptionError(
+                f'{source}: environment_collision_links names {link!r}, '
+                f'not a link of {urdf.name}')
+    disabled = set()
+    for pair in config.get('disabled_collisions') or []:
+        if not (isinstance(pair, list) and len(pair) == 2 and
+                all(isinstance(p, str) and model.existFrame(p) for p in pair)):
+            raise RobotDescriptionError(
+                f'{source}: disabled_collisions entry {pair!r}: expected [link, link]')
+        disabled.add(frozenset(pair))
+    return tuple(links), disabled
+
+
+def _place_mount(robot: Robot) -> None:
+    """Fill in the arm mount's pose at lift 0 and the lift's direction, checking both."""
+    source, model = robot.description_path, robot.model
+    if model.frames[model.getFrameId(robot.base_link)].parentJoint != 0:
+        raise RobotDescriptionError(
+            f'{source}: base_link {robot.base_link!r} must be fixed to the URDF root')
+    stretched = np.zeros(len(robot.arm_joints))
+    at_zero = robot.frame_pose(robot.configuration(stretched, 0.0), robot.arm_mount_link)
+    lift_axis = np.zeros(3)
+    if robot.lift_joint is not None:
+        at_one = robot.frame_pose(robot.configuration(stretched, 1.0), robot.arm_mount_link)
+        lift_axis = at_one[:3, 3] - at_zero[:3, 3]
+        if not np.allclose(at_one[:3, :3], at_zero[:3, :3]) or \
+                abs(np.linalg.norm(lift_axis) - 1.0) > 1e-9:
+            raise RobotDescriptionError(
+                f'{source}: lift_joint {robot.lift_joint!r} must be prismatic and carry the '
+                'arm mount')
+    object.__setattr__(robot, 'base_T_mount_at_zero_lift', at_zero)
+    object.__setattr__(robot, 'lift_axis_in_base', lift_axis)
+
+
 def load_robot(path: str | Path = REFERENCE_ROBOT) -> Robot:
     """
     Load a robot from its ``robot.yaml``.
@@ -168,25 +277,8 @@ def load_robot(path: str | Path = REFERENCE_ROBOT) -> Robot:
         type or names a link or joint the URDF does not have.
     """
     source = Path(path).resolve()
-    if not source.is_file():
-        raise RobotDescriptionError(f'robot description {source} does not exist')
-    yaml_bytes = source.read_bytes()
-    try:
-        config = yaml.safe_load(yaml_bytes)
-    except yaml.YAMLError as error:
-        raise RobotDescriptionError(f'{source}: not valid YAML: {error}') from None
-    if not isinstance(config, dict):
-        raise RobotDescriptionError(f'{source}: expected a mapping of keys, got {config!r}')
-
-    urdf_path = (source.parent / _require(config, 'urdf', str, source)).resolve()
-    if not urdf_path.is_file():
-        raise RobotDescriptionError(f'{source}: urdf {urdf_path} does not exist')
-    urdf_bytes = urdf_path.read_bytes()
-    try:
-        model, collision_model = pin.buildModelsFromUrdf(
-            str(urdf_path), geometry_types=[pin.GeometryType.COLLISION])[:2]
-    except (RuntimeError, ValueError) as error:
-        raise RobotDescriptionError(f'{urdf_path}: pinocchio cannot parse it: {error}') from None
+    config, yaml_bytes = _read_yaml(source)
+    urdf_path, urdf_bytes, model, collision_model = _read_urdf(config, source)
 
     def frame_name(key: str) -> str:
         name = _require(config, key, str, source)
@@ -195,56 +287,14 @@ def load_robot(path: str | Path = REFERENCE_ROBOT) -> Robot:
                 f'{source}: {key} {name!r} is not a link of {urdf_path.name}')
         return name
 
-    def joint_id(name: str, key: str) -> int:
-        if not isinstance(name, str) or not model.existJointName(name):
-            raise RobotDescriptionError(
-                f'{source}: {key} {name!r} is not a moving joint of {urdf_path.name}')
-        return model.getJointId(name)
-
     base_link = frame_name('base_link')
     arm_mount_link = frame_name('arm_mount_link')
     tool_link = frame_name('tool_link')
-    arm_joints = tuple(_require(config, 'arm_joints', list, source))
-    if len(arm_joints) < 2:
-        raise RobotDescriptionError(f'{source}: arm_joints {arm_joints!r}: expected 2 or more')
-    arm_ids = [joint_id(name, 'arm joint') for name in arm_joints]
-    for name, jid in zip(arm_joints, arm_ids):
-        if model.nqs[jid] != 1:
-            raise RobotDescriptionError(
-                f'{source}: arm joint {name!r} has {model.nqs[jid]} coordinates; expected a '
-                'revolute or prismatic joint (continuous joints are not supported)')
+    arm_joints, arm_limits, arm_velocity = _arm(model, config, source, urdf_path)
     lift_joint = config.get('lift_joint')
-    if lift_joint is not None:
-        lift_id = joint_id(lift_joint, 'lift_joint')
-        lift_index = model.idx_qs[lift_id]
-        lift_limits = (float(model.lowerPositionLimit[lift_index]),
-                       float(model.upperPositionLimit[lift_index]))
-    else:
-        lift_limits = (0.0, 0.0)
-    arm_indices = [model.idx_qs[jid] for jid in arm_ids]
-    arm_limits = np.stack([model.lowerPositionLimit[arm_indices],
-                           model.upperPositionLimit[arm_indices]], axis=1)
-    arm_velocity = np.asarray(model.velocityLimit[[model.idx_vs[j] for j in arm_ids]], float)
-
-    approach = np.asarray(_require(config, 'approach_axis', list, source), dtype=float)
-    if approach.shape != (3,) or not np.all(np.isfinite(approach)) or \
-            np.linalg.norm(approach) < 1e-9:
-        raise RobotDescriptionError(
-            f'{source}: approach_axis {config["approach_axis"]!r}: expected a non-zero [x, y, z]')
-    links = _require(config, 'environment_collision_links', list, source)
-    for link in links:
-        if not isinstance(link, str) or not model.existFrame(link):
-            raise RobotDescriptionError(
-                f'{source}: environment_collision_links names {link!r}, '
-                f'not a link of {urdf_path.name}')
-    disabled = set()
-    for pair in config.get('disabled_collisions') or []:
-        if not (isinstance(pair, list) and len(pair) == 2 and
-                all(isinstance(p, str) and model.existFrame(p) for p in pair)):
-            raise RobotDescriptionError(
-                f'{source}: disabled_collisions entry {pair!r}: expected [link, link]')
-        disabled.add(frozenset(pair))
-
+    lift_limits = _lift_limits(model, lift_joint, source, urdf_path)
+    approach = _approach_axis(config, source)
+    links, disabled = _links(model, config, source, urdf_path)
     robot = Robot(
         name=_require(config, 'name', str, source),
         description_path=source,
@@ -254,7 +304,7 @@ def load_robot(path: str | Path = REFERENCE_ROBOT) -> Robot:
         base_link=base_link,
         arm_mount_link=arm_mount_link,
         tool_link=tool_link,
-        approach_axis=approach / np.linalg.norm(approach),
+        approach_axis=approach,
         lift_joint=lift_joint,
         lift_limits_m=lift_limits,
         arm_joints=arm_joints,
@@ -263,25 +313,10 @@ def load_robot(path: str | Path = REFERENCE_ROBOT) -> Robot:
         footprint=_footprint(_require(config, 'footprint', list, source), source),
         arm_cartesian_speed_mps=_positive(config, 'arm_cartesian_speed_mps', source),
         base_speed_mps=_positive(config, 'base_speed_mps', source),
-        environment_collision_links=tuple(links),
+        environment_collision_links=links,
         base_T_mount_at_zero_lift=np.eye(4),
         lift_axis_in_base=np.zeros(3),
         description_hash=hashlib.sha256(yaml_bytes + b'\0' + urdf_bytes).hexdigest(),
     )
-    if model.frames[model.getFrameId(base_link)].parentJoint != 0:
-        raise RobotDescriptionError(
-            f'{source}: base_link {base_link!r} must be fixed to the URDF root')
-    at_zero = robot.frame_pose(robot.configuration(np.zeros(len(arm_joints)), 0.0),
-                               arm_mount_link)
-    lift_axis = np.zeros(3)
-    if lift_joint is not None:
-        at_one = robot.frame_pose(robot.configuration(np.zeros(len(arm_joints)), 1.0),
-                                  arm_mount_link)
-        lift_axis = at_one[:3, 3] - at_zero[:3, 3]
-        if not np.allclose(at_one[:3, :3], at_zero[:3, :3]) or \
-                abs(np.linalg.norm(lift_axis) - 1.0) > 1e-9:
-            raise RobotDescriptionError(
-                f'{source}: lift_joint {lift_joint!r} must be prismatic and carry the arm mount')
-    object.__setattr__(robot, 'base_T_mount_at_zero_lift', at_zero)
-    object.__setattr__(robot, 'lift_axis_in_base', lift_axis)
+    _place_mount(robot)
     return robot
