@@ -105,6 +105,22 @@ class _RosClock(Clock):
     def now(self) -> float:
         return self._node.get_clock().now().nanoseconds * 1e-9
 
+    def wait_running(self) -> None:
+        """
+        Wait for a clock that still reads 0 (sim time before the first /clock message).
+
+        Timeouts measured from 0 would all expire at once when the first /clock arrives.
+
+        :raises JointStatesTimeout: no clock within the stall timeout (wall time).
+        """
+        since = time.monotonic()
+        while self.now() <= 0.0:
+            if time.monotonic() - since > self._stall_timeout_s:
+                raise JointStatesTimeout(
+                    f'the clock has not started within {self._stall_timeout_s} s of wall time '
+                    '(use_sim_time is on and no /clock arrived: is the simulator running?)')
+            time.sleep(0.005)
+
     def sleep_until(self, time_s: float) -> None:
         last, since = self.now(), time.monotonic()
         while True:
@@ -315,6 +331,7 @@ class ExecutionNode(Node):
                                   log=lambda text: self.get_logger().info(text),
                                   progress=self._progress, resume=goal_handle.request.resume)
             self.get_logger().info(f'executing a plan of {len(plan.placements)} placements')
+            self._interfaces.clock.wait_running()
             execution.run()
             result.error_code = Result.NONE
         except Exception as error:   # every failure becomes an error code; the node serves on

@@ -40,10 +40,11 @@ SIM_TIME = """
     use_sim_time: true
 execution_node:
   ros__parameters:
-    # 0.2 s of wall time at real_time_factor 10: a loaded machine may keep a process
-    # waiting that long (the defaults, 0.5 s, are for a real robot).
-    joint_states_timeout_s: 2.0
-    odometry_timeout_s: 2.0
+    # 0.5 s of wall time at real_time_factor 10: a loaded machine may keep a process
+    # waiting that long (0.59 s seen at a load average of 40 on 2 cores; the defaults,
+    # 0.5 s, are for a real robot).
+    joint_states_timeout_s: 5.0
+    odometry_timeout_s: 5.0
     start_latency_s: 2.0
 """
 

@@ -105,9 +105,9 @@ def test_a_bad_goal_or_a_fault_ends_with_its_code_and_the_node_serves_on(robot, 
     before = robot.watch.truth[-1].copy()
     if fault is not None:
         robot.set_fault(*fault)
-        # 3 s of sim time: what the fault silences is older than the node's timeouts (2 s)
+        # 7 s of sim time: what the fault silences is older than the node's timeouts (5 s)
         # when the goal starts, wherever the base stands (no drive needed at all).
-        time.sleep(0.3)
+        time.sleep(0.7)
     try:
         started = time.monotonic()
         result, seconds = robot.execute(make_goal(table_plan), timeout=60)
@@ -202,8 +202,9 @@ def test_a_killed_execution_node_stops_the_base_and_resumes(robot_nodes, robot,
     gap = float(np.hypot(*(poses[1] - poses[0])[:2]))
     assert gap > 0.15                     # the table plan's are 0.19 m apart
     feedback = []
-    robot.wait(robot.action.send_goal_async(
+    handle = robot.wait(robot.action.send_goal_async(
         Goal(plan=plan), feedback_callback=lambda f: feedback.append(f.feedback)), 20, 'goal')
+    ended = handle.get_result_async()
     deadline = time.monotonic() + 120
 
     def driving_away():
@@ -213,21 +214,21 @@ def test_a_killed_execution_node_stops_the_base_and_resumes(robot_nodes, robot,
             twist is not None and twist.linear.x != 0.0 and \
             np.hypot(*(robot.watch.truth[-1] - poses[0])[:2]) > gap / 3
     while not driving_away():
+        assert not ended.done(), f'ended before placement 1: {ended.result().result.error_msg}'
         assert time.monotonic() < deadline, robot.execution.output()
         time.sleep(0.002)
     robot.execution.process.kill()
-    killed = time.monotonic()
     robot.execution.process.wait()
     record = robot_nodes['folder'] / 'progress' / 'execution_progress.json'
     assert record.is_file()
     # Nobody commands the base any more: sim_robot drops the last command once it is
     # older than cmd_vel_timeout_s (0.5 s sim, 0.05 s wall) and the base stands still.
     time.sleep(1.0)
-    resting = robot.watch.truth[-1].copy()
+    resting, commands = robot.watch.truth[-1].copy(), len(robot.watch.twists)
     time.sleep(1.0)
     assert np.allclose(robot.watch.truth[-1], resting, atol=1e-4), \
         (robot.watch.truth[-1], resting)
-    assert [t for t, _ in robot.watch.twists if t > killed + 0.1] == []
+    assert len(robot.watch.twists) == commands          # nothing commands it any more
     restart_execution_node(robot_nodes, robot, kill=True)
     truth_from = len(robot.watch.truth)
     resumed = []
