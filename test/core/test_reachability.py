@@ -584,3 +584,11 @@ def test_query_skeletons_are_the_chain_of_each_pair(reference_robot, small_map):
         world_T_mount[:, None, :3, 3]
     got = small_map.world_skeletons(reference_robot, config, q1, world_T_mount)
     assert np.allclose(got, expected, atol=1e-5)
+    # The query's form: a pose per base and each pair's base.
+    base_index = rng.integers(0, 50, 80)
+    config, q1 = config[base_index % 50], rng.uniform(-math.pi, math.pi, 80)
+    per_base = small_map.world_skeleton_points(reference_robot, config, q1, world_T_mount,
+                                               base_index)
+    per_pair = small_map.world_skeleton_points(reference_robot, config, q1,
+                                               world_T_mount[base_index])
+    assert per_base.shape == (7, 3, 80) and np.array_equal(per_base, per_pair)
