@@ -3,17 +3,20 @@ Plan quality against the exact optimum, greedy and random placements; planning w
 
 For each scene (the washbasin, a table, an L-shaped counter) and m = 2, 3, 4 placements,
 over several seeds: the chosen plan's coverage (NSGA-II + fine-tuning, default options:
-environment check, IK), the best coverage on the NSGA-II front before fine-tuning,
+environment check, IK, the robust objective; ``--objective nominal`` for the paper's):
+the objective's coverage (robust: reached from the pose and every perturbed pose) and the
+nominal one, the best coverage on the NSGA-II front before fine-tuning,
 per-generation coverage (mean/std/best over the population, averaged over seeds: the
 paper's Fig. 3), time, manipulability and stage times; side by side with the exact maximum
 coverage of m favoured placements on the very matrix NSGA-II searched (what
-``--export-problem`` writes: environment check included; an area-weighted ILP, HiGHS
-through scipy; no spacing constraint, so an upper bound for the search), the gap of the
-worst seed to it, greedy set cover, and the best of 1000 random sets. Then the whole
-washbasin plan with the default options (m = 2..4) is timed.
+``--export-problem`` writes: environment check included, robust with the robust
+objective; an area-weighted ILP, HiGHS through scipy; no spacing constraint, so an upper
+bound for the search), the gap of each seed to it, greedy set cover, and the best of 1000
+random sets; one line per (scene, m, seed): chosen, optimum, gap, plan time, MILP time.
+Then the whole washbasin plan with the default options (m = 2..4) is timed.
 
     python bench/plan_quality.py                    # 10 seeds, all scenes
-    python bench/plan_quality.py --seeds 3 --scenes washbasin
+    python bench/plan_quality.py --seeds 3 --scenes washbasin --repeats 0
 """
 
 import argparse
@@ -26,7 +29,7 @@ import time
 from bpo_ros.core.config import load_parameter_file, planner_options
 from bpo_ros.core.objectives import evaluate, PlacementProblem
 from bpo_ros.core.optimization import greedy_cover
-from bpo_ros.core.pipeline import plan, PlannerOptions
+from bpo_ros.core.pipeline import plan, PlannerOptions, searched_coverage
 from bpo_ros.core.placements import PlacementOptions
 from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.reachability_format import default_map_path
@@ -38,9 +41,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def scene_options(scene) -> PlannerOptions:
+def scene_options(scene, **changes) -> PlannerOptions:
+    """Return the default options (config/planner.yaml) with the scene's surface and region."""
     base = planner_options(load_parameter_file(ROOT / 'config' / 'planner.yaml'))
-    return PlannerOptions(**{**base.__dict__,
+    return PlannerOptions(**{**base.__dict__, **changes,
                              'surface': SurfaceOptions(exclusion_boxes=scene.exclusion_boxes),
                              'placements': PlacementOptions(region=scene.placement_region)})
 
@@ -51,14 +55,16 @@ def exact_max_coverage(reachable: np.ndarray, areas: np.ndarray, m: int) -> tupl
     from scipy.sparse import csr_matrix, hstack, identity
     started = time.perf_counter()
     rows = np.unique(reachable[reachable.any(axis=1)], axis=0)
-    # A placement whose disc set is inside another's never helps coverage.
+    # A placement whose disc set is inside another's never helps coverage: row i is
+    # inside row j when it has no disc j lacks (the rows are distinct, so j is bigger).
+    inside = rows.astype(np.float32)
+    outside = (~rows).astype(np.float32).T
     keep = np.ones(len(rows), dtype=bool)
-    sizes = rows.sum(axis=1)
-    for i in np.argsort(sizes):
-        bigger = (sizes >= sizes[i]) & keep
-        bigger[i] = False
-        if np.any(np.all(rows[bigger] >= rows[i], axis=1)):
-            keep[i] = False
+    for start in range(0, len(rows), 1024):
+        missing = inside[start:start + 1024] @ outside                 # (b, F) discs j lacks
+        block = np.arange(len(missing))
+        missing[block, start + block] = 1.0                            # not inside itself
+        keep[start:start + 1024] = ~np.any(missing == 0, axis=1)
     rows = rows[keep]
     placements, discs = rows.shape
     # Variables: x (placements, binary) then y (discs, [0, 1]); maximise areas . y.
@@ -77,14 +83,15 @@ def random_best(problem: PlacementProblem, m: int, rng, draws: int = 1000) -> fl
     return float(evaluate(problem, genes).coverage.max())
 
 
-def run_scene(name, robot, reachability_map, seeds, placements_counts):
+def run_scene(name, robot, reachability_map, seeds, placements_counts, objective):
     scene = SCENES[name]()
-    options = scene_options(scene)
+    options = scene_options(scene, objective=objective)
     rows = []
     for m in placements_counts:
         run_options = PlannerOptions(**{**options.__dict__, 'min_placements': m,
                                         'max_placements': m})
         chosen, front_best, times, manips, walls, stages, curves = [], [], [], [], [], [], []
+        nominal = []
         optimum = None
         for seed in range(seeds):
             started = time.perf_counter()
@@ -99,8 +106,13 @@ def run_scene(name, robot, reachability_map, seeds, placements_counts):
                     problem, m, np.ones(len(problem.poses), bool),
                     options.optimization.min_spacing_m)])).coverage[0]
                 rnd = random_best(problem, m, np.random.default_rng(0))
-            chosen.append(result.plan.coverage)
-            front_best.append(max(p.coverage for p in result.front))
+            chosen.append(searched_coverage(result.plan, objective))
+            nominal.append(result.plan.coverage)
+            front_best.append(max(searched_coverage(p, objective) for p in result.front))
+            print(f'  {name:10s} m={m} seed {seed}: chosen {100 * chosen[-1]:6.2f} % '
+                  f'(nominal {100 * nominal[-1]:6.2f} %)  optimum of the export '
+                  f'{100 * optimum:6.2f} %  gap {100 * (chosen[-1] - optimum):+5.2f} pp  '
+                  f'plan {walls[-1]:.2f} s  milp {ilp_s:.2f} s', flush=True)
             times.append(result.plan.time_s)
             manips.append(result.plan.manipulability)
             stages.append(result.timings)
@@ -109,11 +121,14 @@ def run_scene(name, robot, reachability_map, seeds, placements_counts):
         generations = curve.shape[1] - 1
         marks = sorted({0, min(10, generations), generations // 2, generations})
         rows.append({
-            'scene': name, 'm': m, 'discs': len(result.discs),
+            'scene': name, 'm': m, 'objective': objective, 'discs': len(result.discs),
             'favoured': len(result.favoured_poses),
             'candidates': result.stats['candidates'],
             'exact_optimum': round(optimum, 4), 'ilp_s': round(ilp_s, 2),
             'gap_pp_min': round(100 * (min(chosen) - optimum), 2),
+            'gap_pp_per_seed': [round(100 * (c - optimum), 2) for c in chosen],
+            'wall_s_per_seed': [round(w, 2) for w in walls],
+            'nominal_coverage_median': round(statistics.median(nominal), 4),
             'greedy': round(float(greedy), 4), 'random_best_of_1000': round(rnd, 4),
             'chosen_coverage_median': round(statistics.median(chosen), 4),
             'chosen_coverage_min': round(min(chosen), 4),
@@ -149,6 +164,7 @@ def main(argv=None):
     parser.add_argument('--scenes', nargs='+', default=list(SCENES))
     parser.add_argument('--placements', type=int, nargs='+', default=[2, 3, 4])
     parser.add_argument('--repeats', type=int, default=7, help='timed whole-plan runs')
+    parser.add_argument('--objective', default='robust', choices=('robust', 'nominal'))
     parser.add_argument('--json', type=Path,
                         default=Path(__file__).parent / 'results' / 'plan_quality.json')
     arguments = parser.parse_args(argv)
@@ -157,11 +173,21 @@ def main(argv=None):
     rows = []
     for name in arguments.scenes:
         rows.extend(run_scene(name, robot, reachability_map, arguments.seeds,
-                              arguments.placements))
+                              arguments.placements, arguments.objective))
+    whole = whole_washbasin_plan(robot, reachability_map, arguments.repeats) \
+        if arguments.repeats else None
+    arguments.json.parent.mkdir(parents=True, exist_ok=True)
+    arguments.json.write_text(json.dumps({'rows': rows, 'whole_washbasin_plan': whole},
+                                         indent=1))
+    print(f'wrote {arguments.json}', file=sys.stderr)
+
+
+def whole_washbasin_plan(robot, reachability_map, repeats: int) -> dict:
+    """Time the whole washbasin plan with the default options, ``repeats`` times."""
     scene = SCENES['washbasin']()
     options = scene_options(scene)
     walls, stage_times = [], []
-    for seed in range(arguments.repeats):
+    for seed in range(repeats):
         started = time.perf_counter()
         result = plan(scene.points, robot, reachability_map, options, seed=seed)
         walls.append(time.perf_counter() - started)
@@ -174,12 +200,9 @@ def main(argv=None):
              'environment_collision_lost_coverage':
                  result.stats.get('environment_collision_lost_coverage')}
     print(f'whole washbasin plan (m = 2..4, fine-tuning, IK): median '
-          f'{whole["wall_s_median"]:.2f} s over {arguments.repeats} runs; '
+          f'{whole["wall_s_median"]:.2f} s over {repeats} runs; '
           f'stages {whole["stage_s_median"]}')
-    arguments.json.parent.mkdir(parents=True, exist_ok=True)
-    arguments.json.write_text(json.dumps({'rows': rows, 'whole_washbasin_plan': whole},
-                                         indent=1))
-    print(f'wrote {arguments.json}', file=sys.stderr)
+    return whole
 
 
 if __name__ == '__main__':

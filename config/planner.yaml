@@ -60,6 +60,8 @@ planner_node:
       min_spacing_m: 0.1
       # greedy set-cover solutions in the first population [0 .. 100]
       greedy_seeds: 4
+      # processes the NSGA-II runs (one per placement count) share; the same fronts whatever the number [1 .. 64]
+      workers: 1
     refinement:
       # fine-tuning step in x and y [m] [0.001 .. 0.5]
       step_xy_m: 0.01
@@ -103,3 +105,12 @@ planner_node:
       occupancy_resolution_m: 0.02
       # lift height during the search [m]; -1 = automatic [-1.0 .. 10.0]
       search_lift_m: -1.0
+      # what the search maximises: robust coverage (a disc counts only if reached from the pose and every perturbed pose) or nominal coverage (at the exact pose) (robust | nominal)
+      objective: 'robust'
+    planning.robust:
+      # base position error a robustly covered disc must stay reachable under [m] (0 with yaw 0: nominal) [0.0 .. 0.5]
+      position_error_m: 0.02
+      # base yaw error of the perturbed poses [deg] [0.0 .. 30.0]
+      yaw_error_deg: 2.0
+      # perturbed poses on the error circle, every 360/n deg, turned by + and - the yaw error in turn [1 .. 16]
+      perturbed_poses: 4

@@ -18,7 +18,7 @@ import sys
 from bpo_ros.core.config import load_parameter_file, planner_options, reachability_map_path
 from bpo_ros.core.config import resolve_path
 from bpo_ros.core.errors import BpoError
-from bpo_ros.core.pipeline import plan, ROBUST_ERROR_DEG, ROBUST_ERROR_M
+from bpo_ros.core.pipeline import plan, PlannerOptions
 from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 from bpo_ros.core.surface import load_cloud
@@ -67,16 +67,17 @@ def plan_to_json(result) -> dict:
             'provenance': result.provenance, 'history': result.history}
 
 
-def print_summary(result, stream=sys.stdout):
+def print_summary(result, options: PlannerOptions = PlannerOptions(), stream=sys.stdout):
     p = result.plan
+    error = options.robust
     verified = 'n/a' if p.verified_coverage is None else f'{100 * p.verified_coverage:.1f} %'
     print(f'discs: {len(result.discs)}   favoured placements: {len(result.favoured_poses)} '
           f'(of {result.stats["candidates"]} candidates)   front: {len(result.front)} plans',
           file=stream)
     robust = 'n/a' if p.robust_coverage is None else f'{100 * p.robust_coverage:.1f} %'
     print(f'coverage {100 * p.coverage:.1f} % (IK-verified {verified}, robust to '
-          f'{100 * ROBUST_ERROR_M:.0f} cm / {ROBUST_ERROR_DEG:.0f} deg {robust})   '
-          f'time {p.time_s:.1f} s '
+          f'{100 * error.position_error_m:g} cm / {error.yaw_error_deg:g} deg {robust}; '
+          f'objective {options.objective})   time {p.time_s:.1f} s '
           f'(driving {p.driving_time_s:.1f} s)   manipulability {p.manipulability:.2f}',
           file=stream)
     print(f'{"#":>2} {"x m":>7} {"y m":>7} {"yaw deg":>8} {"lift m":>7} {"discs":>6} '
@@ -94,15 +95,17 @@ def export_problem(path: Path, result, robot, reachability_map):
     """
     Write the problem NSGA-II searched: favoured poses and lifts x discs, reachability.
 
-    The matrix is the search's own (environment check included when it was on), so the
-    exact optimum of the file bounds the plan's coverage before fine-tuning.
+    The matrix is the search's own (environment check included when it was on; robust
+    reachability with the robust objective), so the exact optimum of the file bounds the
+    objective's coverage of the plan before fine-tuning.
     """
     problem = result.problem
     lifts = np.full(len(problem.poses), result.stats['search_lift_m'])
     np.savez_compressed(path, favoured_poses=problem.poses, lift_m=lifts,
                         disc_centres=result.discs.centres, disc_normals=result.discs.normals,
                         disc_areas=problem.areas, reachable=problem.reachable,
-                        manipulability=problem.manipulability)
+                        manipulability=problem.manipulability,
+                        objective=np.array(result.stats.get('objective', 'nominal')))
 
 
 def plot_plan(path: Path, result, robot, cloud: np.ndarray):
@@ -166,7 +169,7 @@ def main(argv=None) -> int:
     except BpoError as error:
         print(f'plan: error: {error}', file=sys.stderr)
         return 2
-    print_summary(result)
+    print_summary(result, options)
     if arguments.json:
         arguments.json.write_text(json.dumps(plan_to_json(result), indent=1))
         print(f'wrote {arguments.json}')

@@ -13,8 +13,8 @@ from pathlib import Path
 from bpo_ros.core.coverage_path import CoveragePathOptions
 from bpo_ros.core.optimization import NsgaOptions
 from bpo_ros.core.parameters import Parameter, ParameterTable, resolve_path
-from bpo_ros.core.pipeline import PlannerOptions, SELECTION_POLICIES
-from bpo_ros.core.placements import PlacementOptions
+from bpo_ros.core.pipeline import OBJECTIVES, PlannerOptions, SELECTION_POLICIES
+from bpo_ros.core.placements import PlacementOptions, RobustOptions
 from bpo_ros.core.reachability_format import default_map_path
 from bpo_ros.core.refinement import RefinementOptions
 from bpo_ros.core.surface import SurfaceOptions
@@ -23,6 +23,7 @@ from bpo_ros.core.surface import SurfaceOptions
 # needs: the flat names, units, ranges and descriptions.
 _SURFACE, _PLACEMENTS, _NSGA = SurfaceOptions(), PlacementOptions(), NsgaOptions()
 _REFINEMENT, _COVERAGE, _PLANNER = RefinementOptions(), CoveragePathOptions(), PlannerOptions()
+_ROBUST = RobustOptions()
 
 
 PLANNER_PARAMETERS = ParameterTable('planner_node', (
@@ -81,6 +82,9 @@ PLANNER_PARAMETERS = ParameterTable('planner_node', (
               'least distance between two placements of a set [m]', 0.0, 10.0),
     Parameter('optimization.greedy_seeds', _NSGA.greedy_seeds,
               'greedy set-cover solutions in the first population', 0, 100),
+    Parameter('optimization.workers', _NSGA.workers,
+              'processes the NSGA-II runs (one per placement count) share; the same fronts '
+              'whatever the number', 1, 64),
     # Fine-tuning.
     Parameter('refinement.step_xy_m', _REFINEMENT.step_xy_m,
               'fine-tuning step in x and y [m]', 0.001, 0.5),
@@ -125,6 +129,18 @@ PLANNER_PARAMETERS = ParameterTable('planner_node', (
               'fixture voxel size [m]', 0.005, 0.2),
     Parameter('planning.search_lift_m', -1.0, 'lift height during the search [m]; '
               '-1 = automatic', -1.0, 10.0),
+    Parameter('planning.objective', _PLANNER.objective, 'what the search maximises: robust '
+              'coverage (a disc counts only if reached from the pose and every perturbed pose) '
+              'or nominal coverage (at the exact pose)', choices=OBJECTIVES),
+    # The placement error of robust coverage (reported under either objective).
+    Parameter('planning.robust.position_error_m', _ROBUST.position_error_m,
+              'base position error a robustly covered disc must stay reachable under [m] '
+              '(0 with yaw 0: nominal)', 0.0, 0.5),
+    Parameter('planning.robust.yaw_error_deg', _ROBUST.yaw_error_deg,
+              'base yaw error of the perturbed poses [deg]', 0.0, 30.0),
+    Parameter('planning.robust.perturbed_poses', _ROBUST.perturbed_poses,
+              'perturbed poses on the error circle, every 360/n deg, turned by + and - the '
+              'yaw error in turn', 1, 16),
 ), finite_lists=False, list_noun='numbers')
 
 
@@ -170,11 +186,14 @@ def planner_options(values: dict) -> PlannerOptions:
     planning = {name.split('.', 1)[1]: merged[name] for name in merged
                 if name.startswith('planning.')}
     lift = planning.pop('search_lift_m')
+    robust = RobustOptions(**{name.split('.', 1)[1]: planning.pop(name)
+                              for name in list(planning) if name.startswith('robust.')})
     coverage_path = CoveragePathOptions(**{name.split('.', 1)[1]: merged[name]
                                            for name in merged
                                            if name.startswith('coverage_path.')})
     return PlannerOptions(surface=surface, placements=placements, optimization=optimization,
                           refinement=refinement, search_lift_m=None if lift < 0 else lift,
+                          robust=robust,
                           coverage_path=coverage_path, **planning)
 
 

@@ -5,9 +5,15 @@ The whole plan: cloud -> discs -> favoured placements -> NSGA-II -> choice -> fi
 visiting order with their lift heights, the discs each one cleans (every covered disc
 exactly once) in tour order, the three objectives, the Pareto front, IK verification,
 per-stage timings and provenance (seed, map and robot hashes, options).
+
+The objective (``objective``): 'robust' (default) searches and fine-tunes on the discs each
+placement reaches from its pose and from poses off it by the placement error
+(:func:`~bpo_ros.core.placements.robust_reachable`); 'nominal' on the map's answer at the
+pose alone (the paper's). Either way the plan reports both: ``coverage`` (at the exact
+poses, what the plan assigns and IK verifies) and ``robust_coverage``.
 """
 
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, replace
 import math
 import time
 
@@ -17,9 +23,9 @@ from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.errors import ConfigurationError, InfeasibleRequestError, PlanningCancelled
 from bpo_ros.core.objectives import evaluate, PlacementProblem, TourCache
 from bpo_ros.core.optimization import nsga2_runs, NsgaOptions
-from bpo_ros.core.placements import favoured_placements, FloorFootprint, PlacementOptions
-from bpo_ros.core.placements import validate_keep_out
-from bpo_ros.core.refinement import refine, RefinementOptions
+from bpo_ros.core.placements import FloorFootprint, PlacementOptions, RobustOptions
+from bpo_ros.core.placements import search_problem, validate_keep_out
+from bpo_ros.core.refinement import refine_chosen, RefinementOptions
 from bpo_ros.core.surface import fit_slds, fixture_points as obstacle_points, SurfaceDiscs
 from bpo_ros.core.surface import SurfaceOptions
 from bpo_ros.core.trajectory import plan_sweep, TrajectoryOptions
@@ -28,11 +34,7 @@ import numpy as np
 import yaml
 
 SELECTION_POLICIES = ('max_coverage', 'min_time', 'knee')
-#: Base placement error a robustly covered disc must stay reachable under: the simulated
-#: localisation's sigma (x and y [m], yaw [deg]); the paper's robot lost 7-13 % path
-#: coverage to such errors.
-ROBUST_ERROR_M = 0.02
-ROBUST_ERROR_DEG = 2.0
+OBJECTIVES = ('robust', 'nominal')
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,10 @@ class PlannerOptions:
     #: Lift height during the search [m]; None = the level reaching most (candidate,
     #: disc) pairs. Fine-tuning then sets each placement's own lift.
     search_lift_m: float | None = None
+    #: What the search maximises: 'robust' coverage (reached under the placement error of
+    #: ``robust``) or 'nominal' coverage (at the exact pose).
+    objective: str = 'robust'
+    robust: RobustOptions = RobustOptions()
 
     def __post_init__(self):
         if not isinstance(self.min_placements, int) or not isinstance(self.max_placements, int) \
@@ -79,6 +85,9 @@ class PlannerOptions:
             raise ConfigurationError(
                 f'min_placements = {self.min_placements} > max_placements = '
                 f'{self.max_placements}')
+        if self.objective not in OBJECTIVES:
+            raise ConfigurationError(f'objective = {self.objective!r}; expected one of '
+                                     f'{", ".join(OBJECTIVES)}')
         if self.selection_policy not in SELECTION_POLICIES:
             raise ConfigurationError(
                 f'selection_policy = {self.selection_policy!r}; expected one of '
@@ -91,46 +100,9 @@ class PlannerOptions:
             raise ConfigurationError(
                 f'occupancy_resolution_m = {self.occupancy_resolution_m!r}; expected > 0')
 
-    @classmethod
-    def from_mapping(cls, values: dict, source: str = 'options') -> 'PlannerOptions':
-        """Build options from nested mappings (the YAML's layout); unknown keys refused."""
-        sections = {'surface': SurfaceOptions, 'placements': PlacementOptions,
-                    'optimization': NsgaOptions, 'refinement': RefinementOptions,
-                    'coverage_path': CoveragePathOptions}
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ConfigurationError(f'{source}: unknown planner option(s) {unknown}; '
-                                     f'known: {sorted(known)}')
-        arguments = {}
-        for name, value in values.items():
-            if name in sections:
-                section = sections[name]
-                if not isinstance(value, dict):
-                    raise ConfigurationError(f'{source}: {name} must be a mapping, got {value!r}')
-                allowed = {f.name for f in fields(section)}
-                bad = sorted(set(value) - allowed)
-                if bad:
-                    raise ConfigurationError(f'{source}: unknown {name} option(s) {bad}; '
-                                             f'known: {sorted(allowed)}')
-                arguments[name] = section(**{k: _tuples(v) for k, v in value.items()})
-            else:
-                arguments[name] = value
-        try:
-            return cls(**arguments)
-        except TypeError as error:
-            raise ConfigurationError(f'{source}: {error}') from None
-
     def to_mapping(self) -> dict:
         """Plain nested mapping (for YAML provenance)."""
         return _plain(asdict(self))
-
-
-def _tuples(value):
-    """YAML lists -> tuples, so options stay hashable and frozen."""
-    if isinstance(value, list):
-        return tuple(_tuples(v) for v in value)
-    return value
 
 
 def _plain(value):
@@ -176,8 +148,9 @@ class Plan:
     manipulability: float
     uncovered: np.ndarray
     unverified: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    #: Share of the area some placement reaches from each of its perturbed poses
-    #: (:func:`robust_reachability`); None when not computed (front members).
+    #: Share of the area some placement reaches from its pose and each perturbed pose
+    #: (:func:`~bpo_ros.core.placements.robust_reachable`); None when not computed (front
+    #: members of the nominal objective).
     robust_coverage: float | None = None
 
 
@@ -194,7 +167,8 @@ class PlanningResult:
     provenance: dict
     history: dict
     #: The problem NSGA-II searched: favoured poses (at ``stats['search_lift_m']``) x discs,
-    #: reachability with every check the plan is judged by (``--export-problem`` writes it).
+    #: reachability with every check the plan is judged by, robust with the robust
+    #: objective (``--export-problem`` writes it).
     problem: PlacementProblem | None = None
 
     def summary(self) -> dict:
@@ -234,9 +208,15 @@ def _non_dominated(values: np.ndarray) -> np.ndarray:
     return ~dominated
 
 
-def select(front: list[Plan], policy: str, target_coverage: float) -> int:
-    """Index of the front member a policy chooses."""
-    coverage = np.array([p.coverage for p in front])
+def searched_coverage(plan: Plan, objective: str = 'nominal') -> float:
+    """Return the coverage the objective maximises: robust or nominal."""
+    return plan.robust_coverage if objective == 'robust' else plan.coverage
+
+
+def select(front: list[Plan], policy: str, target_coverage: float,
+           objective: str = 'nominal') -> int:
+    """Index of the front member a policy chooses (by the objective's coverage)."""
+    coverage = np.array([searched_coverage(p, objective) for p in front])
     time_s = np.array([p.time_s for p in front])
     if policy == 'min_time':
         eligible = np.flatnonzero(coverage >= target_coverage - 1e-9)
@@ -254,16 +234,26 @@ def select(front: list[Plan], policy: str, target_coverage: float) -> int:
 
 
 def _plan_of_set(problem: PlacementProblem, tours: TourCache, genes: np.ndarray,
-                 lifts: np.ndarray) -> tuple[Plan, list[int]]:
+                 lifts: np.ndarray, nominal: np.ndarray | None = None) -> tuple[Plan, list[int]]:
     """
     Objectives with real tours for one set (genes index ``problem``'s rows).
 
+    :param nominal: with the robust objective, the map's answer at the exact poses
+        (``problem.reachable`` is then the robust one): each disc goes to the nearest
+        placement that reaches it robustly, a disc none does to the nearest that reaches
+        it at its exact pose; ``coverage`` counts both, ``robust_coverage`` the first.
     :returns: the plan, and the problem row of each of its placements (placements that
         clean no disc are left out).
     """
     ordered = evaluate(problem, genes[None]).visiting_order[0]
     evaluation = evaluate(problem, ordered[None])
     owner = evaluation.owner[0]
+    if nominal is not None:
+        active = ordered >= 0
+        reach = nominal[np.where(active, ordered, 0)] & active[:, None]
+        nearest = np.argmin(np.where(reach, problem.mount_gaps[np.where(active, ordered, 0)],
+                                     np.inf), axis=0)
+        owner = np.where((owner < 0) & reach.any(axis=0), nearest, owner)
     placements, rows = [], []
     for placement in tours.placement_tours(ordered, owner):
         if not len(placement.disc_indices):
@@ -278,39 +268,86 @@ def _plan_of_set(problem: PlacementProblem, tours: TourCache, genes: np.ndarray,
     driving = float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()) / \
         problem.base_speed_mps if len(positions) > 1 else 0.0
     cleaning = sum(p.cleaning_time_s for p in placements)
-    return Plan(placements=placements, coverage=float(evaluation.coverage[0]),
-                verified_coverage=None, time_s=cleaning + driving, driving_time_s=driving,
-                manipulability=float(evaluation.manipulability[0]),
-                uncovered=np.flatnonzero(owner < 0)), rows
+    if nominal is None:
+        coverage, robust = float(evaluation.coverage[0]), None
+        manipulability = float(evaluation.manipulability[0])
+    else:
+        coverage = float(problem.areas[owner >= 0].sum() / problem.total_area)
+        robust = float(evaluation.coverage[0])
+        manipulability = float(sum(p.manipulability for p in placements))
+    return Plan(placements=placements, coverage=coverage, verified_coverage=None,
+                time_s=cleaning + driving, driving_time_s=driving,
+                manipulability=manipulability, uncovered=np.flatnonzero(owner < 0),
+                robust_coverage=robust), rows
 
 
-def robust_reachability(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarray,
-                        occupancy=None, error_m: float = ROBUST_ERROR_M,
-                        error_deg: float = ROBUST_ERROR_DEG) -> np.ndarray:
+def _front(problem: PlacementProblem, sets: np.ndarray, lifts: np.ndarray, nominal,
+           objective: str) -> list[Plan]:
+    """Make the sets' plans with real tours; keep the non-dominated, fastest first."""
+    tours = TourCache(problem)
+    front = [_plan_of_set(problem, tours, genes, lifts, nominal)[0] for genes in sets]
+    values = np.array([[searched_coverage(p, objective), p.time_s, p.manipulability]
+                       for p in front])
+    front = [p for p, k in zip(front, _non_dominated(values)) if k]
+    front.sort(key=lambda p: p.time_s)
+    return front
+
+
+def _final_plan(problem: PlacementProblem, refined, objective: str) -> tuple[Plan, list[int]]:
+    """Make the fine-tuned set's plan: partition, polished tours, both coverages."""
+    robust = objective == 'robust'
+    final_problem = replace(problem, poses=refined.poses,
+                            reachable=refined.robust_reachable if robust else refined.reachable,
+                            manipulability=refined.manipulability)
+    final, rows = _plan_of_set(final_problem, TourCache(final_problem, polish=True),
+                               np.arange(len(refined.poses)), refined.lifts_m,
+                               refined.reachable if robust else None)
+    reached = refined.robust_reachable[rows].any(axis=0)
+    final.robust_coverage = float(problem.areas[reached].sum() / problem.total_area)
+    return final, rows
+
+
+def _time_sweeps(final: Plan, rows, refined, robot, reachability_map, discs,
+                 options: PlannerOptions, trajectories: bool) -> None:
     """
-    (k, M) bool: the discs each placement reaches from its pose and six perturbed ones.
+    Time each placement by the path the execution will sweep, not the search's tour.
 
-    The perturbed poses are the pose moved by ``error_m`` forwards, backwards and to either
-    side (in the base frame) and turned by ``error_deg`` either way: a disc counts only if
-    the map (with ``occupancy``, when given) reaches it from all seven.
+    Raster passes with lifted transfers (the coverage path's model); with
+    ``trajectories``, by the IK trajectory of that path (TOPP-RA within joint limits).
     """
-    poses = np.asarray(poses, dtype=float)
-    yaw = math.radians(error_deg)
-    offsets = np.array([[0.0, 0.0, 0.0], [error_m, 0.0, 0.0], [-error_m, 0.0, 0.0],
-                        [0.0, error_m, 0.0], [0.0, -error_m, 0.0], [0.0, 0.0, yaw],
-                        [0.0, 0.0, -yaw]])
-    cos, sin = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
-    perturbed = np.stack([poses[:, None, 0] + cos * offsets[:, 0] - sin * offsets[:, 1],
-                          poses[:, None, 1] + sin * offsets[:, 0] + cos * offsets[:, 1],
-                          poses[:, None, 2] + offsets[:, 2]], axis=-1).reshape(-1, 3)
-    answer = reachability_map.query(robot, perturbed, discs.centres, discs.normals,
-                                    lift_heights_m=np.repeat(lifts_m, len(offsets)),
-                                    occupancy=occupancy)
-    return answer.reachable.reshape(len(poses), len(offsets), -1).all(axis=1)
+    radius = float(discs.radii.max())
+    for placement in final.placements:
+        path = plan_coverage_path(discs.centres, discs.normals, radius,
+                                  placement.disc_indices, options.coverage_path)
+        placement.path_length_m = path.contact_length_m
+        placement.cleaning_time_s = cleaning_time_s(path, robot.arm_cartesian_speed_mps,
+                                                    options.coverage_path)
+    if trajectories:
+        trajectory_options = TrajectoryOptions(
+            cartesian_speed_mps=robot.arm_cartesian_speed_mps)
+        for placement, row in zip(final.placements, rows):
+            sweep = plan_sweep(robot, reachability_map, discs.centres, discs.normals, radius,
+                               refined.poses[row], float(refined.lifts_m[row]),
+                               placement.disc_indices, options.coverage_path,
+                               trajectory_options)
+            if sweep is not None:
+                trajectory = sweep.trajectory
+                placement.cleaning_time_s = trajectory.cleaning_end_s - \
+                    trajectory.cleaning_start_s
+    final.time_s = sum(p.cleaning_time_s for p in final.placements) + final.driving_time_s
 
 
-def _covered_area(refined, discs) -> float:
-    return float(discs.areas[refined.reachable.any(axis=0)].sum())
+def _verify(final: Plan, rows, refined, robot, reachability_map, discs) -> None:
+    """Confirm each placement's discs with IK: verified coverage, unverified discs."""
+    verified, solutions = verify_assignment(
+        robot, reachability_map, discs, refined.poses[rows], refined.lifts_m[rows],
+        [p.disc_indices for p in final.placements], refined.config_index[rows],
+        refined.first_joint_rad[rows], reachability_map.cone_deg)
+    for placement, joints in zip(final.placements, solutions):
+        placement.joint_solutions = joints
+    covered = np.setdiff1d(np.arange(len(discs)), final.uncovered)
+    final.verified_coverage = float(discs.areas[verified].sum() / discs.areas.sum())
+    final.unverified = covered[~verified[covered]]
 
 
 def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = PlannerOptions(),
@@ -342,35 +379,26 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
             progress(name, {})
 
     keep_out = validate_keep_out(keep_out)
+    robust = options.objective == 'robust'
     enter('surface_discs')
     discs = fit_slds(points, options.surface)
     fixture_points = obstacle_points(points, options.surface)
-    stats['discs'] = len(discs)
+    stats['discs'], stats['objective'] = len(discs), options.objective
     enter('favoured_placements')
-
-    placement_options = options.placements
-    fixture = FloorFootprint(fixture_points, placement_options.footprint_resolution_m,
-                             placement_options.clearance_m)
+    fixture = FloorFootprint(fixture_points, options.placements.footprint_resolution_m,
+                             options.placements.clearance_m)
     # The search works on the matrix the plan is judged by, so fine-tuning refines rather
     # than repairs and the exported problem's optimum bounds the answer.
     occupancy = Occupancy(fixture_points, options.occupancy_resolution_m) \
         if options.environment_collision else None
-    favoured, answer = favoured_placements(robot, reachability_map, discs, fixture_points,
-                                           placement_options, keep_out,
-                                           lift_m=options.search_lift_m, occupancy=occupancy,
-                                           fixture=fixture)
-    lift = favoured.stats['search_lift_m']
+    problem, favoured, answer = search_problem(
+        robot, reachability_map, discs, fixture_points, options.placements, keep_out,
+        options.search_lift_m, occupancy, fixture, options.robust if robust else None)
     stats.update(favoured.stats)
-
     if options.min_placements > len(favoured):
         raise InfeasibleRequestError(
             f'min_placements = {options.min_placements} but only {len(favoured)} favoured '
             'placements exist')
-    problem = PlacementProblem(
-        poses=favoured.poses, reachable=answer.reachable, manipulability=answer.manipulability,
-        centres=discs.centres, areas=discs.areas, pitch_m=discs.pitch_m,
-        arm_speed_mps=robot.arm_cartesian_speed_mps, base_speed_mps=robot.base_speed_mps,
-        mount_offset_m=tuple(robot.base_T_mount_at_zero_lift[:2, 3]))
     enter('optimization')
     runs = list(range(options.min_placements, min(options.max_placements, len(favoured)) + 1))
     all_sets, history = [], {}
@@ -391,75 +419,29 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
         padded[:, :m] = result.front
         all_sets.append(padded)
     enter('tours')
-
     sets = np.unique(np.sort(np.vstack(all_sets), axis=1), axis=0)
-    tours = TourCache(problem)
-    lifts = np.full(len(favoured), lift)
-    front = [_plan_of_set(problem, tours, genes, lifts)[0] for genes in sets]
-    values = np.array([[p.coverage, p.time_s, p.manipulability] for p in front])
-    keep = _non_dominated(values)
-    front = [p for p, k in zip(front, keep) if k]
-    front.sort(key=lambda p: p.time_s)
-    chosen = front[select(front, options.selection_policy, options.target_coverage)]
+    lifts = np.full(len(favoured), favoured.stats['search_lift_m'])
+    front = _front(problem, sets, lifts, answer.reachable if robust else None, options.objective)
+    chosen = front[select(front, options.selection_policy, options.target_coverage,
+                          options.objective)]
     stats['front_size'] = len(front)
     enter('fine_tuning' if options.fine_tune else 'final_check')
-
-    refined = refine(robot, reachability_map, discs,
-                     np.array([p.pose for p in chosen.placements]),
-                     np.array([p.lift_m for p in chosen.placements]), fixture, keep_out,
-                     problem, options.refinement, occupancy=occupancy,
-                     fine_tune=options.fine_tune)
-    if occupancy is not None:
-        # What the check takes from the chosen placements: the map's answer without it.
-        unchecked = reachability_map.query(robot, refined.poses, discs.centres, discs.normals,
-                                           lift_heights_m=refined.lifts_m)
-        lost = float(discs.areas[unchecked.reachable.any(axis=0)].sum()) - \
-            _covered_area(refined, discs)
-        stats['environment_collision_lost_coverage'] = lost / float(discs.areas.sum())
+    refined = refine_chosen(robot, reachability_map, discs,
+                            np.array([p.pose for p in chosen.placements]),
+                            np.array([p.lift_m for p in chosen.placements]), fixture, keep_out,
+                            problem, options.refinement, options.robust, robust,
+                            occupancy=occupancy, fine_tune=options.fine_tune)
+    if refined.environment_lost_coverage is not None:
+        stats['environment_collision_lost_coverage'] = refined.environment_lost_coverage
     stats['fine_tuning_moves'] = refined.moves
-    final_problem = replace(problem, poses=refined.poses, reachable=refined.reachable,
-                            manipulability=refined.manipulability)
-    final, rows = _plan_of_set(final_problem, TourCache(final_problem, polish=True),
-                               np.arange(len(refined.poses)), refined.lifts_m)
-    robust = robust_reachability(robot, reachability_map, discs, refined.poses[rows],
-                                 refined.lifts_m[rows], occupancy).any(axis=0)
-    final.robust_coverage = float(discs.areas[robust].sum() / discs.areas.sum())
-    # The chosen plan is timed by the path the execution will sweep (raster passes with
-    # lifted transfers), not by the search's tour through the disc centres.
-    for placement in final.placements:
-        path = plan_coverage_path(discs.centres, discs.normals, float(discs.radii.max()),
-                                  placement.disc_indices, options.coverage_path)
-        placement.path_length_m = path.contact_length_m
-        placement.cleaning_time_s = cleaning_time_s(path, robot.arm_cartesian_speed_mps,
-                                                    options.coverage_path)
-
+    final, rows = _final_plan(problem, refined, options.objective)
     if options.time_with_trajectories:
         enter('sweep_timing')
-        trajectory_options = TrajectoryOptions(
-            cartesian_speed_mps=robot.arm_cartesian_speed_mps)
-        for placement, row in zip(final.placements, rows):
-            sweep = plan_sweep(robot, reachability_map, discs.centres, discs.normals,
-                               float(discs.radii.max()), refined.poses[row],
-                               float(refined.lifts_m[row]), placement.disc_indices,
-                               options.coverage_path, trajectory_options)
-            if sweep is not None:
-                trajectory = sweep.trajectory
-                placement.cleaning_time_s = trajectory.cleaning_end_s - \
-                    trajectory.cleaning_start_s
-    final.time_s = sum(p.cleaning_time_s for p in final.placements) + final.driving_time_s
-
+    _time_sweeps(final, rows, refined, robot, reachability_map, discs, options,
+                 options.time_with_trajectories)
     if options.verify_with_ik:
         enter('ik_verification')
-        verified, solutions = verify_assignment(
-            robot, reachability_map, discs, refined.poses[rows], refined.lifts_m[rows],
-            [p.disc_indices for p in final.placements], refined.config_index[rows],
-            refined.first_joint_rad[rows], reachability_map.cone_deg)
-        for placement, joints in zip(final.placements, solutions):
-            placement.joint_solutions = joints
-        covered = np.setdiff1d(np.arange(len(discs)), final.uncovered)
-        final.verified_coverage = float(discs.areas[verified].sum() / discs.areas.sum())
-        final.unverified = covered[~verified[covered]]
-
+        _verify(final, rows, refined, robot, reachability_map, discs)
     enter(None)
     timings['total'] = time.perf_counter() - started
     provenance = {

@@ -6,6 +6,10 @@ footprint stays clear of the fixture's floor footprint (the cloud projected on t
 floor, grown by a clearance) and of keep-out polygons, and from which the arm reaches at
 least one disc. Footprints are polygons in the floor plane; the fixture's footprint is a
 raster at ``footprint_resolution_m``, keep-out polygons are tested exactly.
+
+Robust reachability (beyond the paper): a disc counts as reached from a placement only if
+the map reaches it from the placement's pose and from a handful of poses off it by the
+expected localisation error (:class:`RobustOptions`, :func:`robust_reachable`).
 """
 
 from dataclasses import dataclass, field, replace
@@ -13,6 +17,7 @@ import math
 
 from bpo_ros.core.errors import check_number, CloudError, ConfigurationError, InputError
 from bpo_ros.core.errors import NoFavouredPlacementError
+from bpo_ros.core.objectives import PlacementProblem
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
@@ -70,6 +75,89 @@ class PlacementOptions:
 
 
 @dataclass(frozen=True)
+class RobustOptions:
+    """The base placement error a robustly reached disc must stay reachable under."""
+
+    #: Position error [m] and yaw error [deg]: the simulated localisation's sigma (the
+    #: paper's real robot lost 7-13 % path coverage to such errors); 0 and 0: nominal.
+    position_error_m: float = 0.02
+    yaw_error_deg: float = 2.0
+    #: Perturbed poses: on the circle of ``position_error_m`` about the pose, every
+    #: 360 / n degrees from the base's x axis, turned by +yaw_error_deg and -yaw_error_deg
+    #: in turn (a yaw error moves the arm mount and the arm against the fixture).
+    perturbed_poses: int = 4
+
+    def __post_init__(self):
+        check_number('position_error_m', self.position_error_m, 0.0, 0.5,
+                     prefix='planning.robust.')
+        check_number('yaw_error_deg', self.yaw_error_deg, 0.0, 30.0, prefix='planning.robust.')
+        check_number('perturbed_poses', self.perturbed_poses, 1, 16, whole=True,
+                     prefix='planning.robust.')
+
+    def offsets(self) -> np.ndarray:
+        """(k, 3) base-frame offsets of the perturbed poses: dx [m], dy [m], dyaw [rad]."""
+        count = self.perturbed_poses
+        direction = 2.0 * math.pi * np.arange(count) / count
+        turn = np.where(np.arange(count) % 2 == 0, 1.0, -1.0) * math.radians(self.yaw_error_deg)
+        return np.column_stack([self.position_error_m * np.cos(direction),
+                                self.position_error_m * np.sin(direction), turn])
+
+
+#: Placements per map query of :func:`robust_reachable`: blocks of placements with like
+#: disc sets keep each query's (pose, disc) pairs near the ones the nominal answer reaches
+#: (blocks of 32: about twice those pairs, against four times for all discs at once on
+#: the washbasin) and its arrays in cache.
+_ROBUST_BLOCK = 32
+
+
+def perturbed_poses(poses: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Poses (N, 3) moved by base-frame offsets (k, 3): (N, k, 3) in the world."""
+    cos_y, sin_y = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    return np.stack([poses[:, None, 0] + cos_y * offsets[:, 0] - sin_y * offsets[:, 1],
+                     poses[:, None, 1] + sin_y * offsets[:, 0] + cos_y * offsets[:, 1],
+                     poses[:, None, 2] + offsets[:, 2]], axis=-1)
+
+
+def robust_reachable(robot, reachability_map, discs, poses: np.ndarray, lifts_m,
+                     nominal: np.ndarray, options: RobustOptions, occupancy=None) -> np.ndarray:
+    """
+    (N, M) bool: the discs each placement reaches from its pose and every perturbed pose.
+
+    :param lifts_m: lift height per placement (N,) or one for all [m].
+    :param nominal: (N, M) the map's answer at the poses themselves (same lifts and
+        ``occupancy``); a pair it refuses is not asked again.
+    :param options: the error and the perturbed poses (:meth:`RobustOptions.offsets`).
+    :param occupancy: the fixture's voxels (the environment check), or None.
+    """
+    robust = np.array(nominal, dtype=bool)
+    offsets = options.offsets()
+    if not options.position_error_m and not options.yaw_error_deg:
+        return robust
+    poses = np.asarray(poses, dtype=float)
+    lifts = np.broadcast_to(np.asarray(lifts_m, dtype=float), (len(poses),))
+    rows = np.flatnonzero(robust.any(axis=1))
+    if not len(rows):
+        return robust
+    # Blocks of like disc sets: one yaw, the reached discs' mean centre close (10 cm bins).
+    counts = robust[rows].sum(axis=1)[:, None]
+    centre = (robust[rows] @ discs.centres[:, :2]) / counts
+    rows = rows[np.lexsort((centre[:, 1], np.round(centre[:, 0], 1),
+                            np.round(poses[rows, 2], 3)))]
+    # At most a few million pairs per query, however many discs (its arrays' memory).
+    size = int(max(1, min(_ROBUST_BLOCK, 4_000_000 // (len(offsets) * robust.shape[1]))))
+    for start in range(0, len(rows), size):
+        block = rows[start:start + size]
+        columns = np.flatnonzero(robust[block].any(axis=0))
+        answer = reachability_map.query(
+            robot, perturbed_poses(poses[block], offsets).reshape(-1, 3),
+            discs.centres[columns], discs.normals[columns],
+            lift_heights_m=np.repeat(lifts[block], len(offsets)), occupancy=occupancy)
+        kept = answer.reachable.reshape(len(block), len(offsets), -1).all(axis=1)
+        robust[np.ix_(block, columns)] &= kept
+    return robust
+
+
+@dataclass(frozen=True)
 class FavouredPlacements:
     """The favoured base placements and how they were chosen."""
 
@@ -77,6 +165,9 @@ class FavouredPlacements:
     poses: np.ndarray
     #: Counts per filter step: candidates, collision-free, favoured.
     stats: dict = field(default_factory=dict)
+    #: (F, M) bool: the discs each reaches robustly (:func:`robust_reachable`); None when
+    #: not asked for.
+    robust_reachable: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.poses)
@@ -359,7 +450,8 @@ def default_region(fixture_points: np.ndarray, reach_m: float) -> tuple:
 def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarray,
                         options: PlacementOptions = PlacementOptions(), keep_out=(),
                         lift_m: float | None = None, occupancy=None,
-                        fixture: FloorFootprint | None = None):
+                        fixture: FloorFootprint | None = None,
+                        robust: RobustOptions | None = None):
     """
     Filter the candidate grid to the favoured placements and query the map for them.
 
@@ -371,7 +463,10 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
     :param occupancy: the fixture's voxels the arm must keep out of, in the query and the
         lift choice (:class:`~bpo_ros.core.environment.Occupancy`), or None.
     :param fixture: the fixture's floor footprint, if the caller has it already.
-    :returns: the favoured placements and the map's answer for them x the discs.
+    :param robust: the placement error: a favoured placement then reaches some disc from
+        its pose and every perturbed pose, and ``robust_reachable`` holds which.
+    :returns: the favoured placements and the map's answer for them x the discs (at the
+        poses themselves).
     :raises InputError: no favoured placement (the fixture is out of reach or the region
         too small); the message gives the counts of each step.
     """
@@ -409,14 +504,51 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
         useful = result.reachable.any(axis=1)
     else:
         result, useful = None, np.zeros(0, dtype=bool)
+    stats['favoured_nominal'] = int(useful.sum())
+    robust_rows = None
+    if robust is not None and useful.any():
+        robust_rows = np.zeros_like(result.reachable)
+        robust_rows[useful] = robust_reachable(robot, reachability_map, discs, kept[useful],
+                                               lift_m, result.reachable[useful], robust,
+                                               occupancy)
+        useful = robust_rows.any(axis=1)
     stats['favoured'] = int(useful.sum())
     if not useful.any():
         raise NoFavouredPlacementError(
             f'no favoured base placement: {stats["candidates"]} candidates in region '
             f'{stats["region"]}, {stats["collision_free"]} collision-free, {stats["near"]} '
-            'within reach, none reaches a disc (fixture out of reach or region too small)')
-    favoured = FavouredPlacements(poses=kept[useful], stats=stats)
+            f'within reach, {stats["favoured_nominal"]} reach a disc at the exact pose, '
+            f'none{" under the placement error" if robust is not None else ""} (fixture out '
+            'of reach or region too small)')
+    favoured = FavouredPlacements(
+        poses=kept[useful], stats=stats,
+        robust_reachable=None if robust_rows is None else robust_rows[useful])
     return favoured, _select_rows(result, useful)
+
+
+def search_problem(robot, reachability_map, discs, fixture_points: np.ndarray,
+                   options: PlacementOptions, keep_out, lift_m: float | None, occupancy,
+                   fixture: FloorFootprint, robust: RobustOptions | None):
+    """
+    Screen the favoured placements and make the matrix the search runs on.
+
+    The arguments are :func:`favoured_placements`'s.
+
+    :returns: the problem (robust reachability when ``robust`` is given, else the map's
+        answer; manipulability at the exact poses), the favoured placements, and the map's
+        answer at their exact poses.
+    """
+    favoured, answer = favoured_placements(robot, reachability_map, discs, fixture_points,
+                                           options, keep_out, lift_m=lift_m,
+                                           occupancy=occupancy, fixture=fixture, robust=robust)
+    problem = PlacementProblem(
+        poses=favoured.poses,
+        reachable=answer.reachable if robust is None else favoured.robust_reachable,
+        manipulability=answer.manipulability, centres=discs.centres, areas=discs.areas,
+        pitch_m=discs.pitch_m, arm_speed_mps=robot.arm_cartesian_speed_mps,
+        base_speed_mps=robot.base_speed_mps,
+        mount_offset_m=tuple(robot.base_T_mount_at_zero_lift[:2, 3]))
+    return problem, favoured, answer
 
 
 def _busiest_lift(robot, reachability_map, discs, candidates: np.ndarray,

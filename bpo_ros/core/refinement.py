@@ -6,6 +6,11 @@ Each placement in turn moves on a finer grid than the candidates' (``step_xy_m``
 it raises the set's coverage, or keeps it and lowers the (estimated) time. The robot's
 footprint never enters the fixture's footprint or a keep-out polygon. Repeats until no
 placement moves or ``max_rounds`` is reached.
+
+With the robust objective the set is scored on what each placement reaches robustly
+(:func:`~bpo_ros.core.placements.robust_reachable`), the matrix the search ran on.
+:func:`refine_chosen` fine-tunes the chosen plan and adds what the final answer reports:
+the robust rows and the share the environment check takes.
 """
 
 from dataclasses import dataclass
@@ -13,7 +18,7 @@ import math
 
 from bpo_ros.core.errors import check_number
 from bpo_ros.core.objectives import evaluate, PlacementProblem
-from bpo_ros.core.placements import collision_free
+from bpo_ros.core.placements import collision_free, robust_reachable, RobustOptions
 import numpy as np
 
 
@@ -47,6 +52,11 @@ class RefinedSet:
     config_index: np.ndarray    # (k, M)
     first_joint_rad: np.ndarray  # (k, M)
     moves: int = 0
+    #: (k, M) bool: reached from each pose and its perturbed poses; None: not computed.
+    robust_reachable: np.ndarray | None = None
+    #: Share of the surface the environment check takes from the placements (the map's
+    #: answer without it, less with it); None: no check.
+    environment_lost_coverage: float | None = None
 
 
 def _better(candidate: tuple[float, float], current: tuple[float, float]) -> bool:
@@ -92,12 +102,14 @@ def _neighbours(pose, lift, stage, robot, options):
 
 def refine(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarray,
            fixture, keep_out, problem: PlacementProblem, options: RefinementOptions,
-           occupancy=None, fine_tune: bool = True) -> RefinedSet:
+           occupancy=None, fine_tune: bool = True,
+           robust: RobustOptions | None = None) -> RefinedSet:
     """
     Fine-tune a set of placements; with ``fine_tune`` False only query them.
 
     :param problem: gives the speeds and disc data for the objectives.
     :param fixture: the :class:`~bpo_ros.core.placements.FloorFootprint` to keep clear of.
+    :param robust: score on robust reachability (the robust objective); None: nominal.
     """
     poses = np.array(poses, dtype=float)
     lifts = np.array(lifts_m, dtype=float)
@@ -107,8 +119,14 @@ def refine(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarra
         return reachability_map.query(robot, candidate_poses, discs.centres, discs.normals,
                                       lift_heights_m=candidate_lifts, occupancy=occupancy)
 
+    def robust_rows(candidate_poses, candidate_lifts, nominal):
+        return robust_reachable(robot, reachability_map, discs, candidate_poses,
+                                candidate_lifts, nominal, robust, occupancy)
+
     current = query(poses, lifts)
     rows = {name: getattr(current, name).copy() for name in names}
+    rows['searched'] = rows['reachable'] if robust is None else \
+        robust_rows(poses, lifts, rows['reachable'])
     moves = 0
     for _ in range(options.max_rounds if fine_tune else 0):
         moved = False
@@ -121,22 +139,66 @@ def refine(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarra
                 if not len(candidates):
                     continue
                 result = query(candidates, candidate_lifts)
-                coverage, time_s = _scores_replacing(
-                    problem, poses, rows['reachable'], rows['manipulability'], slot,
-                    candidates, result.reachable, result.manipulability)
                 now_coverage, now_time = _scores_replacing(
-                    problem, poses, rows['reachable'], rows['manipulability'], slot,
-                    poses[slot:slot + 1], rows['reachable'][slot:slot + 1],
+                    problem, poses, rows['searched'], rows['manipulability'], slot,
+                    poses[slot:slot + 1], rows['searched'][slot:slot + 1],
                     rows['manipulability'][slot:slot + 1])
+                searched = result.reachable
+                if robust is not None:
+                    # Robust rows are subsets of the nominal ones: a candidate whose set
+                    # falls short of the current coverage even nominally cannot win.
+                    bound, _ = _scores_replacing(
+                        problem, poses, rows['searched'], rows['manipulability'], slot,
+                        candidates, result.reachable, result.manipulability)
+                    hopeful = bound >= now_coverage[0] - 1e-6
+                    searched = np.zeros_like(result.reachable)
+                    searched[hopeful] = robust_rows(candidates[hopeful],
+                                                    candidate_lifts[hopeful],
+                                                    result.reachable[hopeful])
+                coverage, time_s = _scores_replacing(
+                    problem, poses, rows['searched'], rows['manipulability'], slot,
+                    candidates, searched, result.manipulability)
                 best = int(np.lexsort((time_s, -np.round(coverage, 6)))[0])
                 if _better((coverage[best], time_s[best]), (now_coverage[0], now_time[0])):
                     poses[slot], lifts[slot] = candidates[best], candidate_lifts[best]
                     for name in names:
                         rows[name][slot] = getattr(result, name)[best]
+                    rows['searched'][slot] = searched[best]
                     moves += 1
                     moved = True
         if not moved:
             break
     return RefinedSet(poses=poses, lifts_m=lifts, reachable=rows['reachable'],
                       manipulability=rows['manipulability'], config_index=rows['config_index'],
-                      first_joint_rad=rows['first_joint_rad'], moves=moves)
+                      first_joint_rad=rows['first_joint_rad'], moves=moves,
+                      robust_reachable=None if robust is None else rows['searched'])
+
+
+def refine_chosen(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarray,
+                  fixture, keep_out, problem: PlacementProblem, options: RefinementOptions,
+                  robust: RobustOptions, robust_objective: bool, occupancy=None,
+                  fine_tune: bool = True) -> RefinedSet:
+    """
+    Fine-tune the chosen placements on the searched matrix; add what the plan reports.
+
+    The search and fine-tuning score the robust rows when ``robust_objective`` is set and
+    the nominal ones otherwise; either way the result carries both, and with
+    ``occupancy`` the share of the surface the environment check takes from the
+    placements (the map's answer without the check, less with it).
+
+    :param robust: the placement error of the robust rows.
+    """
+    refined = refine(robot, reachability_map, discs, poses, lifts_m, fixture, keep_out,
+                     problem, options, occupancy=occupancy, fine_tune=fine_tune,
+                     robust=robust if robust_objective else None)
+    if refined.robust_reachable is None:
+        refined.robust_reachable = robust_reachable(
+            robot, reachability_map, discs, refined.poses, refined.lifts_m, refined.reachable,
+            robust, occupancy)
+    if occupancy is not None:
+        unchecked = reachability_map.query(robot, refined.poses, discs.centres, discs.normals,
+                                           lift_heights_m=refined.lifts_m)
+        lost = discs.areas[unchecked.reachable.any(axis=0)].sum() - \
+            discs.areas[refined.reachable.any(axis=0)].sum()
+        refined.environment_lost_coverage = float(lost / discs.areas.sum())
+    return refined

@@ -1,6 +1,7 @@
 """The whole plan on a small scene, end to end; fine-tuning; the parameter table."""
 
 from dataclasses import replace
+import math
 from pathlib import Path
 
 from bpo_ros.core.config import load_parameter_file, planner_options
@@ -89,10 +90,12 @@ def test_keep_out_polygons_are_respected(reference_robot, coarse_map):
 
 
 def test_fine_tuning_does_not_lower_coverage(reference_robot, coarse_map):
+    # The coverage fine-tuning raises is the objective's: robust by default.
     rough = plan(small_table(), reference_robot, coarse_map,
                  PlannerOptions(**{**QUICK.__dict__, 'fine_tune': False}), seed=5)
     tuned = plan(small_table(), reference_robot, coarse_map, QUICK, seed=5)
-    assert tuned.plan.coverage >= rough.plan.coverage - 1e-9
+    assert tuned.plan.robust_coverage >= rough.plan.robust_coverage - 1e-9
+    assert tuned.plan.coverage >= tuned.plan.robust_coverage - 1e-9
 
 
 def test_infeasible_requests_are_named(reference_robot, coarse_map):
@@ -170,46 +173,122 @@ def test_an_obstacle_over_part_of_the_table_takes_exactly_the_discs_beneath(
     assert np.mean(np.isin(np.flatnonzero(elsewhere), covered(checked))) > 0.95
 
 
-def test_the_search_matrix_has_the_environment_check(reference_robot, coarse_map):
+def perturbed_by_hand(poses, error_m=0.02, error_deg=2.0):
+    """Write out the four default perturbed poses of each pose: (N, 4, 3)."""
+    turn = math.radians(error_deg)
+    offsets = [(error_m, 0.0, turn), (0.0, error_m, -turn), (-error_m, 0.0, turn),
+               (0.0, -error_m, -turn)]
+    out = []
+    for x, y, yaw in poses:
+        out.append([(x + math.cos(yaw) * dx - math.sin(yaw) * dy,
+                     y + math.sin(yaw) * dx + math.cos(yaw) * dy, yaw + dyaw)
+                    for dx, dy, dyaw in offsets])
+    return np.array(out)
+
+
+def robust_by_hand(robot, reachability_map, poses, lift, discs, occupancy):
+    """Nominal answer AND each perturbed pose's, one plain query per perturbation."""
+    answer = reachability_map.query(robot, poses, discs.centres, discs.normals, lift,
+                                    occupancy=occupancy).reachable
+    for k, shifted in enumerate(np.moveaxis(perturbed_by_hand(poses), 1, 0)):
+        answer = answer & reachability_map.query(robot, shifted, discs.centres, discs.normals,
+                                                 lift, occupancy=occupancy).reachable
+    return answer
+
+
+@pytest.mark.parametrize('objective', ['nominal', 'robust'])
+def test_the_search_matrix_has_the_environment_check(reference_robot, coarse_map, objective,
+                                                     tmp_path):
     # The slab over the table's end: the matrix NSGA-II searched (what --export-problem
-    # writes) is the map's answer for the favoured poses with the fixture's voxels, and so
-    # never claims a disc the chosen plan's own check would refuse.
+    # writes) is the map's answer for the favoured poses with the fixture's voxels (and,
+    # robust, from every perturbed pose too), and so never claims a disc the chosen plan's
+    # own check would refuse.
+    from bpo_ros.cli.plan import export_problem
     from bpo_ros.core.environment import Occupancy
     from bpo_ros.core.surface import fixture_points
     xs, ys, zs = np.meshgrid(np.arange(0.2, 0.8, 0.02), np.arange(-0.5, 0.5, 0.02),
                              np.arange(0.95, 1.08, 0.02))
     cloud = np.vstack([small_table(), np.column_stack([xs.ravel(), ys.ravel(), zs.ravel()])])
     surface = SurfaceOptions(region_of_interest=((-1.0, -1.0, 0.7), (1.0, 1.0, 0.8)))
-    options = replace(QUICK, surface=surface, time_with_trajectories=False, fine_tune=False)
+    options = replace(QUICK, surface=surface, time_with_trajectories=False, fine_tune=False,
+                      objective=objective)
     result = plan(cloud, reference_robot, coarse_map, options, seed=2)
     problem, discs = result.problem, result.discs
     assert np.array_equal(problem.poses, result.favoured_poses)
-    expected = coarse_map.query(reference_robot, problem.poses, discs.centres, discs.normals,
-                                result.stats['search_lift_m'],
-                                occupancy=Occupancy(fixture_points(cloud, surface))).reachable
-    assert np.array_equal(problem.reachable, expected)
+    occupancy = Occupancy(fixture_points(cloud, surface))
+    lift = result.stats['search_lift_m']
+    nominal = coarse_map.query(reference_robot, problem.poses, discs.centres, discs.normals,
+                               lift, occupancy=occupancy).reachable
+    robust = robust_by_hand(reference_robot, coarse_map, problem.poses, lift, discs, occupancy)
+    assert robust.sum() < nominal.sum()
+    assert np.array_equal(problem.reachable, robust if objective == 'robust' else nominal)
+    assert problem.reachable.any(axis=1).all()
+    # The export is exactly the searched matrix.
+    export_problem(tmp_path / 'problem.npz', result, reference_robot, coarse_map)
+    exported = np.load(tmp_path / 'problem.npz')
+    assert np.array_equal(exported['reachable'], problem.reachable)
+    assert np.array_equal(exported['favoured_poses'], problem.poses)
+    assert str(exported['objective']) == objective
     # Without fine-tuning the plan is a front member of that matrix: nothing to repair.
-    best = max(p.coverage for p in result.front)
-    assert result.plan.coverage == pytest.approx(best, abs=1e-9)
+    best = max(p.robust_coverage if objective == 'robust' else p.coverage
+               for p in result.front)
+    chosen = result.plan.robust_coverage if objective == 'robust' else result.plan.coverage
+    assert chosen == pytest.approx(best, abs=1e-9)
+    assert result.plan.robust_coverage <= result.plan.coverage + 1e-9
 
 
-def test_robust_coverage_counts_discs_reachable_under_placement_error(
-        table_plan, reference_robot, coarse_map):
-    from bpo_ros.core.pipeline import robust_reachability
-    result = table_plan
-    plan_ = result.plan
-    assert 0.0 < plan_.robust_coverage <= plan_.coverage + 1e-9
-    assert result.summary()['robust_coverage'] == round(plan_.robust_coverage, 4)
-    poses = np.array([p.pose for p in plan_.placements])
-    lifts = np.array([p.lift_m for p in plan_.placements])
-    # No error: the nominal answer; an error is an AND over perturbed poses, so it can only
-    # take discs away (a large one many).
-    nominal = coarse_map.query(reference_robot, poses, result.discs.centres,
-                               result.discs.normals, lifts).reachable
-    assert np.array_equal(robust_reachability(reference_robot, coarse_map, result.discs, poses,
-                                              lifts, error_m=0.0, error_deg=0.0), nominal)
-    small = robust_reachability(reference_robot, coarse_map, result.discs, poses, lifts)
-    large = robust_reachability(reference_robot, coarse_map, result.discs, poses, lifts,
-                                error_m=0.1, error_deg=10.0)
-    assert not np.any(small & ~nominal) and not np.any(large & ~nominal)
-    assert large.sum() < small.sum() <= nominal.sum()
+def test_a_disc_a_2_cm_error_loses_is_not_robustly_covered(reference_robot, coarse_map):
+    # A narrow counter running away from the robot, which may stand at one spot only: from
+    # there the map reaches its nearer discs; a few of the farthest it reaches are lost
+    # when the base is 2 cm off (found by plain queries of the perturbed poses; the
+    # environment check is left out here, the test above has it).
+    from bpo_ros.core.placements import robust_reachable, RobustOptions
+    xs, ys = np.meshgrid(np.arange(0.0, 1.2, 0.01), np.arange(-0.15, 0.15, 0.01))
+    cloud = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, 0.75)])
+    spot = np.array([[-0.35, 0.0, 0.0]])
+    only_the_spot = PlacementOptions(step_yaw_deg=360.0, region=((-0.35, 0.0), (-0.34, 0.01)),
+                                     clearance_m=0.0)
+    options = replace(QUICK, placements=only_the_spot, min_placements=1, max_placements=1,
+                      fine_tune=False, time_with_trajectories=False, search_lift_m=0.3,
+                      environment_collision=False)
+    nominal_plan = plan(cloud, reference_robot, coarse_map, replace(options, objective='nominal'))
+    robust_plan = plan(cloud, reference_robot, coarse_map, options)
+    discs = robust_plan.discs
+    nominal = coarse_map.query(reference_robot, spot, discs.centres, discs.normals, 0.3,
+                               occupancy=None).reachable
+    lost = nominal & ~robust_by_hand(reference_robot, coarse_map, spot, 0.3, discs, None)
+    assert lost.sum() >= 2
+    # The function: drops exactly those; no error at all: the nominal answer.
+    robust = robust_reachable(reference_robot, coarse_map, discs, spot, 0.3, nominal,
+                              RobustOptions())
+    assert np.array_equal(robust, nominal & ~lost)
+    assert np.array_equal(robust_reachable(reference_robot, coarse_map, discs, spot, 0.3,
+                                           nominal, RobustOptions(0.0, 0.0)), nominal)
+    # The plans: both stand at the spot facing the counter; the searched matrices differ
+    # by the lost discs; the robust plan still cleans them (its nominal coverage) but does
+    # not count them robust.
+    for result in (nominal_plan, robust_plan):
+        assert np.allclose(result.plan.placements[0].pose, spot[0], atol=1e-9)
+    row = np.flatnonzero(np.all(np.isclose(robust_plan.problem.poses, spot), axis=1))
+    assert np.array_equal(robust_plan.problem.reachable[row[0]], robust[0])
+    row = np.flatnonzero(np.all(np.isclose(nominal_plan.problem.poses, spot), axis=1))
+    assert np.array_equal(nominal_plan.problem.reachable[row[0]], nominal[0])
+    area = discs.areas.sum()
+    for result in (nominal_plan, robust_plan):
+        assert result.plan.coverage == pytest.approx(discs.areas[nominal[0]].sum() / area)
+        assert result.plan.robust_coverage == pytest.approx(discs.areas[robust[0]].sum() / area)
+        assert result.plan.robust_coverage < result.plan.coverage
+        assert set(result.plan.placements[0].disc_indices) == set(np.flatnonzero(nominal[0]))
+    assert robust_plan.summary()['robust_coverage'] == round(robust_plan.plan.robust_coverage, 4)
+
+
+def test_the_objective_is_a_parameter():
+    assert PlannerOptions().objective == 'robust'
+    assert planner_options({'planning.objective': 'nominal'}).objective == 'nominal'
+    options = planner_options({'planning.robust.position_error_m': 0.03,
+                               'planning.robust.perturbed_poses': 8})
+    assert (options.robust.position_error_m, options.robust.perturbed_poses) == (0.03, 8)
+    with pytest.raises(ConfigurationError, match="objective = 'fastest'"):
+        PlannerOptions(objective='fastest')
+    with pytest.raises(ConfigurationError, match=r'expected a value in \[0.0, 0.5\]'):
+        planner_options({'planning.robust.position_error_m': 0.6})
