@@ -9,6 +9,7 @@ base, carried parts off the axis) is left to queries, which know joint 1 and the
 """
 
 from dataclasses import dataclass
+import threading
 
 from bpo_ros.core.robot import Robot
 import numpy as np
@@ -116,3 +117,39 @@ def geometry_data(geometry_model: pin.GeometryModel, margin_m: float) -> pin.Geo
     for request in data.collisionRequests:
         request.security_margin = margin_m
     return data
+
+
+class QueryCollisions:
+    """
+    The query-time collision pairs of a robot (:func:`split_collisions`), for any thread.
+
+    The pairs are shared; pinocchio's ``Data`` and coal's ``GeometryData`` are scratch
+    that every check writes, so each thread gets its own.
+    """
+
+    def __init__(self, robot: Robot, margin_m: float):
+        """Split ``robot``'s pairs; those closer than ``margin_m`` [m] count as colliding."""
+        self.description_hash = robot.description_hash
+        self.model = split_collisions(robot).query_model
+        self.margin_m = float(margin_m)
+        self._robot_model = robot.model
+        self._scratch = threading.local()
+
+    def scratch(self) -> tuple[pin.Data, pin.GeometryData]:
+        """Return this thread's scratch data (made on its first call)."""
+        scratch = self._scratch
+        if not hasattr(scratch, 'data'):
+            scratch.data = self._robot_model.createData()
+            scratch.geometry_data = geometry_data(self.model, self.margin_m)
+        return scratch.data, scratch.geometry_data
+
+    def free(self, robot: Robot, arm_q: np.ndarray, lifts_m: np.ndarray) -> np.ndarray:
+        """Tell which arm configurations (P, n) at lift heights (P,) [m] touch no pair."""
+        free = np.ones(len(arm_q), dtype=bool)
+        if not len(self.model.collisionPairs):
+            return free
+        data, scratch = self.scratch()
+        for i in range(len(arm_q)):
+            q = robot.configuration(arm_q[i], float(lifts_m[i]))
+            free[i] = not pin.computeCollisions(robot.model, data, self.model, scratch, q, True)
+        return free

@@ -16,7 +16,8 @@ not check, see :mod:`~bpo_ros.core.collision_split`) and, if given, the arm's sk
 against the environment (:class:`~bpo_ros.core.environment.Occupancy`).
 
 A map may be queried from several threads at once: its collision scratch data
-(pinocchio ``Data`` and ``GeometryData``) is per thread.
+(pinocchio ``Data`` and ``GeometryData``) is per thread
+(:class:`~bpo_ros.core.collision_split.QueryCollisions`).
 """
 
 from dataclasses import dataclass
@@ -24,7 +25,7 @@ import math
 import threading
 import types
 
-from bpo_ros.core.collision_split import geometry_data, split_collisions
+from bpo_ros.core.collision_split import QueryCollisions
 from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.errors import finite_array, InputError, ReachabilityMapError
 from bpo_ros.core.kinematics import arm_chain, ArmChain, forward_kinematics
@@ -33,7 +34,6 @@ from bpo_ros.core.reachability_format import direction_bin, MapOptions, read_map
 from bpo_ros.core.reachability_format import write_map_file
 from bpo_ros.core.robot import Robot
 import numpy as np
-import pinocchio as pin
 
 
 class ReachabilityMap:
@@ -58,7 +58,6 @@ class ReachabilityMap:
                 f'reachability map metadata is unusable ({type(error).__name__}: {error}); '
                 'rebuild it with: build_reachability_map') from None
         self._lock = threading.Lock()
-        self._scratch = threading.local()
 
     def _unpack(self, arrays: dict, metadata: dict) -> None:
         self._arrays = arrays
@@ -396,30 +395,18 @@ class ReachabilityMap:
             self.__dict__['_cached_chain'] = cached
         return cached[1]
 
-    def _query_collisions(self, robot: Robot) -> tuple:
-        """Return the query-time collision pairs (shared) and this thread's scratch data."""
+    def _query_collisions(self, robot: Robot) -> QueryCollisions:
+        """Return the robot's query-time collision pairs, made once (a thread-safe object)."""
         with self._lock:
-            shared = self.__dict__.get('_query_model')
-            if shared is None or shared[0] != robot.description_hash:
-                shared = (robot.description_hash, split_collisions(robot).query_model)
-                self.__dict__['_query_model'] = shared
-        scratch = self._scratch
-        if getattr(scratch, 'model', None) is not shared[1]:
-            scratch.model = shared[1]
-            scratch.data = robot.model.createData()
-            scratch.geometry_data = geometry_data(shared[1], self._margin_m)
-        return scratch.model, scratch.data, scratch.geometry_data
+            cached = self.__dict__.get('_cached_collisions')
+            if cached is None or cached.description_hash != robot.description_hash:
+                cached = QueryCollisions(robot, self._margin_m)
+                self.__dict__['_cached_collisions'] = cached
+        return cached
 
     def _free_of_robot(self, robot: Robot, config, q1, lifts) -> np.ndarray:
-        model, data, scratch = self._query_collisions(robot)
-        free = np.ones(len(config), dtype=bool)
-        if not len(model.collisionPairs):
-            return free
-        for i in range(len(config)):
-            q = robot.configuration(self.joint_configuration(int(config[i]), float(q1[i])),
-                                    float(lifts[i]))
-            free[i] = not pin.computeCollisions(robot.model, data, model, scratch, q, True)
-        return free
+        return self._query_collisions(robot).free(
+            robot, self.joint_configurations(config, q1), lifts)
 
 
 @dataclass(frozen=True)

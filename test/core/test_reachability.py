@@ -313,13 +313,15 @@ def test_concurrent_queries_from_two_threads_answer_as_sequential_ones(reference
     # rarely show above; each thread must have its own (the node runs queries unlocked).
     scratch = []
     worker = threading.Thread(target=lambda: scratch.append(
-        fresh._query_collisions(reference_robot)))
+        (fresh._query_collisions(reference_robot), fresh._query_collisions(
+            reference_robot).scratch())))
     worker.start()
     worker.join()
-    mine = fresh._query_collisions(reference_robot)
-    assert mine[0] is scratch[0][0]                    # the collision pairs are shared
-    assert mine[1] is not scratch[0][1] and mine[2] is not scratch[0][2]
-    assert fresh._query_collisions(reference_robot)[2] is mine[2]
+    collisions = fresh._query_collisions(reference_robot)
+    assert collisions is scratch[0][0]                  # the collision pairs are shared
+    mine = collisions.scratch()
+    assert mine[0] is not scratch[0][1][0] and mine[1] is not scratch[0][1][1]
+    assert collisions.scratch()[1] is mine[1]
 
 
 @pytest.mark.parametrize('damage', ['truncate', 'garbage', 'missing'])
