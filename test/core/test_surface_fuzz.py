@@ -9,7 +9,7 @@ refused with an InputError that says why: no other exception, whatever the cloud
 import math
 
 from bpo_ros.core.errors import InputError
-from bpo_ros.core.surface import fit_slds, MAX_COORDINATE_M, SurfaceOptions
+from bpo_ros.core.surface import fit_slds, fixture_points, MAX_COORDINATE_M, SurfaceOptions
 from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
 import pytest
@@ -65,6 +65,7 @@ OUTCOMES = []
 @given(clouds())
 def test_random_clouds_give_sound_discs_or_an_input_error(case):
     kind, points, options = case
+    check_obstacles(points, options)
     try:
         discs = fit_slds(points, options)
     except InputError as error:
@@ -91,6 +92,18 @@ def test_random_clouds_give_sound_discs_or_an_input_error(case):
     assert np.all(discs.areas >= 0)
     assert math.isclose(discs.areas.sum(), count * discs.pitch_m ** 2, rel_tol=1e-9)
     assert kind not in ('identical', 'collinear')
+
+
+def check_obstacles(points, options):
+    """Check the obstacle points of the same cloud: finite points of it, or an InputError."""
+    try:
+        obstacles = fixture_points(points, options)
+    except InputError as error:
+        assert len(str(error)) > 10
+        return
+    assert obstacles.ndim == 2 and obstacles.shape[1] == 3 and len(obstacles) >= 3
+    assert np.all(np.isfinite(obstacles)) and len(obstacles) <= len(points)
+    assert np.abs(obstacles).max() <= MAX_COORDINATE_M
 
 
 def test_the_fuzzing_reached_both_outcomes():
