@@ -19,6 +19,14 @@ nothing and leaves the last good plan in place. The last good plan is also kept 
 ``data_directory`` (written atomically) and republished when the node starts again.
 SIGINT or SIGTERM cancel the planning, answer the waiting callers with CANCELLED (goals
 are aborted) and end the node within about a second.
+
+A cloud's stamp matters only when its frame is not the planning frame: it is then
+transformed with tf2 as it was at that stamp (0 = the latest transform), and a stamp more
+than :data:`FUTURE_STAMP_TOLERANCE_S` ahead of the node's clock is refused
+(``INVALID_CLOUD``, naming the stamp and the clock): no transform exists yet for it, and a
+sensor clock that far ahead is a clock problem (``use_sim_time`` on one side only) the
+caller must see. A cloud in the planning frame needs no transform: a fixture does not
+move, so its stamp, future or not, changes nothing (a warning is logged).
 """
 
 import ctypes
@@ -79,6 +87,9 @@ SHUTDOWN_GRACE_S = 0.5
 #: The file in ``data_directory`` that holds the last good plan.
 LAST_PLAN_FILE = 'last_plan.npz'
 LAST_PLAN_FORMAT = 1
+#: How far a cloud's stamp may be ahead of the node's clock when it must be transformed [s]
+#: (clocks synchronised by NTP or chrony agree within milliseconds).
+FUTURE_STAMP_TOLERANCE_S = 1.0
 
 _ESCAPES = re.compile(r'\x1b\[[0-9;?]*[ -/]*[@-~]|\x1b.|[\x00-\x08\x0b-\x1f\x7f]')
 
@@ -242,17 +253,44 @@ class PlannerNode(Node):
 
     def _points_in_planning_frame(self, cloud: PointCloud2) -> np.ndarray:
         points = cloud_to_points(cloud)
+        if len(points) > 1 and not np.ptp(points, axis=0).any():
+            # Outlier removal would drop them all and blame itself: say what is wrong.
+            where = ', '.join(f'{v:.6g}' for v in points[0])
+            raise CloudError(f'all {len(points)} points are at ({where}); expected the points '
+                             'of a surface')
         frame = self._values['planning_frame']
         source = cloud.header.frame_id
+        # In nanoseconds by hand: rclpy's Time refuses a negative sec field.
+        stamp_ns = cloud.header.stamp.sec * 1_000_000_000 + cloud.header.stamp.nanosec
+        now_ns = self.get_clock().now().nanoseconds
+        ahead = (stamp_ns - now_ns) * 1e-9
         if source in ('', frame):
+            if stamp_ns and ahead > FUTURE_STAMP_TOLERANCE_S:
+                self.get_logger().warn(
+                    f'the cloud is stamped {ahead:.1f} s ahead of the node clock; it is '
+                    f'in the planning frame {frame!r}, so no transform is needed and it is '
+                    'used as it is')
             return points
+        if stamp_ns < 0:
+            raise CloudError(f'the cloud in frame {source!r} has a negative stamp '
+                             f'({cloud.header.stamp.sec} s); expected a time to look the '
+                             f'transform to {frame!r} up at, or 0 for the latest')
+        if stamp_ns and ahead > FUTURE_STAMP_TOLERANCE_S:
+            raise CloudError(
+                f'the cloud in frame {source!r} is stamped {stamp_ns * 1e-9:.3f} s, '
+                f'{ahead:.3f} s ahead of the node clock ({now_ns * 1e-9:.3f} s); expected '
+                f'at most {FUTURE_STAMP_TOLERANCE_S:g} s ahead: no transform to {frame!r} '
+                'exists for that time (do the sensor and this node use the same clock, '
+                'use_sim_time?)')
         if self._tf_buffer is None:
             raise TransformError(
                 f'the cloud is in frame {source!r}, not the planning frame {frame!r}, and '
                 'tf2_ros is not available to transform it: publish it in the planning frame')
         try:
+            # At the cloud's stamp (a sensor on a moving robot); stamp 0 = the latest.
             transform = self._tf_buffer.lookup_transform(
-                frame, source, rclpy.time.Time(), timeout=rclpy.duration.Duration(seconds=0.5))
+                frame, source, rclpy.time.Time(nanoseconds=stamp_ns),
+                timeout=rclpy.duration.Duration(seconds=0.5))
         except Exception as error:   # tf2 raises several unrelated exception types
             raise TransformError(f'no transform from {source!r} to {frame!r}: {error}') from None
         t, q = transform.transform.translation, transform.transform.rotation

@@ -13,6 +13,7 @@ import time
 
 from bpo_interfaces.msg import PlacementPlan
 from bpo_interfaces.srv import ComputeBasePlacements
+from bpo_ros.cli.ros_domain import die_with_parent
 from bpo_ros.nodes.conversions import points_to_cloud, pose_yaw
 import numpy as np
 import pytest
@@ -38,7 +39,8 @@ class PlannerProcess(NodeProcess):
         self._stream = open(log, 'w')
         self.process = subprocess.Popen(arguments, stdout=self._stream,
                                         stderr=subprocess.STDOUT,
-                                        env=dict(os.environ, PYTHONUNBUFFERED='1', **(env or {})))
+                                        env=dict(os.environ, PYTHONUNBUFFERED='1', **(env or {})),
+                                        preexec_fn=die_with_parent)
 
 
 Codes = ComputeBasePlacements.Response
@@ -95,8 +97,9 @@ class PlannerClient(Client):
 
     def good(self, **fields):
         """Plan the table with the fixed seed; the answer must be a plan."""
-        answer = self.call(cloud=points_to_cloud(table_points(), 'map'), seed=GOOD_SEED,
-                           **fields)
+        # 3 minutes: the quick plan took 34 s with the shared 2-core machine at load 45.
+        answer = self.call(timeout=180.0, cloud=points_to_cloud(table_points(), 'map'),
+                           seed=GOOD_SEED, **fields)
         assert answer.error_code == Codes.NONE, answer.error_msg
         return answer
 

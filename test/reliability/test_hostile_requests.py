@@ -94,6 +94,53 @@ def huge_polygon(vertices):
     return [Polygon(points=[Point32(x=float(x), y=float(y)) for x, y in points])]
 
 
+def header_only(width, height, data_bytes, row_step=None):
+    """Make x, y, z float32 fields whose header sizes disagree with the data."""
+    cloud = raw_cloud(bytes(data_bytes), 'xyz', PointField.FLOAT32, (0, 4, 8), 12, width)
+    cloud.height, cloud.row_step = height, 12 * width if row_step is None else row_step
+    return cloud
+
+
+def only_x_and_y():
+    points = table_points()[:, :2].astype('<f4')
+    return raw_cloud(points.tobytes(), 'xy', PointField.FLOAT32, (0, 4), 8, len(points))
+
+
+def half_floats():
+    # float16 has no PointField datatype: a writer labels it UINT16 or an unknown code.
+    points = table_points().astype('<f2')
+    cloud = raw_cloud(points.tobytes(), 'xyz', PointField.UINT16, (0, 2, 4), 6, len(points))
+    cloud.fields[2].datatype = 9
+    return cloud
+
+
+def in_frame(frame, points=None, stamp_offset_s=0.0):
+    """Make the table (or ``points``) in ``frame``, stamped now + ``stamp_offset_s``."""
+    cloud = points_to_cloud(table_points() if points is None else points, frame)
+    if stamp_offset_s:
+        stamp = time.time() + stamp_offset_s
+        cloud.header.stamp.sec, cloud.header.stamp.nanosec = int(stamp), int(stamp % 1 * 1e9)
+    return cloud
+
+
+def identical_points():
+    return points_to_cloud(np.tile([[0.1, 0.2, 0.75]], (6000, 1)), 'map')
+
+
+def collinear_points():
+    along = np.linspace(-0.5, 0.5, 6000)
+    return points_to_cloud(np.column_stack([along, 0.3 * along, np.full(6000, 0.75)]), 'map')
+
+
+def organised_with_holes():
+    """Make the table as a 60 x 100 organised cloud with a tenth of the points NaN."""
+    points = table_points().astype('<f4')
+    points[np.random.default_rng(5).random(len(points)) < 0.1] = np.nan
+    cloud = points_to_cloud(points, 'map')
+    cloud.height, cloud.width, cloud.row_step, cloud.is_dense = 60, 100, 1200, False
+    return cloud
+
+
 def cloud_case(make):
     return lambda: {'cloud': make()}
 
@@ -113,6 +160,19 @@ CASES = {
                        ["'cheapest'", 'max_coverage, min_time, knee']),
     'coverage above one': (lambda: {'target_coverage': 1.5}, Codes.INVALID_REQUEST,
                            ['planning.target_coverage = 1.5', '[0.01, 1.0]']),
+    'negative coverage': (lambda: {'target_coverage': -0.5}, Codes.INVALID_REQUEST,
+                          ['planning.target_coverage = -0.5', '[0.01, 1.0]']),
+    'NaN coverage': (lambda: {'target_coverage': math.nan}, Codes.INVALID_REQUEST,
+                     ['planning.target_coverage = nan', 'expected a finite number']),
+    'a policy with terminal escapes': (lambda: {'selection_policy': '\x1b[2Jcheapest'},
+                                       Codes.INVALID_REQUEST,
+                                       ['cheapest', 'max_coverage, min_time, knee']),
+    'no cloud at all': (lambda: {}, Codes.NO_CLOUD,
+                        ['the request has none', 'nothing was received on target_cloud',
+                         'default_cloud parameter is empty']),
+    'a fixture out of reach (3 m up)': (
+        cloud_case(lambda: points_to_cloud(table_points((0.0, 0.0, 2.25)), 'map')),
+        Codes.NO_FAVOURED_PLACEMENT, ['no favoured base placement']),
     # Keep-out polygons.
     'keep-out of two vertices': (keep_out_case([[[0, 0], [1, 1]]]), Codes.INVALID_REQUEST,
                                  ['keep-out polygon 0 has shape (2, 2)', '3 or more']),
@@ -159,6 +219,38 @@ CASES = {
                                            ['point_step 8 is shorter than its fields (12']),
     'all NaN': (cloud_case(lambda: points_to_cloud(np.full((500, 3), np.nan), 'map')),
                 Codes.INVALID_CLOUD, ['no finite point (all 500']),
+    'all infinite': (cloud_case(lambda: points_to_cloud(np.full((500, 3), np.inf), 'map')),
+                     Codes.INVALID_CLOUD, ['no finite point (all 500']),
+    'float64 coordinates of 1e300': (cloud_case(lambda: float64_cloud(table_points() * 1e300)),
+                                     Codes.INVALID_CLOUD, ['coordinates up to 7.57e+299 m',
+                                                           '+-10000 m']),
+    'zero points but data': (cloud_case(lambda: header_only(0, 1, b'\0' * 120)),
+                             Codes.INVALID_CLOUD, ['the cloud is empty']),
+    'more rows than data': (cloud_case(lambda: header_only(100, 3, b'\0' * 1200)),
+                            Codes.INVALID_CLOUD, ['header says 3 rows x 1200 bytes = 3600',
+                                                  'data has 1200']),
+    'row_step shorter than a row': (cloud_case(lambda: header_only(100, 1, b'\0' * 1200,
+                                                                   row_step=600)),
+                                    Codes.INVALID_CLOUD,
+                                    ['row_step 600 < width 100 x point_step 12']),
+    'a million points announced, 12 bytes sent': (
+        cloud_case(lambda: header_only(10 ** 6, 1, b'\0' * 12)), Codes.INVALID_CLOUD,
+        ['12000000 bytes, but data has 12']),
+    'no z field': (cloud_case(only_x_and_y), Codes.INVALID_CLOUD,
+                   ['needs float32 or float64 fields x, y, z', 'x:float32, y:float32']),
+    'float16 coordinates': (cloud_case(half_floats), Codes.INVALID_CLOUD,
+                            ['x:uint16, y:uint16, z:9']),
+    'identical points': (cloud_case(identical_points), Codes.INVALID_CLOUD,
+                         ['all 6000 points are at (0.1, 0.2, 0.75)',
+                          'expected the points of a surface']),
+    'collinear points': (cloud_case(collinear_points), Codes.INVALID_CLOUD,
+                         ['the surface is degenerate', 'not a line']),
+    'an unknown frame': (cloud_case(lambda: in_frame('camera_link')), Codes.TRANSFORM_FAILED,
+                         ["'camera_link'", "'map'"]),
+    'a future stamp in another frame': (
+        cloud_case(lambda: in_frame('camera_link', stamp_offset_s=3600.0)),
+        Codes.INVALID_CLOUD, ["frame 'camera_link' is stamped",
+                              's ahead of the node clock (', 'expected at most 1 s ahead']),
     'a fixture 30 m long': (cloud_case(too_wide_fixture), Codes.INVALID_CLOUD,
                             ['spans 30.0 x 0.2 x 0.0 m', 'at most 20 m']),
 }
@@ -209,3 +301,63 @@ def test_empty_and_nan_clouds_on_target_cloud_keep_the_last_good_one(client):
         assert answer.error_code == Codes.NONE, answer.error_msg
         assert plan_key(answer.plan) == plan_key(client.baseline.plan)
     client.node.destroy_publisher(publisher)
+
+
+def test_a_future_stamp_in_the_planning_frame_changes_nothing(client):
+    # No transform is needed: the fixture does not move, so its stamp is not used.
+    answer = client.call(cloud=in_frame('map', stamp_offset_s=3600.0), seed=GOOD_SEED)
+    assert answer.error_code == Codes.NONE, answer.error_msg
+    assert plan_key(answer.plan) == plan_key(client.baseline.plan)
+
+
+def test_an_organised_cloud_with_nan_holes_is_planned(client):
+    try:
+        answer = client.call(cloud=organised_with_holes(), seed=GOOD_SEED)
+        assert answer.error_code == Codes.NONE, answer.error_msg
+        assert answer.plan.coverage > 0.9
+        assert abs(len(answer.plan.discs) - len(client.baseline.plan.discs)) <= 0.1 * len(
+            client.baseline.plan.discs)
+    finally:
+        assert plan_key(client.good().plan) == plan_key(client.baseline.plan)
+
+
+def node_memory_mb(pid):
+    fields = dict(line.split(':', 1) for line in
+                  open(f'/proc/{pid}/status').read().splitlines() if ':' in line)
+    return {key: int(fields[key].split()[0]) / 1024 for key in ('VmRSS', 'VmHWM')}
+
+
+#: The 5 M-point request: at most this long [s] (measured 26 s on the loaded 2-core
+#: machine) and at most this much above the node's resident memory before it [MB]
+#: (measured +640 MB: the 60 MB message, float64 copies of it, the thinning).
+BIG_CLOUD_S = 90.0
+BIG_CLOUD_PEAK_MB = 1024.0
+
+
+def test_five_million_points_are_thinned_within_bounded_time_and_memory(planner, client):
+    rng = np.random.default_rng(1)
+    count = 5_000_000
+    points = np.column_stack([rng.uniform(-0.5, 0.5, count), rng.uniform(-0.3, 0.3, count),
+                              0.75 + rng.normal(0, 0.002, count)])
+    over = points_to_cloud(np.zeros((count + 1, 3)), 'map')
+    answer = client.call(cloud=over, seed=GOOD_SEED, timeout=60)
+    del over
+    assert_refused_and_serving(client, answer, Codes.INVALID_CLOUD,
+                               ['PointCloud2 has 5000001 points', 'at most 5000000'])
+    cloud = points_to_cloud(points, 'map')
+    del points
+    before = node_memory_mb(planner.process.pid)
+    started = time.monotonic()
+    try:
+        answer = client.call(cloud=cloud, seed=GOOD_SEED, timeout=BIG_CLOUD_S,
+                             omit_pareto_front=True)
+        took = time.monotonic() - started
+        peak = node_memory_mb(planner.process.pid)['VmHWM']
+        stages = [(t.stage, round(t.duration, 2)) for t in answer.timings]
+        print(f'5 M points: {took:.1f} s, node RSS {before["VmRSS"]:.0f} MB before, peak '
+              f'{peak:.0f} MB, timings {stages}')
+        assert answer.error_code == Codes.NONE, answer.error_msg
+        assert 0.9 < answer.plan.coverage and len(answer.plan.discs) > 100
+        assert peak - before['VmRSS'] < BIG_CLOUD_PEAK_MB, (peak, before)
+    finally:
+        assert plan_key(client.good().plan) == plan_key(client.baseline.plan)
