@@ -37,12 +37,14 @@ TARGETS = {
     'verification': ('verification', ['*'], UNIT_TESTS),
     'objectives': ('objectives', ['*'], UNIT_TESTS),
     # Selection and filtering: the greedy seeds, repair, mating and environmental selection.
-    'optimization': ('optimization', ['*'], UNIT_TESTS),
-    # The pipeline's stage logic: the front's filter, the choice, a set's plan, and the
-    # environment check's bookkeeping (plan() itself is run by the whole-plan tests).
+    'optimization': ('optimization', ['*'],
+                     ['test/core/test_optimization.py', 'test/core/test_objectives.py']),
+    # The pipeline's stage logic: the front's filter, the choice, a set's plan and the
+    # result's summary, against the fast stage tests (plan() itself is run by the
+    # whole-plan tests: minutes a mutant, so they are deselected here).
     'pipeline': ('pipeline', ['*x__non_dominated__*', '*x_select__*', '*x__plan_of_set__*',
-                              '*x__covered_area__*'],
-                 UNIT_TESTS + ['test/core/test_pipeline.py']),
+                              '*xǁPlanningResultǁsummary__*'],
+                 ['test/core/test_pipeline_stages.py', '-k', 'not whole_plan']),
 }
 
 #: Surviving mutants judged equivalent (same behaviour for every input the code can
@@ -80,6 +82,40 @@ EQUIVALENT = {
     _IK + 'solve__mutmut_82': 'as _70',
     _IK + 'solve__mutmut_83': 'as _70',
 }
+_GREEDY = 'bpo_ros.core.optimization.x_greedy_cover__mutmut_'
+EQUIVALENT.update({
+    _GREEDY + '4': 'astype(None) is float64',
+    _GREEDY + '33': 'a chosen placement gains 0 (its discs are covered): never the argmax '
+                    'of a positive gain, and with nothing else left the gain test stops',
+    _GREEDY + '34': 'as _33',
+    _GREEDY + '53': 'any negative mark is below every gain (>= 0)',
+    _GREEDY + '107': 'as _53, in the swaps',
+    _GREEDY + '64': 'covered_area([]) by the array path is 0.0 as well',
+    _GREEDY + '72': 'None is falsy like False',
+    _GREEDY + '81': 'reach[[]].any(axis=0) is all False, as the zeros are',
+    _GREEDY + '85': 'float zeros are False in np.where(rest, ...)',
+    _GREEDY + '87': 'as _85',
+    _GREEDY + '102': 'the others gain 0 over the rest they cover: never a strict gain',
+    _GREEDY + '103': 'as _102',
+    _GREEDY + '111': 'a gain exactly 1e-12 above what the slot adds: measure zero',
+})
+_PIPELINE = 'bpo_ros.core.pipeline.'
+EQUIVALENT.update({
+    _PIPELINE + 'x__plan_of_set__mutmut_26': 'an inactive gene is masked by active[:, None]: '
+                                             'any fill row gives False',
+    _PIPELINE + 'x__plan_of_set__mutmut_44': 'as _26: reach is False there, the gap unused',
+    _PIPELINE + 'x__plan_of_set__mutmut_99': 'one placement: np.diff of one row is empty, '
+                                             'its length 0.0 either way',
+    _PIPELINE + 'x_select__mutmut_1': "the default objective: any name but 'robust' is "
+                                      'nominal',
+    _PIPELINE + 'x_select__mutmut_2': 'as _1',
+    _PIPELINE + 'x_select__mutmut_16': 'coverage exactly target - 1e-9: measure zero',
+    _PIPELINE + 'x_select__mutmut_55': 'coverage exactly best - 1e-6: measure zero',
+    _PIPELINE + 'x_select__mutmut_21': "after the min_time fallback only 'not knee' "
+                                       'matters: the max_coverage lines run',
+    _PIPELINE + 'x_select__mutmut_22': 'as _21',
+    _PIPELINE + 'x_select__mutmut_23': 'as _21',
+})
 
 
 def copy_tree(destination: Path):
