@@ -21,6 +21,7 @@ Then the whole washbasin plan with the default options (m = 2..4) is timed.
 
 import argparse
 import json
+import math
 from pathlib import Path
 import statistics
 import sys
@@ -49,8 +50,14 @@ def scene_options(scene, **changes) -> PlannerOptions:
                              'placements': PlacementOptions(region=scene.placement_region)})
 
 
-def exact_max_coverage(reachable: np.ndarray, areas: np.ndarray, m: int) -> tuple[float, float]:
-    """Maximum coverage of m placements by MILP, after dropping dominated placements."""
+def exact_max_coverage(reachable: np.ndarray, areas: np.ndarray, m: int,
+                       time_limit_s: float = 120.0) -> tuple[float, float, float]:
+    """
+    Maximum coverage of m placements by MILP, after dropping dominated placements.
+
+    :returns: the best coverage found, HiGHS's upper bound on it (equal to it when solved
+        to optimality within ``time_limit_s``), and the solve time [s].
+    """
     from scipy.optimize import Bounds, LinearConstraint, milp
     from scipy.sparse import csr_matrix, hstack, identity
     started = time.perf_counter()
@@ -74,8 +81,11 @@ def exact_max_coverage(reachable: np.ndarray, areas: np.ndarray, m: int) -> tupl
     result = milp(cost, constraints=[LinearConstraint(cover, -np.inf, 0.0),
                                      LinearConstraint(count, 0, m)],
                   integrality=np.concatenate([np.ones(placements), np.zeros(discs)]),
-                  bounds=Bounds(0, 1), options={'time_limit': 120})
-    return -result.fun / areas.sum(), time.perf_counter() - started
+                  bounds=Bounds(0, 1), options={'time_limit': time_limit_s})
+    best = -result.fun if result.fun is not None else math.nan       # None: none found
+    bound = getattr(result, 'mip_dual_bound', None)
+    bound = best if result.status == 0 or bound is None else -bound
+    return best / areas.sum(), bound / areas.sum(), time.perf_counter() - started
 
 
 def random_best(problem: PlacementProblem, m: int, rng, draws: int = 1000) -> float:
@@ -83,7 +93,8 @@ def random_best(problem: PlacementProblem, m: int, rng, draws: int = 1000) -> fl
     return float(evaluate(problem, genes).coverage.max())
 
 
-def run_scene(name, robot, reachability_map, seeds, placements_counts, objective):
+def run_scene(name, robot, reachability_map, seeds, placements_counts, objective,
+              milp_time_limit_s=120.0):
     scene = SCENES[name]()
     options = scene_options(scene, objective=objective)
     rows = []
@@ -101,7 +112,8 @@ def run_scene(name, robot, reachability_map, seeds, placements_counts, objective
                 # The matrix NSGA-II searched (what --export-problem writes): the same for
                 # every seed, since the screening draws nothing at random.
                 problem = result.problem
-                optimum, ilp_s = exact_max_coverage(problem.reachable, problem.areas, m)
+                optimum, bound, ilp_s = exact_max_coverage(problem.reachable, problem.areas,
+                                                           m, milp_time_limit_s)
                 greedy = evaluate(problem, np.array([greedy_cover(
                     problem, m, np.ones(len(problem.poses), bool),
                     options.optimization.min_spacing_m)])).coverage[0]
@@ -111,7 +123,8 @@ def run_scene(name, robot, reachability_map, seeds, placements_counts, objective
             front_best.append(max(searched_coverage(p, objective) for p in result.front))
             print(f'  {name:10s} m={m} seed {seed}: chosen {100 * chosen[-1]:6.2f} % '
                   f'(nominal {100 * nominal[-1]:6.2f} %)  optimum of the export '
-                  f'{100 * optimum:6.2f} %  gap {100 * (chosen[-1] - optimum):+5.2f} pp  '
+                  f'{100 * optimum:6.2f} % (bound {100 * bound:6.2f} %)  '
+                  f'gap {100 * (chosen[-1] - bound):+5.2f} pp  '
                   f'plan {walls[-1]:.2f} s  milp {ilp_s:.2f} s', flush=True)
             times.append(result.plan.time_s)
             manips.append(result.plan.manipulability)
@@ -124,9 +137,10 @@ def run_scene(name, robot, reachability_map, seeds, placements_counts, objective
             'scene': name, 'm': m, 'objective': objective, 'discs': len(result.discs),
             'favoured': len(result.favoured_poses),
             'candidates': result.stats['candidates'],
-            'exact_optimum': round(optimum, 4), 'ilp_s': round(ilp_s, 2),
-            'gap_pp_min': round(100 * (min(chosen) - optimum), 2),
-            'gap_pp_per_seed': [round(100 * (c - optimum), 2) for c in chosen],
+            'exact_optimum': round(optimum, 4), 'milp_bound': round(bound, 4),
+            'ilp_s': round(ilp_s, 2),
+            'gap_pp_min': round(100 * (min(chosen) - bound), 2),
+            'gap_pp_per_seed': [round(100 * (c - bound), 2) for c in chosen],
             'wall_s_per_seed': [round(w, 2) for w in walls],
             'nominal_coverage_median': round(statistics.median(nominal), 4),
             'greedy': round(float(greedy), 4), 'random_best_of_1000': round(rnd, 4),
@@ -165,6 +179,7 @@ def main(argv=None):
     parser.add_argument('--placements', type=int, nargs='+', default=[2, 3, 4])
     parser.add_argument('--repeats', type=int, default=7, help='timed whole-plan runs')
     parser.add_argument('--objective', default='robust', choices=('robust', 'nominal'))
+    parser.add_argument('--milp-time-limit', type=float, default=120.0, help='[s]')
     parser.add_argument('--json', type=Path,
                         default=Path(__file__).parent / 'results' / 'plan_quality.json')
     arguments = parser.parse_args(argv)
@@ -173,7 +188,8 @@ def main(argv=None):
     rows = []
     for name in arguments.scenes:
         rows.extend(run_scene(name, robot, reachability_map, arguments.seeds,
-                              arguments.placements, arguments.objective))
+                              arguments.placements, arguments.objective,
+                              arguments.milp_time_limit))
     whole = whole_washbasin_plan(robot, reachability_map, arguments.repeats) \
         if arguments.repeats else None
     arguments.json.parent.mkdir(parents=True, exist_ok=True)

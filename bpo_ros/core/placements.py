@@ -125,7 +125,9 @@ def robust_reachable(robot, reachability_map, discs, poses: np.ndarray, lifts_m,
 
     :param lifts_m: lift height per placement (N,) or one for all [m].
     :param nominal: (N, M) the map's answer at the poses themselves (same lifts and
-        ``occupancy``); a pair it refuses is not asked again.
+        ``occupancy``): a placement none of whose discs it reaches is not asked again,
+        and each block of placements only for the discs one of them reaches (the rest of
+        a block's pairs are asked and dropped: the map answers whole blocks).
     :param options: the error and the perturbed poses (:meth:`RobustOptions.offsets`).
     :param occupancy: the fixture's voxels (the environment check), or None.
     """
