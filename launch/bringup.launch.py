@@ -8,6 +8,8 @@ planner_node, execution_node and sim_robot, with the parameter files of this pac
 
 With sim:=true every node runs on sim_robot's /clock (use_sim_time); the simulation then
 runs real_time_factor times faster than the wall clock (config/sim_robot.yaml).
+Each node names its SROS2 enclave (/bpo/<node>, config/sros2/policy.xml); the enclave is
+used only when ROS_SECURITY_ENABLE=true (README, "Deploying").
 """
 
 import os
@@ -30,12 +32,15 @@ def generate_launch_description():
         DeclareLaunchArgument('fixture', default_value='washbasin.yaml',
                               description='parameter file of the fixture, in config/'),
         Node(package='bpo_ros', executable='planner_node', name='planner_node',
+             ros_arguments=['--enclave', '/bpo/planner_node'],
              output='screen',
              parameters=[os.path.join(config, 'planner.yaml'),
                          [config, '/', LaunchConfiguration('fixture')], use_sim_time]),
         Node(package='bpo_ros', executable='execution_node', name='execution_node',
+             ros_arguments=['--enclave', '/bpo/execution_node'],
              output='screen',
              parameters=[os.path.join(config, 'execution.yaml'), use_sim_time]),
-        Node(package='bpo_ros', executable='sim_robot', name='sim_robot', output='screen',
+        Node(package='bpo_ros', executable='sim_robot', name='sim_robot',
+             ros_arguments=['--enclave', '/bpo/sim_robot'], output='screen',
              parameters=[os.path.join(config, 'sim_robot.yaml')], condition=IfCondition(sim)),
     ])
