@@ -23,6 +23,7 @@ import time
 
 from bpo_ros.core.errors import ConfigurationError
 from bpo_ros.core.execution_plan import ExecutablePlan, PlacementReport
+from bpo_ros.core.parameters import cache_root
 import numpy as np
 
 RECORD_FILE = 'execution_progress.json'
@@ -33,9 +34,7 @@ MAX_RECORD_BYTES = 64 * 1024 * 1024
 
 def default_progress_directory() -> Path:
     """``$BPO_ROS_CACHE/execution_node`` (default ``~/.cache/bpo_ros/execution_node``)."""
-    root = os.environ.get('BPO_ROS_CACHE') or os.path.join(
-        os.environ.get('XDG_CACHE_HOME') or os.path.expanduser('~/.cache'), 'bpo_ros')
-    return Path(root) / 'execution_node'
+    return cache_root() / 'execution_node'
 
 
 def plan_key(plan: ExecutablePlan) -> str:

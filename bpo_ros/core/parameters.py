@@ -10,6 +10,7 @@ two equal).
 
 from dataclasses import dataclass
 import math
+import os
 from pathlib import Path
 
 from bpo_ros.core.errors import ConfigurationError
@@ -184,6 +185,16 @@ def flatten(tree: dict, prefix: str = '') -> dict:
         else:
             flat[name] = value
     return flat
+
+
+def cache_root() -> Path:
+    """
+    Return the directory under which bpo_ros keeps its maps and the nodes' data.
+
+    ``$BPO_ROS_CACHE``, else ``$XDG_CACHE_HOME/bpo_ros``, else ``~/.cache/bpo_ros``.
+    """
+    return Path(os.environ.get('BPO_ROS_CACHE') or os.path.join(
+        os.environ.get('XDG_CACHE_HOME') or os.path.expanduser('~/.cache'), 'bpo_ros'))
 
 
 def resolve_path(text: str) -> Path:

@@ -24,6 +24,7 @@ import tempfile
 import zipfile
 
 from bpo_ros.core.errors import check_number, ConfigurationError, ReachabilityMapError
+from bpo_ros.core.parameters import cache_root
 from bpo_ros.core.robot import Robot
 import numpy as np
 import yaml
@@ -349,11 +350,9 @@ def default_map_path(robot: Robot, options: MapOptions | None = None) -> Path:
     ``plan`` command and setup all find the default map through here.
     """
     options = default_map_options() if options is None else options
-    root = os.environ.get('BPO_ROS_CACHE') or os.path.join(
-        os.environ.get('XDG_CACHE_HOME') or os.path.expanduser('~/.cache'), 'bpo_ros')
     key = hashlib.sha256(json.dumps([FORMAT_VERSION, robot.description_hash, asdict(options)],
                                     sort_keys=True).encode()).hexdigest()[:16]
-    return Path(root) / 'maps' / f'{robot.name}-{key}.npz'
+    return cache_root() / 'maps' / f'{robot.name}-{key}.npz'
 
 
 def load_map_options(path: str | Path) -> MapOptions:

@@ -50,6 +50,7 @@ from bpo_ros.core.config import resolve_path
 from bpo_ros.core.errors import BpoError, CloudError, ConfigurationError
 from bpo_ros.core.errors import InfeasibleRequestError, InputError, NoFavouredPlacementError
 from bpo_ros.core.errors import PlanningCancelled, ReachabilityMapError, RobotDescriptionError
+from bpo_ros.core.parameters import cache_root
 from bpo_ros.core.pipeline import plan
 from bpo_ros.core.placements import validate_keep_out
 from bpo_ros.core.reachability import ReachabilityMap
@@ -146,9 +147,7 @@ def check_node_value(name: str, value) -> None:
 
 def default_data_directory() -> Path:
     """``$BPO_ROS_CACHE/planner_node`` (default ``~/.cache/bpo_ros/planner_node``)."""
-    root = os.environ.get('BPO_ROS_CACHE') or os.path.join(
-        os.environ.get('XDG_CACHE_HOME') or os.path.expanduser('~/.cache'), 'bpo_ros')
-    return Path(root) / 'planner_node'
+    return cache_root() / 'planner_node'
 
 
 class PlannerNode(Node):
