@@ -162,7 +162,7 @@ class PlannerNode(Node):
         self._map = ReachabilityMap.load(map_path, self._robot)
         self.get_logger().info(
             f'robot {self._robot.name}, reachability map {map_path} '
-            f'({self._map.metadata["stored_configurations"]} configurations)')
+            f'({self._map.stored_configurations} configurations)')
         self._data_directory = (resolve_path(self._values['data_directory'])
                                 if self._values['data_directory']
                                 else default_data_directory()).resolve()
