@@ -25,6 +25,8 @@ esac
 export AMENT_PREFIX_PATH="${_bpo_root}/install:${VIRTUAL_ENV}"
 # DDS discovery on loopback only: nothing multicasts onto the machine's network.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# One OpenBLAS thread (bpo_ros/__init__.py says why), also for tests and benchmarks.
+export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
 # A domain of this checkout's own (1..49; tests take 50..101), unless the caller chose one.
 if [ -z "${ROS_DOMAIN_ID:-}" ]; then
   ROS_DOMAIN_ID=$(( $(printf '%s' "${_bpo_root}" | cksum | cut -d' ' -f1) % 49 + 1 ))
