@@ -46,6 +46,17 @@ class PlanningCancelled(BpoError):
     """The caller asked the planning to stop."""
 
 
+def check_cancelled(cancelled, where: str) -> None:
+    """
+    Raise :class:`PlanningCancelled` if ``cancelled()`` says so (None: never).
+
+    Long stages call it between blocks of work, so a cancel is answered within a block
+    (a fraction of a second), not at the end of the stage.
+    """
+    if cancelled is not None and cancelled():
+        raise PlanningCancelled(f'cancelled during {where}')
+
+
 class InvalidPlanError(InputError):
     """A plan handed to the execution cannot be executed as it is (named in the message)."""
 

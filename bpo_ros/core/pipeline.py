@@ -20,7 +20,8 @@ import time
 from bpo_ros.core.coverage_path import cleaning_time_s, CoveragePathOptions
 from bpo_ros.core.coverage_path import plan_coverage_path
 from bpo_ros.core.environment import Occupancy
-from bpo_ros.core.errors import ConfigurationError, InfeasibleRequestError, PlanningCancelled
+from bpo_ros.core.errors import check_cancelled, ConfigurationError, InfeasibleRequestError
+from bpo_ros.core.errors import PlanningCancelled
 from bpo_ros.core.objectives import evaluate, PlacementProblem, TourCache
 from bpo_ros.core.optimization import nsga2_runs, NsgaOptions
 from bpo_ros.core.placements import FloorFootprint, PlacementOptions, RobustOptions
@@ -308,7 +309,7 @@ def _final_plan(problem: PlacementProblem, refined, objective: str) -> tuple[Pla
 
 
 def _time_sweeps(final: Plan, rows, refined, robot, reachability_map, discs,
-                 options: PlannerOptions, trajectories: bool) -> None:
+                 options: PlannerOptions, trajectories: bool, cancelled=None) -> None:
     """
     Time each placement by the path the execution will sweep, not the search's tour.
 
@@ -326,6 +327,7 @@ def _time_sweeps(final: Plan, rows, refined, robot, reachability_map, discs,
         trajectory_options = TrajectoryOptions(
             cartesian_speed_mps=robot.arm_cartesian_speed_mps)
         for placement, row in zip(final.placements, rows):
+            check_cancelled(cancelled, 'the sweep timing')
             sweep = plan_sweep(robot, reachability_map, discs.centres, discs.normals, radius,
                                refined.poses[row], float(refined.lifts_m[row]),
                                placement.disc_indices, options.coverage_path,
@@ -393,7 +395,8 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
         if options.environment_collision else None
     problem, favoured, answer = search_problem(
         robot, reachability_map, discs, fixture_points, options.placements, keep_out,
-        options.search_lift_m, occupancy, fixture, options.robust if robust else None)
+        options.search_lift_m, occupancy, fixture, options.robust if robust else None,
+        cancelled)
     stats.update(favoured.stats)
     if options.min_placements > len(favoured):
         raise InfeasibleRequestError(
@@ -430,7 +433,8 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
                             np.array([p.pose for p in chosen.placements]),
                             np.array([p.lift_m for p in chosen.placements]), fixture, keep_out,
                             problem, options.refinement, options.robust, robust,
-                            occupancy=occupancy, fine_tune=options.fine_tune)
+                            occupancy=occupancy, fine_tune=options.fine_tune,
+                            cancelled=cancelled)
     if refined.environment_lost_coverage is not None:
         stats['environment_collision_lost_coverage'] = refined.environment_lost_coverage
     stats['fine_tuning_moves'] = refined.moves
@@ -438,7 +442,7 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
     if options.time_with_trajectories:
         enter('sweep_timing')
     _time_sweeps(final, rows, refined, robot, reachability_map, discs, options,
-                 options.time_with_trajectories)
+                 options.time_with_trajectories, cancelled)
     if options.verify_with_ik:
         enter('ik_verification')
         _verify(final, rows, refined, robot, reachability_map, discs)

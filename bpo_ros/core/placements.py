@@ -15,8 +15,8 @@ expected localisation error (:class:`RobustOptions`, :func:`robust_reachable`).
 from dataclasses import dataclass, field, replace
 import math
 
-from bpo_ros.core.errors import check_number, CloudError, ConfigurationError, InputError
-from bpo_ros.core.errors import NoFavouredPlacementError
+from bpo_ros.core.errors import check_cancelled, check_number, CloudError, ConfigurationError
+from bpo_ros.core.errors import InputError, NoFavouredPlacementError
 from bpo_ros.core.objectives import PlacementProblem
 import numpy as np
 from scipy.ndimage import distance_transform_edt
@@ -119,7 +119,8 @@ def perturbed_poses(poses: np.ndarray, offsets: np.ndarray) -> np.ndarray:
 
 
 def robust_reachable(robot, reachability_map, discs, poses: np.ndarray, lifts_m,
-                     nominal: np.ndarray, options: RobustOptions, occupancy=None) -> np.ndarray:
+                     nominal: np.ndarray, options: RobustOptions, occupancy=None,
+                     cancelled=None) -> np.ndarray:
     """
     (N, M) bool: the discs each placement reaches from its pose and every perturbed pose.
 
@@ -130,6 +131,8 @@ def robust_reachable(robot, reachability_map, discs, poses: np.ndarray, lifts_m,
         a block's pairs are asked and dropped: the map answers whole blocks).
     :param options: the error and the perturbed poses (:meth:`RobustOptions.offsets`).
     :param occupancy: the fixture's voxels (the environment check), or None.
+    :param cancelled: returns True to stop (:func:`~bpo_ros.core.errors.check_cancelled`,
+        between blocks).
     """
     robust = np.array(nominal, dtype=bool)
     offsets = options.offsets()
@@ -148,6 +151,7 @@ def robust_reachable(robot, reachability_map, discs, poses: np.ndarray, lifts_m,
     # At most a few million pairs per query, however many discs (its arrays' memory).
     size = int(max(1, min(_ROBUST_BLOCK, 4_000_000 // (len(offsets) * robust.shape[1]))))
     for start in range(0, len(rows), size):
+        check_cancelled(cancelled, 'the robust reachability check')
         block = rows[start:start + size]
         columns = np.flatnonzero(robust[block].any(axis=0))
         answer = reachability_map.query(
@@ -453,7 +457,7 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
                         options: PlacementOptions = PlacementOptions(), keep_out=(),
                         lift_m: float | None = None, occupancy=None,
                         fixture: FloorFootprint | None = None,
-                        robust: RobustOptions | None = None):
+                        robust: RobustOptions | None = None, cancelled=None):
     """
     Filter the candidate grid to the favoured placements and query the map for them.
 
@@ -467,6 +471,7 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
     :param fixture: the fixture's floor footprint, if the caller has it already.
     :param robust: the placement error: a favoured placement then reaches some disc from
         its pose and every perturbed pose, and ``robust_reachable`` holds which.
+    :param cancelled: returns True to stop; checked between blocks of the map queries.
     :returns: the favoured placements and the map's answer for them x the discs (at the
         poses themselves).
     :raises InputError: no favoured placement (the fixture is out of reach or the region
@@ -501,8 +506,8 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
         lift_m = _busiest_lift(robot, reachability_map, discs, kept, occupancy)
     stats['search_lift_m'] = float(lift_m)
     if len(kept):
-        result = reachability_map.query(robot, kept, discs.centres, discs.normals,
-                                        lift_heights_m=lift_m, occupancy=occupancy)
+        result = query_in_blocks(robot, reachability_map, kept, discs, lift_m, occupancy,
+                                 cancelled)
         useful = result.reachable.any(axis=1)
     else:
         result, useful = None, np.zeros(0, dtype=bool)
@@ -512,7 +517,7 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
         robust_rows = np.zeros_like(result.reachable)
         robust_rows[useful] = robust_reachable(robot, reachability_map, discs, kept[useful],
                                                lift_m, result.reachable[useful], robust,
-                                               occupancy)
+                                               occupancy, cancelled)
         useful = robust_rows.any(axis=1)
     stats['favoured'] = int(useful.sum())
     if not useful.any():
@@ -530,7 +535,7 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
 
 def search_problem(robot, reachability_map, discs, fixture_points: np.ndarray,
                    options: PlacementOptions, keep_out, lift_m: float | None, occupancy,
-                   fixture: FloorFootprint, robust: RobustOptions | None):
+                   fixture: FloorFootprint, robust: RobustOptions | None, cancelled=None):
     """
     Screen the favoured placements and make the matrix the search runs on.
 
@@ -542,7 +547,8 @@ def search_problem(robot, reachability_map, discs, fixture_points: np.ndarray,
     """
     favoured, answer = favoured_placements(robot, reachability_map, discs, fixture_points,
                                            options, keep_out, lift_m=lift_m,
-                                           occupancy=occupancy, fixture=fixture, robust=robust)
+                                           occupancy=occupancy, fixture=fixture, robust=robust,
+                                           cancelled=cancelled)
     problem = PlacementProblem(
         poses=favoured.poses,
         reachable=answer.reachable if robust is None else favoured.robust_reachable,
@@ -551,6 +557,35 @@ def search_problem(robot, reachability_map, discs, fixture_points: np.ndarray,
         base_speed_mps=robot.base_speed_mps,
         mount_offset_m=tuple(robot.base_T_mount_at_zero_lift[:2, 3]))
     return problem, favoured, answer
+
+
+#: Placements per map query between two cancel checks (about 0.1-0.3 s of work each).
+QUERY_BLOCK = 512
+
+
+def query_in_blocks(robot, reachability_map, poses: np.ndarray, discs, lift_m, occupancy,
+                    cancelled):
+    """
+    Query the map for ``poses`` x ``discs`` in blocks of placements, checking for a cancel.
+
+    The map answers each pair on its own, so the blocks' answers stacked are the one
+    query's answer.
+    """
+    if cancelled is None or len(poses) <= QUERY_BLOCK:
+        check_cancelled(cancelled, 'the reachability query')
+        return reachability_map.query(robot, poses, discs.centres, discs.normals,
+                                      lift_heights_m=lift_m, occupancy=occupancy)
+    lifts = np.broadcast_to(np.asarray(lift_m, dtype=float), (len(poses),))
+    answers = []
+    for start in range(0, len(poses), QUERY_BLOCK):
+        check_cancelled(cancelled, 'the reachability query')
+        answers.append(reachability_map.query(
+            robot, poses[start:start + QUERY_BLOCK], discs.centres, discs.normals,
+            lift_heights_m=lifts[start:start + QUERY_BLOCK], occupancy=occupancy))
+    first = answers[0]
+    return replace(first, **{name: np.concatenate([getattr(a, name) for a in answers])
+                             for name in ('reachable', 'manipulability', 'config_index',
+                                          'first_joint_rad', 'approach_angle_deg')})
 
 
 def _busiest_lift(robot, reachability_map, discs, candidates: np.ndarray,

@@ -16,7 +16,7 @@ the robust rows and the share the environment check takes.
 from dataclasses import dataclass
 import math
 
-from bpo_ros.core.errors import check_number
+from bpo_ros.core.errors import check_cancelled, check_number
 from bpo_ros.core.objectives import evaluate, PlacementProblem
 from bpo_ros.core.placements import collision_free, robust_reachable, RobustOptions
 import numpy as np
@@ -103,13 +103,14 @@ def _neighbours(pose, lift, stage, robot, options):
 def refine(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarray,
            fixture, keep_out, problem: PlacementProblem, options: RefinementOptions,
            occupancy=None, fine_tune: bool = True,
-           robust: RobustOptions | None = None) -> RefinedSet:
+           robust: RobustOptions | None = None, cancelled=None) -> RefinedSet:
     """
     Fine-tune a set of placements; with ``fine_tune`` False only query them.
 
     :param problem: gives the speeds and disc data for the objectives.
     :param fixture: the :class:`~bpo_ros.core.placements.FloorFootprint` to keep clear of.
     :param robust: score on robust reachability (the robust objective); None: nominal.
+    :param cancelled: returns True to stop; checked before each move's queries.
     """
     poses = np.array(poses, dtype=float)
     lifts = np.array(lifts_m, dtype=float)
@@ -121,7 +122,7 @@ def refine(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarra
 
     def robust_rows(candidate_poses, candidate_lifts, nominal):
         return robust_reachable(robot, reachability_map, discs, candidate_poses,
-                                candidate_lifts, nominal, robust, occupancy)
+                                candidate_lifts, nominal, robust, occupancy, cancelled)
 
     current = query(poses, lifts)
     rows = {name: getattr(current, name).copy() for name in names}
@@ -132,6 +133,7 @@ def refine(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarra
         moved = False
         for slot in range(len(poses)):
             for stage in ('lift', 'pose'):
+                check_cancelled(cancelled, 'fine-tuning')
                 candidates, candidate_lifts = _neighbours(poses[slot], lifts[slot], stage,
                                                           robot, options)
                 free = collision_free(candidates, robot.footprint, fixture, keep_out)
@@ -177,7 +179,7 @@ def refine(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarra
 def refine_chosen(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarray,
                   fixture, keep_out, problem: PlacementProblem, options: RefinementOptions,
                   robust: RobustOptions, robust_objective: bool, occupancy=None,
-                  fine_tune: bool = True) -> RefinedSet:
+                  fine_tune: bool = True, cancelled=None) -> RefinedSet:
     """
     Fine-tune the chosen placements on the searched matrix; add what the plan reports.
 
@@ -187,14 +189,15 @@ def refine_chosen(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np
     placements (the map's answer without the check, less with it).
 
     :param robust: the placement error of the robust rows.
+    :param cancelled: returns True to stop (checked between blocks of work).
     """
     refined = refine(robot, reachability_map, discs, poses, lifts_m, fixture, keep_out,
                      problem, options, occupancy=occupancy, fine_tune=fine_tune,
-                     robust=robust if robust_objective else None)
+                     robust=robust if robust_objective else None, cancelled=cancelled)
     if refined.robust_reachable is None:
         refined.robust_reachable = robust_reachable(
             robot, reachability_map, discs, refined.poses, refined.lifts_m, refined.reachable,
-            robust, occupancy)
+            robust, occupancy, cancelled)
     if occupancy is not None:
         unchecked = reachability_map.query(robot, refined.poses, discs.centres, discs.normals,
                                            lift_heights_m=refined.lifts_m)
