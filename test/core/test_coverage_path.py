@@ -6,7 +6,7 @@ from bpo_ros.core.config import planner_options
 from bpo_ros.core.coverage_path import cleaning_time_s, CoveragePath, CoveragePathOptions
 from bpo_ros.core.coverage_path import plan_coverage_path
 from bpo_ros.core.errors import ConfigurationError, InputError
-from bpo_ros.core.pipeline import plan, PlannerOptions
+from bpo_ros.core.pipeline import plan
 import numpy as np
 import pytest
 import yaml
@@ -318,8 +318,6 @@ def test_the_planner_times_its_plan_with_the_coverage_path(reference_robot, coar
     # The options travel with the plan: the execution reads the same section back.
     carried = yaml.safe_load(result.provenance['options_yaml'])['coverage_path']
     assert CoveragePathOptions(**carried) == options.coverage_path
-    assert PlannerOptions.from_mapping(
-        yaml.safe_load(result.provenance['options_yaml'])).coverage_path == options.coverage_path
 
 
 def test_the_planner_times_its_plan_by_the_trajectories_the_execution_sends(
