@@ -374,7 +374,10 @@ def test_whole_plan_cancel_stops_before_the_next_stage(
         return len(calls) > 2      # let surface_discs and favoured_placements start
 
     stages = []
-    with pytest.raises(PlanningCancelled, match='before stage optimization'):
+    # Answered inside favoured_placements (its map query checks between blocks), at the
+    # latest before optimization starts.
+    with pytest.raises(PlanningCancelled,
+                       match='during the reachability query|before stage optimization'):
         plan(small_table, reference_robot, coarse_map, QUICK, seed=2,
              progress=lambda stage, info: stages.append(stage), cancelled=cancelled)
     assert stages == ['surface_discs', 'favoured_placements']
