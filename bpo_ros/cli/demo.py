@@ -246,10 +246,17 @@ def run_demo(arguments) -> int:
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
 
+    # rclpy 7.1's ActionClient files a goal request's sequence number after sending it,
+    # without a lock: a response the spinning thread takes in between is dropped ("Ignoring
+    # unexpected goal response") and the goal's future never completes (seen once in the
+    # demo, on a loaded machine). Requests are sent while the spinning thread is held.
+    spin_lock = threading.Lock()
+
     def spin():
         try:
             while rclpy.ok(context=context):
-                executor.spin_once(timeout_sec=0.05)
+                with spin_lock:
+                    executor.spin_once(timeout_sec=0.05)
         except ExternalShutdownException:
             pass
     spinning = threading.Thread(target=spin, daemon=True)
@@ -281,14 +288,17 @@ def run_demo(arguments) -> int:
             time.sleep(0.05)
 
         print('compute_base_placements ...', flush=True)
+        # A task manager needs the chosen plan, not the Pareto front's members.
         response = _wait(service.call_async(ComputeBasePlacements.Request(
-            seed=arguments.seed)), 300.0, 'compute_base_placements', processes)
+            seed=arguments.seed, omit_pareto_front=True)), 300.0, 'compute_base_placements',
+            processes)
         if response.error_code != 0:
             print(f'planning failed ({response.error_code}): {response.error_msg}')
             return 1
         plan = response.plan
         print(f'plan: {len(plan.placements)} placements, coverage {100 * plan.coverage:.1f} % '
-              f'(IK-verified {100 * plan.verified_coverage:.1f} %), time {plan.time:.1f} s, '
+              f'(IK-verified {100 * plan.verified_coverage:.1f} %, robust to the placement '
+              f'error {100 * plan.robust_coverage:.1f} %), time {plan.time:.1f} s, '
               f'{len(plan.discs)} discs')
 
         print('execute_base_placements ...', flush=True)
@@ -301,13 +311,16 @@ def run_demo(arguments) -> int:
                     peak_rss[name] = max(peak_rss.get(name, 0.0), figures['rss_mb'])
         stop_watching = threading.Event()
         threading.Thread(target=watch_usage, args=(stop_watching,), daemon=True).start()
-        goal = _wait(action.send_goal_async(ExecuteBasePlacements.Goal(plan=plan),
-                                            feedback_callback=lambda f: progress(f.feedback)),
-                     30.0, 'the execute goal', processes)
+        with spin_lock:
+            sent = action.send_goal_async(ExecuteBasePlacements.Goal(plan=plan),
+                                          feedback_callback=lambda f: progress(f.feedback))
+        goal = _wait(sent, 30.0, 'the execute goal', processes)
         if not goal.accepted:
             print('the execute goal was rejected')
             return 1
-        answer = _wait(goal.get_result_async(), arguments.timeout, 'the execution', processes)
+        with spin_lock:
+            asked = goal.get_result_async()
+        answer = _wait(asked, arguments.timeout, 'the execution', processes)
         stop_watching.set()
         progress.close()
         result = answer.result
