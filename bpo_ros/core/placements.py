@@ -561,6 +561,9 @@ def search_problem(robot, reachability_map, discs, fixture_points: np.ndarray,
 
 #: Placements per map query between two cancel checks (about 0.1-0.3 s of work each).
 QUERY_BLOCK = 512
+#: The (placements x discs) arrays of a map answer (QueryResult), stacked or sliced by row.
+_ANSWER_ARRAYS = ('reachable', 'manipulability', 'config_index', 'first_joint_rad',
+                  'approach_angle_deg')
 
 
 def query_in_blocks(robot, reachability_map, poses: np.ndarray, discs, lift_m, occupancy,
@@ -582,10 +585,8 @@ def query_in_blocks(robot, reachability_map, poses: np.ndarray, discs, lift_m, o
         answers.append(reachability_map.query(
             robot, poses[start:start + QUERY_BLOCK], discs.centres, discs.normals,
             lift_heights_m=lifts[start:start + QUERY_BLOCK], occupancy=occupancy))
-    first = answers[0]
-    return replace(first, **{name: np.concatenate([getattr(a, name) for a in answers])
-                             for name in ('reachable', 'manipulability', 'config_index',
-                                          'first_joint_rad', 'approach_angle_deg')})
+    return replace(answers[0], **{name: np.concatenate([getattr(a, name) for a in answers])
+                                  for name in _ANSWER_ARRAYS})
 
 
 def _busiest_lift(robot, reachability_map, discs, candidates: np.ndarray,
@@ -603,8 +604,4 @@ def _busiest_lift(robot, reachability_map, discs, candidates: np.ndarray,
 
 
 def _select_rows(result, rows: np.ndarray):
-    return replace(result, reachable=result.reachable[rows],
-                   manipulability=result.manipulability[rows],
-                   config_index=result.config_index[rows],
-                   first_joint_rad=result.first_joint_rad[rows],
-                   approach_angle_deg=result.approach_angle_deg[rows])
+    return replace(result, **{name: getattr(result, name)[rows] for name in _ANSWER_ARRAYS})
