@@ -18,6 +18,11 @@ interfaces to the controllers a real robot has (names relative to the node's nam
 Run it with ``use_sim_time:=true`` against ``sim_robot``: it has no other shortcut for
 simulation. One execution at a time; a goal meanwhile is aborted with BUSY.
 
+SIGINT or SIGTERM stops a running execution as a cancel would (base commanded to zero, arm
+and lift held, progress recorded), aborts its goal with CANCELLED and "the execution node
+is shutting down", and the process exits within ``SHUTDOWN_GRACE_S`` plus a fraction of a
+second whatever a callback is doing.
+
 Progress is recorded in ``data_directory`` (one file, ``execution_progress.json``,
 written atomically after each swept piece, each finished placement and when a run stops
 for any reason; removed when a run succeeds; nothing is written elsewhere). A goal with
@@ -32,6 +37,8 @@ log too). A goal without ``resume`` starts anew and replaces any record.
 """
 
 import math
+import os
+import signal
 import sys
 import threading
 import time
@@ -68,6 +75,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Empty
@@ -75,6 +83,9 @@ from trajectory_msgs.msg import JointTrajectory
 import yaml
 
 Result = ExecuteBasePlacements.Result
+#: How long a stopping node waits for the running execution to bring the robot to rest [s]
+#: (the stages check for a cancel every control period, and a sweep's replanning per block).
+SHUTDOWN_GRACE_S = 1.2
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
 
@@ -264,6 +275,7 @@ class ExecutionNode(Node):
                                     values['localization.update_service'], inputs)
             if values['localization.pose_topic'] else None)
         self._busy = threading.Lock()
+        self._stopping = threading.Event()
         self._latest_plan = _Latest()
         self.create_subscription(PlacementPlan, 'placement_plan', self._latest_plan.put,
                                  LATCHED, callback_group=inputs)
@@ -298,6 +310,11 @@ class ExecutionNode(Node):
 
     def _execute(self, goal_handle):
         result = Result()
+        if self._stopping.is_set():
+            result.error_code = Result.CANCELLED
+            result.error_msg = 'the execution node is shutting down'
+            goal_handle.abort()
+            return result
         if not self._busy.acquire(blocking=False):
             result.error_code = Result.BUSY
             result.error_msg = 'another execution is running; cancel it or wait'
@@ -327,7 +344,8 @@ class ExecutionNode(Node):
 
             execution = Execution(self._robot, self._map, plan, self._interfaces,
                                   self._options, keep_out=keep_out, feedback=feedback,
-                                  cancelled=lambda: goal_handle.is_cancel_requested,
+                                  cancelled=lambda: (goal_handle.is_cancel_requested
+                                                     or self._stopping.is_set()),
                                   log=lambda text: self.get_logger().info(text),
                                   progress=self._progress, resume=goal_handle.request.resume)
             self.get_logger().info(f'executing a plan of {len(plan.placements)} placements')
@@ -356,11 +374,25 @@ class ExecutionNode(Node):
                 _summary(execution.report, result), sort_keys=False)))
         if result.error_code == Result.NONE:
             goal_handle.succeed()
-        elif result.error_code == Result.CANCELLED:
+        elif result.error_code == Result.CANCELLED and goal_handle.is_cancel_requested:
             goal_handle.canceled()
         else:
-            goal_handle.abort()
+            if self._stopping.is_set() and result.error_code == Result.CANCELLED:
+                result.error_msg = f'the execution node is shutting down: {result.error_msg}'
+            goal_handle.abort()     # a goal not asked to cancel cannot end canceled
         return result
+
+    def begin_shutdown(self) -> None:
+        """Stop a running execution as a cancel would; new goals are refused meanwhile."""
+        self._stopping.set()
+
+    def executing(self) -> bool:
+        """Whether an execution is still running (it releases the lock when at rest)."""
+        return self._busy.locked()
+
+    def command_rest(self) -> None:
+        """Command the base to zero (once more, for a controller that missed the last one)."""
+        self._interfaces.base.command(0.0, 0.0)
 
 
 def _summary(report, result) -> dict:
@@ -383,8 +415,19 @@ def _summary(report, result) -> dict:
     }
 
 
+def _spin_until(executor, done, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not done() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+
+
 def main(args=None):
-    rclpy.init(args=args)
+    # Our own SIGINT/SIGTERM handlers: rclpy's shut the context down at once, so the running
+    # execution could no longer command the base to rest nor its goal be answered.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: stop.set())
     try:
         node = ExecutionNode()
     except (ReachabilityMapError, RobotDescriptionError, ConfigurationError, BpoError) as error:
@@ -394,12 +437,26 @@ def main(args=None):
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(node)
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+        node.get_logger().info('stopping: the robot to rest, the running goal aborted')
+        node.begin_shutdown()
+        _spin_until(executor, lambda: not node.executing(), SHUTDOWN_GRACE_S)
+        node.command_rest()
+        _spin_until(executor, lambda: False, 0.2)      # let the last answers leave
+    except ExternalShutdownException:
         pass
     finally:
+        executor.shutdown(timeout_sec=0.5)
         node.destroy_node()
         rclpy.try_shutdown()
+    if any(thread.is_alive() and not thread.daemon and thread is not threading.main_thread()
+           for thread in threading.enumerate()):
+        # A callback still running would hold the interpreter's exit (its pool thread is
+        # joined there) past any bound: the robot is commanded to rest, so do not wait.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
 
 
 if __name__ == '__main__':

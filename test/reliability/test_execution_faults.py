@@ -10,6 +10,8 @@ small table, made in this process with the node's own map (seconds instead of a 
 """
 
 import copy
+import signal
+import subprocess
 import time
 
 from bpo_interfaces.action import ExecuteBasePlacements
@@ -250,6 +252,37 @@ def test_a_killed_execution_node_stops_the_base_and_resumes(robot_nodes, robot,
                               timeout=90)
     assert result.error_code == Result.NONE and 'started anew' in result.error_msg
     assert list(result.resumed_placement_indices) == []
+
+
+def test_sigint_mid_cleaning_answers_rests_and_exits_within_2_s(robot_nodes, robot,
+                                                               table_plan):
+    feedback = []
+    handle = robot.wait(robot.action.send_goal_async(
+        Goal(plan=small_plan(table_plan, discs=40)),
+        feedback_callback=lambda f: feedback.append(f.feedback)), 20, 'goal')
+    ended = handle.get_result_async()
+    deadline = time.monotonic() + 120
+    while not any(f.stage == 'cleaning' and f.stage_progress > 0.2 for f in feedback):
+        assert not ended.done() and time.monotonic() < deadline, robot.execution.output()
+        time.sleep(0.002)
+    process = robot.execution.process
+    asked = time.monotonic()
+    process.send_signal(signal.SIGINT)
+    try:
+        code = process.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f'execution_node still running 10 s after SIGINT:\n{robot.execution.output()}')
+    exited = time.monotonic() - asked
+    assert code == 0 and exited < 2.0, (code, exited, robot.execution.output())
+    # The running goal was answered before the node left: aborted, saying why.
+    result = robot.wait(ended, 5, 'result of the interrupted goal').result
+    assert result.error_code == Result.CANCELLED, result.error_msg
+    assert 'shutting down' in result.error_msg
+    assert commanded_to_rest(robot, asked)
+    record = robot_nodes['folder'] / 'progress' / 'execution_progress.json'
+    assert record.is_file()
+    restart_execution_node(robot_nodes, robot, kill=True)
+    good_goal_executes(robot, table_plan)
 
 
 def test_the_simulator_killed_mid_cleaning_ends_in_bounded_time(robot, table_plan):
