@@ -3,160 +3,28 @@ The coverage path of a placement: raster (boustrophedon) passes over its patch o
 
 The paper cleans each placement's share of the surface with parallel passes (six a side
 on its washbasin) and measures execution as path coverage: the contact length swept over
-the contact length planned. This module makes that path from the discs alone, as
-ROS-Industrial noether's plane-slicer raster planner does: a plane fitted to the patch's
-disc centres (principal axes), pass lines along its long axis spaced by the tool width
-less the overlap, each line cut to where it runs over the patch, passes in snake order,
-and every waypoint put back on the surface along its disc's normal.
+the contact length planned. :func:`plan_coverage_path` makes that path from the discs
+alone, as ROS-Industrial noether's plane-slicer raster planner does: a plane fitted to the
+patch's disc centres (principal axes), pass lines along its long axis spaced by the tool
+width less the overlap, each line cut to where it runs over the patch, passes in snake
+order, and every waypoint put back on the surface along its disc's normal.
 
 The same path gives the planner its cleaning time (:func:`cleaning_time_s`) and the
 execution its tool waypoints (:mod:`~bpo_ros.core.trajectory`), so the plan's time and
-the executed time come from one model.
+the executed time come from one model. The path's types live in
+:mod:`~bpo_ros.core.coverage_path_types` and the time model in
+:mod:`~bpo_ros.core.cleaning_time`; their names are importable from here as well.
 """
 
-from dataclasses import dataclass, field
 import math
 
-from bpo_ros.core.errors import check_number, InputError
+from bpo_ros.core.cleaning_time import cleaning_time_s, motion_time_s
+from bpo_ros.core.coverage_path_types import CoveragePath, CoveragePathOptions, MAX_WAYPOINTS
+from bpo_ros.core.errors import InputError
 import numpy as np
 
-#: Most waypoints a path may have (about 4 km of contact at 2 cm): bounds memory and the
-#: IK work of a path, whatever the input.
-MAX_WAYPOINTS = 200_000
-
-
-@dataclass(frozen=True)
-class CoveragePathOptions:
-    """How a patch of discs is swept, and the tool motion of the time model."""
-
-    #: Width one pass cleans [m].
-    tool_width_m: float = 0.08
-    #: Share of the tool width neighbouring passes overlap [-].
-    pass_overlap: float = 0.1
-    #: Spacing of waypoints along a pass [m].
-    waypoint_spacing_m: float = 0.02
-    #: Tool lifted off along the surface normal between strips [m].
-    transfer_clearance_m: float = 0.05
-    #: Tool acceleration of the time model (and of the trajectories' tool path) [m/s^2].
-    acceleration_mps2: float = 0.5
-
-    def __post_init__(self):
-        check_number('tool_width_m', self.tool_width_m, 0.005, 1.0)
-        check_number('pass_overlap', self.pass_overlap, 0.0, 0.9)
-        check_number('waypoint_spacing_m', self.waypoint_spacing_m, 0.001, 0.5)
-        check_number('transfer_clearance_m', self.transfer_clearance_m, 0.0, 0.5)
-        check_number('acceleration_mps2', self.acceleration_mps2, 0.01, 10.0)
-
-    @property
-    def pass_spacing_m(self) -> float:
-        """Distance between neighbouring pass lines [m]."""
-        return self.tool_width_m * (1.0 - self.pass_overlap)
-
-
-@dataclass(frozen=True)
-class CoveragePath:
-    """
-    Tool waypoints on the surface, in execution order, grouped into strips.
-
-    A strip is a run of waypoints swept in contact without lifting the tool; between two
-    strips the tool is lifted, moved and put down again.
-    """
-
-    #: (W, 3) tool contact points on the surface, planning frame [m].
-    positions: np.ndarray
-    #: (W, 3) unit surface normals; the tool approaches along -normal.
-    normals: np.ndarray
-    #: (W,) strip id 0..S-1 of each waypoint; a strip's waypoints are consecutive.
-    strips: np.ndarray
-    #: (W,) the disc (index into the centres the path was made from) each waypoint is on.
-    discs: np.ndarray
-    #: The options the path was made with (the trajectory's clearance and tool acceleration).
-    options: CoveragePathOptions = field(default_factory=CoveragePathOptions)
-
-    def __len__(self) -> int:
-        return len(self.positions)
-
-    @property
-    def strip_count(self) -> int:
-        """Return the number of strips S."""
-        return int(self.strips[-1]) + 1 if len(self.strips) else 0
-
-    def strip_slices(self) -> list[slice]:
-        """Return the waypoint slice of each strip, in execution order."""
-        starts = np.flatnonzero(self.strip_starts)
-        ends = np.append(starts[1:], len(self.strips))
-        return [slice(int(a), int(b)) for a, b in zip(starts, ends)]
-
-    @property
-    def strip_starts(self) -> np.ndarray:
-        """(W,) bool: the waypoint begins a strip."""
-        starts = np.ones(len(self.strips), dtype=bool)
-        starts[1:] = self.strips[1:] != self.strips[:-1]
-        return starts
-
-    @property
-    def segment_lengths(self) -> np.ndarray:
-        """(W,) contact length from the previous waypoint to this one [m]; 0 at strip starts."""
-        lengths = np.zeros(len(self.positions))
-        if len(self.positions) > 1:
-            lengths[1:] = np.linalg.norm(np.diff(self.positions, axis=0), axis=1)
-        lengths[self.strip_starts] = 0.0
-        return lengths
-
-    @property
-    def strip_lengths_m(self) -> np.ndarray:
-        """(S,) contact length of each strip [m]."""
-        return np.bincount(self.strips, weights=self.segment_lengths,
-                           minlength=self.strip_count)
-
-    @property
-    def contact_length_m(self) -> float:
-        """Length swept in contact: the sum of the strips' polyline lengths [m]."""
-        return float(self.segment_lengths.sum())
-
-    def contact_length_per_disc(self, disc_ids) -> np.ndarray:
-        """
-        Contact length attributed to each of ``disc_ids`` [m].
-
-        The segment from waypoint i-1 to waypoint i counts for waypoint i's disc, so the
-        lengths of all discs add up to :attr:`contact_length_m`.
-
-        :param disc_ids: (D,) disc indices (as in :attr:`discs`), distinct.
-        :returns: (D,) lengths; 0 for discs the path does not touch.
-        """
-        ids = np.asarray(disc_ids, dtype=np.int64).reshape(-1)
-        order = np.argsort(ids, kind='stable')
-        ordered = ids[order]
-        where = np.searchsorted(ordered, self.discs)
-        hit = where < len(ordered)
-        hit[hit] = ordered[where[hit]] == self.discs[hit]
-        lengths = np.zeros(len(ids))
-        lengths[order] = np.bincount(where[hit], weights=self.segment_lengths[hit],
-                                     minlength=len(ids))
-        return lengths
-
-    def subset(self, mask) -> 'CoveragePath':
-        """
-        Keep the waypoints where ``mask`` holds (e.g. those IK reaches).
-
-        Kept waypoints stay one strip only where nothing between them was removed: a
-        removed waypoint splits its strip, so the tool is lifted over the gap.
-        """
-        mask = np.asarray(mask, dtype=bool)
-        if mask.shape != self.strips.shape:
-            raise InputError(f'subset mask has shape {mask.shape}; expected '
-                             f'{self.strips.shape} (one entry per waypoint)')
-        kept = np.flatnonzero(mask)
-        new_strip = np.ones(len(kept), dtype=bool)
-        new_strip[1:] = (np.diff(kept) != 1) | (self.strips[kept[1:]] != self.strips[kept[:-1]])
-        return CoveragePath(self.positions[kept], self.normals[kept],
-                            np.cumsum(new_strip) - 1, self.discs[kept], self.options)
-
-    @classmethod
-    def empty(cls, options: CoveragePathOptions = CoveragePathOptions()) -> 'CoveragePath':
-        """Return a path without waypoints."""
-        return cls(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int64),
-                   np.zeros(0, np.int64), options)
+__all__ = ['cleaning_time_s', 'CoveragePath', 'CoveragePathOptions', 'MAX_WAYPOINTS',
+           'motion_time_s', 'plan_coverage_path']
 
 
 def _finite(name: str, value, columns: int) -> np.ndarray:
@@ -171,35 +39,6 @@ def _finite(name: str, value, columns: int) -> np.ndarray:
         raise InputError(f'{name} row {int(np.argmax(bad))} is not finite: '
                          f'{array[np.argmax(bad)].tolist()}')
     return array
-
-
-def _patch_frame(centres: np.ndarray, normals: np.ndarray):
-    """
-    Origin and axes (u: passes, v: across, w: out of the surface) of the patch's plane.
-
-    The plane comes from the centres' principal axes; where they do not fix it (one disc,
-    one row of discs, or a fit across the mean normal) the mean normal does.
-    """
-    origin = centres.mean(axis=0)
-    mean_normal = normals.sum(axis=0)
-    if np.linalg.norm(mean_normal) < 1e-9:
-        mean_normal = normals[0]
-    mean_normal = mean_normal / np.linalg.norm(mean_normal)
-    _, spread, axes = np.linalg.svd(centres - origin, full_matrices=True)
-    spread = np.concatenate([spread, np.zeros(3 - len(spread))])
-    w = mean_normal
-    if len(centres) >= 3 and spread[1] > 1e-6 and abs(axes[2] @ mean_normal) >= 0.5:
-        w = axes[2] * np.sign(axes[2] @ mean_normal)
-    u = axes[0] - (axes[0] @ w) * w
-    if spread[0] < 1e-9 or np.linalg.norm(u) < 1e-6:
-        # One disc: any direction in the plane will do; take the one closest to x.
-        u = np.eye(3)[int(np.argmin(np.abs(w)))]
-        u = u - (u @ w) * w
-    u = u / np.linalg.norm(u)
-    # A deterministic sign, so that equal patches give equal paths.
-    if u[int(np.argmax(np.abs(u)))] < 0:
-        u = -u
-    return origin, u, np.cross(w, u), w
 
 
 def plan_coverage_path(centres, normals, radius_m: float, disc_indices,
@@ -228,20 +67,7 @@ def plan_coverage_path(centres, normals, radius_m: float, disc_indices,
     :raises InputError: non-finite input, a radius <= 0, indices out of range, or a patch
         whose path could exceed :data:`MAX_WAYPOINTS` waypoints (named with its size).
     """
-    centres = _finite('centres', centres, 3)
-    normals = _finite('normals', normals, 3)
-    if len(normals) != len(centres):
-        raise InputError(f'{len(normals)} normals for {len(centres)} centres')
-    if isinstance(radius_m, bool) or not isinstance(radius_m, (int, float, np.floating)) or \
-            not math.isfinite(radius_m) or radius_m <= 0:
-        raise InputError(f'radius_m = {radius_m!r}; expected a finite number > 0')
-    indices = np.asarray(disc_indices).reshape(-1)
-    if len(indices) and not np.issubdtype(indices.dtype, np.integer):
-        raise InputError(f'disc_indices has dtype {indices.dtype}; expected whole numbers')
-    indices = np.unique(indices.astype(np.int64))
-    if len(indices) and (indices[0] < 0 or indices[-1] >= len(centres)):
-        raise InputError(f'disc_indices span [{indices[0]}, {indices[-1]}]; expected '
-                         f'indices into {len(centres)} discs')
+    centres, normals, indices = _checked_inputs(centres, normals, radius_m, disc_indices)
     if not len(indices):
         return CoveragePath.empty(options)
     patch_normals = normals[indices]
@@ -256,6 +82,36 @@ def plan_coverage_path(centres, normals, radius_m: float, disc_indices,
     origin, u, v, w = _patch_frame(patch, patch_normals)
     plane = np.column_stack([(patch - origin) @ u, (patch - origin) @ v])
     _check_size(plane, reach, options)
+    runs, along = _fastest_runs(plane, reach, options)
+    u, v = along[0] * u + along[1] * v, -along[1] * u + along[0] * v
+    positions, sample_normals, sample_discs = _onto_surface(runs, origin, u, v, w, patch,
+                                                            patch_normals)
+    sample_discs = _claim(runs, sample_discs)
+    return CoveragePath(positions, sample_normals, runs.sample_strip(), indices[sample_discs],
+                        options)
+
+
+def _checked_inputs(centres, normals, radius_m, disc_indices):
+    """Return centres and normals as arrays and the patch's sorted distinct indices."""
+    centres = _finite('centres', centres, 3)
+    normals = _finite('normals', normals, 3)
+    if len(normals) != len(centres):
+        raise InputError(f'{len(normals)} normals for {len(centres)} centres')
+    if isinstance(radius_m, bool) or not isinstance(radius_m, (int, float, np.floating)) or \
+            not math.isfinite(radius_m) or radius_m <= 0:
+        raise InputError(f'radius_m = {radius_m!r}; expected a finite number > 0')
+    indices = np.asarray(disc_indices).reshape(-1)
+    if len(indices) and not np.issubdtype(indices.dtype, np.integer):
+        raise InputError(f'disc_indices has dtype {indices.dtype}; expected whole numbers')
+    indices = np.unique(indices.astype(np.int64))
+    if len(indices) and (indices[0] < 0 or indices[-1] >= len(centres)):
+        raise InputError(f'disc_indices span [{indices[0]}, {indices[-1]}]; expected '
+                         f'indices into {len(centres)} discs')
+    return centres, normals, indices
+
+
+def _fastest_runs(plane: np.ndarray, reach: float, options: CoveragePathOptions):
+    """Return the runs of the raster direction the time model sweeps fastest, and it."""
     best, best_time = None, math.inf
     for angle in _directions(plane):
         along = np.array([math.cos(angle), math.sin(angle)])
@@ -264,13 +120,7 @@ def plan_coverage_path(centres, normals, radius_m: float, disc_indices,
         # Ties (symmetric patches) go to the earlier candidate: the long axis first.
         if time_s < best_time - 1e-9:
             best, best_time = (runs, along), time_s
-    runs, along = best
-    u, v = along[0] * u + along[1] * v, -along[1] * u + along[0] * v
-    positions, sample_normals, sample_discs = _onto_surface(runs, origin, u, v, w, patch,
-                                                            patch_normals)
-    sample_discs = _claim(runs, sample_discs)
-    return CoveragePath(positions, sample_normals, runs.sample_strip(), indices[sample_discs],
-                        options)
+    return best
 
 
 def _claim(runs: '_Runs', nearest: np.ndarray) -> np.ndarray:
@@ -320,6 +170,35 @@ def _check_size(plane: np.ndarray, reach: float, options: CoveragePathOptions):
             f'patch of {len(plane)} discs spans {size:.3f} m: passes {spacing:.4f} m apart '
             f'with waypoints every {step} m could give {bound:.0f} waypoints; at most '
             f'{MAX_WAYPOINTS} (split the patch or space the waypoints further)')
+
+
+def _patch_frame(centres: np.ndarray, normals: np.ndarray):
+    """
+    Origin and axes (u: passes, v: across, w: out of the surface) of the patch's plane.
+
+    The plane comes from the centres' principal axes; where they do not fix it (one disc,
+    one row of discs, or a fit across the mean normal) the mean normal does.
+    """
+    origin = centres.mean(axis=0)
+    mean_normal = normals.sum(axis=0)
+    if np.linalg.norm(mean_normal) < 1e-9:
+        mean_normal = normals[0]
+    mean_normal = mean_normal / np.linalg.norm(mean_normal)
+    _, spread, axes = np.linalg.svd(centres - origin, full_matrices=True)
+    spread = np.concatenate([spread, np.zeros(3 - len(spread))])
+    w = mean_normal
+    if len(centres) >= 3 and spread[1] > 1e-6 and abs(axes[2] @ mean_normal) >= 0.5:
+        w = axes[2] * np.sign(axes[2] @ mean_normal)
+    u = axes[0] - (axes[0] @ w) * w
+    if spread[0] < 1e-9 or np.linalg.norm(u) < 1e-6:
+        # One disc: any direction in the plane will do; take the one closest to x.
+        u = np.eye(3)[int(np.argmin(np.abs(w)))]
+        u = u - (u @ w) * w
+    u = u / np.linalg.norm(u)
+    # A deterministic sign, so that equal patches give equal paths.
+    if u[int(np.argmax(np.abs(u)))] < 0:
+        u = -u
+    return origin, u, np.cross(w, u), w
 
 
 def _directions(plane: np.ndarray) -> list[float]:
@@ -471,40 +350,3 @@ def _onto_surface(runs: _Runs, origin, u, v, w, patch, patch_normals):
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     positions = origin + sample_s[:, None] * u + sample_t[:, None] * v + heights[:, None] * w
     return positions, normals, nearest
-
-
-def motion_time_s(length_m, speed_mps: float, acceleration_mps2: float) -> np.ndarray:
-    """
-    Time to move ``length_m`` from rest to rest at most at a speed and an acceleration [s].
-
-    Trapezoidal speed profile, triangular when the move is too short to reach the speed.
-    """
-    length = np.maximum(np.asarray(length_m, dtype=float), 0.0)
-    ramp_m = speed_mps ** 2 / acceleration_mps2
-    return np.where(length >= ramp_m, length / speed_mps + speed_mps / acceleration_mps2,
-                    2.0 * np.sqrt(length / acceleration_mps2))
-
-
-def cleaning_time_s(path: CoveragePath, speed_mps: float,
-                    options: CoveragePathOptions = CoveragePathOptions()) -> float:
-    """
-    Time to sweep ``path`` at the tool speed ``speed_mps`` [s].
-
-    Each strip is swept from rest to rest at ``speed_mps`` with ``options.acceleration_mps2``
-    (trapezoid, or triangle when short); each transfer between strips is a retract by
-    ``transfer_clearance_m`` along the normal, a straight move between the lifted points
-    and a descent, each from rest to rest with the same profile.
-    """
-    check_number('speed_mps', speed_mps, 1e-6, 100.0)
-    if not len(path):
-        return 0.0
-    acceleration = options.acceleration_mps2
-    strips = motion_time_s(path.strip_lengths_m, speed_mps, acceleration).sum()
-    starts = np.flatnonzero(path.strip_starts)
-    ends = np.append(starts[1:], len(path)) - 1
-    clearance = options.transfer_clearance_m
-    lifted = path.positions + clearance * path.normals
-    moves = np.linalg.norm(lifted[starts[1:]] - lifted[ends[:-1]], axis=1)
-    transfers = motion_time_s(moves, speed_mps, acceleration).sum() + \
-        2.0 * len(moves) * float(motion_time_s(clearance, speed_mps, acceleration))
-    return float(strips + transfers)
