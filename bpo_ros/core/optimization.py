@@ -1,19 +1,20 @@
 """
 NSGA-II over sets of favoured base placements (the paper's section III-D), with DEAP.
 
-A chromosome has m genes; a gene is a favoured placement's index + 1, or 0 for "no
-placement" (so a run with m genes also finds sets of fewer placements). Genes of one
-chromosome are distinct and at least ``min_spacing_m`` apart, when created and when
-mutated. Mating: tournaments of ``tournament_size`` by crowded comparison (Pareto rank,
-then crowding distance); uniform crossover; mutation of ``mutated_genes`` genes with
-probability ``mutation_probability``; environmental selection: DEAP's ``selNSGA2`` (its
-log-time non-dominated sort redone on a dominance matrix, same fronts, same order).
+:func:`nsga2` is one run with m genes: an initial population, then per generation
+offspring by tournaments, crossover and mutation, evaluated, and the environmental
+selection of the next population; :func:`nsga2_runs` makes one run per number of
+placements, in worker processes if asked. The chromosome and its operators are in
+:mod:`~bpo_ros.core.optimization_encoding` (genes distinct and ``min_spacing_m`` apart,
+uniform crossover, mutation of ``mutated_genes`` genes with probability
+``mutation_probability``), the Pareto fronts, crowded comparison (tournaments of
+``tournament_size``) and DEAP's ``selNSGA2`` in :mod:`~bpo_ros.core.optimization_selection`.
 Objectives (DEAP weights): coverage (max), time (min), manipulability (max).
 
-The initial population is seeded with greedy set-cover solutions (greedy + 1-swap local
-search is near-optimal in coverage, measured here, and costs milliseconds), the rest
-random. Randomness comes from one ``random.Random(seed)``: DEAP's own operators, which
-draw from the global ``random``, are not used, so runs are reproducible and independent.
+The initial population is seeded with greedy set-cover solutions (:func:`greedy_cover`:
+greedy + 1-swap local search is near-optimal in coverage, measured here, and costs
+milliseconds), the rest random. Randomness comes from one ``random.Random(seed)``, so runs
+are reproducible and independent.
 """
 
 import concurrent.futures
@@ -27,15 +28,13 @@ import threading
 from bpo_ros.core.errors import check_number, InfeasibleRequestError, InputError
 from bpo_ros.core.errors import PlanningCancelled
 from bpo_ros.core.objectives import evaluate, PlacementProblem
-from deap import base, creator, tools
+from bpo_ros.core.optimization_encoding import Chromosomes
+from bpo_ros.core.optimization_selection import assign_ranks, select_nsga2, sort_nondominated
+from bpo_ros.core.optimization_selection import tournament
 import numpy as np
-import open3d as o3d
 
-# DEAP's creator registers classes in its module namespace: once per process.
-if not hasattr(creator, 'BpoFitness'):
-    creator.create('BpoFitness', base.Fitness, weights=(1.0, -1.0, 1.0))
-if not hasattr(creator, 'BpoIndividual'):
-    creator.create('BpoIndividual', list, fitness=creator.BpoFitness)
+__all__ = ['GenerationStats', 'greedy_cover', 'nsga2', 'nsga2_runs', 'NsgaOptions',
+           'NsgaResult', 'select_nsga2', 'sort_nondominated']
 
 
 @dataclass(frozen=True)
@@ -148,196 +147,6 @@ def greedy_cover(problem: PlacementProblem, m: int, allowed: np.ndarray,
     return chosen
 
 
-class _Run:
-    """One NSGA-II run with m genes."""
-
-    def __init__(self, problem: PlacementProblem, m: int, options: NsgaOptions,
-                 rng: random.Random):
-        self.problem, self.m, self.options, self.rng = problem, m, options, rng
-        self.count = len(problem.poses)
-        self.positions = problem.poses[:, :2]
-        # Plain floats: spacing checks on a handful of genes are faster without numpy.
-        self.xy = [tuple(p) for p in self.positions.tolist()]
-        self.evaluations = 0
-        self.neighbours = _neighbours(problem.poses, 12)
-
-    # -- genes -------------------------------------------------------------------------
-
-    def _far_from(self, index: int, others) -> bool:
-        x, y = self.xy[index]
-        spacing = self.options.min_spacing_m
-        return all(math.hypot(x - self.xy[o][0], y - self.xy[o][1]) >= spacing for o in others)
-
-    def _spaced_choice(self, taken: list[int]) -> int:
-        """Pick a random favoured index (0-based) at least min_spacing from ``taken``."""
-        for _ in range(50):
-            pick = self.rng.randrange(self.count)
-            if pick not in taken and self._far_from(pick, taken):
-                return pick
-        if taken:
-            gap = np.linalg.norm(self.positions[:, None] - self.positions[taken][None],
-                                 axis=-1).min(axis=1)
-            allowed = np.flatnonzero(gap >= self.options.min_spacing_m)
-            allowed = allowed[~np.isin(allowed, taken)]
-            if len(allowed):
-                return int(allowed[self.rng.randrange(len(allowed))])
-        return -1
-
-    def _individual(self, genes) -> 'creator.BpoIndividual':
-        return creator.BpoIndividual(int(g) + 1 for g in genes)
-
-    def random_individual(self):
-        genes: list[int] = []
-        for _ in range(self.m):
-            pick = self._spaced_choice(genes)
-            if pick >= 0:
-                genes.append(pick)
-        return self._individual(genes + [-1] * (self.m - len(genes)))
-
-    def repair(self, individual):
-        """Drop duplicate and too-close genes (to 0, 'no placement'); keep one at least."""
-        kept: list[int] = []
-        for slot, gene in enumerate(individual):
-            index = gene - 1
-            if index < 0:
-                continue
-            if index in kept or not self._far_from(index, kept):
-                individual[slot] = 0
-                continue
-            kept.append(index)
-        if not kept:
-            individual[self.rng.randrange(self.m)] = self.rng.randrange(self.count) + 1
-        return individual
-
-    def mutate(self, individual):
-        for _ in range(self.options.mutated_genes):
-            slot = self.rng.randrange(self.m)
-            others = [g - 1 for s, g in enumerate(individual) if s != slot and g > 0]
-            # Now and then a gene switches off: how the run finds smaller sets.
-            current = individual[slot] - 1
-            draw = self.rng.random()
-            if others and draw < 0.1:
-                individual[slot] = 0
-            elif current >= 0 and draw < 0.55 and self.neighbours.shape[1]:
-                row = self.neighbours[current]
-                individual[slot] = int(row[self.rng.randrange(len(row))]) + 1
-            else:
-                individual[slot] = self._spaced_choice(others) + 1
-        return self.repair(individual)
-
-    def crossover(self, first, second):
-        for slot in range(self.m):
-            if self.rng.random() < 0.5:
-                first[slot], second[slot] = second[slot], first[slot]
-        return self.repair(first), self.repair(second)
-
-    # -- evaluation and selection --------------------------------------------------------
-
-    def assign_fitness(self, individuals):
-        fresh = [ind for ind in individuals if not ind.fitness.valid]
-        if not fresh:
-            return
-        genes = np.array([[g - 1 for g in ind] for ind in fresh])
-        result = evaluate(self.problem, genes)
-        for ind, c, t, w in zip(fresh, result.coverage, result.time_s, result.manipulability):
-            ind.fitness.values = (float(c), float(t), float(w))
-        self.evaluations += len(fresh)
-
-    def rank(self, population):
-        """Pareto rank and crowding distance on every individual (for mating)."""
-        fronts = sort_nondominated(population, len(population))
-        for rank, front in enumerate(fronts):
-            tools.emo.assignCrowdingDist(front)
-            for ind in front:
-                ind.rank = rank
-        return fronts
-
-    def tournament(self, population):
-        size = min(self.options.tournament_size, len(population))
-        contenders = self.rng.sample(population, size)
-        return min(contenders, key=lambda ind: (ind.rank, -ind.fitness.crowding_dist))
-
-    def clone(self, individual):
-        copy = creator.BpoIndividual(individual)
-        if individual.fitness.valid:
-            copy.fitness.values = individual.fitness.values
-        return copy
-
-
-def _neighbours(poses: np.ndarray, count: int) -> np.ndarray:
-    """
-    Each placement's nearest others in (x, y, yaw), yaw weighted 0.3 m per radian.
-
-    Half of all mutations move a gene to one of them: a local step that a uniform draw
-    over thousands of placements rarely makes.
-    """
-    count = min(count, len(poses) - 1)
-    if count < 1:
-        return np.zeros((len(poses), 0), dtype=np.int64)
-    embedded = np.column_stack([poses[:, :2], 0.3 * np.cos(poses[:, 2]),
-                                0.3 * np.sin(poses[:, 2])])
-    tree = o3d.geometry.KDTreeFlann(embedded.T.copy())
-    found = np.empty((len(poses), count), dtype=np.int64)
-    for i, point in enumerate(embedded):
-        found[i] = np.asarray(tree.search_knn_vector_xd(point, count + 1)[1])[1:count + 1]
-    return found
-
-
-def sort_nondominated(individuals, k: int, first_front_only: bool = False):
-    """
-    Return the Pareto fronts of ``individuals`` as DEAP's ``sortLogNondominated`` does.
-
-    The same fronts in the same order (fitnesses lexicographically descending, equal
-    fitnesses in their order of appearance; fronts until k individuals are held), from a
-    dominance matrix of the distinct fitnesses: for the 80 individuals of a generation
-    that is a few numpy operations where DEAP's divide and conquer costs 2 ms of Python,
-    a third of a run.
-    """
-    if k == 0:
-        return []
-    unique: dict[tuple, list] = {}
-    for individual in individuals:
-        unique.setdefault(individual.fitness.wvalues, []).append(individual)
-    fitnesses = sorted(unique, reverse=True)
-    values = np.array(fitnesses, dtype=float)
-    # dominates[a, b]: a is no worse than b in every weighted objective and better in one.
-    dominates = np.all(values[:, None, :] >= values[None, :, :], axis=2) & \
-        np.any(values[:, None, :] > values[None, :, :], axis=2)
-    rank = np.full(len(fitnesses), -1, dtype=np.int64)
-    dominators = dominates.sum(axis=0)
-    level = 0
-    while (rank < 0).any():
-        current = (rank < 0) & (dominators == 0)
-        rank[current] = level
-        dominators = dominators - dominates[current].sum(axis=0)
-        dominators[rank >= 0] = -1
-        level += 1
-    fronts = [[] for _ in range(level)]
-    for fitness, index in zip(fitnesses, rank.tolist()):
-        fronts[index].extend(unique[fitness])
-    if first_front_only:
-        return fronts[0]
-    count = 0
-    for index, front in enumerate(fronts):
-        count += len(front)
-        if count >= k:
-            return fronts[:index + 1]
-    return fronts
-
-
-def select_nsga2(individuals, k: int):
-    """Return DEAP's ``selNSGA2(individuals, k, nd='log')``, on :func:`sort_nondominated`."""
-    fronts = sort_nondominated(individuals, k)
-    for front in fronts:
-        tools.emo.assignCrowdingDist(front)
-    chosen = [individual for front in fronts[:-1] for individual in front]
-    k -= len(chosen)
-    if k > 0:
-        chosen.extend(sorted(fronts[-1], key=lambda ind: ind.fitness.crowding_dist,
-                             reverse=True)[:k])
-    return chosen
-
-
 def _stats(generation: int, population, front_size: int) -> GenerationStats:
     values = np.array([ind.fitness.values for ind in population])
 
@@ -364,43 +173,23 @@ def nsga2(problem: PlacementProblem, m: int, options: NsgaOptions, seed: int,
             f'{m} placements asked for, but there are only {len(problem.poses)} favoured '
             'placements')
     rng = random.Random(seed)
-    run = _Run(problem, m, options, rng)
-    population = []
-    allowed = np.ones(len(problem.poses), dtype=bool)
-    best_single = problem.reachable @ problem.areas
-    starts = [None] + [int(i) for i in np.argsort(-best_single)[1:options.greedy_seeds]]
-    for first in starts[:options.greedy_seeds]:
-        genes = greedy_cover(problem, m, allowed, options.min_spacing_m, first)
-        population.append(run.repair(run._individual(genes + [-1] * (m - len(genes)))))
-    while len(population) < options.population_size:
-        population.append(run.random_individual())
-    run.assign_fitness(population)
-    history = [_stats(0, population, len(run.rank(population)[0]))]
+    chromosomes = Chromosomes(problem.poses, m, options.min_spacing_m, options.mutated_genes,
+                              rng)
+    population = _initial_population(problem, m, options, chromosomes)
+    evaluations = _assign_fitness(problem, population)
+    history = [_stats(0, population, len(assign_ranks(population)[0]))]
     if progress:
         progress(history[-1])
     for generation in range(1, options.generations + 1):
         if cancelled is not None and cancelled():
             raise PlanningCancelled(f'cancelled at generation {generation} of m = {m}')
         if generation > 1:
-            front_size = len(run.rank(population)[0])
+            front_size = len(assign_ranks(population)[0])
             history.append(_stats(generation - 1, population, front_size))
             if progress:
                 progress(history[-1])
-        offspring = []
-        while len(offspring) < options.population_size:
-            first, second = run.clone(run.tournament(population)), \
-                run.clone(run.tournament(population))
-            if rng.random() < options.crossover_probability:
-                first, second = run.crossover(first, second)
-                del first.fitness.values, second.fitness.values
-            for child in (first, second):
-                if rng.random() < options.mutation_probability:
-                    run.mutate(child)
-                    if child.fitness.valid:
-                        del child.fitness.values
-            offspring.extend([first, second])
-        offspring = offspring[:options.population_size]
-        run.assign_fitness(offspring)
+        offspring = _offspring(population, chromosomes, options, rng)
+        evaluations += _assign_fitness(problem, offspring)
         population = select_nsga2(population + offspring, options.population_size)
     front = sort_nondominated(population, len(population), first_front_only=True)
     if options.generations:
@@ -409,7 +198,54 @@ def nsga2(problem: PlacementProblem, m: int, options: NsgaOptions, seed: int,
             progress(history[-1])
     unique = sorted({tuple(sorted(ind)) for ind in front})
     genes = np.array([[g - 1 for g in ind] for ind in unique], dtype=np.int64)
-    return NsgaResult(front=genes, history=history, evaluations=run.evaluations)
+    return NsgaResult(front=genes, history=history, evaluations=evaluations)
+
+
+def _initial_population(problem: PlacementProblem, m: int, options: NsgaOptions,
+                        chromosomes: Chromosomes) -> list:
+    """Greedy set covers from the best few single placements, then random chromosomes."""
+    population = []
+    allowed = np.ones(len(problem.poses), dtype=bool)
+    best_single = problem.reachable @ problem.areas
+    starts = [None] + [int(i) for i in np.argsort(-best_single)[1:options.greedy_seeds]]
+    for first in starts[:options.greedy_seeds]:
+        genes = greedy_cover(problem, m, allowed, options.min_spacing_m, first)
+        population.append(chromosomes.repair(chromosomes.individual(genes + [-1] *
+                                                                    (m - len(genes)))))
+    while len(population) < options.population_size:
+        population.append(chromosomes.random_individual())
+    return population
+
+
+def _offspring(population: list, chromosomes: Chromosomes, options: NsgaOptions,
+               rng: random.Random) -> list:
+    """Mate a generation: parents by tournament, crossover and mutation; unevaluated."""
+    offspring = []
+    while len(offspring) < options.population_size:
+        first = chromosomes.clone(tournament(population, options.tournament_size, rng))
+        second = chromosomes.clone(tournament(population, options.tournament_size, rng))
+        if rng.random() < options.crossover_probability:
+            first, second = chromosomes.crossover(first, second)
+            del first.fitness.values, second.fitness.values
+        for child in (first, second):
+            if rng.random() < options.mutation_probability:
+                chromosomes.mutate(child)
+                if child.fitness.valid:
+                    del child.fitness.values
+        offspring.extend([first, second])
+    return offspring[:options.population_size]
+
+
+def _assign_fitness(problem: PlacementProblem, individuals) -> int:
+    """Evaluate the individuals without a fitness; return how many were evaluated."""
+    fresh = [ind for ind in individuals if not ind.fitness.valid]
+    if not fresh:
+        return 0
+    genes = np.array([[g - 1 for g in ind] for ind in fresh])
+    result = evaluate(problem, genes)
+    for ind, c, t, w in zip(fresh, result.coverage, result.time_s, result.manipulability):
+        ind.fitness.values = (float(c), float(t), float(w))
+    return len(fresh)
 
 
 #: Worker processes kept between plans (a planner node plans many times): (count, pool).

@@ -473,7 +473,7 @@ def test_random_sets_find_the_few_spaced_placements():
 
 def test_neighbours_are_the_nearest_in_position_and_heading():
     """Brute force in (x, y, 0.3 cos yaw, 0.3 sin yaw): the k nearest others, in order."""
-    from bpo_ros.core.optimization import _neighbours
+    from bpo_ros.core.optimization_encoding import neighbours as _neighbours
     rng = np.random.default_rng(0)
     poses = np.column_stack([rng.uniform(0, 2, 40), rng.uniform(0, 2, 40),
                              rng.uniform(-np.pi, np.pi, 40)])
