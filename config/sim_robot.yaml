@@ -1,6 +1,6 @@
 # Parameters of sim_robot, in ROS 2 parameter-file layout:
 #   sim_robot --ros-args --params-file config/sim_robot.yaml -p real_time_factor:=10.0
-# Generated from the parameter table SIM_ROBOT_PARAMETERS in bpo_ros/nodes/sim_robot.py
+# Generated from the one parameter table, bpo_ros/core/simulation_config.py
 # (parameter_file_text; a test keeps the two equal). The fault.* switches can be set
 # while the node runs (ros2 param set /sim_robot fault.arm_stalled true).
 sim_robot:

@@ -5,8 +5,8 @@ import threading
 import time
 
 from bpo_ros.core.robot import load_robot
-from bpo_ros.nodes.sim_robot import parameter_file_text, SIM_ROBOT_PARAMETERS
-from bpo_ros.nodes.sim_robot import STOWED_ARM_RAD
+from bpo_ros.core.simulation_config import parameter_file_text, SIM_ROBOT_PARAMETERS
+from bpo_ros.core.simulation_config import STOWED_ARM_RAD
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
