@@ -132,6 +132,10 @@ class DiscIk:
         iterations are spent; for each tolerance the state (q, tool position, approach) of
         the first iterate that met its criterion, or the last one (position None: not yet
         computed).
+
+        (One loop on purpose, longer than most functions: it is the inner loop of every IK
+        solve, its state lives in local variables, and the comments say where a numpy call
+        was written out because its Python overhead cost more than the arithmetic.)
         """
         options = self.options
         dx, dy, dz = (float(c) for c in direction)

@@ -246,7 +246,12 @@ def build_map(robot: Robot, options: MapOptions = MapOptions(), jobs: int = 1,
 
 def _bin_samples(options: MapOptions, sampling: _Sampling,
                  samples: _Samples) -> tuple[dict, tuple[int, int]]:
-    """Keep the best configurations of each (cell, approach bin): the arrays, the cells."""
+    """
+    Keep the best configurations of each (cell, approach bin): the arrays, the cells.
+
+    (One function on purpose: cells, (configuration, bin) pairs and the stored arrays are
+    three steps over the same index arrays, read top to bottom.)
+    """
     resolution = options.resolution_m
     per_face = options.direction_bins_per_face
     bins = 6 * per_face ** 2

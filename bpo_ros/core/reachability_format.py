@@ -248,7 +248,8 @@ def integrity_problem(arrays: dict, metadata: dict) -> str | None:
 
     The metadata's content hash (:func:`content_hash`) must match, every key the map
     reads must be there with its type, and the arrays' shapes and value ranges must agree
-    with the metadata.
+    with the metadata. (Longer than most functions on purpose: one list of independent
+    checks, a few lines each, in the order the map is read.)
     """
     if not isinstance(metadata, dict):
         return f'its metadata is a {type(metadata).__name__}, not a mapping'
