@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 from bpo_ros.core.coverage_path import CoveragePath, CoveragePathOptions
 from bpo_ros.core.coverage_path import plan_coverage_path
-from bpo_ros.core.errors import InputError
+from bpo_ros.core.errors import check_cancelled, InputError
 from bpo_ros.core.trajectory_ik import hover, PathSolution, PlacementIk, solve_path_ik
 from bpo_ros.core.trajectory_timing import joint_move, line_knots, sample_segments
 from bpo_ros.core.trajectory_timing import Segment, ToolKinematics, toppra_segment, trapezoid
@@ -40,7 +40,8 @@ _JOINT_KNOT_RAD = 0.05
 
 def build_arm_trajectory(robot, base_pose, lift_m: float, path: CoveragePath,
                          solution: PathSolution, start_q: np.ndarray,
-                         options: TrajectoryOptions = TrajectoryOptions()) -> ArmTrajectory:
+                         options: TrajectoryOptions = TrajectoryOptions(),
+                         cancelled=None) -> ArmTrajectory:
     """
     Build the arm trajectory that sweeps the reachable part of ``path``.
 
@@ -56,7 +57,9 @@ def build_arm_trajectory(robot, base_pose, lift_m: float, path: CoveragePath,
     waypoint's instant exactly.
 
     :param start_q: (n,) the arm's joints now [rad].
+    :param cancelled: returns True to stop; looked at before each strip (None: never).
     :raises InputError: no waypoint is reachable, or inputs of the wrong shape.
+    :raises PlanningCancelled: ``cancelled()`` said so.
     """
     dof = len(robot.arm_joints)
     start_q = np.asarray(start_q, dtype=float).reshape(-1)
@@ -73,7 +76,7 @@ def build_arm_trajectory(robot, base_pose, lift_m: float, path: CoveragePath,
                          f'at lift {lift_m} m')
     segments = _Segments(robot, lift_m, path, options)
     segments.sweep_strips(PlacementIk(robot, base_pose, lift_m, options), path.subset(reachable),
-                          solution.q[kept], start_q)
+                          solution.q[kept], start_q, cancelled)
     return sample_segments(tuple(robot.arm_joints), segments.segments, segments.marks, kept,
                            start_q, options.sample_period_s)
 
@@ -114,11 +117,12 @@ class _Segments:
         return segment
 
     def sweep_strips(self, ik: PlacementIk, swept: CoveragePath, q_kept: np.ndarray,
-                     start_q: np.ndarray):
+                     start_q: np.ndarray, cancelled=None):
         """Add approach or transfer, descent, sweep and retract of each strip of ``swept``."""
         here = start_q
         lengths = swept.segment_lengths
         for number, strip in enumerate(swept.strip_slices()):
+            check_cancelled(cancelled, "the sweep's timing")
             rows = np.arange(strip.start, strip.stop)
             q_strip = ik.strip_turns(q_kept[rows], here)
             first, last = rows[0], rows[-1]
@@ -160,7 +164,8 @@ class Sweep:
 
 def plan_sweep(robot, reachability_map, centres, normals, radius_m: float, base_pose,
                lift_m: float, disc_indices, path_options: CoveragePathOptions,
-               options: TrajectoryOptions, start_q=None, seed_poses=()) -> Sweep | None:
+               options: TrajectoryOptions, start_q=None, seed_poses=(),
+               cancelled=None) -> Sweep | None:
     """
     Plan the sweep of a placement's discs from a base pose: map, coverage path, IK, timing.
 
@@ -175,6 +180,12 @@ def plan_sweep(robot, reachability_map, centres, normals, radius_m: float, base_
         execution passes the planned pose): a few centimetres move the map's seeds onto
         another branch of the arm, and near a singularity one branch sweeps twice as slowly
         as another. The sweep that reaches the most waypoints, then the fastest, is kept.
+    :param cancelled: returns True to stop: looked at every few waypoints of the IK
+        (:data:`~bpo_ros.core.trajectory_ik.CANCEL_BLOCK_WAYPOINTS`) and before each
+        strip's timing, so a cancel is answered within about a tenth of a second (the
+        washbasin's placements: 2-6 ms between looks, 34-115 ms at most, on a loaded
+        machine; a whole plan_sweep 0.3-1.7 s). None: never.
+    :raises PlanningCancelled: ``cancelled()`` said so.
     :returns: None when the map reaches none of the discs or IK none of the waypoints.
     """
     discs = np.asarray(disc_indices, dtype=np.int64)
@@ -203,12 +214,14 @@ def plan_sweep(robot, reachability_map, centres, normals, radius_m: float, base_
     best, best_key = None, None
     for seeds in [seed_of] + [{**seed_of, **map_seeds(other)} for other in seed_poses]:
         solution = solve_path_ik(robot, pose, lift_m, path,
-                                 np.array([seeds[int(d)] for d in path.discs]), options)
+                                 np.array([seeds[int(d)] for d in path.discs]), options,
+                                 cancelled)
         if not solution.reachable.any():
             continue
         first_q = solution.q[np.flatnonzero(solution.reachable)[0]]
         trajectory = build_arm_trajectory(robot, pose, lift_m, path, solution,
-                                          first_q if start_q is None else start_q, options)
+                                          first_q if start_q is None else start_q, options,
+                                          cancelled)
         key = (-int(solution.reachable.sum()),
                trajectory.cleaning_end_s - trajectory.cleaning_start_s)
         if best_key is None or key < best_key:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import math
 
 from bpo_ros.core.coverage_path import CoveragePath
-from bpo_ros.core.errors import InputError
+from bpo_ros.core.errors import check_cancelled, InputError
 from bpo_ros.core.inverse_kinematics import DiscIk, IkOptions
 from bpo_ros.core.reachability import world_T_base
 from bpo_ros.core.trajectory_types import TrajectoryOptions
@@ -24,6 +24,9 @@ import numpy as np
 #: and the joint change [rad] that counts as a change of branch.
 _BRANCHES = 3
 _BRANCH_CHANGE_RAD = 1.0
+#: Waypoints solved between two looks at the cancel flag (a few IK solves each: tens of
+#: milliseconds).
+CANCEL_BLOCK_WAYPOINTS = 8
 
 
 @dataclass(frozen=True)
@@ -107,7 +110,8 @@ def hover(ik: PlacementIk, position, normal, q_contact, height_m: float, step_m:
 
 
 def solve_path_ik(robot, base_pose, lift_m: float, path: CoveragePath, seeds: np.ndarray,
-                  options: TrajectoryOptions = TrajectoryOptions()) -> PathSolution:
+                  options: TrajectoryOptions = TrajectoryOptions(),
+                  cancelled=None) -> PathSolution:
     """
     Solve the IK of every waypoint of ``path`` at a base pose and lift.
 
@@ -131,6 +135,9 @@ def solve_path_ik(robot, base_pose, lift_m: float, path: CoveragePath, seeds: np
     :param lift_m: lift position [m].
     :param seeds: (W, n) per-waypoint seed, e.g. the map's configuration of the
         waypoint's disc; NaN rows: no seed of its own.
+    :param cancelled: returns True to stop; looked at before each run and every
+        :data:`CANCEL_BLOCK_WAYPOINTS` waypoints of it (None: never).
+    :raises PlanningCancelled: ``cancelled()`` said so.
     """
     count, dof = len(path), len(robot.arm_joints)
     seeds = np.asarray(seeds, dtype=float)
@@ -138,7 +145,7 @@ def solve_path_ik(robot, base_pose, lift_m: float, path: CoveragePath, seeds: np
         raise InputError(f'seeds has shape {seeds.shape}; expected ({count}, {dof}): one '
                          'arm configuration per waypoint')
     solver = _PathSolver(PlacementIk(robot, base_pose, lift_m, options), path, seeds,
-                         options.max_joint_step_rad)
+                         options.max_joint_step_rad, cancelled)
     q, best_key = None, None
     for branch in solver.branches():
         candidate, jumps = solver.solve_all(branch)
@@ -155,8 +162,9 @@ class _PathSolver:
     """The runs of one path's waypoints at one placement, each solved once."""
 
     def __init__(self, ik: PlacementIk, path: CoveragePath, seeds: np.ndarray,
-                 max_step_rad: float):
+                 max_step_rad: float, cancelled=None):
         self.ik, self.path, self.seeds, self.max_step_rad = ik, path, seeds, max_step_rad
+        self.cancelled = cancelled
         self.targets, self.directions = ik.to_base(path.positions, path.normals)
         self.own_seed = np.all(np.isfinite(seeds), axis=1)
         # A run depends only on where it starts, where its strip ends and its first seed:
@@ -193,11 +201,14 @@ class _PathSolver:
 
     def _solve_run(self, first: int, stop: int, start_seed: np.ndarray) -> list[np.ndarray]:
         ik, seeds, targets, directions = self.ik, self.seeds, self.targets, self.directions
+        check_cancelled(self.cancelled, "the sweep's IK")
         solution = ik.solve(targets[first], directions[first], start_seed)
         if solution is None:
             return []
         run = [solution]
         for w in range(first + 1, stop):
+            if (w - first) % CANCEL_BLOCK_WAYPOINTS == 0:
+                check_cancelled(self.cancelled, "the sweep's IK")
             previous, solution = run[-1], None
             for seed in [previous] + ([seeds[w]] if self.own_seed[w] else []):
                 candidate = ik.solve(targets[w], directions[w], seed)

@@ -226,3 +226,66 @@ def test_a_long_trajectory_is_split_where_the_arm_rests(table):
     for a, b in zip(pieces, pieces[1:]):
         assert a.duration_s + b.duration_s > longest
     assert split_at_rest(trajectory, 2 * trajectory.duration_s) == [trajectory]
+
+
+class CancelAt:
+    """A cancel flag that turns true at its n-th look (None: never); it counts the looks."""
+
+    def __init__(self, n=None):
+        self.n, self.looks = n, 0
+
+    def __call__(self):
+        self.looks += 1
+        return self.n is not None and self.looks >= self.n
+
+
+def one_long_strip(robot, reachability_map):
+    """Return a 0.24 m pass of 41 waypoints (one strip) across the table patch, its seeds."""
+    xs = np.linspace(0.0, 0.24, 41)
+    positions = np.column_stack([xs, np.full(len(xs), 0.08), np.full(len(xs), 0.75)])
+    normals = np.tile([0.0, 0.0, 1.0], (len(xs), 1))
+    path = CoveragePath(positions, normals, np.zeros(len(xs), np.int64),
+                        np.arange(len(xs)))
+    return path, seeds_from_map(robot, reachability_map, path, positions, normals)
+
+
+def test_a_cancel_is_answered_within_a_block_of_waypoints(reference_robot, coarse_map):
+    from bpo_ros.core.errors import PlanningCancelled
+    from bpo_ros.core.trajectory_ik import CANCEL_BLOCK_WAYPOINTS
+    path, seeds = one_long_strip(reference_robot, coarse_map)
+    plain = solve_path_ik(reference_robot, POSE, LIFT_M, path, seeds, OPTIONS)
+    assert plain.reachable.sum() >= 0.9 * len(path)
+    never = CancelAt()
+    looked = solve_path_ik(reference_robot, POSE, LIFT_M, path, seeds, OPTIONS,
+                           cancelled=never)
+    # The looks change nothing, and come every block of waypoints, not once per strip.
+    assert np.array_equal(looked.q, plain.q, equal_nan=True)
+    assert never.looks >= len(path) // CANCEL_BLOCK_WAYPOINTS
+    for n in (2, never.looks):
+        flag = CancelAt(n)
+        with pytest.raises(PlanningCancelled, match="sweep's IK"):
+            solve_path_ik(reference_robot, POSE, LIFT_M, path, seeds, OPTIONS, cancelled=flag)
+        assert flag.looks == n          # nothing more is solved once the flag is up
+    # The timing looks before each strip.
+    with pytest.raises(PlanningCancelled, match="sweep's timing"):
+        build_arm_trajectory(reference_robot, POSE, LIFT_M, path, plain, STOWED, OPTIONS,
+                             cancelled=CancelAt(1))
+
+
+def test_plan_sweep_hands_the_cancel_to_the_ik_and_the_timing(reference_robot, coarse_map):
+    from bpo_ros.core.coverage_path import CoveragePathOptions
+    from bpo_ros.core.errors import PlanningCancelled
+    from bpo_ros.core.trajectory import plan_sweep
+    centres, normals = table_patch()
+    discs = np.arange(len(centres))
+    arguments = (reference_robot, coarse_map, centres, normals, RADIUS_M, POSE, LIFT_M, discs,
+                 CoveragePathOptions(), OPTIONS)
+    never = CancelAt()
+    sweep = plan_sweep(*arguments, start_q=STOWED, cancelled=never)
+    assert sweep is not None and sweep.solution.reachable.all()
+    assert never.looks > sweep.path.strip_count
+    for n in (1, never.looks):
+        flag = CancelAt(n)
+        with pytest.raises(PlanningCancelled):
+            plan_sweep(*arguments, start_q=STOWED, cancelled=flag)
+        assert flag.looks == n
