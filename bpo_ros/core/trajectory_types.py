@@ -129,4 +129,3 @@ def split_at_rest(trajectory: ArmTrajectory, longest_s: float) -> list[ArmTrajec
             waypoint_times_s=trajectory.waypoint_times_s[inside] - offset,
             cleaning_start_s=start_s, cleaning_end_s=end_s))
     return pieces
-
