@@ -89,13 +89,14 @@ def time_scene(name: str, robot, reachability_map, runs: int, workers: int, seed
     milp = {}
     for m in range(options.min_placements, options.max_placements + 1):
         try:
-            optimum, seconds = exact_max_coverage(problem.reachable, problem.areas, m)
+            optimum, bound, seconds = exact_max_coverage(problem.reachable, problem.areas, m)
         except Exception as error:  # noqa: B902 (the timings must survive a MILP failure)
             milp[m] = {'exact_optimum': float('nan'), 'solve_s': float('nan'),
                        'error': f'{type(error).__name__}: {error}'}
             print(f'  {name} MILP m = {m} failed: {milp[m]["error"]}', flush=True)
             continue
-        milp[m] = {'exact_optimum': round(float(optimum), 4), 'solve_s': round(seconds, 3)}
+        milp[m] = {'exact_optimum': round(float(optimum), 4), 'bound': round(float(bound), 4),
+                   'solve_s': round(seconds, 3)}
     return {
         'scene': name, 'runs_timed': len(walls[timed]), 'workers': workers, 'seed': seed,
         'warm_up_s': round(walls[0], 3),
