@@ -310,29 +310,41 @@ class ExecutionNode(Node):
 
     def _execute(self, goal_handle):
         result = Result()
-        if self._stopping.is_set():
-            result.error_code = Result.CANCELLED
-            result.error_msg = 'the execution node is shutting down'
+        if self._stopping.is_set() or not self._busy.acquire(blocking=False):
+            result.error_code, result.error_msg = (
+                (Result.CANCELLED, 'the execution node is shutting down')
+                if self._stopping.is_set()
+                else (Result.BUSY, 'another execution is running; cancel it or wait'))
             goal_handle.abort()
             return result
-        if not self._busy.acquire(blocking=False):
-            result.error_code = Result.BUSY
-            result.error_msg = 'another execution is running; cancel it or wait'
-            goal_handle.abort()
-            return result
+        try:
+            execution = self._run(goal_handle, result)
+        finally:
+            self._busy.release()
+        if execution is not None:
+            self._report(execution, result)
+        if result.error_code == Result.NONE:
+            goal_handle.succeed()
+        elif result.error_code == Result.CANCELLED and goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        else:
+            if self._stopping.is_set() and result.error_code == Result.CANCELLED:
+                result.error_msg = f'the execution node is shutting down: {result.error_msg}'
+            goal_handle.abort()     # a goal not asked to cancel cannot end canceled
+        return result
+
+    def _run(self, goal_handle, result) -> Execution | None:
+        """Execute the goal's plan; fill ``result``'s code; the execution, if one began."""
+        message = goal_handle.request.plan
+        if not message.placements:
+            message = self._latest_plan.get()
+            if message is None or not message.placements:
+                result.error_code = Result.NO_PLAN
+                result.error_msg = 'the goal has no plan and none was received on placement_plan'
+                return None
         execution = None
         try:
-            message = goal_handle.request.plan
-            if not message.placements:
-                message = self._latest_plan.get()
-                if message is None or not message.placements:
-                    result.error_code = Result.NO_PLAN
-                    result.error_msg = ('the goal has no plan and none was received on '
-                                        'placement_plan')
-                    goal_handle.abort()
-                    return result
             plan = message_to_executable_plan(message)
-            keep_out = polygons_to_arrays(goal_handle.request.keep_out)
 
             def feedback(index, stage, progress, coverage, pose):
                 fb = ExecuteBasePlacements.Feedback(
@@ -343,7 +355,9 @@ class ExecutionNode(Node):
                 goal_handle.publish_feedback(fb)
 
             execution = Execution(self._robot, self._map, plan, self._interfaces,
-                                  self._options, keep_out=keep_out, feedback=feedback,
+                                  self._options,
+                                  keep_out=polygons_to_arrays(goal_handle.request.keep_out),
+                                  feedback=feedback,
                                   cancelled=lambda: (goal_handle.is_cancel_requested
                                                      or self._stopping.is_set()),
                                   log=lambda text: self.get_logger().info(text),
@@ -362,25 +376,17 @@ class ExecutionNode(Node):
             else:
                 self.get_logger().warn(f'execution ended ({result.error_code}): '
                                        f'{result.error_msg}')
-        finally:
-            self._busy.release()
-        if execution is not None:
-            execution_result(execution.report, result)
-            result.resumed_placement_indices = [int(i) for i in execution.report.resumed]
-            note = execution.report.resume_note
-            if note:
-                result.error_msg = f'{result.error_msg} ({note})' if result.error_msg else note
-            self._summary_publisher.publish(String(data=yaml.safe_dump(
-                _summary(execution.report, result), sort_keys=False)))
-        if result.error_code == Result.NONE:
-            goal_handle.succeed()
-        elif result.error_code == Result.CANCELLED and goal_handle.is_cancel_requested:
-            goal_handle.canceled()
-        else:
-            if self._stopping.is_set() and result.error_code == Result.CANCELLED:
-                result.error_msg = f'the execution node is shutting down: {result.error_msg}'
-            goal_handle.abort()     # a goal not asked to cancel cannot end canceled
-        return result
+        return execution
+
+    def _report(self, execution, result) -> None:
+        """Fill the result with the execution's figures and publish the summary."""
+        execution_result(execution.report, result)
+        result.resumed_placement_indices = [int(i) for i in execution.report.resumed]
+        note = execution.report.resume_note
+        if note:
+            result.error_msg = f'{result.error_msg} ({note})' if result.error_msg else note
+        self._summary_publisher.publish(String(data=yaml.safe_dump(
+            _summary(execution.report, result), sort_keys=False)))
 
     def begin_shutdown(self) -> None:
         """Stop a running execution as a cancel would; new goals are refused meanwhile."""
