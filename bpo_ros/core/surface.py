@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 import math
 from pathlib import Path
 
-from bpo_ros.core.errors import CloudError, ConfigurationError
+from bpo_ros.core.errors import check_cancelled, CloudError, ConfigurationError
 import numpy as np
 import open3d as o3d
 from scipy.sparse import coo_matrix
@@ -20,6 +20,11 @@ from scipy.sparse.csgraph import connected_components
 
 #: Points kept after the first thinning: bounds memory and time for huge clouds.
 _MAX_WORKING_POINTS = 400_000
+#: Rows of a huge cloud checked or thinned at a time: a cancel is answered between two
+#: blocks (0.1 s a block on the 2-core machine; a 5 M-point cloud took 2.3 s in one piece).
+_BLOCK_POINTS = 500_000
+#: Discs fitted between two looks at the cancel flag.
+_BLOCK_DISCS = 32
 #: Largest coordinate a cloud may hold [m]: beyond it, the data are not metres about the
 #: planning frame (float64 read as float32, the wrong byte order, a unit mix-up).
 MAX_COORDINATE_M = 10_000.0
@@ -105,15 +110,24 @@ class SurfaceDiscs:
         return float(self.radii.max(initial=0.0)) * math.sqrt(2.0)
 
 
-def _in_box(points: np.ndarray, box) -> np.ndarray:
+def _in_box(points: np.ndarray, box, cancelled=None) -> np.ndarray:
+    """Mark the rows inside an axis-aligned box, :data:`_BLOCK_POINTS` rows at a time."""
     low, high = np.asarray(box, dtype=float)
-    return np.all((points >= low) & (points <= high), axis=1)
+    inside = np.empty(len(points), dtype=bool)
+    for start in range(0, len(points), _BLOCK_POINTS):
+        check_cancelled(cancelled, 'the region of the cloud')
+        block = points[start:start + _BLOCK_POINTS]
+        inside[start:start + _BLOCK_POINTS] = np.all((block >= low) & (block <= high), axis=1)
+    return inside
 
 
-def clean_cloud(points: np.ndarray, options: SurfaceOptions) -> tuple[np.ndarray, dict]:
+def clean_cloud(points: np.ndarray, options: SurfaceOptions,
+                cancelled=None) -> tuple[np.ndarray, dict]:
     """
     Drop non-finite points, apply the region of interest and exclusions, remove outliers.
 
+    :param cancelled: returns True to stop (:func:`~bpo_ros.core.errors.check_cancelled`,
+        between blocks of a huge cloud and between the steps).
     :returns: the kept points (K, 3) and counts per step.
     """
     try:
@@ -125,11 +139,11 @@ def clean_cloud(points: np.ndarray, options: SurfaceOptions) -> tuple[np.ndarray
     stats = {'input_points': int(len(points))}
     if len(points) == 0:
         raise CloudError('the cloud is empty')
-    points = check_cloud(points)
+    points = check_cloud(points, cancelled)
     stats['finite_points'] = int(len(points))
-    points = _in_region(points, options)
+    points = _in_region(points, options, cancelled)
     stats['points_in_region'] = int(len(points))
-    cloud = _thinned(points, options)
+    cloud = _thinned(points, options, cancelled)
     stats['thinned_points'] = int(len(cloud.points))
     if len(cloud.points) < options.min_points:
         raise CloudError(
@@ -145,6 +159,7 @@ def clean_cloud(points: np.ndarray, options: SurfaceOptions) -> tuple[np.ndarray
         raise CloudError(
             f'the fixture (the largest connected part of the cloud) has {len(cloud.points)} '
             f'points; expected at least {options.min_points}')
+    check_cancelled(cancelled, 'the cleaning of the cloud')
     if options.outlier_neighbours > 0 and len(cloud.points) > options.outlier_neighbours:
         cloud, _ = cloud.remove_statistical_outlier(options.outlier_neighbours,
                                                     options.outlier_std_ratio)
@@ -156,20 +171,30 @@ def clean_cloud(points: np.ndarray, options: SurfaceOptions) -> tuple[np.ndarray
     return kept, stats
 
 
-def check_cloud(points: np.ndarray) -> np.ndarray:
+def check_cloud(points: np.ndarray, cancelled=None) -> np.ndarray:
     """
     Return the finite rows of an (N, 3) cloud, refusing clouds no fixture can come from.
 
+    :param cancelled: returns True to stop (looked at every :data:`_BLOCK_POINTS` rows).
     :raises CloudError: empty, no finite point, or coordinates beyond
         :data:`MAX_COORDINATE_M` (the message says which and how far).
     """
     if len(points) == 0:
         raise CloudError('the cloud is empty')
-    finite = points[np.all(np.isfinite(points), axis=1)]
-    if len(finite) == 0:
+    finite = np.empty(len(points), dtype=bool)
+    largest = 0.0
+    for start in range(0, len(points), _BLOCK_POINTS):
+        check_cancelled(cancelled, 'the check of the cloud')
+        block = points[start:start + _BLOCK_POINTS]
+        finite_rows = np.all(np.isfinite(block), axis=1)
+        finite[start:start + _BLOCK_POINTS] = finite_rows
+        if finite_rows.any():
+            largest = max(largest, float(np.max(np.abs(block[finite_rows]))))
+    if not finite.any():
         raise CloudError(f'the cloud has no finite point (all {len(points)} are NaN or '
                          'infinite)')
-    largest = float(np.max(np.abs(finite)))
+    # A copy of a huge cloud only where a row is dropped.
+    finite = points if finite.all() else points[finite]
     if largest > MAX_COORDINATE_M:
         raise CloudError(
             f'the cloud has coordinates up to {largest:.3g} m; expected metres within '
@@ -178,20 +203,67 @@ def check_cloud(points: np.ndarray) -> np.ndarray:
     return finite
 
 
-def _in_region(points: np.ndarray, options: SurfaceOptions) -> np.ndarray:
+def _in_region(points: np.ndarray, options: SurfaceOptions, cancelled=None) -> np.ndarray:
     if options.region_of_interest is not None:
-        points = points[_in_box(points, options.region_of_interest)]
+        points = points[_in_box(points, options.region_of_interest, cancelled)]
     for box in options.exclusion_boxes:
-        points = points[~_in_box(points, box)]
+        points = points[~_in_box(points, box, cancelled)]
     return points
 
 
-def _thinned(points: np.ndarray, options: SurfaceOptions) -> o3d.geometry.PointCloud:
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+def _thinned(points: np.ndarray, options: SurfaceOptions,
+             cancelled=None) -> o3d.geometry.PointCloud:
     if len(points) > _MAX_WORKING_POINTS:
         # Much denser than the discs need: thin first, at a quarter of the disc radius.
-        cloud = cloud.voxel_down_sample(options.disc_radius_m / 4.0)
-    return cloud
+        points = voxel_means(points, options.disc_radius_m / 4.0, cancelled)
+    return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+
+
+def voxel_means(points: np.ndarray, voxel_m: float, cancelled=None) -> np.ndarray:
+    """
+    Replace the points of each voxel of ``voxel_m`` by their mean: (V, 3), by voxel.
+
+    The voxels are open3d's ``voxel_down_sample``'s (the grid starts half a voxel below
+    the cloud's lowest corner), and so are the means; the cloud is read in blocks of
+    :data:`_BLOCK_POINTS` rows, with a look at ``cancelled`` before each (open3d's
+    thinning of 5 M points is one call of a second or more).
+    """
+    low, high = np.full(3, np.inf), np.full(3, -np.inf)
+    for start in range(0, len(points), _BLOCK_POINTS):       # the cloud's box, in blocks
+        check_cancelled(cancelled, 'the thinning of the cloud')
+        block = points[start:start + _BLOCK_POINTS]
+        low, high = np.minimum(low, block.min(axis=0)), np.maximum(high, block.max(axis=0))
+    low -= 0.5 * voxel_m
+    span = np.floor((high - low) / voxel_m).astype(np.int64) + 1
+    # One integer a voxel where the grid's size allows it (any fixture within the
+    # coordinate bound at 1 cm voxels), else rows of three.
+    scalar = float(span[0]) * float(span[1]) * float(span[2]) < 2.0 ** 62
+    axis = None if scalar else 0       # rows of three: unique rows
+
+    def voxels_of(indices):
+        if scalar:
+            return (indices[:, 0] * span[1] + indices[:, 1]) * span[2] + indices[:, 2]
+        return indices
+
+    keys, sums, counts = [], [], []
+    for start in range(0, len(points), _BLOCK_POINTS):
+        check_cancelled(cancelled, 'the thinning of the cloud')
+        block = points[start:start + _BLOCK_POINTS]
+        # At least half a voxel above ``low``: truncation is the floor, and cheaper.
+        indices = ((block - low) / voxel_m).astype(np.int64)
+        unique, owner = np.unique(voxels_of(indices), return_inverse=True, axis=axis)
+        owner = owner.reshape(-1)
+        keys.append(unique)
+        sums.append(np.column_stack([np.bincount(owner, block[:, k], len(unique))
+                                     for k in range(3)]))
+        counts.append(np.bincount(owner, minlength=len(unique)))
+    check_cancelled(cancelled, 'the thinning of the cloud')
+    unique, owner = np.unique(np.concatenate(keys), return_inverse=True, axis=axis)
+    owner = owner.reshape(-1)
+    total = np.concatenate(sums)
+    count = np.bincount(owner, np.concatenate(counts), len(unique))
+    return np.column_stack([np.bincount(owner, total[:, k], len(unique))
+                            for k in range(3)]) / count[:, None]
 
 
 def largest_cluster(points: np.ndarray, cell_m: float = CLUSTER_CELL_M) -> np.ndarray:
@@ -248,14 +320,18 @@ def check_fixture_extent(points: np.ndarray) -> None:
             'surface.region_of_interest')
 
 
-def fit_slds(points: np.ndarray, options: SurfaceOptions = SurfaceOptions()) -> SurfaceDiscs:
+def fit_slds(points: np.ndarray, options: SurfaceOptions = SurfaceOptions(),
+             cancelled=None) -> SurfaceDiscs:
     """
     Approximate the surface sampled by ``points`` with discs of ``options.disc_radius_m``.
 
     :param points: (N, 3) cloud in the planning frame [m]; NaN rows are dropped.
+    :param cancelled: returns True to stop: :class:`~bpo_ros.core.errors.PlanningCancelled`
+        is raised within a block of work (rows of a huge cloud, discs, area points).
     :raises InputError: empty or too small a cloud, a degenerate (line-like) surface.
     """
-    kept, stats = clean_cloud(points, options)
+    kept, stats = clean_cloud(points, options, cancelled)
+    check_cancelled(cancelled, 'the fit of the surface discs')
     radius = options.disc_radius_m
     centroid = kept.mean(axis=0)
     _, singular, axes = np.linalg.svd(kept - centroid, full_matrices=False)
@@ -281,6 +357,8 @@ def fit_slds(points: np.ndarray, options: SurfaceOptions = SurfaceOptions()) -> 
     normals = np.empty_like(centres)
     keep = np.ones(len(centres), dtype=bool)
     for i, centre in enumerate(centres):
+        if i % _BLOCK_DISCS == 0:
+            check_cancelled(cancelled, 'the fit of the surface discs')
         _, nearest, _ = tree.search_knn_vector_3d(centre, 1)
         centres[i] = kept[nearest[0]]
         count, neighbours, _ = tree.search_radius_vector_3d(centres[i], radius)
@@ -297,8 +375,9 @@ def fit_slds(points: np.ndarray, options: SurfaceOptions = SurfaceOptions()) -> 
                          f'sparse for discs of radius {radius} m')
 
     # Area: the share of the (uniformly thinned) surface points closest to each disc.
+    check_cancelled(cancelled, 'the fit of the surface discs')
     thinned = np.asarray(cloud.voxel_down_sample(radius / 4.0).points)
-    owner = _nearest(centres, thinned)
+    owner = _nearest(centres, thinned, cancelled)
     counts = np.bincount(owner, minlength=len(centres)).astype(float)
     total_area = pitch * pitch * len(centres)
     areas = total_area * counts / max(counts.sum(), 1.0)
@@ -307,18 +386,20 @@ def fit_slds(points: np.ndarray, options: SurfaceOptions = SurfaceOptions()) -> 
                         radii=np.full(len(centres), radius), areas=areas, stats=stats)
 
 
-def _nearest(centres: np.ndarray, points: np.ndarray) -> np.ndarray:
+def _nearest(centres: np.ndarray, points: np.ndarray, cancelled=None) -> np.ndarray:
     """Index of the nearest centre of each point, in blocks of a bounded size."""
     owner = np.empty(len(points), dtype=np.int64)
     block = max(1, 4_000_000 // max(len(centres), 1))
     squared = np.sum(centres ** 2, axis=1)
     for start in range(0, len(points), block):
+        check_cancelled(cancelled, 'the areas of the surface discs')
         part = points[start:start + block]
         owner[start:start + block] = np.argmin(squared[None, :] - 2.0 * part @ centres.T, axis=1)
     return owner
 
 
-def fixture_points(points: np.ndarray, options: SurfaceOptions = SurfaceOptions()) -> np.ndarray:
+def fixture_points(points: np.ndarray, options: SurfaceOptions = SurfaceOptions(),
+                   cancelled=None) -> np.ndarray:
     """
     Return the whole fixture as obstacle points: finite, thinned, outliers removed.
 
@@ -327,18 +408,21 @@ def fixture_points(points: np.ndarray, options: SurfaceOptions = SurfaceOptions(
     surface's fixture (its largest connected part, as :func:`fit_slds` finds it), every
     point within :data:`OBSTACLE_MARGIN_M` is kept, connected or not; farther points
     cannot touch a robot in reach of the fixture and are left out, so that they size
-    nothing.
+    nothing. ``cancelled``: as for :func:`fit_slds`.
     """
-    points = check_cloud(np.asarray(points, dtype=np.float64).reshape(-1, 3))
-    surface = np.asarray(_thinned(_in_region(points, options), options).points)
+    points = check_cloud(np.asarray(points, dtype=np.float64).reshape(-1, 3), cancelled)
+    surface = np.asarray(_thinned(_in_region(points, options, cancelled), options,
+                                  cancelled).points)
     if len(surface):
         fixture = surface[largest_cluster(surface)]
         check_fixture_extent(fixture)
         low = fixture.min(axis=0) - OBSTACLE_MARGIN_M
         high = fixture.max(axis=0) + OBSTACLE_MARGIN_M
-        points = points[_in_box(points, (low, high))]
+        inside = _in_box(points, (low, high), cancelled)
+        points = points if inside.all() else points[inside]
     whole = replace(options, region_of_interest=None, exclusion_boxes=(), min_points=3)
-    cloud = _thinned(points, whole)
+    cloud = _thinned(points, whole, cancelled)
+    check_cancelled(cancelled, 'the cleaning of the obstacle points')
     if options.outlier_neighbours > 0 and len(cloud.points) > options.outlier_neighbours:
         cloud, _ = cloud.remove_statistical_outlier(options.outlier_neighbours,
                                                     options.outlier_std_ratio)

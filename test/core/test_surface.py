@@ -3,10 +3,13 @@
 import math
 import subprocess
 import sys
+import time
 
-from bpo_ros.core.errors import CloudError, ConfigurationError
-from bpo_ros.core.surface import fit_slds, load_cloud, SurfaceOptions
+from bpo_ros.core.errors import CloudError, ConfigurationError, PlanningCancelled
+from bpo_ros.core.surface import fit_slds, fixture_points, load_cloud, SurfaceOptions
+from bpo_ros.core.surface import voxel_means
 import numpy as np
+import open3d as o3d
 import pytest
 
 
@@ -112,3 +115,53 @@ def test_a_ten_million_point_cloud_is_thinned_within_two_gigabytes():
     discs, peak_kib = int(out[0]), int(out[1])
     assert 500 < discs < 800          # 2 m x 1 m at a 5.7 cm pitch: about 36 x 18
     assert peak_kib < 2 * 1024 * 1024, f'peak memory {peak_kib / 1024:.0f} MiB'
+
+
+def by_rows(points):
+    return points[np.lexsort(points.T[::-1])]
+
+
+@pytest.mark.parametrize('scale, voxel_m', [(1.0, 0.01), (1.0, 0.003), (30.0, 0.0125),
+                                            (18_000.0, 0.00125)])   # the last: rows of 3
+def test_voxel_means_are_open3d_voxel_down_sample(scale, voxel_m):
+    rng = np.random.default_rng(3)
+    # Two blocks of rows (bpo_ros.core.surface._BLOCK_POINTS): voxels merged across them.
+    points = rng.uniform(-0.5, 0.5, (700_000, 3)) * [scale, 0.6 * scale, 0.01]
+    points[:1000] = points[0]        # a crowded voxel
+    theirs = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    theirs = np.asarray(theirs.voxel_down_sample(voxel_m).points)
+    mine = voxel_means(points, voxel_m)
+    assert mine.shape == theirs.shape
+    assert np.abs(by_rows(mine) - by_rows(theirs)).max() < 1e-9
+
+
+def huge_table(count=3_000_000):
+    rng = np.random.default_rng(1)
+    return np.column_stack([rng.uniform(-0.5, 0.5, count), rng.uniform(-0.3, 0.3, count),
+                            0.75 + rng.normal(0, 0.002, count)])
+
+
+@pytest.mark.parametrize('function', [fit_slds, fixture_points])
+def test_a_huge_cloud_looks_at_the_cancel_flag_within_a_block(function):
+    points = huge_table()
+    # This thread's CPU time: the shared machine's load stretches wall time, not this.
+    looks = []
+
+    def cancelled():
+        looks.append(time.thread_time())
+        return False
+    started = time.thread_time()
+    function(points, SurfaceOptions(), cancelled)
+    times = [started, *looks, time.thread_time()]
+    whole, gaps = times[-1] - started, np.diff(times)
+    # A block of rows is a fifteenth of the work or less (the check, the thinning, the box
+    # of the obstacles: 6 blocks each). Measured: 0.8 s in all, 0.07 s between two looks.
+    assert gaps.max() < max(0.2, whole / 5), (
+        f'{len(looks)} looks in {whole:.2f} s of CPU; {gaps.max():.2f} s without one, from '
+        f'{times[int(np.argmax(gaps))] - started:.2f} s')
+
+    # A cancel a third of the way in: the next look raises.
+    started = time.thread_time()
+    with pytest.raises(PlanningCancelled, match='cancelled during the'):
+        function(points, SurfaceOptions(), lambda: time.thread_time() > started + whole / 3)
+    assert time.thread_time() - started < whole / 3 + max(0.2, whole / 5)
