@@ -29,6 +29,7 @@ import math
 from bpo_ros.core.base_control import wrap_angle
 from bpo_ros.core.coverage_path import cleaning_time_s, plan_coverage_path
 from bpo_ros.core.errors import ExecutionCancelled, ExecutionFault, InputError
+from bpo_ros.core.errors import PlanningCancelled
 from bpo_ros.core.execution_plan import ExecutablePlan, ExecutionReport, PlacementReport
 from bpo_ros.core.execution_plan import PlacementTask, validate_plan
 from bpo_ros.core.execution_progress import plan_key, ProgressRecord, ProgressStore
@@ -171,11 +172,15 @@ class Execution:
         # The arm stays stowed while the lift moves: its joints now are the sweep's start.
         start_q = stages.joint_positions(self.io.arm.joint_names)
         planned = self.plan.placements[stages.index].pose
-        sweep = plan_sweep(self.robot, self.map, self.plan.centres, self.plan.normals,
-                           self.plan.radius_m, pose, lift_m, discs, self.plan.coverage_path,
-                           options.trajectory, start_q,
-                           seed_poses=() if np.allclose(pose, planned) else (planned,))
-        # Replanning takes seconds without waiting on the clock: a cancel meanwhile now.
+        try:
+            # The replanning looks at the cancel every few IK waypoints (it takes seconds).
+            sweep = plan_sweep(self.robot, self.map, self.plan.centres, self.plan.normals,
+                               self.plan.radius_m, pose, lift_m, discs,
+                               self.plan.coverage_path, options.trajectory, start_q,
+                               seed_poses=() if np.allclose(pose, planned) else (planned,),
+                               cancelled=stages.cancel_requested)
+        except PlanningCancelled:
+            raise ExecutionCancelled(f'cancelled while {STAGE_REPLANNING}') from None
         stages.check_cancel()
         if sweep is None:
             return np.zeros(0, np.int64)

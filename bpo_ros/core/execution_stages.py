@@ -119,6 +119,10 @@ class PlacementStages:
             self._feedback(self.index, stage, float(progress), self._path_coverage(),
                            None if self.estimate is None else self.estimate.copy())
 
+    def cancel_requested(self) -> bool:
+        """Tell whether a cancel was asked for (for computations that stop themselves)."""
+        return bool(self._cancelled())
+
     def check_cancel(self):
         """Raise ExecutionCancelled if a cancel was asked for."""
         if self._cancelled():

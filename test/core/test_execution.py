@@ -7,6 +7,7 @@ what is refused, and which fault ends it how.
 """
 
 import math
+import time
 
 from bpo_ros.core.base_control import DriveOptions
 from bpo_ros.core.errors import ArmFailed, ControllerTimeout, ExecutionCancelled
@@ -325,6 +326,37 @@ def test_a_cancel_mid_cleaning_reports_only_what_the_tool_swept(table_plan, refe
     for disc in cleaned:
         gap = np.min(np.linalg.norm(tool - table_plan.centres[disc], axis=1))
         assert gap <= table_plan.radius_m, (disc, gap)
+
+
+def test_a_cancel_while_replanning_stops_the_ik(table_plan, reference_robot, coarse_map):
+    robot = reference_robot
+    stamps = {}
+
+    def feedback(index, stage, progress, coverage, pose):
+        if stage == 'replanning':
+            stamps.setdefault('replanning', time.perf_counter())
+        elif 'replanning' in stamps:
+            stamps.setdefault('next', time.perf_counter())
+    # Uncancelled, the first replanning takes this long (stopped as soon as it ends).
+    execution = Execution(robot, coarse_map, table_plan,
+                          interfaces(World(robot, start_pose(table_plan)), robot), OPTIONS,
+                          feedback=feedback, cancelled=lambda: 'next' in stamps)
+    with pytest.raises(ExecutionCancelled):
+        execution.run()
+    replanning_s = stamps['next'] - stamps['replanning']
+    assert replanning_s > 0.2, replanning_s       # else the comparison below says nothing
+    # Cancelled 20 ms into the replanning: answered from inside the IK, not after it.
+    stamps.clear()
+    execution = Execution(robot, coarse_map, table_plan,
+                          interfaces(World(robot, start_pose(table_plan)), robot), OPTIONS,
+                          feedback=feedback,
+                          cancelled=lambda: 'replanning' in stamps and
+                          time.perf_counter() > stamps['replanning'] + 0.02)
+    with pytest.raises(ExecutionCancelled, match='replanning'):
+        execution.run()
+    answered_s = time.perf_counter() - stamps['replanning']
+    assert 'next' not in stamps
+    assert answered_s < 0.02 + 0.3 * replanning_s, (answered_s, replanning_s)
 
 
 @pytest.mark.parametrize('fault, error', [
