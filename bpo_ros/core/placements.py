@@ -7,9 +7,9 @@ floor, grown by a clearance) and of keep-out polygons, and from which the arm re
 least one disc. Footprints are polygons in the floor plane; the fixture's footprint is a
 raster at ``footprint_resolution_m``, keep-out polygons are tested exactly.
 
-Robust reachability (beyond the paper): a disc counts as reached from a placement only if
-the map reaches it from the placement's pose and from a handful of poses off it by the
-expected localisation error (:class:`RobustOptions`, :func:`robust_reachable`).
+The map is asked in blocks of placements (:func:`query_in_blocks`, a cancel is answered
+between them); the search's lift and the robust answers come from
+:mod:`~bpo_ros.core.placement_query`.
 """
 
 from dataclasses import dataclass, field, replace
@@ -18,6 +18,8 @@ import math
 from bpo_ros.core.errors import check_cancelled, check_number, CloudError, ConfigurationError
 from bpo_ros.core.errors import InputError, NoFavouredPlacementError
 from bpo_ros.core.objectives import PlacementProblem
+from bpo_ros.core.placement_query import ANSWER_ARRAYS, busiest_lift, robust_reachable
+from bpo_ros.core.placement_query import RobustOptions, select_rows
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
@@ -72,95 +74,6 @@ class PlacementOptions:
                     f'{self.step_x_m} m, {self.step_y_m} m, {self.step_yaw_deg} deg gives '
                     f'{count:.3g} candidate placements; expected at most {MAX_CANDIDATES}: '
                     'shrink the region or take larger steps')
-
-
-@dataclass(frozen=True)
-class RobustOptions:
-    """The base placement error a robustly reached disc must stay reachable under."""
-
-    #: Position error [m] and yaw error [deg]: the simulated localisation's sigma (the
-    #: paper's real robot lost 7-13 % path coverage to such errors); 0 and 0: nominal.
-    position_error_m: float = 0.02
-    yaw_error_deg: float = 2.0
-    #: Perturbed poses: on the circle of ``position_error_m`` about the pose, every
-    #: 360 / n degrees from the base's x axis, turned by +yaw_error_deg and -yaw_error_deg
-    #: in turn (a yaw error moves the arm mount and the arm against the fixture).
-    perturbed_poses: int = 4
-
-    def __post_init__(self):
-        check_number('position_error_m', self.position_error_m, 0.0, 0.5,
-                     prefix='planning.robust.')
-        check_number('yaw_error_deg', self.yaw_error_deg, 0.0, 30.0, prefix='planning.robust.')
-        check_number('perturbed_poses', self.perturbed_poses, 1, 16, whole=True,
-                     prefix='planning.robust.')
-
-    def offsets(self) -> np.ndarray:
-        """(k, 3) base-frame offsets of the perturbed poses: dx [m], dy [m], dyaw [rad]."""
-        count = self.perturbed_poses
-        direction = 2.0 * math.pi * np.arange(count) / count
-        turn = np.where(np.arange(count) % 2 == 0, 1.0, -1.0) * math.radians(self.yaw_error_deg)
-        return np.column_stack([self.position_error_m * np.cos(direction),
-                                self.position_error_m * np.sin(direction), turn])
-
-
-#: Placements per map query of :func:`robust_reachable`: blocks of placements with like
-#: disc sets keep each query's (pose, disc) pairs near the ones the nominal answer reaches
-#: (blocks of 32: about twice those pairs, against four times for all discs at once on
-#: the washbasin) and its arrays in cache.
-_ROBUST_BLOCK = 32
-
-
-def perturbed_poses(poses: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """Poses (N, 3) moved by base-frame offsets (k, 3): (N, k, 3) in the world."""
-    cos_y, sin_y = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
-    return np.stack([poses[:, None, 0] + cos_y * offsets[:, 0] - sin_y * offsets[:, 1],
-                     poses[:, None, 1] + sin_y * offsets[:, 0] + cos_y * offsets[:, 1],
-                     poses[:, None, 2] + offsets[:, 2]], axis=-1)
-
-
-def robust_reachable(robot, reachability_map, discs, poses: np.ndarray, lifts_m,
-                     nominal: np.ndarray, options: RobustOptions, occupancy=None,
-                     cancelled=None) -> np.ndarray:
-    """
-    (N, M) bool: the discs each placement reaches from its pose and every perturbed pose.
-
-    :param lifts_m: lift height per placement (N,) or one for all [m].
-    :param nominal: (N, M) the map's answer at the poses themselves (same lifts and
-        ``occupancy``): a placement none of whose discs it reaches is not asked again,
-        and each block of placements only for the discs one of them reaches (the rest of
-        a block's pairs are asked and dropped: the map answers whole blocks).
-    :param options: the error and the perturbed poses (:meth:`RobustOptions.offsets`).
-    :param occupancy: the fixture's voxels (the environment check), or None.
-    :param cancelled: returns True to stop (:func:`~bpo_ros.core.errors.check_cancelled`,
-        between blocks).
-    """
-    robust = np.array(nominal, dtype=bool)
-    offsets = options.offsets()
-    if not options.position_error_m and not options.yaw_error_deg:
-        return robust
-    poses = np.asarray(poses, dtype=float)
-    lifts = np.broadcast_to(np.asarray(lifts_m, dtype=float), (len(poses),))
-    rows = np.flatnonzero(robust.any(axis=1))
-    if not len(rows):
-        return robust
-    # Blocks of like disc sets: one yaw, the reached discs' mean centre close (10 cm bins).
-    counts = robust[rows].sum(axis=1)[:, None]
-    centre = (robust[rows] @ discs.centres[:, :2]) / counts
-    rows = rows[np.lexsort((centre[:, 1], np.round(centre[:, 0], 1),
-                            np.round(poses[rows, 2], 3)))]
-    # At most a few million pairs per query, however many discs (its arrays' memory).
-    size = int(max(1, min(_ROBUST_BLOCK, 4_000_000 // (len(offsets) * robust.shape[1]))))
-    for start in range(0, len(rows), size):
-        check_cancelled(cancelled, 'the robust reachability check')
-        block = rows[start:start + size]
-        columns = np.flatnonzero(robust[block].any(axis=0))
-        answer = reachability_map.query(
-            robot, perturbed_poses(poses[block], offsets).reshape(-1, 3),
-            discs.centres[columns], discs.normals[columns],
-            lift_heights_m=np.repeat(lifts[block], len(offsets)), occupancy=occupancy)
-        kept = answer.reachable.reshape(len(block), len(offsets), -1).all(axis=1)
-        robust[np.ix_(block, columns)] &= kept
-    return robust
 
 
 @dataclass(frozen=True)
@@ -503,7 +416,7 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
             f'{MAX_PLACEMENT_DISC_PAIRS:.3g}: shrink placements.region, take larger '
             'placement steps or larger discs (surface.disc_radius_m)')
     if lift_m is None:
-        lift_m = _busiest_lift(robot, reachability_map, discs, kept, occupancy)
+        lift_m = busiest_lift(robot, reachability_map, discs, kept, occupancy)
     stats['search_lift_m'] = float(lift_m)
     if len(kept):
         result = query_in_blocks(robot, reachability_map, kept, discs, lift_m, occupancy,
@@ -530,7 +443,7 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
     favoured = FavouredPlacements(
         poses=kept[useful], stats=stats,
         robust_reachable=None if robust_rows is None else robust_rows[useful])
-    return favoured, _select_rows(result, useful)
+    return favoured, select_rows(result, useful)
 
 
 def search_problem(robot, reachability_map, discs, fixture_points: np.ndarray,
@@ -561,9 +474,6 @@ def search_problem(robot, reachability_map, discs, fixture_points: np.ndarray,
 
 #: Placements per map query between two cancel checks (about 0.1-0.3 s of work each).
 QUERY_BLOCK = 512
-#: The (placements x discs) arrays of a map answer (QueryResult), stacked or sliced by row.
-_ANSWER_ARRAYS = ('reachable', 'manipulability', 'config_index', 'first_joint_rad',
-                  'approach_angle_deg')
 
 
 def query_in_blocks(robot, reachability_map, poses: np.ndarray, discs, lift_m, occupancy,
@@ -586,22 +496,4 @@ def query_in_blocks(robot, reachability_map, poses: np.ndarray, discs, lift_m, o
             robot, poses[start:start + QUERY_BLOCK], discs.centres, discs.normals,
             lift_heights_m=lifts[start:start + QUERY_BLOCK], occupancy=occupancy))
     return replace(answers[0], **{name: np.concatenate([getattr(a, name) for a in answers])
-                                  for name in _ANSWER_ARRAYS})
-
-
-def _busiest_lift(robot, reachability_map, discs, candidates: np.ndarray,
-                  occupancy=None) -> float:
-    low, high = robot.lift_limits_m
-    if high <= low or not len(candidates):
-        return low
-    # A fixed stride through the candidates: deterministic and spread over the region.
-    sample = candidates[np.linspace(0, len(candidates) - 1, min(150, len(candidates))).astype(int)]
-    levels = np.linspace(low, high, 6)
-    counts = [reachability_map.query(robot, sample, discs.centres, discs.normals,
-                                     lift_heights_m=level, occupancy=occupancy).reachable.sum()
-              for level in levels]
-    return float(levels[int(np.argmax(counts))])
-
-
-def _select_rows(result, rows: np.ndarray):
-    return replace(result, **{name: getattr(result, name)[rows] for name in _ANSWER_ARRAYS})
+                                  for name in ANSWER_ARRAYS})

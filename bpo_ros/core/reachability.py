@@ -36,6 +36,13 @@ from bpo_ros.core.robot import Robot
 import numpy as np
 
 
+#: Collision checks left in a query below which all remaining ranks are checked at once.
+_CHECKS_AT_ONCE = 4096
+#: Pairs below which :meth:`ReachabilityMap.world_skeleton_points` sorts to find the
+#: distinct configurations (faster than its table over all stored ones there).
+_SORT_BELOW = 20_000
+
+
 class ReachabilityMap:
     """
     Where the arm's tool can be, in which approach directions, with which manipulability.
@@ -169,8 +176,8 @@ class ReachabilityMap:
 
     def query(self, robot: Robot, base_poses: np.ndarray, disc_centres: np.ndarray,
               disc_normals: np.ndarray, lift_heights_m: np.ndarray | float | None = None,
-              occupancy: Occupancy | None = None,
-              approach_cone_deg: float | None = None) -> 'QueryResult':
+              occupancy: Occupancy | None = None, approach_cone_deg: float | None = None,
+              asked: np.ndarray | None = None) -> 'QueryResult':
         """
         Answer, for every (base pose, disc) pair, whether and how the tool reaches the disc.
 
@@ -185,6 +192,9 @@ class ReachabilityMap:
         :param occupancy: world voxels the arm must keep out of (environment collision).
         :param approach_cone_deg: acceptance cone about -normal [deg]; default and
             maximum: the cone the map was built for.
+        :param asked: (N, M) bool, or None for all: the pairs to answer; the others are
+            answered unreachable without being checked (each pair's answer is its own, so
+            an asked pair's is the same as in a query of all).
         """
         if robot.description_hash != self.metadata['robot_hash']:
             raise ReachabilityMapError(
@@ -205,7 +215,14 @@ class ReachabilityMap:
                 '(the cone the map was built for)')
         world_T_mount = world_T_base(bases) @ robot.base_T_mount(lifts)
         row, point, desired = self._rows(world_T_mount, centres, normals)
-        pairs = np.flatnonzero(row >= 0)
+        if asked is None:
+            pairs = np.flatnonzero(row >= 0)
+        else:
+            asked = np.asarray(asked)
+            if asked.shape != row.shape or asked.dtype != bool:
+                raise InputError(f'asked has shape {asked.shape} and dtype {asked.dtype}; '
+                                 f'expected bool {row.shape} (base poses x discs)')
+            pairs = np.flatnonzero((row >= 0) & asked)
         # Every kept candidate of each pair: exact cone and joint 1's limits first (cheap),
         # then collisions, best manipulability first.
         config = self.candidates[row.ravel()[pairs]].astype(np.int64)           # (P, K)
@@ -277,11 +294,24 @@ class ReachabilityMap:
         order = np.argsort(-score, axis=1, kind='stable')
         accepted_slot = np.full(len(config), -1)
         for rank in range(config.shape[1]):
-            slot = order[:, rank]
-            trying = np.flatnonzero((accepted_slot < 0) & valid[np.arange(len(config)), slot])
-            if not len(trying):
+            open_pairs = np.flatnonzero(accepted_slot < 0)
+            ranked = order[open_pairs, rank:]
+            ranked_valid = valid[open_pairs[:, None], ranked]
+            if ranked_valid.sum() <= _CHECKS_AT_ONCE:
+                # Few checks left: all remaining ranks in one call (each check's answer
+                # is its own; the per-call cost of the checks is most of a small query's).
+                pair, column = np.nonzero(ranked_valid)
+                trying, slot = open_pairs[pair], ranked[pair, column]
+                ok = np.zeros(ranked_valid.shape, dtype=bool)
+                ok[pair, column] = self._collision_free(
+                    robot, config[trying, slot], q1[trying, slot], base_index[trying],
+                    world_T_mount, lifts, occupancy)
+                found = ok.any(axis=1)
+                accepted_slot[open_pairs[found]] = ranked[found, np.argmax(ok[found], axis=1)]
                 break
-            slot = slot[trying]
+            slot = ranked[:, 0]
+            keep = ranked_valid[:, 0]
+            trying, slot = open_pairs[keep], slot[keep]
             ok = self._collision_free(robot, config[trying, slot], q1[trying, slot],
                                       base_index[trying], world_T_mount, lifts, occupancy)
             accepted_slot[trying[ok]] = slot[ok]
@@ -346,12 +376,20 @@ class ReachabilityMap:
         """
         chain = self._chain(robot)
         config = np.asarray(config, dtype=np.int64)
-        # The distinct configurations in order, and each pair's among them (np.unique's
-        # answer, by a table over the stored configurations instead of a sort).
-        present = np.zeros(self.stored_configurations + 1, dtype=np.int64)
-        present[config] = 1
-        unique = np.flatnonzero(present)
-        inverse = (np.cumsum(present) - 1)[config]
+        # The distinct configurations in order, and each pair's among them: np.unique's
+        # sort for a few pairs, else a table over the stored configurations (a bool table
+        # and an uninitialised slot table, read only where written: 0.2-1.5 ms a call
+        # against 7-9 ms for a cumulative sum over all 883 150 configurations).
+        if len(config) < _SORT_BELOW:
+            unique, inverse = np.unique(config, return_inverse=True)
+            inverse = inverse.reshape(-1)
+        else:
+            present = np.zeros(self.stored_configurations + 1, dtype=bool)
+            present[config] = True
+            unique = np.flatnonzero(present)
+            slot = np.empty(len(present), dtype=np.int64)
+            slot[unique] = np.arange(len(unique))
+            inverse = slot[config]
         held = self._held_first
         reference = forward_kinematics(
             chain, self.joint_configurations(unique, np.full(len(unique), held))).skeleton

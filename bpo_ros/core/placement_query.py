@@ -1,0 +1,139 @@
+"""
+The map's answers for candidate placements: at the search's lift, and robustly.
+
+Robust reachability (beyond the paper): a disc counts as reached from a placement only if
+the map reaches it from the placement's pose and from a handful of poses off it by the
+expected localisation error (:class:`RobustOptions`, :func:`robust_reachable`).
+"""
+
+from dataclasses import dataclass, replace
+import math
+
+from bpo_ros.core.errors import check_cancelled, check_number
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RobustOptions:
+    """The base placement error a robustly reached disc must stay reachable under."""
+
+    #: Position error [m] and yaw error [deg]: the simulated localisation's sigma (the
+    #: paper's real robot lost 7-13 % path coverage to such errors); 0 and 0: nominal.
+    position_error_m: float = 0.02
+    yaw_error_deg: float = 2.0
+    #: Perturbed poses: on the circle of ``position_error_m`` about the pose, every
+    #: 360 / n degrees from the base's x axis, turned by +yaw_error_deg and -yaw_error_deg
+    #: in turn (a yaw error moves the arm mount and the arm against the fixture).
+    perturbed_poses: int = 4
+
+    def __post_init__(self):
+        check_number('position_error_m', self.position_error_m, 0.0, 0.5,
+                     prefix='planning.robust.')
+        check_number('yaw_error_deg', self.yaw_error_deg, 0.0, 30.0, prefix='planning.robust.')
+        check_number('perturbed_poses', self.perturbed_poses, 1, 16, whole=True,
+                     prefix='planning.robust.')
+
+    def offsets(self) -> np.ndarray:
+        """(k, 3) base-frame offsets of the perturbed poses: dx [m], dy [m], dyaw [rad]."""
+        count = self.perturbed_poses
+        direction = 2.0 * math.pi * np.arange(count) / count
+        turn = np.where(np.arange(count) % 2 == 0, 1.0, -1.0) * math.radians(self.yaw_error_deg)
+        return np.column_stack([self.position_error_m * np.cos(direction),
+                                self.position_error_m * np.sin(direction), turn])
+
+
+#: Placements per map query of :func:`robust_reachable`. Only the pairs still standing
+#: are checked (the query's ``asked``), so a block's size sets the per-query overhead
+#: against the dense (pose, disc) key arrays of its discs' union, cheap beside the checks.
+_ROBUST_BLOCK = 128
+#: Most (pose, disc) pairs of one query of :func:`robust_reachable` (its arrays' memory).
+_ROBUST_PAIRS = 1_000_000
+#: Pairs of a block standing above which :func:`robust_reachable` asks the perturbed
+#: poses one by one.
+_ONE_BY_ONE_ABOVE = 20_000
+
+
+def perturbed_poses(poses: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Poses (N, 3) moved by base-frame offsets (k, 3): (N, k, 3) in the world."""
+    cos_y, sin_y = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    return np.stack([poses[:, None, 0] + cos_y * offsets[:, 0] - sin_y * offsets[:, 1],
+                     poses[:, None, 1] + sin_y * offsets[:, 0] + cos_y * offsets[:, 1],
+                     poses[:, None, 2] + offsets[:, 2]], axis=-1)
+
+
+def robust_reachable(robot, reachability_map, discs, poses: np.ndarray, lifts_m,
+                     nominal: np.ndarray, options: RobustOptions, occupancy=None,
+                     cancelled=None) -> np.ndarray:
+    """
+    (N, M) bool: the discs each placement reaches from its pose and every perturbed pose.
+
+    :param lifts_m: lift height per placement (N,) or one for all [m].
+    :param nominal: (N, M) the map's answer at the poses themselves (same lifts and
+        ``occupancy``): only its reached pairs are asked at the perturbed poses, one
+        perturbed pose after the other, and each only for the pairs the ones before kept
+        (the map answers each pair on its own, so the order changes nothing).
+    :param options: the error and the perturbed poses (:meth:`RobustOptions.offsets`).
+    :param occupancy: the fixture's voxels (the environment check), or None.
+    :param cancelled: returns True to stop (:func:`~bpo_ros.core.errors.check_cancelled`,
+        between queries).
+    """
+    robust = np.array(nominal, dtype=bool)
+    offsets = options.offsets()
+    if not options.position_error_m and not options.yaw_error_deg:
+        return robust
+    poses = np.asarray(poses, dtype=float)
+    lifts = np.broadcast_to(np.asarray(lifts_m, dtype=float), (len(poses),))
+    rows = np.flatnonzero(robust.any(axis=1))
+    if not len(rows):
+        return robust
+    # Blocks of like disc sets (one yaw, the reached discs' mean centre close: 10 cm
+    # bins) keep the union of a block's discs, the dense part of each query, small.
+    counts = robust[rows].sum(axis=1)[:, None]
+    centre = (robust[rows] @ discs.centres[:, :2]) / counts
+    rows = rows[np.lexsort((centre[:, 1], np.round(centre[:, 0], 1),
+                            np.round(poses[rows, 2], 3)))]
+    size = int(max(1, min(_ROBUST_BLOCK, _ROBUST_PAIRS // (len(offsets) * robust.shape[1]))))
+    for start in range(0, len(rows), size):
+        block = rows[start:start + size]
+        # Many pairs: one perturbed pose at a time, each asked only what the ones before
+        # kept; few: all at once (a query's fixed cost outweighs the pairs saved).
+        one_by_one = robust[block].sum() > _ONE_BY_ONE_ABOVE
+        for group in np.split(np.arange(len(offsets)), len(offsets) if one_by_one else 1):
+            check_cancelled(cancelled, 'the robust reachability check')
+            columns = np.flatnonzero(robust[block].any(axis=0))
+            if not len(columns):
+                break
+            standing = robust[np.ix_(block, columns)]
+            answer = reachability_map.query(
+                robot, perturbed_poses(poses[block], offsets[group]).reshape(-1, 3),
+                discs.centres[columns], discs.normals[columns],
+                lift_heights_m=np.repeat(lifts[block], len(group)), occupancy=occupancy,
+                asked=np.repeat(standing, len(group), axis=0))
+            kept = answer.reachable.reshape(len(block), len(group), -1).all(axis=1)
+            robust[np.ix_(block, columns)] = standing & kept
+    return robust
+
+
+#: The (placements x discs) arrays of a map answer (QueryResult), stacked or sliced by row.
+ANSWER_ARRAYS = ('reachable', 'manipulability', 'config_index', 'first_joint_rad',
+                 'approach_angle_deg')
+
+
+def busiest_lift(robot, reachability_map, discs, candidates: np.ndarray,
+                 occupancy=None) -> float:
+    """Return the level (of six over the lift's travel) reaching most pairs of a sample."""
+    low, high = robot.lift_limits_m
+    if high <= low or not len(candidates):
+        return low
+    # A fixed stride through the candidates: deterministic and spread over the region.
+    sample = candidates[np.linspace(0, len(candidates) - 1, min(150, len(candidates))).astype(int)]
+    levels = np.linspace(low, high, 6)
+    counts = [reachability_map.query(robot, sample, discs.centres, discs.normals,
+                                     lift_heights_m=level, occupancy=occupancy).reachable.sum()
+              for level in levels]
+    return float(levels[int(np.argmax(counts))])
+
+
+def select_rows(result, rows: np.ndarray):
+    """Return the map answer ``result`` for some of its placements (rows)."""
+    return replace(result, **{name: getattr(result, name)[rows] for name in ANSWER_ARRAYS})
