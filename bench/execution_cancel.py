@@ -24,25 +24,6 @@ import time
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-SIM = """
-sim_robot:
-  ros__parameters:
-    real_time_factor: 10.0
-    initial_pose: [0.0, -1.3, 1.5708]
-    cmd_vel_timeout_s: 2.0
-"""
-EXECUTION = """
-/**:
-  ros__parameters:
-    use_sim_time: true
-execution_node:
-  ros__parameters:
-    joint_states_timeout_s: 2.0
-    odometry_timeout_s: 2.0
-    start_latency_s: 2.0
-    data_directory: '{data}'
-"""
-
 
 def quick_plan():
     """Plan the core tests' small table (two placements) with the default map."""
@@ -108,29 +89,35 @@ def main(argv=None):
     from bpo_ros.cli.ros_domain import claim_domain
     claim_domain(50, 101)           # loopback only, a domain of this run's own
     from bpo_interfaces.action import ExecuteBasePlacements
+    from bpo_ros.testing.ros_client import SpinningClient
     from geometry_msgs.msg import TwistStamped
-    from rclpy.action import ActionClient
-    from test.nodes.conftest import Client, NodeProcess
+    from test.nodes.conftest import NodeProcess
+    # The node tests' settings: sim time x 10, timeouts that allow a loaded machine.
+    from test.nodes.test_execution_node import SIM, SIM_TIME
     folder = Path(tempfile.mkdtemp(prefix='execution_cancel_'))
     (folder / 'sim.yaml').write_text(SIM)
-    (folder / 'execution.yaml').write_text(EXECUTION.format(data=folder / 'progress'))
+    (folder / 'sim_time.yaml').write_text(SIM_TIME)
+    # A progress record of this run's own: nothing of another run is resumed.
+    (folder / 'progress.yaml').write_text(
+        f"execution_node:\n  ros__parameters:\n    data_directory: '{folder / 'progress'}'\n")
     config = ROOT / 'config'
     sim = NodeProcess('bpo_ros.nodes.sim_robot', [config / 'sim_robot.yaml',
                                                   folder / 'sim.yaml'], folder / 'sim.log')
     execution = NodeProcess('bpo_ros.nodes.execution', [config / 'execution.yaml',
-                                                        folder / 'execution.yaml'],
+                                                        folder / 'sim_time.yaml',
+                                                        folder / 'progress.yaml'],
                             folder / 'execution.log')
     client = None
     try:
         plan = quick_plan()
-        client = Client('execution_cancel_bench')
+        client = SpinningClient('execution_cancel_bench')
         twists = []
         client.node.create_subscription(
             TwistStamped, 'diff_drive_controller/cmd_vel',
             lambda m: twists.append((time.monotonic(), m.twist.linear.x, m.twist.angular.z)),
             100)
-        client.action = ActionClient(client.node, ExecuteBasePlacements,
-                                     'execute_base_placements')
+        # Its requests are sent holding the spinning thread (bpo_ros.testing.ros_client).
+        client.action = client.action_client(ExecuteBasePlacements, 'execute_base_placements')
         if not client.action.wait_for_server(timeout_sec=60):
             raise RuntimeError(execution.output())
         runs = []

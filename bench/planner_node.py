@@ -21,7 +21,7 @@ from bpo_interfaces.srv import ComputeBasePlacements
 from bpo_ros.cli.ros_domain import claim_domain
 from bpo_ros.core.scenes import washbasin
 from bpo_ros.nodes.conversions import points_to_cloud
-import rclpy
+from bpo_ros.testing.ros_client import SpinningClient
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -46,9 +46,9 @@ def main(argv=None):
          '--params-file', str(ROOT / 'config' / 'planner.yaml'),
          '--params-file', str(ROOT / 'config' / 'washbasin.yaml')],
         stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
-    rclpy.init()
-    client_node = rclpy.create_node('planner_bench')
-    client = client_node.create_client(ComputeBasePlacements, 'compute_base_placements')
+    # The benchmarks' and tests' client: a context of its own, spun in its own thread.
+    spinning = SpinningClient('planner_bench')
+    client = spinning.node.create_client(ComputeBasePlacements, 'compute_base_placements')
     try:
         if not client.wait_for_service(timeout_sec=60):
             raise SystemExit('planner_node did not come up within 60 s')
@@ -60,13 +60,13 @@ def main(argv=None):
         for index in range(1, arguments.requests + 1):
             request.seed = index
             started = time.perf_counter()
-            future = client.call_async(request)
-            rclpy.spin_until_future_complete(client_node, future, timeout_sec=120)
+            try:
+                answer = spinning.wait(client.call_async(request), 120, f'request {index}')
+            except TimeoutError as error:
+                raise SystemExit(str(error)) from None
             trips.append(time.perf_counter() - started)
-            answer = future.result()
-            if answer is None or answer.error_code != 0:
-                raise SystemExit(f'request {index} failed: '
-                                 f'{answer.error_msg if answer else "no answer"}')
+            if answer.error_code != 0:
+                raise SystemExit(f'request {index} failed: {answer.error_msg}')
             memory[index] = resident_mb(node.pid)
             print(f'request {index:2d}: {trips[-1]:.2f} s, coverage '
                   f'{100 * answer.plan.coverage:.1f} %, node RSS {memory[index]:.0f} MB',
@@ -86,8 +86,7 @@ def main(argv=None):
         arguments.json.parent.mkdir(parents=True, exist_ok=True)
         arguments.json.write_text(json.dumps(report, indent=1))
     finally:
-        client_node.destroy_node()
-        rclpy.try_shutdown()
+        spinning.close()
         node.send_signal(signal.SIGINT)
         node.wait(timeout=20)
 

@@ -449,7 +449,6 @@ def main(argv=None):
     from bpo_ros.cli.ros_domain import claim_domain
     domain = claim_domain(50, 101)     # loopback only, a domain of this run's own
     from bpo_interfaces.action import PlanBasePlacements
-    from rclpy.action import ActionClient
     from test.reliability.conftest import PlannerClient, start_planner
 
     report = {'clients': arguments.clients, 'domain': domain,
@@ -462,7 +461,8 @@ def main(argv=None):
         (folder / 'load').mkdir()
         node = start_planner(folder / 'load', generations=150)
         client = PlannerClient('reliability_bench', node)
-        action = ActionClient(client.node, PlanBasePlacements, 'plan_base_placements')
+        # Its requests are sent holding the spinning thread (bpo_ros.testing.ros_client).
+        action = client.action_client(PlanBasePlacements, 'plan_base_placements')
         assert action.wait_for_server(timeout_sec=60)
         print(f'starting {arguments.clients} caller processes ...', flush=True)
         started = time.monotonic()

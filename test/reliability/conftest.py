@@ -7,19 +7,15 @@ not change, and that the node still plans a good request.
 """
 
 import os
-import subprocess
-import sys
 import time
 
 from bpo_interfaces.msg import PlacementPlan
 from bpo_interfaces.srv import ComputeBasePlacements
-from bpo_ros.cli.ros_domain import die_with_parent
 from bpo_ros.nodes.conversions import points_to_cloud, pose_yaw
-import numpy as np
 import pytest
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from ..nodes.conftest import Client, NodeProcess, ROOT
+from ..nodes.conftest import Client, Codes, LATCHED, NodeProcess, QUICK, ROOT
+from ..nodes.conftest import table_points
 
 
 class PlannerProcess(NodeProcess):
@@ -31,46 +27,11 @@ class PlannerProcess(NodeProcess):
     """
 
     def __init__(self, params_files, log, env=None):
-        module = os.environ.get('BPO_ROS_TEST_PLANNER_MODULE', 'bpo_ros.nodes.planner')
-        arguments = [sys.executable, '-m', module, '--ros-args']
-        for path in params_files:
-            arguments += ['--params-file', str(path)]
-        self.log = log
-        self._stream = open(log, 'w')
-        self.process = subprocess.Popen(arguments, stdout=self._stream,
-                                        stderr=subprocess.STDOUT,
-                                        env=dict(os.environ, PYTHONUNBUFFERED='1', **(env or {})),
-                                        preexec_fn=die_with_parent)
+        super().__init__(os.environ.get('BPO_ROS_TEST_PLANNER_MODULE', 'bpo_ros.nodes.planner'),
+                         params_files, log, env=env)
 
 
-Codes = ComputeBasePlacements.Response
-LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                     reliability=ReliabilityPolicy.RELIABLE)
-
-QUICK = """
-planner_node:
-  ros__parameters:
-    data_directory: '{data}'
-    placements:
-      step_x_m: 0.1
-      step_y_m: 0.1
-      region: [-1.4, -1.2, 1.4, 1.2]
-    optimization:
-      population_size: 16
-      generations: {generations}
-    planning:
-      min_placements: 1
-      max_placements: 2
-"""
 GOOD_SEED = 4
-
-
-def table_points(offset=(0.0, 0.0, 0.0)):
-    """Make a 1 m x 0.6 m table top at 0.75 m, 1 cm spacing, 2 mm noise (6000 points)."""
-    rng = np.random.default_rng(0)
-    xs, ys = np.meshgrid(np.arange(-0.5, 0.5, 0.01), np.arange(-0.3, 0.3, 0.01))
-    points = np.column_stack([xs.ravel(), ys.ravel(), 0.75 + rng.normal(0, 0.002, xs.size)])
-    return points + np.asarray(offset)
 
 
 def start_planner(folder, generations=12, extra='', env=None, data=True):

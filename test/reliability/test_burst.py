@@ -1,14 +1,16 @@
 """Bursts of callers: every request is answered, a plan or BUSY at once, one plan at a time."""
 
+import multiprocessing
+import threading
 import time
 
 from bpo_interfaces.action import PlanBasePlacements
 from bpo_interfaces.srv import ComputeBasePlacements
 from bpo_ros.nodes.conversions import points_to_cloud
+from bpo_ros.testing.ros_client import SpinningClient
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from rclpy.action import ActionClient
 
 from .conftest import Codes, GOOD_SEED, plan_key, table_points
 
@@ -68,7 +70,7 @@ def test_a_burst_gets_one_plan_and_busy_for_the_rest_at_once(client, callers):
 
 
 def test_callers_during_a_goal_are_answered_busy_and_the_goal_still_cancels(client, callers):
-    action = ActionClient(client.node, PlanBasePlacements, 'plan_base_placements')
+    action = client.action_client(PlanBasePlacements, 'plan_base_placements')
     assert action.wait_for_server(timeout_sec=20)
     feedback = []
     handle = client.wait(action.send_goal_async(
@@ -96,3 +98,125 @@ def test_callers_during_a_goal_are_answered_busy_and_the_goal_still_cancels(clie
     assert time.monotonic() - asked < 1.0
     assert plan_key(client.latched()) == plan_key(client.baseline.plan)
     action.destroy()
+
+
+# -- the action client's requests under a burst (bpo_ros.testing.ros_client) ------------
+
+#: Goals sent at once by each of the sending threads; odd seeds wait to be cancelled.
+SENDERS, GOALS_EACH = 6, 12
+#: Pause between sending a request and filing its sequence number [s]: the window in
+#: which rclpy 7.1 drops the answer if the spinning thread takes it (widened here from
+#: the few microseconds a GIL switch gives, so that an unguarded client loses answers in
+#: every run; the server answers within a millisecond on loopback).
+FILING_PAUSE_S = 0.01
+
+
+def answer_goals(stop):
+    """
+    Serve plan_base_placements_echo: accept every goal; succeed at once, or on a cancel.
+
+    Runs in a process of its own (a DDS participant of its own, as a node would be).
+    """
+    import rclpy
+    from rclpy.action import ActionServer, CancelResponse, GoalResponse
+    from rclpy.callback_groups import ReentrantCallbackGroup
+    from rclpy.executors import MultiThreadedExecutor
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('echo_action_server', context=context)
+    Result = PlanBasePlacements.Result
+
+    def execute(goal_handle):
+        if goal_handle.request.seed % 2 == 0:
+            goal_handle.succeed()
+            return Result(error_code=Result.NONE, error_msg=f'seed {goal_handle.request.seed}')
+        deadline = time.monotonic() + 30.0
+        while not goal_handle.is_cancel_requested and time.monotonic() < deadline:
+            time.sleep(0.002)
+        goal_handle.canceled()
+        return Result(error_code=Result.CANCELLED, error_msg=f'seed {goal_handle.request.seed}')
+
+    ActionServer(node, PlanBasePlacements, 'plan_base_placements_echo', execute,
+                 goal_callback=lambda goal: GoalResponse.ACCEPT,
+                 cancel_callback=lambda handle: CancelResponse.ACCEPT,
+                 callback_group=ReentrantCallbackGroup())
+    executor = MultiThreadedExecutor(num_threads=8, context=context)
+    executor.add_node(node)
+    while not stop.is_set():
+        executor.spin_once(timeout_sec=0.05)
+    node.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+class SlowFiling:
+    """An action client's handle that pauses after each send, before rclpy files it."""
+
+    def __init__(self, handle):
+        self._handle = handle
+
+    def __getattr__(self, name):
+        attribute = getattr(self._handle, name)
+        if not name.startswith('send_'):
+            return attribute
+
+        def send_then_pause(*arguments):
+            sequence_number = attribute(*arguments)
+            time.sleep(FILING_PAUSE_S)
+            return sequence_number
+        return send_then_pause
+
+    def __enter__(self):
+        return self._handle.__enter__()
+
+    def __exit__(self, *exception):
+        return self._handle.__exit__(*exception)
+
+
+@pytest.fixture
+def echo_server():
+    spawn = multiprocessing.get_context('spawn')      # no rclpy state forked over
+    stop = spawn.Event()
+    server = spawn.Process(target=answer_goals, args=(stop,), daemon=True)
+    server.start()
+    yield server
+    stop.set()
+    server.join(timeout=10)
+    if server.is_alive():
+        server.kill()
+
+
+def test_concurrent_goals_cancels_and_results_all_get_answers(echo_server):
+    client = SpinningClient('burst_of_goals')
+    try:
+        action = client.action_client(PlanBasePlacements, 'plan_base_placements_echo')
+        assert action.wait_for_server(timeout_sec=60), 'the echo server did not come up'
+        action._client_handle = SlowFiling(action._client_handle)
+        outcomes, failures = [], []
+
+        def send(sender):
+            try:
+                for k in range(GOALS_EACH):
+                    seed = sender * GOALS_EACH + k
+                    handle = client.wait(action.send_goal_async(
+                        PlanBasePlacements.Goal(seed=seed)), 20, f'goal {seed}')
+                    assert handle.accepted, seed
+                    result = handle.get_result_async()
+                    if seed % 2:
+                        cancel = client.wait(handle.cancel_goal_async(), 20, f'cancel {seed}')
+                        assert len(cancel.goals_canceling) == 1, seed
+                    outcomes.append((seed, client.wait(result, 20, f'result {seed}').result))
+            except Exception as error:          # reported by the test's thread
+                failures.append(error)
+        senders = [threading.Thread(target=send, args=(i,)) for i in range(SENDERS)]
+        for thread in senders:
+            thread.start()
+        for thread in senders:
+            thread.join(timeout=120)
+        assert not failures, failures
+        assert sorted(seed for seed, _ in outcomes) == list(range(SENDERS * GOALS_EACH))
+        for seed, result in outcomes:
+            assert result.error_code == (Codes.CANCELLED if seed % 2 else Codes.NONE), seed
+            assert result.error_msg == f'seed {seed}'
+        action.destroy()
+    finally:
+        client.close()
