@@ -15,6 +15,7 @@ surface), comparable across the objectives. Median and 5th percentile over the d
 
     python bench/robustness.py                        # 200 draws, all scenes
     python bench/robustness.py --draws 500 --scenes washbasin
+    python bench/robustness.py --objectives robust --position-error-m 0.03   # other settings
 """
 
 import argparse
@@ -25,7 +26,7 @@ import time
 
 from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.pipeline import plan, PlannerOptions
-from bpo_ros.core.placements import robust_reachable
+from bpo_ros.core.placements import robust_reachable, RobustOptions
 from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.reachability_format import default_map_path
 from bpo_ros.core.robot import load_robot
@@ -78,9 +79,21 @@ def main(argv=None):
     parser.add_argument('--draws', type=int, default=200)
     parser.add_argument('--seed', type=int, default=0, help='plan seed and error draws')
     parser.add_argument('--scenes', nargs='+', default=list(SCENES))
+    parser.add_argument('--objectives', nargs='+', default=['robust', 'nominal'],
+                        choices=['robust', 'nominal'])
+    defaults = RobustOptions()
+    parser.add_argument('--position-error-m', type=float, default=defaults.position_error_m,
+                        help='planning.robust.position_error_m of the plans')
+    parser.add_argument('--yaw-error-deg', type=float, default=defaults.yaw_error_deg,
+                        help='planning.robust.yaw_error_deg of the plans')
+    parser.add_argument('--perturbed-poses', type=int, default=defaults.perturbed_poses,
+                        help='planning.robust.perturbed_poses of the plans')
     parser.add_argument('--json', type=Path,
                         default=Path(__file__).parent / 'results' / 'robustness.json')
     arguments = parser.parse_args(argv)
+    robust = RobustOptions(arguments.position_error_m, arguments.yaw_error_deg,
+                           arguments.perturbed_poses)
+    print(f'robust check: {robust}; draws sigma {SIGMA_M} m, {SIGMA_DEG} deg', flush=True)
     robot = load_robot()
     reachability_map = ReachabilityMap.load(default_map_path(robot), robot)
     rows = []
@@ -89,9 +102,9 @@ def main(argv=None):
           f'{"left median":>11s} {"left p5":>8s} | plan s', flush=True)
     for name in arguments.scenes:
         scene = SCENES[name]()
-        for objective in ('robust', 'nominal'):
+        for objective in arguments.objectives:
             options = PlannerOptions(**{**scene_options(scene).__dict__,
-                                        'objective': objective,
+                                        'objective': objective, 'robust': robust,
                                         'time_with_trajectories': False,
                                         'verify_with_ik': False})
             started = time.perf_counter()
@@ -110,7 +123,8 @@ def main(argv=None):
                    'coverage_in_draw_median': round(float(np.median(left)), 4),
                    'coverage_in_draw_p5': round(float(np.percentile(left, 5)), 4),
                    'plan_wall_s': round(wall, 2), 'draws': arguments.draws,
-                   'sigma_m': SIGMA_M, 'sigma_deg': SIGMA_DEG, 'seed': arguments.seed}
+                   'sigma_m': SIGMA_M, 'sigma_deg': SIGMA_DEG, 'seed': arguments.seed,
+                   'robust_check': robust.__dict__}
             rows.append(row)
             print(f'{name:10s} {objective:9s} {row["placements"]:2d} '
                   f'{100 * row["coverage"]:7.1f}% {100 * row["robust_coverage"]:6.1f}% '
