@@ -8,7 +8,7 @@ footprint never enters the fixture's footprint or a keep-out polygon. Repeats un
 placement moves or ``max_rounds`` is reached.
 
 With the robust objective the set is scored on what each placement reaches robustly
-(:func:`~bpo_ros.core.placements.robust_reachable`), the matrix the search ran on.
+(:func:`~bpo_ros.core.placement_query.robust_reachable`), the matrix the search ran on.
 :func:`refine_chosen` fine-tunes the chosen plan and adds what the final answer reports:
 the robust rows and the share the environment check takes.
 """
@@ -18,7 +18,8 @@ import math
 
 from bpo_ros.core.errors import check_cancelled, check_number
 from bpo_ros.core.objectives import evaluate, PlacementProblem
-from bpo_ros.core.placements import collision_free, robust_reachable, RobustOptions
+from bpo_ros.core.placement_query import robust_reachable, RobustOptions
+from bpo_ros.core.placements import collision_free
 import numpy as np
 
 
@@ -100,6 +101,72 @@ def _neighbours(pose, lift, stage, robot, options):
     return poses, np.full(len(poses), lift)
 
 
+#: The map's per-placement rows fine-tuning keeps.
+_ROWS = ('reachable', 'manipulability', 'config_index', 'first_joint_rad')
+#: Most (placement, disc) pairs :class:`_MapAnswers` keeps (about 25 bytes each).
+_KEPT_PAIRS = 4_000_000
+
+
+class _MapAnswers:
+    """
+    The map's rows for (pose, lift) placements, each asked once in a fine-tuning.
+
+    The local search asks again and again for the same placements (the current one in
+    each stage, all of a round that moves nothing); the map answers each pair on its own,
+    so a row kept is the row a new query would give. Keyed by the pose's and lift's exact
+    values; at most :data:`_KEPT_PAIRS` pairs are kept (then rows are asked anew).
+    """
+
+    def __init__(self, robot, reachability_map, discs, occupancy, robust, cancelled):
+        self._robot, self._map, self._discs = robot, reachability_map, discs
+        self._occupancy, self._options, self._cancelled = occupancy, robust, cancelled
+        self._nominal, self._robust = {}, {}
+        self._room = _KEPT_PAIRS // max(1, len(discs))
+
+    @staticmethod
+    def _keys(poses, lifts):
+        return [(pose.tobytes(), float(lift)) for pose, lift in zip(poses, lifts)]
+
+    def _missing(self, kept, keys) -> np.ndarray:
+        return np.array([i for i, key in enumerate(keys) if key not in kept], dtype=np.int64)
+
+    def _keep(self, kept, keys, rows) -> None:
+        for key, row in zip(keys, rows):
+            if len(self._nominal) + len(self._robust) >= self._room:
+                return
+            kept[key] = row
+
+    def nominal(self, poses: np.ndarray, lifts: np.ndarray) -> dict:
+        """Each placement's map rows (n, M) by name (:data:`_ROWS`)."""
+        keys = self._keys(poses, lifts)
+        missing = self._missing(self._nominal, keys)
+        fresh = {}
+        if len(missing):
+            answer = self._map.query(self._robot, poses[missing], self._discs.centres,
+                                     self._discs.normals, lift_heights_m=lifts[missing],
+                                     occupancy=self._occupancy)
+            fresh = {keys[i]: tuple(getattr(answer, name)[k] for name in _ROWS)
+                     for k, i in enumerate(missing)}
+            self._keep(self._nominal, fresh.keys(), fresh.values())
+        found = [fresh[key] if key in fresh else self._nominal[key] for key in keys]
+        return {name: np.array([row[k] for row in found]).reshape(len(keys), len(self._discs))
+                for k, name in enumerate(_ROWS)}
+
+    def robust(self, poses: np.ndarray, lifts: np.ndarray, nominal: np.ndarray) -> np.ndarray:
+        """Each placement's robust row (n, M) (:func:`robust_reachable` of its map rows)."""
+        keys = self._keys(poses, lifts)
+        missing = self._missing(self._robust, keys)
+        fresh = {}
+        if len(missing):
+            answer = robust_reachable(self._robot, self._map, self._discs, poses[missing],
+                                      lifts[missing], nominal[missing], self._options,
+                                      self._occupancy, self._cancelled)
+            fresh = dict(zip((keys[i] for i in missing), answer))
+            self._keep(self._robust, fresh.keys(), fresh.values())
+        found = [fresh[key] if key in fresh else self._robust[key] for key in keys]
+        return np.array(found, dtype=bool).reshape(len(keys), len(self._discs))
+
+
 def refine(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarray,
            fixture, keep_out, problem: PlacementProblem, options: RefinementOptions,
            occupancy=None, fine_tune: bool = True,
@@ -114,20 +181,11 @@ def refine(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarra
     """
     poses = np.array(poses, dtype=float)
     lifts = np.array(lifts_m, dtype=float)
-    names = ('reachable', 'manipulability', 'config_index', 'first_joint_rad')
-
-    def query(candidate_poses, candidate_lifts):
-        return reachability_map.query(robot, candidate_poses, discs.centres, discs.normals,
-                                      lift_heights_m=candidate_lifts, occupancy=occupancy)
-
-    def robust_rows(candidate_poses, candidate_lifts, nominal):
-        return robust_reachable(robot, reachability_map, discs, candidate_poses,
-                                candidate_lifts, nominal, robust, occupancy, cancelled)
-
-    current = query(poses, lifts)
-    rows = {name: getattr(current, name).copy() for name in names}
+    names = _ROWS
+    answers = _MapAnswers(robot, reachability_map, discs, occupancy, robust, cancelled)
+    rows = answers.nominal(poses, lifts)
     rows['searched'] = rows['reachable'] if robust is None else \
-        robust_rows(poses, lifts, rows['reachable'])
+        answers.robust(poses, lifts, rows['reachable'])
     moves = 0
     for _ in range(options.max_rounds if fine_tune else 0):
         moved = False
@@ -140,31 +198,31 @@ def refine(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarra
                 candidates, candidate_lifts = candidates[free], candidate_lifts[free]
                 if not len(candidates):
                     continue
-                result = query(candidates, candidate_lifts)
+                result = answers.nominal(candidates, candidate_lifts)
                 now_coverage, now_time = _scores_replacing(
                     problem, poses, rows['searched'], rows['manipulability'], slot,
                     poses[slot:slot + 1], rows['searched'][slot:slot + 1],
                     rows['manipulability'][slot:slot + 1])
-                searched = result.reachable
+                searched = result['reachable']
                 if robust is not None:
                     # Robust rows are subsets of the nominal ones: a candidate whose set
                     # falls short of the current coverage even nominally cannot win.
                     bound, _ = _scores_replacing(
                         problem, poses, rows['searched'], rows['manipulability'], slot,
-                        candidates, result.reachable, result.manipulability)
+                        candidates, result['reachable'], result['manipulability'])
                     hopeful = bound >= now_coverage[0] - 1e-6
-                    searched = np.zeros_like(result.reachable)
-                    searched[hopeful] = robust_rows(candidates[hopeful],
-                                                    candidate_lifts[hopeful],
-                                                    result.reachable[hopeful])
+                    searched = np.zeros_like(result['reachable'])
+                    searched[hopeful] = answers.robust(candidates[hopeful],
+                                                       candidate_lifts[hopeful],
+                                                       result['reachable'][hopeful])
                 coverage, time_s = _scores_replacing(
                     problem, poses, rows['searched'], rows['manipulability'], slot,
-                    candidates, searched, result.manipulability)
+                    candidates, searched, result['manipulability'])
                 best = int(np.lexsort((time_s, -np.round(coverage, 6)))[0])
                 if _better((coverage[best], time_s[best]), (now_coverage[0], now_time[0])):
                     poses[slot], lifts[slot] = candidates[best], candidate_lifts[best]
                     for name in names:
-                        rows[name][slot] = getattr(result, name)[best]
+                        rows[name][slot] = result[name][best]
                     rows['searched'][slot] = searched[best]
                     moves += 1
                     moved = True
