@@ -24,7 +24,7 @@ _MAX_WORKING_POINTS = 400_000
 #: blocks (0.1 s a block on the 2-core machine; a 5 M-point cloud took 2.3 s in one piece).
 _BLOCK_POINTS = 500_000
 #: Discs fitted between two looks at the cancel flag.
-_BLOCK_DISCS = 32
+_BLOCK_DISCS = 8
 #: Largest coordinate a cloud may hold [m]: beyond it, the data are not metres about the
 #: planning frame (float64 read as float32, the wrong byte order, a unit mix-up).
 MAX_COORDINATE_M = 10_000.0
