@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from rclpy.action import ActionClient
 from sensor_msgs.msg import JointState
 
 from .conftest import NodeProcess, ROOT
@@ -106,7 +105,7 @@ class Watch:
 def robot(robot_nodes):
     from .conftest import Client
     client = Client('execution_test_client')
-    client.action = ActionClient(client.node, ExecuteBasePlacements, 'execute_base_placements')
+    client.action = client.action_client(ExecuteBasePlacements, 'execute_base_placements')
     assert client.action.wait_for_server(timeout_sec=60), robot_nodes['execution'].output()
     client.watch = Watch(client.node)
     client.sim = robot_nodes['sim']

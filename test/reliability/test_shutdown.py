@@ -7,7 +7,6 @@ from bpo_interfaces.action import PlanBasePlacements
 from bpo_interfaces.srv import ComputeBasePlacements
 from bpo_ros.nodes.conversions import points_to_cloud
 import pytest
-from rclpy.action import ActionClient
 
 from .conftest import Codes, PlannerClient, start_planner, table_points
 
@@ -25,7 +24,7 @@ def planning_started_by_service(client):
 
 
 def planning_started_by_goal(client):
-    action = ActionClient(client.node, PlanBasePlacements, 'plan_base_placements')
+    action = client.action_client(PlanBasePlacements, 'plan_base_placements')
     assert action.wait_for_server(timeout_sec=20)
     feedback = []
     handle = client.wait(action.send_goal_async(
