@@ -128,9 +128,11 @@ def busiest_lift(robot, reachability_map, discs, candidates: np.ndarray,
     # A fixed stride through the candidates: deterministic and spread over the region.
     sample = candidates[np.linspace(0, len(candidates) - 1, min(150, len(candidates))).astype(int)]
     levels = np.linspace(low, high, 6)
-    counts = [reachability_map.query(robot, sample, discs.centres, discs.normals,
-                                     lift_heights_m=level, occupancy=occupancy).reachable.sum()
-              for level in levels]
+    # One query of the sample at every level (the pairs' answers are their own).
+    reachable = reachability_map.query(
+        robot, np.tile(sample, (len(levels), 1)), discs.centres, discs.normals,
+        lift_heights_m=np.repeat(levels, len(sample)), occupancy=occupancy).reachable
+    counts = reachable.reshape(len(levels), -1).sum(axis=1)
     return float(levels[int(np.argmax(counts))])
 
 

@@ -214,7 +214,7 @@ class ReachabilityMap:
                 f'approach_cone_deg = {approach_cone_deg}; expected in (0, {self.cone_deg}] '
                 '(the cone the map was built for)')
         world_T_mount = world_T_base(bases) @ robot.base_T_mount(lifts)
-        row, point, desired = self._rows(world_T_mount, centres, normals)
+        row, point, inside, desired = self._rows(world_T_mount, centres, normals)
         if asked is None:
             pairs = np.flatnonzero(row >= 0)
         else:
@@ -229,7 +229,7 @@ class ReachabilityMap:
         present = config >= 0
         config_safe = np.where(present, config, 0)
         cosine = np.einsum('pkj,pj->pk', self._arrays['config_approach'][config_safe].astype(
-            float), desired.reshape(-1, 3)[pairs])
+            float), desired[np.searchsorted(inside, pairs)])
         point = point.reshape(-1, 3)
         azimuth = np.arctan2(point[pairs, 1], point[pairs, 0]).astype(float)
         low, high = self._first_limits
@@ -253,12 +253,13 @@ class ReachabilityMap:
         return QueryResult(self, reachable, manip, chosen, first_joint, angle)
 
     def _rows(self, world_T_mount: np.ndarray, centres: np.ndarray,
-              normals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+              normals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """
         Return each pair's map row (N, M) (-1: no key), disc in the mount frame and approach.
 
-        The approach (N, M, 3) is the disc's inward normal in the mount frame turned by
-        minus the disc's azimuth (the frame the map's approaches are stored in).
+        The approach, of the pairs inside the map's cells only (flat indices ``inside``,
+        ascending; (I, 3)), is the disc's inward normal in the mount frame turned by minus
+        the disc's azimuth (the frame the map's approaches are stored in).
         """
         # float32 from here: the pair arrays are the query's whole cost, and their error
         # (~1e-7 m) is far below a cell.
@@ -268,22 +269,25 @@ class ReachabilityMap:
         inward = -(normals.astype(np.float32) @ rotation)
         px, py = point[..., 0], point[..., 1]
         radius = np.hypot(px, py)
+        radial_cell = np.floor(radius / self.resolution_m)
+        height_cell = np.floor(point[..., 2] / self.resolution_m) - self.lowest_height_cell
+        # The approach and its bin only for the pairs inside the map's cells (on the
+        # favoured placements' query about a third: the bin is a float64 cube map).
+        inside = np.flatnonzero((radial_cell < self.radial_cells) & (height_cell >= 0))
+        px, py, radius = px.ravel()[inside], py.ravel()[inside], radius.ravel()[inside]
+        inward = inward.reshape(-1, 3)[inside]
         # Turn each pair by minus the disc's azimuth (cos, sin without trigonometry).
         on_axis = radius < 1e-9
         cos_a = np.where(on_axis, 1.0, px / np.where(on_axis, 1.0, radius)).astype(np.float32)
         sin_a = np.where(on_axis, 0.0, py / np.where(on_axis, 1.0, radius)).astype(np.float32)
-        desired = np.stack([cos_a * inward[..., 0] + sin_a * inward[..., 1],
-                            -sin_a * inward[..., 0] + cos_a * inward[..., 1],
-                            inward[..., 2]], axis=-1)
-        radial_cell = np.floor(radius / self.resolution_m)
-        height_cell = np.floor(point[..., 2] / self.resolution_m) - self.lowest_height_cell
-        inside = (radial_cell < self.radial_cells) & (height_cell >= 0)
-        cell = height_cell * self.radial_cells + radial_cell
-        flat_key = np.where(inside, cell, 0).astype(np.int64) * self.bins + \
-            direction_bin(desired, self.per_face)
-        row = np.where(inside, self._row_of_key[np.minimum(flat_key, len(self._row_of_key) - 1)],
-                       -1)
-        return row, point, desired
+        desired = np.stack([cos_a * inward[:, 0] + sin_a * inward[:, 1],
+                            -sin_a * inward[:, 0] + cos_a * inward[:, 1],
+                            inward[:, 2]], axis=-1)
+        cell = (height_cell * self.radial_cells + radial_cell).ravel()[inside]
+        flat_key = cell.astype(np.int64) * self.bins + direction_bin(desired, self.per_face)
+        row = np.full(point.shape[:2], -1, dtype=np.int32)
+        row.ravel()[inside] = self._row_of_key[np.minimum(flat_key, len(self._row_of_key) - 1)]
+        return row, point, inside, desired
 
     def _accept(self, robot: Robot, config: np.ndarray, q1: np.ndarray, valid: np.ndarray,
                 base_index: np.ndarray, world_T_mount: np.ndarray, lifts: np.ndarray,

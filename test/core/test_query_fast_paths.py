@@ -136,3 +136,15 @@ def test_the_robust_check_is_the_whole_queries_of_the_perturbed_poses(
     got = robust_reachable(reference_robot, coarse_map, discs, poses, lifts, nominal, options,
                            slab)
     assert np.array_equal(got, expected)
+
+
+def test_the_busiest_lift_counts_each_level_as_its_own_query(reference_robot, coarse_map,
+                                                             case):
+    discs, poses, _, slab = case
+    levels = np.linspace(*reference_robot.lift_limits_m, 6)
+    sample = poses[np.linspace(0, len(poses) - 1, min(150, len(poses))).astype(int)]
+    counts = [coarse_map.query(reference_robot, sample, discs.centres, discs.normals, level,
+                               occupancy=slab).reachable.sum() for level in levels]
+    assert len(set(counts)) > 1
+    assert placement_query.busiest_lift(reference_robot, coarse_map, discs, poses, slab) == \
+        levels[int(np.argmax(counts))]
