@@ -31,14 +31,22 @@ ROOT = Path(__file__).resolve().parents[1]
 UNIT_TESTS = ['test/core/test_inverse_kinematics.py', 'test/core/test_verification.py',
               'test/core/test_objectives.py']
 
+#: NSGA-II, greedy cover and the selection's oracles (brute-force Pareto fronts, hand-computed
+#: crowding distances) against the optimization modules' mutants.
+OPTIMIZATION_TESTS = ['test/core/test_optimization.py', 'test/core/test_optimization_oracles.py',
+                      'test/core/test_objectives.py', 'test/core/test_parallel_runs.py']
+
 #: name: (module, mutant-name globs, tests).
 TARGETS = {
     'inverse_kinematics': ('inverse_kinematics', ['*'], UNIT_TESTS),
     'verification': ('verification', ['*'], UNIT_TESTS),
     'objectives': ('objectives', ['*'], UNIT_TESTS),
     # Selection and filtering: the greedy seeds, repair, mating and environmental selection.
-    'optimization': ('optimization', ['*'],
-                     ['test/core/test_optimization.py', 'test/core/test_objectives.py']),
+    'optimization': ('optimization', ['*'], OPTIMIZATION_TESTS),
+    # Split out of optimization (e84b35d): the chromosome's repair, mutation and mating,
+    # and our own dominance-matrix NSGA-II sort and selection.
+    'optimization_encoding': ('optimization_encoding', ['*'], OPTIMIZATION_TESTS),
+    'optimization_selection': ('optimization_selection', ['*'], OPTIMIZATION_TESTS),
     # The pipeline's stage logic: the front's filter, the choice, a set's plan and the
     # result's summary, against the fast stage tests (plan() itself is run by the
     # whole-plan tests: minutes a mutant, so they are deselected here).

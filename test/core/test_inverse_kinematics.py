@@ -255,3 +255,52 @@ def test_an_approach_exactly_opposite_along_x_takes_the_other_turning_axis(refer
         target, -approach, seed[None])
     assert np.all(np.isfinite(solution.arm_q))
     assert solution.approach_angle_deg < 179.0         # it turned
+
+
+
+
+def solve_in_turn(robot, lift_m, target, direction, seed, tolerances_m, iterations):
+    """Solve with each tolerance in turn (a solver of its own each) until one succeeds."""
+    for tolerance in tolerances_m:
+        options = IkOptions(position_tolerance_m=tolerance, max_iterations=iterations)
+        solution = DiscIk(robot, lift_m, options).solve(target, direction, seed[None])
+        if solution.success:
+            return tolerance, solution
+    return None, None
+
+
+def test_tiers_are_the_tolerances_solved_in_turn(reference_robot):
+    """
+    One solve for tiers of 1, 10 and 50 mm: the plain solves with each tolerance in turn.
+
+    FK targets from seeds 0.3 rad off, two or three iterations: every tier (and none) is
+    the answer somewhere. Each answer is the plain solve's at its tier (joints, errors),
+    the DH product confirms it, and a failure at every tier is None.
+    """
+    robot, lift_m, tiers = reference_robot, 0.1, (0.001, 0.01, 0.05)
+    rng = np.random.default_rng(3)
+    seen = set()
+    for iterations in (2, 3):
+        solver = DiscIk(robot, lift_m, IkOptions(position_tolerance_m=tiers[0],
+                                                 max_iterations=iterations))
+        for q_true in random_free_configurations(robot, lift_m, 8, seed=60):
+            target, direction = tool_in_base(robot, q_true, lift_m)
+            seed = q_true + rng.normal(0.0, 0.3, 6)
+            found = solver.solve_tiers(target, direction, seed, tiers)
+            tier, expected = solve_in_turn(robot, lift_m, target, direction, seed, tiers,
+                                           iterations)
+            seen.add(tier)
+            if tier is None:
+                assert found is None
+                continue
+            assert found.success and np.array_equal(found.arm_q, expected.arm_q)
+            assert found.position_error_m == pytest.approx(expected.position_error_m,
+                                                           abs=1e-12)
+            assert found.approach_angle_deg == pytest.approx(expected.approach_angle_deg,
+                                                             abs=1e-9)
+            reached, reached_approach = tool_in_base(robot, found.arm_q, lift_m)
+            error_m = np.linalg.norm(reached - target)
+            assert found.position_error_m == pytest.approx(error_m, abs=1e-7)
+            assert error_m <= tier and angle_deg(reached_approach, direction) <= 20.0
+            assert not self_colliding(robot, found.arm_q, lift_m)
+    assert seen == {None, *tiers}
