@@ -154,6 +154,25 @@ class FloorFootprint:
         distance = distance_transform_edt(~occupied) if grow else np.where(occupied, 0.0, 1.0)
         self.grid = distance * resolution_m <= clearance_m + 1e-9
         self.bounds = np.array([self.origin, self.origin + self.grid.shape]) * resolution_m
+        self._free_distance = None
+
+    def clear_around(self, centres: np.ndarray, radius_m: float) -> np.ndarray:
+        """
+        (N,) bool: no point within ``radius_m`` of each centre (N, 2) is in the footprint.
+
+        A point within r of a centre lies in a cell less than r / resolution + sqrt(2)
+        cells from the centre's cell, so a centre whose cell is farther than that (plus a
+        cell for rounding) from every footprint cell is clear; False means: not known.
+        """
+        if self._free_distance is None:     # cells to the nearest footprint cell
+            self._free_distance = distance_transform_edt(~self.grid) if self.grid.any() \
+                else np.full(self.grid.shape, np.inf)
+        index = np.floor(centres / self.resolution_m).astype(np.int64) - self.origin
+        inside = np.all((index >= 0) & (index < self.grid.shape), axis=-1)
+        clear = np.zeros(len(centres), dtype=bool)
+        clear[inside] = self._free_distance[index[inside, 0], index[inside, 1]] > \
+            radius_m / self.resolution_m + math.sqrt(2.0) + 1.0
+        return clear
 
     def occupied(self, points: np.ndarray) -> np.ndarray:
         """(..., 2) floor points -> (...) bool: inside the grown footprint."""
@@ -189,6 +208,8 @@ def collision_free(poses: np.ndarray, footprint: np.ndarray, fixture: FloorFootp
     gap = np.linalg.norm(np.maximum(np.maximum(low - poses[:, :2], poses[:, :2] - high), 0.0),
                          axis=1)
     near = np.flatnonzero(gap <= radius)
+    # Nor those whose bounding circle the floor raster's distance field proves clear.
+    near = near[~fixture.clear_around(poses[near, :2], radius)]
     block = 4096
     for start in range(0, len(near), block):
         rows = near[start:start + block]

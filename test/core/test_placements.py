@@ -83,3 +83,25 @@ def test_a_fixture_out_of_reach_has_no_favoured_placement(reference_robot, coars
     with pytest.raises(NoFavouredPlacementError, match='no favoured base placement'):
         favoured_placements(reference_robot, coarse_map, fit_slds(cloud), cloud,
                             PlacementOptions(region=((5, 5), (6, 6))), lift_m=0.3)
+
+
+def test_the_distance_field_shortcut_changes_no_footprint_answer(monkeypatch):
+    # An L-shaped counter: its bounding box holds much free floor the field proves clear.
+    from bpo_ros.core.scenes import l_counter
+    points = np.asarray(l_counter().points, dtype=float)
+    fixture = FloorFootprint(points, 0.02, 0.05)
+    rng = np.random.default_rng(4)
+    (x0, y0), (x1, y1) = fixture.bounds
+    poses = np.column_stack([rng.uniform(x0 - 0.5, x1 + 0.5, 6000),
+                             rng.uniform(y0 - 0.5, y1 + 0.5, 6000),
+                             rng.uniform(-math.pi, math.pi, 6000)])
+    radius = float(np.max(np.linalg.norm(SQUARE, axis=1)))
+    clear = fixture.clear_around(poses[:, :2], radius)
+    assert 300 < clear.sum() < 5000         # the shortcut takes many, not all
+    fast = collision_free(poses, SQUARE, fixture, [])
+    with monkeypatch.context() as patch:
+        patch.setattr(FloorFootprint, 'clear_around',
+                      lambda self, centres, radius_m: np.zeros(len(centres), dtype=bool))
+        every_sample = collision_free(poses, SQUARE, fixture, [])
+    assert np.array_equal(fast, every_sample)
+    assert 0 < fast.sum() < len(poses)
