@@ -227,12 +227,10 @@ def _sim_parameters(arguments, path: Path):
 
 def run_demo(arguments) -> int:
     """Start the nodes, plan, execute, report. Returns the exit code."""
-    import rclpy
-    from rclpy.action import ActionClient
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from bpo_interfaces.action import ExecuteBasePlacements
     from bpo_interfaces.srv import ComputeBasePlacements
     from bpo_ros.core.robot import load_robot
+    from bpo_ros.testing.ros_client import SpinningClient
 
     output = arguments.output
     output.mkdir(parents=True, exist_ok=True)
@@ -240,26 +238,11 @@ def run_demo(arguments) -> int:
     _sim_parameters(arguments, output / 'sim_robot.demo.yaml')
     _execution_parameters(arguments, output / 'execution_node.demo.yaml')
     processes = Processes(output / 'logs')
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node('demo_task_manager', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-
-    # rclpy 7.1's ActionClient files a goal request's sequence number after sending it,
-    # without a lock: a response the spinning thread takes in between is dropped ("Ignoring
-    # unexpected goal response") and the goal's future never completes (seen once in the
-    # demo, on a loaded machine). Requests are sent while the spinning thread is held.
-    spin_lock = threading.Lock()
-
-    def spin():
-        try:
-            while rclpy.ok(context=context):
-                with spin_lock:
-                    executor.spin_once(timeout_sec=0.05)
-        except ExternalShutdownException:
-            pass
-    spinning = threading.Thread(target=spin, daemon=True)
+    # Its action requests are sent while its spinning thread is held: rclpy 7.1's
+    # ActionClient files a request's sequence number after sending it, without a lock, and
+    # drops an answer taken in between (seen once in the demo, on a loaded machine).
+    client = SpinningClient('demo_task_manager')
+    node = client.node
     wall_start = time.monotonic()
     progress = Progress(arguments.quiet)
     try:
@@ -278,8 +261,7 @@ def run_demo(arguments) -> int:
               f'{processes.logs}')
         observer = Observer(node)
         service = node.create_client(ComputeBasePlacements, 'compute_base_placements')
-        action = ActionClient(node, ExecuteBasePlacements, 'execute_base_placements')
-        spinning.start()
+        action = client.action_client(ExecuteBasePlacements, 'execute_base_placements')
         deadline = time.monotonic() + 90.0
         while not (service.service_is_ready() and action.server_is_ready()):
             processes.check()
@@ -311,16 +293,13 @@ def run_demo(arguments) -> int:
                     peak_rss[name] = max(peak_rss.get(name, 0.0), figures['rss_mb'])
         stop_watching = threading.Event()
         threading.Thread(target=watch_usage, args=(stop_watching,), daemon=True).start()
-        with spin_lock:
-            sent = action.send_goal_async(ExecuteBasePlacements.Goal(plan=plan),
-                                          feedback_callback=lambda f: progress(f.feedback))
+        sent = action.send_goal_async(ExecuteBasePlacements.Goal(plan=plan),
+                                      feedback_callback=lambda f: progress(f.feedback))
         goal = _wait(sent, 30.0, 'the execute goal', processes)
         if not goal.accepted:
             print('the execute goal was rejected')
             return 1
-        with spin_lock:
-            asked = goal.get_result_async()
-        answer = _wait(asked, arguments.timeout, 'the execution', processes)
+        answer = _wait(goal.get_result_async(), arguments.timeout, 'the execution', processes)
         stop_watching.set()
         progress.close()
         result = answer.result
@@ -345,10 +324,7 @@ def run_demo(arguments) -> int:
     finally:
         progress.close()
         processes.stop()
-        rclpy.try_shutdown(context=context)
-        if spinning.is_alive():
-            spinning.join(timeout=5.0)
-        node.destroy_node()
+        client.close()
 
 
 def _interrupt(signum, frame):

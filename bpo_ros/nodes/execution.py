@@ -36,12 +36,9 @@ record, or a record of another plan, the goal starts anew and ``error_msg`` says
 log too). A goal without ``resume`` starts anew and replaces any record.
 """
 
-import math
-import os
 import signal
 import sys
 import threading
-import time
 import traceback
 
 from bpo_interfaces.action import ExecuteBasePlacements
@@ -58,36 +55,27 @@ from bpo_ros.core.parameters import resolve_path
 from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.reachability_format import default_map_path
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
-from bpo_ros.core.robot_interfaces import BaseDriver, Clock, ClockStalled, JointController
-from bpo_ros.core.robot_interfaces import JointStateSample, JointStateSource, Localiser
-from bpo_ros.core.robot_interfaces import PoseFix, PoseSample, RobotInterfaces
-from bpo_ros.nodes.conversions import execution_result, message_to_executable_plan, pose_yaw
-from bpo_ros.nodes.conversions import polygons_to_arrays, stamp_seconds
-from bpo_ros.nodes.conversions import trajectory_to_message, yaw_pose
+from bpo_ros.core.robot_interfaces import RobotInterfaces
+from bpo_ros.nodes.conversions import execution_result, message_to_executable_plan
+from bpo_ros.nodes.conversions import polygons_to_arrays, yaw_pose
+from bpo_ros.nodes.execution_interfaces import LATCHED, Latest, RosBase, RosClock
+from bpo_ros.nodes.execution_interfaces import RosJointController, RosJointStates, RosLocaliser
 from bpo_ros.nodes.parameters import declare_table
-from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
-from nav_msgs.msg import Odometry
-import numpy as np
+from bpo_ros.nodes.shutdown import exit_now, spin_until
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-from std_srvs.srv import Empty
-from trajectory_msgs.msg import JointTrajectory
 import yaml
 
 Result = ExecuteBasePlacements.Result
 #: How long a stopping node waits for the running execution to bring the robot to rest [s]
 #: (the stages check for a cancel every control period, and a sweep's replanning per block).
 SHUTDOWN_GRACE_S = 1.2
-LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                     reliability=ReliabilityPolicy.RELIABLE)
 
 
 def error_code(error: BaseException) -> int:
@@ -104,143 +92,6 @@ def error_code(error: BaseException) -> int:
         if isinstance(error, kind):
             return code
     return Result.INTERNAL_ERROR
-
-
-class _RosClock(Clock):
-    """The node's clock (sim time with use_sim_time); a clock that stops is a fault."""
-
-    def __init__(self, node: Node, stall_timeout_s: float):
-        self._node = node
-        self._stall_timeout_s = stall_timeout_s
-
-    def now(self) -> float:
-        return self._node.get_clock().now().nanoseconds * 1e-9
-
-    def wait_running(self) -> None:
-        """
-        Wait for a clock that still reads 0 (sim time before the first /clock message).
-
-        Timeouts measured from 0 would all expire at once when the first /clock arrives.
-
-        :raises JointStatesTimeout: no clock within the stall timeout (wall time).
-        """
-        since = time.monotonic()
-        while self.now() <= 0.0:
-            if time.monotonic() - since > self._stall_timeout_s:
-                raise JointStatesTimeout(
-                    f'the clock has not started within {self._stall_timeout_s} s of wall time '
-                    '(use_sim_time is on and no /clock arrived: is the simulator running?)')
-            time.sleep(0.005)
-
-    def sleep_until(self, time_s: float) -> None:
-        last, since = self.now(), time.monotonic()
-        while True:
-            now = self.now()
-            if now >= time_s:
-                return
-            if not rclpy.ok(context=self._node.context):
-                raise ExecutionCancelled('the node is shutting down')
-            if now > last:
-                last, since = now, time.monotonic()
-            elif time.monotonic() - since > self._stall_timeout_s:
-                raise ClockStalled(f'the clock has not advanced for {self._stall_timeout_s} s '
-                                   'of wall time (is the robot or simulator running?)')
-            time.sleep(0.0005)
-
-
-class _Latest:
-    """The latest value of a subscription, thread-safe."""
-
-    def __init__(self):
-        self._lock = threading.Lock()
-        self._value = None
-
-    def put(self, value):
-        with self._lock:
-            self._value = value
-
-    def get(self):
-        with self._lock:
-            return self._value
-
-
-class _RosBase(BaseDriver):
-    def __init__(self, node: Node, cmd_topic: str, odom_topic: str, group):
-        self._node = node
-        self._publisher = node.create_publisher(TwistStamped, cmd_topic, 10)
-        self._odometry = _Latest()
-        node.create_subscription(Odometry, odom_topic, self._on_odometry, 10,
-                                 callback_group=group)
-
-    def _on_odometry(self, message: Odometry):
-        self._odometry.put(PoseSample(stamp_seconds(message.header.stamp),
-                                      np.array(pose_yaw(message.pose.pose))))
-
-    def command(self, linear_mps: float, angular_radps: float) -> None:
-        message = TwistStamped()
-        message.header.stamp = self._node.get_clock().now().to_msg()
-        message.header.frame_id = 'base_footprint'
-        message.twist.linear.x = float(linear_mps)
-        message.twist.angular.z = float(angular_radps)
-        self._publisher.publish(message)
-
-    def odometry(self) -> PoseSample | None:
-        return self._odometry.get()
-
-
-class _RosLocaliser(Localiser):
-    def __init__(self, node: Node, pose_topic: str, service: str, group):
-        self._node = node
-        self._fix = _Latest()
-        node.create_subscription(PoseWithCovarianceStamped, pose_topic, self._on_fix, LATCHED,
-                                 callback_group=group)
-        self._client = node.create_client(Empty, service, callback_group=group) \
-            if service else None
-
-    def _on_fix(self, message: PoseWithCovarianceStamped):
-        covariance = np.asarray(message.pose.covariance, float)
-        self._fix.put(PoseFix(stamp_seconds(message.header.stamp),
-                              np.array(pose_yaw(message.pose.pose)),
-                              std_xy_m=math.sqrt(max(covariance[0], covariance[7], 0.0)),
-                              std_yaw_rad=math.sqrt(max(covariance[35], 0.0))))
-
-    def request_update(self) -> None:
-        if self._client is None:
-            return
-        if not self._client.service_is_ready():
-            self._node.get_logger().warn(
-                f'{self._client.srv_name} is not available; waiting for the next fix')
-            return
-        self._client.call_async(Empty.Request())    # AMCL answers at once; the fix follows
-
-    def latest(self) -> PoseFix | None:
-        return self._fix.get()
-
-
-class _RosJointController(JointController):
-    def __init__(self, node: Node, controller: str, joint_names):
-        self.joint_names = tuple(joint_names)
-        self._publisher = node.create_publisher(JointTrajectory,
-                                                f'{controller}/joint_trajectory', 10)
-
-    def send(self, trajectory) -> None:
-        names = list(self.joint_names)
-        order = [trajectory.joint_names.index(n) for n in names]
-        self._publisher.publish(trajectory_to_message(trajectory, order, names))
-
-
-class _RosJointStates(JointStateSource):
-    def __init__(self, node: Node, topic: str, group):
-        self._latest = _Latest()
-        node.create_subscription(JointState, topic, self._on_joint_states, 10,
-                                 callback_group=group)
-
-    def _on_joint_states(self, message: JointState):
-        self._latest.put(JointStateSample(stamp_seconds(message.header.stamp),
-                                          dict(zip(message.name, message.position))))
-
-    def latest(self) -> JointStateSample | None:
-        return self._latest.get()
 
 
 class ExecutionNode(Node):
@@ -264,19 +115,18 @@ class ExecutionNode(Node):
             ([self._robot.lift_joint] if self._robot.lift_joint else [])
         inputs = ReentrantCallbackGroup()
         self._interfaces = RobotInterfaces(
-            clock=_RosClock(self, values['clock_timeout_s']),
-            base=_RosBase(self, values['base.cmd_vel_topic'], values['base.odom_topic'],
-                          inputs),
-            arm=_RosJointController(self, values['arm.controller'], arm_joints),
-            lift=_RosJointController(self, values['lift.controller'], lift_joints)
+            clock=RosClock(self, values['clock_timeout_s']),
+            base=RosBase(self, values['base.cmd_vel_topic'], values['base.odom_topic'], inputs),
+            arm=RosJointController(self, values['arm.controller'], arm_joints),
+            lift=RosJointController(self, values['lift.controller'], lift_joints)
             if values['lift.controller'] and lift_joints else None,
-            joint_states=_RosJointStates(self, values['joint_states_topic'], inputs),
-            localiser=_RosLocaliser(self, values['localization.pose_topic'],
-                                    values['localization.update_service'], inputs)
+            joint_states=RosJointStates(self, values['joint_states_topic'], inputs),
+            localiser=RosLocaliser(self, values['localization.pose_topic'],
+                                   values['localization.update_service'], inputs)
             if values['localization.pose_topic'] else None)
         self._busy = threading.Lock()
         self._stopping = threading.Event()
-        self._latest_plan = _Latest()
+        self._latest_plan = Latest()
         self.create_subscription(PlacementPlan, 'placement_plan', self._latest_plan.put,
                                  LATCHED, callback_group=inputs)
         self._summary_publisher = self.create_publisher(String, '~/summary', LATCHED)
@@ -421,12 +271,6 @@ def _summary(report, result) -> dict:
     }
 
 
-def _spin_until(executor, done, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not done() and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.02)
-
-
 def main(args=None):
     # Our own SIGINT/SIGTERM handlers: rclpy's shut the context down at once, so the running
     # execution could no longer command the base to rest nor its goal be answered.
@@ -447,22 +291,16 @@ def main(args=None):
             executor.spin_once(timeout_sec=0.1)
         node.get_logger().info('stopping: the robot to rest, the running goal aborted')
         node.begin_shutdown()
-        _spin_until(executor, lambda: not node.executing(), SHUTDOWN_GRACE_S)
+        spin_until(executor, lambda: not node.executing(), SHUTDOWN_GRACE_S)
         node.command_rest()
-        _spin_until(executor, lambda: False, 0.2)      # let the last answers leave
+        spin_until(executor, lambda: False, 0.2)      # let the last answers leave
     except ExternalShutdownException:
         pass
     finally:
         executor.shutdown(timeout_sec=0.5)
         node.destroy_node()
         rclpy.try_shutdown()
-    if any(thread.is_alive() and not thread.daemon and thread is not threading.main_thread()
-           for thread in threading.enumerate()):
-        # A callback still running would hold the interpreter's exit (its pool thread is
-        # joined there) past any bound: the robot is commanded to rest, so do not wait.
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(0)
+    exit_now(0)         # the robot is commanded to rest: no callback is waited for
 
 
 if __name__ == '__main__':

@@ -24,12 +24,10 @@ second (:func:`main`). A request's cloud, options and error codes:
 :mod:`~bpo_ros.nodes.planner_requests`.
 """
 
-import os
 from pathlib import Path
 import signal
 import sys
 import threading
-import time
 import traceback
 
 from bpo_interfaces.action import PlanBasePlacements
@@ -53,6 +51,7 @@ from bpo_ros.nodes.planner_requests import check_node_value, Codes, error_code, 
 from bpo_ros.nodes.planner_requests import NoCloudError, points_in_planning_frame
 from bpo_ros.nodes.planner_requests import request_options
 from bpo_ros.nodes.planner_worker import PlanningWorker, SHUTDOWN_GRACE_S
+from bpo_ros.nodes.shutdown import exit_now, spin_until
 from geometry_msgs.msg import PoseArray
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -338,12 +337,6 @@ class PlannerNode(Node):
         return self._worker.planning_alive()
 
 
-def _spin_until(executor, done, timeout_s: float):
-    deadline = time.monotonic() + timeout_s
-    while not done() and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
-
-
 def main(args=None):
     # Our own SIGINT/SIGTERM handlers: rclpy's would shut the context down at once, and
     # the waiting callers could no longer be answered.
@@ -366,8 +359,8 @@ def main(args=None):
             executor.spin_once(timeout_sec=0.1)
         node.get_logger().info('stopping: cancelling the planning, answering waiting callers')
         node.begin_shutdown()
-        _spin_until(executor, lambda: node.waiting_callers() == 0, SHUTDOWN_GRACE_S + 0.5)
-        _spin_until(executor, lambda: False, 0.2)      # let the last answers leave
+        spin_until(executor, lambda: node.waiting_callers() == 0, SHUTDOWN_GRACE_S + 0.5)
+        spin_until(executor, lambda: False, 0.2)      # let the last answers leave
         abandoned = node.planning_alive()
     except ExternalShutdownException:
         pass
@@ -376,10 +369,9 @@ def main(args=None):
         node.destroy_node()
         rclpy.try_shutdown()
     if abandoned:
-        # The planning is inside a step that does not check for a cancel: do not wait.
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(0)
+        node.get_logger().warn('the planning was inside a step without a cancel check: '
+                               'not waiting for it')
+    exit_now(0)
 
 
 if __name__ == '__main__':

@@ -11,45 +11,19 @@ import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from rclpy.action import ActionClient
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import String
 
-from .conftest import NodeProcess, ROOT
+from .conftest import Codes, LATCHED, NodeProcess, QUICK, ROOT, table_points
 
 pytestmark = pytest.mark.ros
-Codes = ComputeBasePlacements.Response
-LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                     reliability=ReliabilityPolicy.RELIABLE)
-
-QUICK = """
-planner_node:
-  ros__parameters:
-    placements:
-      step_x_m: 0.1
-      step_y_m: 0.1
-      region: [-1.4, -1.2, 1.4, 1.2]
-    optimization:
-      population_size: 16
-      generations: 12
-    planning:
-      min_placements: 1
-      max_placements: 2
-"""
-
-
-def table_points():
-    rng = np.random.default_rng(0)
-    xs, ys = np.meshgrid(np.arange(-0.5, 0.5, 0.01), np.arange(-0.3, 0.3, 0.01))
-    return np.column_stack([xs.ravel(), ys.ravel(), 0.75 + rng.normal(0, 0.002, xs.size)])
 
 
 @pytest.fixture(scope='module')
 def planner(tmp_path_factory):
     folder = tmp_path_factory.mktemp('planner')
     # The plan is kept in a data directory of the test's own, not in ~/.cache.
-    (folder / 'quick.yaml').write_text(QUICK + f"    data_directory: '{folder}'\n")
+    (folder / 'quick.yaml').write_text(QUICK.format(data=folder, generations=12))
     node = NodeProcess('bpo_ros.nodes.planner', [ROOT / 'config' / 'planner.yaml',
                                                  folder / 'quick.yaml'], folder / 'node.log')
     yield node
@@ -192,7 +166,7 @@ def test_parameters_are_checked_and_apply_to_the_next_request(client):
 
 
 def test_action_feedback_busy_and_cancel(client):
-    action = ActionClient(client.node, PlanBasePlacements, 'plan_base_placements')
+    action = client.action_client(PlanBasePlacements, 'plan_base_placements')
     assert action.wait_for_server(timeout_sec=20)
     feedback = []
     handle = client.wait(action.send_goal_async(PlanBasePlacements.Goal(seed=4),

@@ -255,7 +255,7 @@ def test_a_killed_execution_node_stops_the_base_and_resumes(robot_nodes, robot,
 
 
 def test_sigint_mid_cleaning_answers_rests_and_exits_within_2_s(robot_nodes, robot,
-                                                               table_plan):
+                                                                table_plan):
     feedback = []
     handle = robot.wait(robot.action.send_goal_async(
         Goal(plan=small_plan(table_plan, discs=40)),
