@@ -189,6 +189,16 @@ def refine(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarra
     moves = 0
     for _ in range(options.max_rounds if fine_tune else 0):
         moved = False
+        # A placement's pose changes only in its own turn, so every lift stage of the
+        # round is known now: one query for all of them (kept for their turns).
+        check_cancelled(cancelled, 'fine-tuning')
+        sweeps = [_neighbours(poses[slot], lifts[slot], 'lift', robot, options)
+                  for slot in range(len(poses))]
+        ahead = np.vstack([candidates for candidates, _ in sweeps])
+        ahead_lifts = np.concatenate([levels for _, levels in sweeps])
+        free = collision_free(ahead, robot.footprint, fixture, keep_out)
+        if free.any():
+            answers.nominal(ahead[free], ahead_lifts[free])
         for slot in range(len(poses)):
             for stage in ('lift', 'pose'):
                 check_cancelled(cancelled, 'fine-tuning')
