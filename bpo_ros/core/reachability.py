@@ -271,8 +271,8 @@ class ReachabilityMap:
         radius = np.hypot(px, py)
         radial_cell = np.floor(radius / self.resolution_m)
         height_cell = np.floor(point[..., 2] / self.resolution_m) - self.lowest_height_cell
-        # The approach and its bin only for the pairs inside the map's cells (on the
-        # favoured placements' query about a third: the bin is a float64 cube map).
+        # The approach and its bin only for the pairs inside the map's cells (of the
+        # collision-free candidates x discs: 20 % on the washbasin, 13 % on the L-counter).
         inside = np.flatnonzero((radial_cell < self.radial_cells) & (height_cell >= 0))
         px, py, radius = px.ravel()[inside], py.ravel()[inside], radius.ravel()[inside]
         inward = inward.reshape(-1, 3)[inside]
