@@ -348,28 +348,8 @@ def fit_slds(points: np.ndarray, options: SurfaceOptions = SurfaceOptions(),
     # voxels would cut a staircase and hold a third more discs than the surface needs.
     aligned = o3d.geometry.PointCloud(o3d.utility.Vector3dVector((kept - centroid) @ axes.T))
     centres = np.asarray(aligned.voxel_down_sample(pitch).points) @ axes + centroid
-    tree = o3d.geometry.KDTreeFlann(cloud)
-
-    # Snap each centre to the nearest surface point (a voxel average can float off a
-    # curved or stepped surface), then fit its normal to the points within the radius.
-    hint = np.asarray(options.normal_hint, dtype=float)
-    hint /= np.linalg.norm(hint)
-    normals = np.empty_like(centres)
-    keep = np.ones(len(centres), dtype=bool)
-    for i, centre in enumerate(centres):
-        if i % _BLOCK_DISCS == 0:
-            check_cancelled(cancelled, 'the fit of the surface discs')
-        _, nearest, _ = tree.search_knn_vector_3d(centre, 1)
-        centres[i] = kept[nearest[0]]
-        count, neighbours, _ = tree.search_radius_vector_3d(centres[i], radius)
-        if count < 5:
-            keep[i] = False     # an isolated speck, not a surface patch
-            continue
-        patch = kept[np.asarray(neighbours)]
-        # full_matrices=False: the full U of a dense patch (k x k) took 25 ms per disc.
-        normal = np.linalg.svd(patch - patch.mean(axis=0), full_matrices=False)[2][2]
-        normals[i] = normal if normal @ hint >= 0 else -normal
-    centres, normals = centres[keep], normals[keep]
+    centres, normals = _snapped_with_normals(centres, kept, cloud, radius,
+                                             options.normal_hint, cancelled)
     if len(centres) == 0:
         raise CloudError('no surface patch has enough points for a disc; the cloud is too '
                          f'sparse for discs of radius {radius} m')
@@ -384,6 +364,36 @@ def fit_slds(points: np.ndarray, options: SurfaceOptions = SurfaceOptions(),
     stats['discs'] = int(len(centres))
     return SurfaceDiscs(centres=centres, normals=normals,
                         radii=np.full(len(centres), radius), areas=areas, stats=stats)
+
+
+def _snapped_with_normals(centres: np.ndarray, kept: np.ndarray, cloud, radius: float,
+                          normal_hint, cancelled=None) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Snap each centre to its nearest surface point, fit its normal to the points around it.
+
+    A voxel average can float off a curved or stepped surface, hence the snap. Centres
+    with fewer than 5 points within ``radius`` (isolated specks) are dropped. Normals
+    point to the side of ``normal_hint``.
+    """
+    tree = o3d.geometry.KDTreeFlann(cloud)
+    hint = np.asarray(normal_hint, dtype=float)
+    hint /= np.linalg.norm(hint)
+    normals = np.empty_like(centres)
+    keep = np.ones(len(centres), dtype=bool)
+    for i, centre in enumerate(centres):
+        if i % _BLOCK_DISCS == 0:
+            check_cancelled(cancelled, 'the fit of the surface discs')
+        _, nearest, _ = tree.search_knn_vector_3d(centre, 1)
+        centres[i] = kept[nearest[0]]
+        count, neighbours, _ = tree.search_radius_vector_3d(centres[i], radius)
+        if count < 5:
+            keep[i] = False
+            continue
+        patch = kept[np.asarray(neighbours)]
+        # full_matrices=False: the full U of a dense patch (k x k) took 25 ms per disc.
+        normal = np.linalg.svd(patch - patch.mean(axis=0), full_matrices=False)[2][2]
+        normals[i] = normal if normal @ hint >= 0 else -normal
+    return centres[keep], normals[keep]
 
 
 def _nearest(centres: np.ndarray, points: np.ndarray, cancelled=None) -> np.ndarray:
