@@ -5,8 +5,10 @@ Modules and functions longer than issue 11's limits (about 450 and 60 lines).
     python bench/code_size.py bpo_ros/core --function-lines 60 --module-lines 450
 
 A function's length runs from its ``def`` line to its last line, docstring and nested
-functions included. For each long function it says whether its docstring gives a reason
-for the length: a sentence with "on purpose" (the form the core's docstrings use, e.g.
+functions included; the lines of code beside it leave the docstring out (a function whose
+code is short but whose parameters are documented at length is not long). For each
+function whose code is over the limit it says whether its docstring gives a reason for
+the length: a sentence with "on purpose" (the form the core's docstrings use, e.g.
 "One function on purpose: ...").
 """
 
@@ -18,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def long_functions(path: Path, limit: int):
-    """Yield (line, qualified name, length, reason given) of functions over ``limit`` lines."""
+    """Yield (line, qualified name, length, code lines, reason) of functions with long code."""
     tree = ast.parse(path.read_text(), filename=str(path))
 
     def visit(node, prefix):
@@ -27,9 +29,14 @@ def long_functions(path: Path, limit: int):
                 name = f'{prefix}{child.name}'
                 if not isinstance(child, ast.ClassDef):
                     length = child.end_lineno - child.lineno + 1
-                    if length > limit:
+                    first = child.body[0]
+                    documented = isinstance(first, ast.Expr) and \
+                        isinstance(getattr(first, 'value', None), ast.Constant) and \
+                        isinstance(first.value.value, str)
+                    code = length - (first.end_lineno - first.lineno + 1 if documented else 0)
+                    if code > limit:
                         reason = 'on purpose' in (ast.get_docstring(child) or '')
-                        yield child.lineno, name, length, reason
+                        yield child.lineno, name, length, code, reason
                 yield from visit(child, name + '.')
 
     yield from visit(tree, '')
@@ -48,10 +55,11 @@ def main():
         lines = len(path.read_text().splitlines())
         if lines > arguments.module_lines:
             print(f'  {path.relative_to(ROOT)}  {lines}')
-    print(f'functions over {arguments.function_lines} lines (reason: the docstring says why):')
+    print(f'functions with over {arguments.function_lines} lines of code (lines in all, of '
+          'code; reason: the docstring says why):')
     for path in files:
-        for line, name, length, reason in long_functions(path, arguments.function_lines):
-            print(f'  {path.relative_to(ROOT)}:{line}  {name}  {length}  '
+        for line, name, length, code, reason in long_functions(path, arguments.function_lines):
+            print(f'  {path.relative_to(ROOT)}:{line}  {name}  {length}, {code}  '
                   f'{"reason given" if reason else "NO REASON"}')
 
 
