@@ -216,6 +216,9 @@ def _thinned(points: np.ndarray, options: SurfaceOptions,
     if len(points) > _MAX_WORKING_POINTS:
         # Much denser than the discs need: thin first, at a quarter of the disc radius.
         points = voxel_means(points, options.disc_radius_m / 4.0, cancelled)
+    if not points.flags.writeable:
+        # open3d's vector takes a writeable array only (a caller's frozen cloud, a view).
+        points = points.copy()
     return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
 
 

@@ -165,3 +165,14 @@ def test_a_huge_cloud_looks_at_the_cancel_flag_within_a_block(function):
     with pytest.raises(PlanningCancelled, match='cancelled during the'):
         function(points, SurfaceOptions(), lambda: time.thread_time() > started + whole / 3)
     assert time.thread_time() - started < whole / 3 + max(0.2, whole / 5)
+
+
+def test_a_read_only_cloud_is_accepted_and_left_as_it_is(small_table):
+    # The pipeline and the node hand over frozen arrays (views of a message's buffer).
+    points = np.array(small_table, dtype=np.float64)
+    points.flags.writeable = False
+    before = points.copy()
+    discs = fit_slds(points)
+    obstacles = fixture_points(points)
+    assert len(discs.centres) > 10 and len(obstacles) > 100
+    assert np.array_equal(points, before)
