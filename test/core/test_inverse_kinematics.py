@@ -304,3 +304,44 @@ def test_tiers_are_the_tolerances_solved_in_turn(reference_robot):
             assert error_m <= tier and angle_deg(reached_approach, direction) <= 20.0
             assert not self_colliding(robot, found.arm_q, lift_m)
     assert seen == {None, *tiers}
+
+
+def test_a_solve_stops_at_the_first_iterate_within_half_its_tolerance(reference_robot):
+    """
+    Stop within half the tolerance and the aimed cone: more iterations change nothing.
+
+    A tier of 1e-12 m that no run of 8 iterations meets leaves the 1 cm tier the answer
+    of its own early stop, not of the 8th iterate.
+    """
+    robot, lift_m = reference_robot, 0.1
+    rng = np.random.default_rng(3)
+    early = stopped = 0
+    for q_true in random_free_configurations(robot, lift_m, 4, seed=60):
+        target, direction = tool_in_base(robot, q_true, lift_m)
+        seed = q_true + rng.normal(0.0, 0.3, 6)
+        short, long = (DiscIk(robot, lift_m, IkOptions(position_tolerance_m=0.01,
+                                                       max_iterations=n)).solve(
+            target, direction, seed[None]) for n in (8, 100))
+        assert long.success and long.position_error_m <= 0.005
+        # The aim is a degree inside the 20 deg cone.
+        if short.position_error_m <= 0.005 and short.approach_angle_deg < 19.0:
+            stopped += 1
+            assert np.array_equal(short.arm_q, long.arm_q)
+        tight = DiscIk(robot, lift_m, IkOptions(position_tolerance_m=1e-12, max_iterations=8))
+        found = tight.solve_tiers(target, direction, seed, (1e-12, 0.01))
+        tier, expected = solve_in_turn(robot, lift_m, target, direction, seed, (1e-12, 0.01), 8)
+        if tier == 0.01:
+            early += 1
+            assert np.array_equal(found.arm_q, expected.arm_q)
+            assert found.position_error_m > 1e-9     # stopped early, not polished on
+    assert early >= 2 and stopped >= 2
+
+
+def test_the_default_lift_is_the_lowest(reference_robot):
+    """DiscIk(robot) solves at lift 0: an FK target at lift 0 is met without moving."""
+    robot = reference_robot
+    q_true = random_free_configurations(robot, 0.0, 1, seed=3)[0]
+    target, approach = tool_in_base(robot, q_true, 0.0)
+    solution = DiscIk(robot, options=IkOptions(max_iterations=0)).solve(target, approach,
+                                                                        q_true[None])
+    assert solution.success and solution.position_error_m <= 1e-9

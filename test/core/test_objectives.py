@@ -231,3 +231,41 @@ def test_tours_skip_empty_genes_and_carry_their_placement():
     assert sorted(tours[0].disc_indices.tolist()) == [1, 2, 3]
     assert np.isclose(tours[0].manipulability, 0.1 + 0.4 + 0.6)
     assert np.isclose(tours[0].tour_length_m, np.hypot(0.1, 0.1) + 0.4)
+
+
+def test_whole_number_float_genes_are_the_integer_genes():
+    """Genes given as floats (a front's array) are indices: cast, not used as floats."""
+    problem = two_placement_problem()
+    genes = np.array([[0, 1], [-1, 1], [1, -1]])
+    as_ints, as_floats = evaluate(problem, genes), evaluate(problem, genes.astype(float))
+    for name in ('coverage', 'time_s', 'manipulability', 'owner', 'driving_s'):
+        assert np.array_equal(getattr(as_ints, name), getattr(as_floats, name)), name
+    assert as_floats.visiting_order.dtype == np.int64
+
+
+def test_mount_positions_of_a_table_of_rows_by_hand():
+    """Rows of any shape give (..., 2): the mount 0.2 m ahead and 0.1 m left, turned by yaw."""
+    problem = PlacementProblem(np.array([[0.0, 0.0, 0.0], [1.0, 2.0, np.pi / 2]]),
+                               np.ones((2, 1), bool), np.ones((2, 1)), np.zeros((1, 3)),
+                               np.ones(1), 0.1, 0.1, 0.2, (0.2, 0.1))
+    expected = {0: [0.2, 0.1], 1: [1.0 - 0.1, 2.0 + 0.2]}
+    rows = np.array([[0, 1, 1], [1, 0, 0]])
+    found = problem.mount_positions(rows)
+    assert found.shape == (2, 3, 2)
+    for index in np.ndindex(rows.shape):
+        assert found[index] == pytest.approx(expected[int(rows[index])])
+
+
+def test_tours_are_polished_only_when_asked():
+    """25 random discs (beyond the exact limit), where Or-opt shortens 2-opt's tour."""
+    from bpo_ros.core.tour import open_tour
+    rng = np.random.default_rng(3)
+    centres = np.column_stack([rng.uniform(0, 1, 25), rng.uniform(0, 1, 25), np.zeros(25)])
+    problem = PlacementProblem(np.zeros((1, 3)), np.ones((1, 25), bool), np.ones((1, 25)),
+                               centres, np.ones(25), 0.1, 0.1, 0.2)
+    discs = np.arange(25)
+    plain, polished = open_tour(centres, polish=False)[0], open_tour(centres, polish=True)[0]
+    assert polished < plain - 0.05
+    assert TourCache(problem).tour(0, discs)[0] == pytest.approx(plain)
+    assert TourCache(problem, polish=False).tour(0, discs)[0] == pytest.approx(plain)
+    assert TourCache(problem, polish=True).tour(0, discs)[0] == pytest.approx(polished)

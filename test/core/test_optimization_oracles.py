@@ -297,16 +297,35 @@ def test_random_individuals_are_spaced_and_use_every_placement(seed):
 
 
 def test_spaced_choice_finds_the_one_far_placement_that_random_tries_miss():
-    """200 placements within 1 cm of the taken one and a far one: the exact fallback."""
+    """
+    200 placements within 1 cm of the taken one and one exactly 1 m away: the exact fallback.
+
+    Away from the origin (sums of positions are not their differences), and the far one
+    at exactly the spacing: allowed (>=), by the random tries and the fallback alike.
+    """
     poses = np.zeros((201, 3))
-    poses[:200, 0] = np.linspace(0, 0.01, 200)
-    poses[200, 0] = 5.0
+    poses[:, :2] = [3.0, 2.0]
+    poses[:200, 0] += np.linspace(0, 0.01, 200)
+    poses[200, 0] = 4.0
     chromosomes = Chromosomes(poses, 2, 1.0, 1, random.Random(3))
+    assert gap(poses, 0, 200) == 1.0
     for _ in range(20):
         assert chromosomes._spaced_choice([0]) == 200
     assert chromosomes._spaced_choice([0, 200]) == -1
-    genes = chromosomes.random_individual()
-    assert sorted(g for g in genes) in ([0, 201], [1, 201]) or 201 in genes
+    # From the far one only placement 0 is a whole metre away; the rest are closer.
+    assert chromosomes._spaced_choice([200]) == 0
+    for _ in range(20):
+        assert valid(poses, chromosomes.random_individual(), 1.0)
+
+
+def test_spaced_choice_never_returns_a_taken_placement():
+    """No spacing, all placements but one taken: the fallback finds that one, or none."""
+    poses = spread_poses(7, 201)
+    chromosomes = Chromosomes(poses, 2, 0.0, 1, random.Random(4))
+    taken = [i for i in range(201) if i != 7]
+    for _ in range(20):
+        assert chromosomes._spaced_choice(taken) == 7
+    assert chromosomes._spaced_choice(list(range(201))) == -1
 
 
 def test_spaced_choice_of_nothing_taken_and_nothing_left():
@@ -357,11 +376,17 @@ def test_mutation_switches_off_steps_to_a_neighbour_or_draws_anew():
 
 
 def test_mutation_of_a_lone_gene_never_switches_it_off():
+    """
+    The lone gene in slot 1 is moved (neighbour or fresh draw) or kept, never switched off.
+
+    (Switched off, repair would put a random gene in a random slot: slot 1 could empty.)
+    """
     poses = spread_poses(2, 30)
-    chromosomes = Chromosomes(poses, 3, 0.0, 2, random.Random(1))
-    for _ in range(500):
+    chromosomes = Chromosomes(poses, 3, 0.0, 1, random.Random(1))
+    for _ in range(600):
         mutated = chromosomes.mutate(creator.BpoIndividual([0, 7, 0]))
-        assert any(mutated) and valid(poses, mutated, 0.0)
+        assert mutated[1] != 0 and valid(poses, mutated, 0.0)
+        assert mutated[1] == 7 or mutated[0] == mutated[2] == 0
 
 
 def test_mutation_changes_mutated_genes_slots_at_most_and_keeps_spacing():
