@@ -383,8 +383,8 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
     keep_out = validate_keep_out(keep_out)
     robust = options.objective == 'robust'
     enter('surface_discs')
-    discs = fit_slds(points, options.surface)
-    fixture_points = obstacle_points(points, options.surface)
+    discs = fit_slds(points, options.surface, cancelled)
+    fixture_points = obstacle_points(points, options.surface, cancelled)
     stats['discs'], stats['objective'] = len(discs), options.objective
     enter('favoured_placements')
     fixture = FloorFootprint(fixture_points, options.placements.footprint_resolution_m,

@@ -32,7 +32,8 @@ def test_the_blocks_answer_as_the_one_query(reference_robot, coarse_map, small_t
         assert np.array_equal(getattr(blocks, name), getattr(whole, name), equal_nan=True)
 
 
-@pytest.mark.parametrize('stage', ['favoured_placements', 'fine_tuning', 'sweep_timing'])
+@pytest.mark.parametrize('stage', ['surface_discs', 'favoured_placements', 'fine_tuning',
+                                   'sweep_timing'])
 def test_a_cancel_during_a_long_stage_stops_it_there(reference_robot, coarse_map,
                                                      small_table, stage):
     announced = []
