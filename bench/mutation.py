@@ -135,6 +135,24 @@ EQUIVALENT.update({
     _ENCODING + 'xǁChromosomesǁmutate__mutmut_17': _DRAW,
     _ENCODING + 'xǁChromosomesǁmutate__mutmut_25': _DRAW,
 })
+_SORT = 'bpo_ros.core.optimization_selection.x_sort_nondominated__mutmut_'
+_GUARDS = 'two guards keep a ranked fitness out of the next front (rank < 0 in current, ' \
+          'its dominator count set to -1): either alone suffices'
+EQUIVALENT.update({
+    _SORT + '18': 'weighted fitnesses are float tuples: the array is float64 anyway',
+    _SORT + '20': 'as _18',
+    _SORT + '38': 'np.full of the int -1 is int64 without the dtype',
+    _SORT + '41': 'as _38',
+    _SORT + '43': 'any negative mark means unranked (only rank < 0 is read)',
+    _SORT + '53': _GUARDS,
+    _SORT + '54': _GUARDS,
+    _SORT + '63': _GUARDS,
+    _SORT + '64': _GUARDS,
+    _SORT + '65': _GUARDS + ' (+1: a ranked fitness is never dominated by a later one)',
+    _SORT + '66': _GUARDS,
+    'bpo_ros.core.optimization_selection.x_select_nsga2__mutmut_12':
+        'k == 0: the extension is sorted(...)[:0], nothing',
+})
 _OBJECTIVES = 'bpo_ros.core.objectives.'
 EQUIVALENT.update({
     _OBJECTIVES + 'x__driving__mutmut_24': 'm == 1: permutations(range(1)) is [(0,)], the '

@@ -345,3 +345,34 @@ def test_the_default_lift_is_the_lowest(reference_robot):
     solution = DiscIk(robot, options=IkOptions(max_iterations=0)).solve(target, approach,
                                                                         q_true[None])
     assert solution.success and solution.position_error_m <= 1e-9
+
+
+def test_a_three_joint_arm_finds_its_own_poses_with_the_roll_free():
+    """
+    FK -> IK round trips of the planar test arm (yaw and two pitch joints).
+
+    Three joints cannot hold a roll about the approach as well as position and approach:
+    the roll must be left free (held, 12 of these 30 round trips fail). Targets and answers
+    by pinocchio's forward kinematics of the arm (not the solver's loop).
+    """
+    from bpo_ros.core.robot import load_robot
+    from ..conftest import DATA
+    robot = load_robot(DATA / 'planar_robot.yaml')
+    data, tool = robot.model.createData(), robot.model.getFrameId(robot.tool_link)
+    axis = np.asarray(robot.approach_axis, dtype=float)
+
+    def forward(q):
+        pin.framesForwardKinematics(robot.model, data, robot.configuration(q, 0.0))
+        pose = data.oMf[tool]
+        return pose.translation.copy(), pose.rotation @ axis
+
+    solver = DiscIk(robot, 0.0, IkOptions(approach_cone_deg=5.0))
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        q_true = rng.uniform(-2.5, 2.5, 3)
+        target, approach = forward(q_true)
+        solution = solver.solve(target, approach, (q_true + rng.normal(0.0, 0.4, 3))[None])
+        assert solution.success
+        reached, reached_approach = forward(solution.arm_q)
+        assert np.linalg.norm(reached - target) <= 0.005
+        assert angle_deg(reached_approach, approach) <= 5.0
