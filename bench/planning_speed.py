@@ -55,7 +55,8 @@ from plan_quality import exact_max_coverage, scene_options  # noqa: E402, I100
 TARGETS_S = {'washbasin': 1.0, 'l_counter': 3.0}
 
 
-def time_scene(name: str, robot, reachability_map, runs: int, workers: int, seed: int) -> dict:
+def time_scene(name: str, robot, reachability_map, runs: int, workers: int, seed: int,
+               milp_time_limit_s: float = 120.0) -> dict:
     """Plan one scene ``runs`` times; medians of the runs after the first, the MILP beside."""
     scene = SCENES[name]()
     options = scene_options(scene)
@@ -89,7 +90,8 @@ def time_scene(name: str, robot, reachability_map, runs: int, workers: int, seed
     milp = {}
     for m in range(options.min_placements, options.max_placements + 1):
         try:
-            optimum, bound, seconds = exact_max_coverage(problem.reachable, problem.areas, m)
+            optimum, bound, seconds = exact_max_coverage(problem.reachable, problem.areas, m,
+                                                         milp_time_limit_s)
         except Exception as error:  # noqa: B902 (the timings must survive a MILP failure)
             milp[m] = {'exact_optimum': float('nan'), 'solve_s': float('nan'),
                        'error': f'{type(error).__name__}: {error}'}
@@ -149,6 +151,8 @@ def main(argv=None):
     parser.add_argument('--workers', type=int, default=1,
                         help='processes for the NSGA-II runs (optimization.workers)')
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--milp-time-limit', type=float, default=120.0,
+                        help="HiGHS's time limit per m [s]; its bound is printed when hit")
     parser.add_argument('--blas-threads', default='1',
                         help='BLAS threads, set before numpy loads; 0 = the library default')
     parser.add_argument('--json', type=Path,
@@ -159,7 +163,7 @@ def main(argv=None):
     robot = load_robot()
     reachability_map = ReachabilityMap.load(default_map_path(robot), robot)
     rows = [time_scene(name, robot, reachability_map, arguments.runs, arguments.workers,
-                       arguments.seed) for name in arguments.scenes]
+                       arguments.seed, arguments.milp_time_limit) for name in arguments.scenes]
     print(f'\nmedians of {max(arguments.runs - 1, 1)} runs after a warm-up [s]; '
           f'{arguments.workers} NSGA-II worker(s), BLAS threads '
           f'{os.environ.get("OPENBLAS_NUM_THREADS", "library default")}; load average '

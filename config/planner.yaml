@@ -108,9 +108,9 @@ planner_node:
       # what the search maximises: robust coverage (a disc counts only if reached from the pose and every perturbed pose) or nominal coverage (at the exact pose) (robust | nominal)
       objective: 'robust'
     planning.robust:
-      # base position error a robustly covered disc must stay reachable under [m] (0 with yaw 0: nominal) [0.0 .. 0.5]
-      position_error_m: 0.02
+      # base position error a robustly covered disc must stay reachable under: the radius of the perturbed poses [m] (1.5 sigma of the localisation; 0 with yaw 0: nominal) [0.0 .. 0.5]
+      position_error_m: 0.03
       # base yaw error of the perturbed poses [deg] [0.0 .. 30.0]
-      yaw_error_deg: 2.0
+      yaw_error_deg: 3.0
       # perturbed poses on the error circle, every 360/n deg, turned by + and - the yaw error in turn [1 .. 16]
-      perturbed_poses: 4
+      perturbed_poses: 12

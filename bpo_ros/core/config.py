@@ -134,8 +134,9 @@ PLANNER_PARAMETERS = ParameterTable('planner_node', (
               'or nominal coverage (at the exact pose)', choices=OBJECTIVES),
     # The placement error of robust coverage (reported under either objective).
     Parameter('planning.robust.position_error_m', _ROBUST.position_error_m,
-              'base position error a robustly covered disc must stay reachable under [m] '
-              '(0 with yaw 0: nominal)', 0.0, 0.5),
+              'base position error a robustly covered disc must stay reachable under: the '
+              'radius of the perturbed poses [m] (1.5 sigma of the localisation; 0 with yaw '
+              '0: nominal)', 0.0, 0.5),
     Parameter('planning.robust.yaw_error_deg', _ROBUST.yaw_error_deg,
               'base yaw error of the perturbed poses [deg]', 0.0, 30.0),
     Parameter('planning.robust.perturbed_poses', _ROBUST.perturbed_poses,

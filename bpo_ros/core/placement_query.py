@@ -17,14 +17,19 @@ import numpy as np
 class RobustOptions:
     """The base placement error a robustly reached disc must stay reachable under."""
 
-    #: Position error [m] and yaw error [deg]: the simulated localisation's sigma (the
-    #: paper's real robot lost 7-13 % path coverage to such errors); 0 and 0: nominal.
-    position_error_m: float = 0.02
-    yaw_error_deg: float = 2.0
+    #: Position error [m] and yaw error [deg] of the perturbed poses; 0 and 0: nominal.
+    #: 1.5 sigma of the simulated localisation (2 cm, 2 deg; the paper's real robot lost
+    #: 7-13 % path coverage to such errors): with 12 poses, robust plans kept a median
+    #: 99.5-99.6 % (washbasin), 100 % (table) and 99.7-99.8 % (L-counter) of their
+    #: coverage under sigma 2 cm / 2 deg, two seeds (bench/robustness.py); 4 poses at
+    #: 2 cm / 2 deg kept 98.6, 99.1 and 97.0 %, 8 poses at 3 cm / 3 deg 99.5, 99.7 and
+    #: 98.8-99.0 %.
+    position_error_m: float = 0.03
+    yaw_error_deg: float = 3.0
     #: Perturbed poses: on the circle of ``position_error_m`` about the pose, every
     #: 360 / n degrees from the base's x axis, turned by +yaw_error_deg and -yaw_error_deg
     #: in turn (a yaw error moves the arm mount and the arm against the fixture).
-    perturbed_poses: int = 4
+    perturbed_poses: int = 12
 
     def __post_init__(self):
         check_number('position_error_m', self.position_error_m, 0.0, 0.5,

@@ -497,15 +497,21 @@ def test_a_run_stopped_at_placement_1_resumes_without_placement_0(table_plan, re
     assert gap > 0.2
     assert np.min(np.hypot(*(poses[:, :2] - table_plan.placements[0].pose[:2]).T)) > gap / 2
     # Its discs are not cleaned again. Oracle: the resumed run's true tool path never
-    # touches a disc the first run cleaned that lies away from the discs left to clean.
+    # touches a disc the first run cleaned that lies away from the discs left to clean
+    # (touches: within 1 cm of its plane and its radius of its centre; the tool passes
+    # over cleaned discs on its way down to the next strip, a few centimetres up).
     left = np.array(sorted(report.planned - done_before))
     tool = tool_positions(robot, again.history)
     centres, radius = table_plan.centres, table_plan.radius_m
     clear_of_left = [d for d in done_before
                      if np.min(np.linalg.norm(centres[left] - centres[d], axis=1)) > 2 * radius]
     assert clear_of_left
+    normals = table_plan.normals
     for disc in clear_of_left:
-        assert np.min(np.linalg.norm(tool - centres[disc], axis=1)) > radius, disc
+        offset = tool - centres[disc]
+        height = offset @ normals[disc]
+        across = np.linalg.norm(offset - np.outer(height, normals[disc]), axis=1)
+        assert not np.any((np.abs(height) < 0.01) & (across < radius)), disc
     # The result covers both runs: every disc cleaned, placement 0 as recorded, and the
     # record gone after the success.
     assert report.cleaned == report.planned

@@ -173,11 +173,17 @@ def test_an_obstacle_over_part_of_the_table_takes_exactly_the_discs_beneath(
     assert np.mean(np.isin(np.flatnonzero(elsewhere), covered(checked))) > 0.95
 
 
-def perturbed_by_hand(poses, error_m=0.02, error_deg=2.0):
-    """Write out the four default perturbed poses of each pose: (N, 4, 3)."""
+def perturbed_by_hand(poses, error_m=0.03, error_deg=3.0, count=12):
+    """
+    Write out the default perturbed poses of each pose: (N, count, 3).
+
+    Every 360 / count degrees from the base's x axis, ``error_m`` out, turned by
+    +``error_deg`` and -``error_deg`` in turn (the defaults of ``planning.robust``).
+    """
     turn = math.radians(error_deg)
-    offsets = [(error_m, 0.0, turn), (0.0, error_m, -turn), (-error_m, 0.0, turn),
-               (0.0, -error_m, -turn)]
+    offsets = [(error_m * math.cos(2.0 * math.pi * k / count),
+                error_m * math.sin(2.0 * math.pi * k / count), turn if k % 2 == 0 else -turn)
+               for k in range(count)]
     out = []
     for x, y, yaw in poses:
         out.append([(x + math.cos(yaw) * dx - math.sin(yaw) * dy,
@@ -186,11 +192,11 @@ def perturbed_by_hand(poses, error_m=0.02, error_deg=2.0):
     return np.array(out)
 
 
-def robust_by_hand(robot, reachability_map, poses, lift, discs, occupancy):
+def robust_by_hand(robot, reachability_map, poses, lift, discs, occupancy, **perturbation):
     """Nominal answer AND each perturbed pose's, one plain query per perturbation."""
     answer = reachability_map.query(robot, poses, discs.centres, discs.normals, lift,
                                     occupancy=occupancy).reachable
-    for k, shifted in enumerate(np.moveaxis(perturbed_by_hand(poses), 1, 0)):
+    for k, shifted in enumerate(np.moveaxis(perturbed_by_hand(poses, **perturbation), 1, 0)):
         answer = answer & reachability_map.query(robot, shifted, discs.centres, discs.normals,
                                                  lift, occupancy=occupancy).reachable
     return answer
@@ -241,8 +247,10 @@ def test_a_disc_a_2_cm_error_loses_is_not_robustly_covered(reference_robot, coar
     # A narrow counter running away from the robot, which may stand at one spot only: from
     # there the map reaches its nearer discs; a few of the farthest it reaches are lost
     # when the base is 2 cm off (found by plain queries of the perturbed poses; the
-    # environment check is left out here, the test above has it).
+    # environment check is left out here, the test above has it). A 2 cm / 2 degree error
+    # with 4 perturbed poses: the spot reaches nothing robustly under the defaults.
     from bpo_ros.core.placements import robust_reachable, RobustOptions
+    error = RobustOptions(position_error_m=0.02, yaw_error_deg=2.0, perturbed_poses=4)
     xs, ys = np.meshgrid(np.arange(0.0, 1.2, 0.01), np.arange(-0.15, 0.15, 0.01))
     cloud = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, 0.75)])
     spot = np.array([[-0.35, 0.0, 0.0]])
@@ -250,17 +258,17 @@ def test_a_disc_a_2_cm_error_loses_is_not_robustly_covered(reference_robot, coar
                                      clearance_m=0.0)
     options = replace(QUICK, placements=only_the_spot, min_placements=1, max_placements=1,
                       fine_tune=False, time_with_trajectories=False, search_lift_m=0.3,
-                      environment_collision=False)
+                      environment_collision=False, robust=error)
     nominal_plan = plan(cloud, reference_robot, coarse_map, replace(options, objective='nominal'))
     robust_plan = plan(cloud, reference_robot, coarse_map, options)
     discs = robust_plan.discs
     nominal = coarse_map.query(reference_robot, spot, discs.centres, discs.normals, 0.3,
                                occupancy=None).reachable
-    lost = nominal & ~robust_by_hand(reference_robot, coarse_map, spot, 0.3, discs, None)
+    lost = nominal & ~robust_by_hand(reference_robot, coarse_map, spot, 0.3, discs, None,
+                                     error_m=0.02, error_deg=2.0, count=4)
     assert lost.sum() >= 2
     # The function: drops exactly those; no error at all: the nominal answer.
-    robust = robust_reachable(reference_robot, coarse_map, discs, spot, 0.3, nominal,
-                              RobustOptions())
+    robust = robust_reachable(reference_robot, coarse_map, discs, spot, 0.3, nominal, error)
     assert np.array_equal(robust, nominal & ~lost)
     assert np.array_equal(robust_reachable(reference_robot, coarse_map, discs, spot, 0.3,
                                            nominal, RobustOptions(0.0, 0.0)), nominal)

@@ -355,8 +355,10 @@ def test_whole_plan_runs_the_stages_in_order_and_hands_on_their_results(
     assert set(result.timings) == set(order) | {'total'}
     assert result.stats['discs'] == len(result.discs)
     assert result.problem.reachable.shape == (len(result.favoured_poses), len(result.discs))
-    # The front is filtered (no member dominated by another) and sorted by time.
-    values = [[p.coverage, p.time_s, p.manipulability] for p in result.front]
+    # The front is filtered on the searched coverage (robust by default: no member
+    # dominated by another) and sorted by time.
+    assert QUICK.objective == 'robust'
+    values = [[p.robust_coverage, p.time_s, p.manipulability] for p in result.front]
     assert all(kept_by_loops(values))
     assert [p.time_s for p in result.front] == sorted(p.time_s for p in result.front)
     assert result.stats['front_size'] == len(result.front)
@@ -367,13 +369,10 @@ def test_whole_plan_runs_the_stages_in_order_and_hands_on_their_results(
 
 def test_whole_plan_cancel_stops_before_the_next_stage(
         reference_robot, coarse_map, small_table):
-    calls = []
+    stages = []
 
     def cancelled():
-        calls.append(1)
-        return len(calls) > 2      # let surface_discs and favoured_placements start
-
-    stages = []
+        return 'favoured_placements' in stages     # once favoured placements has started
     # Answered inside favoured_placements (its map query checks between blocks), at the
     # latest before optimization starts.
     with pytest.raises(PlanningCancelled,
