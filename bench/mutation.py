@@ -1,7 +1,8 @@
 """
 Mutation testing of the core's deciding parts: how many planted bugs the unit tests catch.
 
-    nice -n 19 python bench/mutation.py                    # every target (about 15 min)
+    nice -n 19 python bench/mutation.py                    # every target
+    nice -n 19 python bench/mutation.py optimization_selection --jobs 1   # 5-7 min
     nice -n 19 python bench/mutation.py objectives verification --jobs 1
     python bench/mutation.py --list                        # the targets and their tests
 
