@@ -10,6 +10,7 @@ small table, made in this process with the node's own map (seconds instead of a 
 """
 
 import copy
+from dataclasses import replace
 import signal
 import subprocess
 import time
@@ -40,9 +41,14 @@ def table_plan():
     from bpo_ros.core.robot import load_robot
     from bpo_ros.nodes.conversions import plan_to_message
     from std_msgs.msg import Header
+    from bpo_ros.core.placements import RobustOptions
     reference = load_robot()
     reachability_map = ReachabilityMap.load(reachability_map_path('', reference), reference)
-    result = plan(small_table(), reference, reachability_map, QUICK, seed=1)
+    # The 4-pose robust check's plan of this table: its two placements stand 0.19 m apart,
+    # room for the kill mid-drive below (the 12-pose default's stand 0.07 m apart).
+    options = replace(QUICK, robust=RobustOptions(position_error_m=0.02, yaw_error_deg=2.0,
+                                                  perturbed_poses=4))
+    result = plan(small_table(), reference, reachability_map, options, seed=1)
     message = plan_to_message(result.plan, result.discs, Header(frame_id='map'),
                               result.provenance)
     assert len(message.placements) == 2
