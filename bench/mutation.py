@@ -69,9 +69,9 @@ EQUIVALENT = {
     _IK + '__init____mutmut_27': 'no joint range is exactly 2 pi - 1e-9: > and >= agree',
     _IK + '__init____mutmut_31': 'real joint ranges are over 1 rad or under a turn',
     _IK + '__init____mutmut_40': 'the aim is a margin; the cone decides success',
-    _IK + '__init____mutmut_42': 'the template\'s arm entries are overwritten before every '
+    _IK + '__init____mutmut_42': "the template's arm entries are overwritten before every "
                                  'use (full[arm_q] = q)',
-    _IK + '__init____mutmut_50': 'the robot\'s approach axis is a float vector already',
+    _IK + '__init____mutmut_50': "the robot's approach axis is a float vector already",
     _IK + '__init____mutmut_52': 'as _50',
     _IK + '_finish__mutmut_18': _FLOAT,
     _IK + '_finish__mutmut_20': _FLOAT,
@@ -85,7 +85,7 @@ EQUIVALENT = {
     _IK + '_finish__mutmut_53': 'as _46',
     _IK + '_iterate__mutmut_9': _FLOAT,
     _IK + '_iterate__mutmut_11': _FLOAT,
-    _IK + '_iterate__mutmut_25': 'seeds are float arrays (the map\'s table); an integer one '
+    _IK + '_iterate__mutmut_25': "seeds are float arrays (the map's table); an integer one "
                                  'gives the same values',
     _IK + '_iterate__mutmut_27': 'as _25',
     _IK + '_iterate__mutmut_69': 'angle == aim + 1e-9 exactly: measure zero',
@@ -126,7 +126,7 @@ EQUIVALENT.update({
                                            'count + 1 kept (k-d tree answers sorted)',
     _ENCODING + 'x_neighbours__mutmut_45': 'a slice past the end of count + 1 answers: the '
                                            'same slice',
-    _ENCODING + 'xǁChromosomesǁ__init____mutmut_12': 'the neighbourhood\'s size is a tuning '
+    _ENCODING + 'xǁChromosomesǁ__init____mutmut_12': "the neighbourhood's size is a tuning "
                                                      'choice: 13 nearest are still a local '
                                                      'step; no contract names 12',
     _ENCODING + 'xǁChromosomesǁ_spaced_choice__mutmut_2': 'one more random try before the '

@@ -257,8 +257,6 @@ def test_an_approach_exactly_opposite_along_x_takes_the_other_turning_axis(refer
     assert solution.approach_angle_deg < 179.0         # it turned
 
 
-
-
 def solve_in_turn(robot, lift_m, target, direction, seed, tolerances_m, iterations):
     """Solve with each tolerance in turn (a solver of its own each) until one succeeds."""
     for tolerance in tolerances_m:

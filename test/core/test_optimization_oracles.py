@@ -59,7 +59,7 @@ def hand_crowding(table, front):
     from the last one's order, the first from the front's), as DEAP's assignCrowdingDist
     breaks them.
     """
-    distance = {i: 0.0 for i in front}
+    distance = dict.fromkeys(front, 0.0)
     order = front_order(table, front)
     for column in range(3):
         order = sorted(order, key=lambda i: table[i][column])
@@ -238,8 +238,8 @@ def hand_repair(poses, genes, spacing):
     kept, out = [], []
     for gene in genes:
         index = gene - 1
-        if index >= 0 and index not in kept and all(gap(poses, index, k) >= spacing
-                                                     for k in kept):
+        if index >= 0 and index not in kept and \
+                all(gap(poses, index, k) >= spacing for k in kept):
             kept.append(index)
             out.append(gene)
         else:

@@ -158,7 +158,11 @@ def small_plan(plan, discs=12, lift_offset=0.0):
     first = small.placements[0]
     first.disc_indices = list(first.disc_indices)[:discs]
     first.path_length = 0.0           # recomputed by the execution for the smaller patch
-    first.lift_height = min(0.5, max(0.0, first.lift_height + lift_offset))
+    # Offset up, or down from the top of the travel: the lift must move by the offset (the
+    # lift-stall case stalls nothing when the clipped height is where the lift stands).
+    target = first.lift_height + lift_offset
+    first.lift_height = min(0.5, max(0.0, target if target <= 0.5
+                                     else first.lift_height - lift_offset))
     small.placements = [first]
     return small
 
