@@ -1,7 +1,6 @@
 """The whole plan on a small scene, end to end; fine-tuning; the parameter table."""
 
 from dataclasses import replace
-import math
 from pathlib import Path
 
 from bpo_ros.core.config import load_parameter_file, planner_options
@@ -15,6 +14,8 @@ from bpo_ros.core.scenes import washbasin
 from bpo_ros.core.surface import load_cloud, SurfaceOptions
 import numpy as np
 import pytest
+
+from .test_query_fast_paths import robust_by_hand
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -173,35 +174,6 @@ def test_an_obstacle_over_part_of_the_table_takes_exactly_the_discs_beneath(
     assert np.mean(np.isin(np.flatnonzero(elsewhere), covered(checked))) > 0.95
 
 
-def perturbed_by_hand(poses, error_m=0.03, error_deg=3.0, count=12):
-    """
-    Write out the default perturbed poses of each pose: (N, count, 3).
-
-    Every 360 / count degrees from the base's x axis, ``error_m`` out, turned by
-    +``error_deg`` and -``error_deg`` in turn (the defaults of ``planning.robust``).
-    """
-    turn = math.radians(error_deg)
-    offsets = [(error_m * math.cos(2.0 * math.pi * k / count),
-                error_m * math.sin(2.0 * math.pi * k / count), turn if k % 2 == 0 else -turn)
-               for k in range(count)]
-    out = []
-    for x, y, yaw in poses:
-        out.append([(x + math.cos(yaw) * dx - math.sin(yaw) * dy,
-                     y + math.sin(yaw) * dx + math.cos(yaw) * dy, yaw + dyaw)
-                    for dx, dy, dyaw in offsets])
-    return np.array(out)
-
-
-def robust_by_hand(robot, reachability_map, poses, lift, discs, occupancy, **perturbation):
-    """Nominal answer AND each perturbed pose's, one plain query per perturbation."""
-    answer = reachability_map.query(robot, poses, discs.centres, discs.normals, lift,
-                                    occupancy=occupancy).reachable
-    for k, shifted in enumerate(np.moveaxis(perturbed_by_hand(poses, **perturbation), 1, 0)):
-        answer = answer & reachability_map.query(robot, shifted, discs.centres, discs.normals,
-                                                 lift, occupancy=occupancy).reachable
-    return answer
-
-
 @pytest.mark.parametrize('objective', ['nominal', 'robust'])
 def test_the_search_matrix_has_the_environment_check(reference_robot, coarse_map, objective,
                                                      tmp_path):
@@ -225,7 +197,8 @@ def test_the_search_matrix_has_the_environment_check(reference_robot, coarse_map
     lift = result.stats['search_lift_m']
     nominal = coarse_map.query(reference_robot, problem.poses, discs.centres, discs.normals,
                                lift, occupancy=occupancy).reachable
-    robust = robust_by_hand(reference_robot, coarse_map, problem.poses, lift, discs, occupancy)
+    robust = robust_by_hand(reference_robot, coarse_map, problem.poses, lift, discs, nominal,
+                            options.robust, occupancy)
     assert robust.sum() < nominal.sum()
     assert np.array_equal(problem.reachable, robust if objective == 'robust' else nominal)
     assert problem.reachable.any(axis=1).all()
@@ -264,8 +237,8 @@ def test_a_disc_a_2_cm_error_loses_is_not_robustly_covered(reference_robot, coar
     discs = robust_plan.discs
     nominal = coarse_map.query(reference_robot, spot, discs.centres, discs.normals, 0.3,
                                occupancy=None).reachable
-    lost = nominal & ~robust_by_hand(reference_robot, coarse_map, spot, 0.3, discs, None,
-                                     error_m=0.02, error_deg=2.0, count=4)
+    lost = nominal & ~robust_by_hand(reference_robot, coarse_map, spot, 0.3, discs, nominal,
+                                     error, None)
     assert lost.sum() >= 2
     # The function: drops exactly those; no error at all: the nominal answer.
     robust = robust_reachable(reference_robot, coarse_map, discs, spot, 0.3, nominal, error)
