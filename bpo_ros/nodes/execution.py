@@ -36,6 +36,7 @@ record, or a record of another plan, the goal starts anew and ``error_msg`` says
 log too). A goal without ``resume`` starts anew and replaces any record.
 """
 
+import signal
 import sys
 import threading
 import traceback
@@ -60,13 +61,14 @@ from bpo_ros.nodes.conversions import polygons_to_arrays, yaw_pose
 from bpo_ros.nodes.execution_interfaces import LATCHED, Latest, RosBase, RosClock
 from bpo_ros.nodes.execution_interfaces import RosJointController, RosJointStates, RosLocaliser
 from bpo_ros.nodes.parameters import declare_table
-from bpo_ros.nodes.shutdown import exit_now, init_stopping_on_signals, spin_until
+from bpo_ros.nodes.shutdown import exit_now, spin_until
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 import yaml
 
@@ -158,10 +160,10 @@ class ExecutionNode(Node):
 
     def _execute(self, goal_handle):
         result = Result()
-        stopping = self._stopping.is_set()
-        if stopping or not self._busy.acquire(blocking=False):
+        if self._stopping.is_set() or not self._busy.acquire(blocking=False):
             result.error_code, result.error_msg = (
-                (Result.CANCELLED, 'the execution node is shutting down') if stopping
+                (Result.CANCELLED, 'the execution node is shutting down')
+                if self._stopping.is_set()
                 else (Result.BUSY, 'another execution is running; cancel it or wait'))
             goal_handle.abort()
             return result
@@ -270,7 +272,12 @@ def _summary(report, result) -> dict:
 
 
 def main(args=None):
-    stop = init_stopping_on_signals(args)
+    # Our own SIGINT/SIGTERM handlers: rclpy's shut the context down at once, so the running
+    # execution could no longer command the base to rest nor its goal be answered.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: stop.set())
     try:
         node = ExecutionNode()
     except (ReachabilityMapError, RobotDescriptionError, ConfigurationError, BpoError) as error:

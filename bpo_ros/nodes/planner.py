@@ -25,6 +25,7 @@ second (:func:`main`). A request's cloud, options and error codes:
 """
 
 from pathlib import Path
+import signal
 import sys
 import threading
 import traceback
@@ -50,7 +51,7 @@ from bpo_ros.nodes.planner_requests import check_node_value, Codes, error_code, 
 from bpo_ros.nodes.planner_requests import NoCloudError, points_in_planning_frame
 from bpo_ros.nodes.planner_requests import request_options
 from bpo_ros.nodes.planner_worker import PlanningWorker, SHUTDOWN_GRACE_S
-from bpo_ros.nodes.shutdown import exit_now, init_stopping_on_signals, spin_until
+from bpo_ros.nodes.shutdown import exit_now, spin_until
 from geometry_msgs.msg import PoseArray
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -60,6 +61,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header, String
 from visualization_msgs.msg import MarkerArray
@@ -336,7 +338,12 @@ class PlannerNode(Node):
 
 
 def main(args=None):
-    stop = init_stopping_on_signals(args)
+    # Our own SIGINT/SIGTERM handlers: rclpy's would shut the context down at once, and
+    # the waiting callers could no longer be answered.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: stop.set())
     try:
         node = PlannerNode()
     except (ReachabilityMapError, RobotDescriptionError, ConfigurationError) as error:
@@ -346,6 +353,7 @@ def main(args=None):
         sys.exit(1)
     executor = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
     executor.add_node(node)
+    abandoned = False
     try:
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
@@ -353,16 +361,16 @@ def main(args=None):
         node.begin_shutdown()
         spin_until(executor, lambda: node.waiting_callers() == 0, SHUTDOWN_GRACE_S + 0.5)
         spin_until(executor, lambda: False, 0.2)      # let the last answers leave
-        if node.planning_alive():
-            # Said while the node can still log: after try_shutdown rclpy's logging is gone.
-            node.get_logger().warn('the planning is inside a step without a cancel check: '
-                                   'not waiting for it')
+        abandoned = node.planning_alive()
     except ExternalShutdownException:
         pass
     finally:
         executor.shutdown(timeout_sec=0.5)
         node.destroy_node()
         rclpy.try_shutdown()
+    if abandoned:
+        node.get_logger().warn('the planning was inside a step without a cancel check: '
+                               'not waiting for it')
     exit_now(0)
 
 

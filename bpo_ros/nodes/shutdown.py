@@ -1,27 +1,8 @@
-"""The nodes' way out: stop on a signal, spin while callers are answered, leave at once."""
+"""The nodes' way out: spin while a condition is pending, then leave the process at once."""
 
 import os
-import signal
 import sys
-import threading
 import time
-
-import rclpy
-from rclpy.signals import SignalHandlerOptions
-
-
-def init_stopping_on_signals(args=None) -> threading.Event:
-    """
-    Initialise rclpy with SIGINT and SIGTERM setting the returned event, nothing more.
-
-    rclpy's own handlers shut the context down at once: a running planning or execution
-    could then no longer answer its caller, nor command the base to rest.
-    """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(number, lambda *_: stop.set())
-    return stop
 
 
 def spin_until(executor, done, timeout_s: float) -> None:
