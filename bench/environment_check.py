@@ -31,7 +31,7 @@ from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.kinematics import arm_chain, forward_kinematics
 from bpo_ros.core.placements import candidate_placements, collision_free, default_region
 from bpo_ros.core.placements import FloorFootprint, PlacementOptions
-from bpo_ros.core.reachability import ReachabilityMap
+from bpo_ros.core.reachability import ArmReach, ReachabilityMap
 from bpo_ros.core.reachability_format import default_map_path
 from bpo_ros.core.robot import load_robot
 from bpo_ros.core.scenes import SCENES
@@ -180,6 +180,7 @@ def main(argv=None):
     # swing too much on a shared machine (other processes) for a ratio to mean much.
     own = {name: [] for name in checks}
     answers = {}
+    arm_reach = ArmReach(robot, reachability_map)
     for _ in range(arguments.repeats):
         for name, kind in checks.items():
             spent, occupancy = [0.0], None
@@ -187,19 +188,18 @@ def main(argv=None):
                 occupancy = kind(obstacles)                 # nothing cached between runs
                 occupancy.collides_points = _timed(occupancy.collides_points, spent)
                 if name == now:
-                    skeletons = _timed(reachability_map.world_skeleton_points, spent)
+                    skeletons = _timed(arm_reach.world_skeleton_points, spent)
                 else:
                     skeletons = partial(_point_by_point, _timed(partial(
                         _chain_per_pair if name == old else _turned_skeletons,
-                        reachability_map), spent))
-                reachability_map.world_skeleton_points = skeletons
+                        reachability_map, robot), spent))
+                arm_reach.world_skeleton_points = skeletons
             started = time.thread_time()
-            answers[name] = reachability_map.query(
-                robot, poses, discs.centres, discs.normals, arguments.lift,
-                occupancy=occupancy).reachable
+            answers[name] = arm_reach.query(poses, discs.centres, discs.normals, arguments.lift,
+                                            occupancy=occupancy).reachable
             times[name].append(time.thread_time() - started)
             own[name].append(spent[0])
-            reachability_map.__dict__.pop('world_skeleton_points', None)
+            arm_reach.__dict__.pop('world_skeleton_points', None)
     for name, values in times.items():
         differ = int((answers[name] != answers[now]).sum())
         print(f'  {name:24s} query median {statistics.median(values):6.2f} s, the check '
@@ -212,10 +212,10 @@ def main(argv=None):
               f'of per-run ratios {[round(float(r), 1) for r in ratios]})')
 
 
-def _point_by_point(skeletons, robot, config, q1, world_T_mount, base_index=None):
+def _point_by_point(skeletons, config, q1, world_T_mount, base_index=None):
     """Call ``skeletons`` with a pose per pair (gathered untimed); answer point by point."""
     per_pair = world_T_mount if base_index is None else world_T_mount[base_index]
-    return np.moveaxis(skeletons(robot, config, q1, per_pair), 0, -1)
+    return np.moveaxis(skeletons(config, q1, per_pair), 0, -1)
 
 
 def _timed(function, spent: list):

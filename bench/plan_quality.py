@@ -27,6 +27,7 @@ import statistics
 import sys
 import time
 
+from bpo_ros.core.arm_reach import ArmReach
 from bpo_ros.core.config import load_parameter_file, planner_options
 from bpo_ros.core.objectives import evaluate, PlacementProblem
 from bpo_ros.core.optimization import greedy_cover
@@ -106,7 +107,8 @@ def run_scene(name, robot, reachability_map, seeds, placements_counts, objective
         optimum = None
         for seed in range(seeds):
             started = time.perf_counter()
-            result = plan(scene.points, robot, reachability_map, run_options, seed=seed)
+            result = plan(scene.points, ArmReach(robot, reachability_map), run_options,
+                          seed=seed)
             walls.append(time.perf_counter() - started)
             if optimum is None:
                 # The matrix NSGA-II searched (what --export-problem writes): the same for
@@ -205,7 +207,7 @@ def whole_washbasin_plan(robot, reachability_map, repeats: int) -> dict:
     walls, stage_times = [], []
     for seed in range(repeats):
         started = time.perf_counter()
-        result = plan(scene.points, robot, reachability_map, options, seed=seed)
+        result = plan(scene.points, ArmReach(robot, reachability_map), options, seed=seed)
         walls.append(time.perf_counter() - started)
         stage_times.append(result.timings)
     whole = {'wall_s_median': round(statistics.median(walls), 3),

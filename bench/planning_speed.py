@@ -42,6 +42,7 @@ if __name__ == '__main__' and _blas_threads(sys.argv[1:]) != '0':
     for _name in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
         os.environ[_name] = _blas_threads(sys.argv[1:])
 
+from bpo_ros.core.arm_reach import ArmReach  # noqa: E402
 from bpo_ros.core.pipeline import plan  # noqa: E402
 from bpo_ros.core.reachability import ReachabilityMap  # noqa: E402
 from bpo_ros.core.reachability_format import default_map_path  # noqa: E402
@@ -75,7 +76,7 @@ def time_scene(name: str, robot, reachability_map, runs: int, workers: int, seed
                     cpu_of[current['name']] = now - current['since']
                 current.update(name=stage, since=now)
         wall, cpu = time.perf_counter(), time.process_time()
-        result = plan(scene.points, robot, reachability_map, options, seed=seed,
+        result = plan(scene.points, ArmReach(robot, reachability_map), options, seed=seed,
                       progress=progress)
         walls.append(time.perf_counter() - wall)
         cpus.append(time.process_time() - cpu)

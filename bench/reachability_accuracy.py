@@ -24,6 +24,7 @@ import sys
 import tempfile
 import time
 
+from bpo_ros.core.arm_reach import ArmReach
 from bpo_ros.core.inverse_kinematics import DiscIk, IkOptions
 from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.reachability_format import MapOptions
@@ -86,7 +87,7 @@ def evaluate(robot, options, centres, approach, labels, repeats):
     query_times = []
     for _ in range(repeats):
         started = time.perf_counter()
-        result = loaded.query(robot, np.zeros((1, 3)), centres, -approach, LIFT_M)
+        result = ArmReach(robot, loaded).query(np.zeros((1, 3)), centres, -approach, LIFT_M)
         query_times.append(time.perf_counter() - started)
     claimed = result.reachable[0]
     # A claimed pose the labels call unreachable gets one more IK try, seeded from the

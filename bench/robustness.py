@@ -24,6 +24,7 @@ from pathlib import Path
 import sys
 import time
 
+from bpo_ros.core.arm_reach import ArmReach
 from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.pipeline import plan, PlannerOptions
 from bpo_ros.core.placements import robust_reachable, RobustOptions
@@ -50,10 +51,10 @@ def monte_carlo(robot, reachability_map, result, options: PlannerOptions, points
     placements = result.plan.placements
     poses = np.array([p.pose for p in placements])
     lifts = np.array([p.lift_m for p in placements])
-    nominal = reachability_map.query(robot, poses, discs.centres, discs.normals, lifts,
-                                     occupancy=occupancy).reachable
-    robust = robust_reachable(robot, reachability_map, discs, poses, lifts, nominal,
-                              options.robust, occupancy)
+    arm_reach = ArmReach(robot, reachability_map)
+    nominal = arm_reach.query(poses, discs.centres, discs.normals, lifts,
+                              occupancy=occupancy).reachable
+    robust = robust_reachable(arm_reach, discs, poses, lifts, nominal, options.robust, occupancy)
     area = discs.areas
     planned_area = 0.0
     kept_planned = np.zeros(draws)
@@ -64,9 +65,8 @@ def monte_carlo(robot, reachability_map, result, options: PlannerOptions, points
         planned_area += float(area[owned][planned].sum())
         error = rng.normal(0.0, 1.0, (draws, 3)) * [SIGMA_M, SIGMA_M, np.radians(SIGMA_DEG)]
         drawn = placement.pose + error
-        answer = reachability_map.query(robot, drawn, discs.centres[owned],
-                                        discs.normals[owned], placement.lift_m,
-                                        occupancy=occupancy).reachable        # (draws, n)
+        answer = arm_reach.query(drawn, discs.centres[owned], discs.normals[owned],
+                                 placement.lift_m, occupancy=occupancy).reachable  # (draws, n)
         kept_planned += (answer & planned) @ area[owned]
         kept_all += answer @ area[owned]
     return {'planned_coverage': planned_area / area.sum(),
@@ -108,7 +108,8 @@ def main(argv=None):
                                         'time_with_trajectories': False,
                                         'verify_with_ik': False})
             started = time.perf_counter()
-            result = plan(scene.points, robot, reachability_map, options, seed=arguments.seed)
+            result = plan(scene.points, ArmReach(robot, reachability_map), options,
+                          seed=arguments.seed)
             wall = time.perf_counter() - started
             draws = monte_carlo(robot, reachability_map, result, options, scene.points,
                                 arguments.draws, np.random.default_rng(arguments.seed))

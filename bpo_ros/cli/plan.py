@@ -15,6 +15,7 @@ import math
 from pathlib import Path
 import sys
 
+from bpo_ros.core.arm_reach import ArmReach
 from bpo_ros.core.config import load_parameter_file, planner_options, reachability_map_path
 from bpo_ros.core.config import resolve_path
 from bpo_ros.core.errors import BpoError
@@ -165,7 +166,7 @@ def main(argv=None) -> int:
         if not cloud_name:
             raise BpoError('no cloud: pass --cloud FILE or set default_cloud')
         cloud = load_cloud(resolve_path(cloud_name))
-        result = plan(cloud, robot, reachability_map, options, seed=arguments.seed)
+        result = plan(cloud, ArmReach(robot, reachability_map), options, seed=arguments.seed)
     except BpoError as error:
         print(f'plan: error: {error}', file=sys.stderr)
         return 2

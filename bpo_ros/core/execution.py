@@ -26,6 +26,7 @@ disc it cleaned. A run that succeeds removes the record.
 
 import math
 
+from bpo_ros.core.arm_reach import ArmReach
 from bpo_ros.core.base_control import wrap_angle
 from bpo_ros.core.coverage_path import cleaning_time_s, plan_coverage_path
 from bpo_ros.core.errors import ExecutionCancelled, ExecutionFault, InputError
@@ -63,6 +64,7 @@ class Execution:
                  progress: ProgressStore | None = None, resume: bool = False):
         self.robot = robot
         self.map = reachability_map
+        self.arm_reach = ArmReach(robot, reachability_map)
         self.plan = plan
         self.io = interfaces
         self.options = options
@@ -154,7 +156,7 @@ class Execution:
         placement.reached_pose = reached
         cleaned = self._clean(placement, reached, task.lift_m, discs)
         lost = np.setdiff1d(discs, cleaned)
-        lost = repartition(self.robot, self.map, self.plan, index, lost, self._record.carried)
+        lost = repartition(self.arm_reach, self.plan, index, lost, self._record.carried)
         if len(lost):
             lost = self._correct(placement, task.lift_m, lost, reached)
         if len(lost):
@@ -174,7 +176,7 @@ class Execution:
         planned = self.plan.placements[stages.index].pose
         try:
             # The replanning looks at the cancel every few IK waypoints (it takes seconds).
-            sweep = plan_sweep(self.robot, self.map, self.plan.centres, self.plan.normals,
+            sweep = plan_sweep(self.arm_reach, self.plan.centres, self.plan.normals,
                                self.plan.radius_m, pose, lift_m, discs,
                                self.plan.coverage_path, options.trajectory, start_q,
                                seed_poses=() if np.allclose(pose, planned) else (planned,),
@@ -228,7 +230,7 @@ class Execution:
             if not len(remaining):
                 break
             stages.notify(STAGE_CORRECTING)
-            target = best_correction(self.robot, self.map, self.plan, pose, lift_m, remaining,
+            target = best_correction(self.arm_reach, self.plan, pose, lift_m, remaining,
                                      options.correction_step_m,
                                      options.correction_step_yaw_rad, self.keep_out)
             if target is None:

@@ -14,23 +14,22 @@ from bpo_ros.core.placements import polygons_overlap, transform_polygon
 import numpy as np
 
 
-def reachable_discs(robot, reachability_map, plan, pose: np.ndarray, lift_m: float,
-                    discs: np.ndarray):
+def reachable_discs(arm_reach, plan, pose: np.ndarray, lift_m: float, discs: np.ndarray):
     """Map query of ``discs`` from one base pose: (reachable mask, IK seeds per disc)."""
+    robot = arm_reach.robot
     if not len(discs):
         return np.zeros(0, bool), np.zeros((0, len(robot.arm_joints)))
-    answer = reachability_map.query(robot, np.asarray(pose)[None], plan.centres[discs],
-                                    plan.normals[discs], lift_m)
+    answer = arm_reach.query(np.asarray(pose)[None], plan.centres[discs], plan.normals[discs],
+                             lift_m)
     reachable = answer.reachable[0]
     seeds = np.full((len(discs), len(robot.arm_joints)), np.nan)
     if reachable.any():
-        seeds[reachable] = reachability_map.joint_configurations(
+        seeds[reachable] = arm_reach.joint_configurations(
             answer.config_index[0, reachable], answer.first_joint_rad[0, reachable])
     return reachable, seeds
 
 
-def repartition(robot, reachability_map, plan, index: int, lost: np.ndarray,
-                carried: dict) -> np.ndarray:
+def repartition(arm_reach, plan, index: int, lost: np.ndarray, carried: dict) -> np.ndarray:
     """
     Move lost discs to the first later placement that reaches them; return the rest.
 
@@ -40,8 +39,8 @@ def repartition(robot, reachability_map, plan, index: int, lost: np.ndarray,
     for later in range(index + 1, len(tasks)):
         if not len(lost):
             break
-        reachable, _ = reachable_discs(robot, reachability_map, plan, tasks[later].pose,
-                                       tasks[later].lift_m, lost)
+        reachable, _ = reachable_discs(arm_reach, plan, tasks[later].pose, tasks[later].lift_m,
+                                       lost)
         carried[later] = np.union1d(carried.get(later, np.zeros(0, np.int64)),
                                     lost[reachable])
         lost = lost[~reachable]
@@ -77,15 +76,14 @@ def correction_poses(robot, plan, pose: np.ndarray, step_m: float, step_yaw_rad:
     return poses[nearest >= planned - 1e-9]
 
 
-def best_correction(robot, reachability_map, plan, pose: np.ndarray, lift_m: float,
-                    remaining: np.ndarray, step_m: float, step_yaw_rad: float,
-                    keep_out=()) -> np.ndarray | None:
+def best_correction(arm_reach, plan, pose: np.ndarray, lift_m: float, remaining: np.ndarray,
+                    step_m: float, step_yaw_rad: float, keep_out=()) -> np.ndarray | None:
     """Return the search pose that reaches most of ``remaining`` (nearest among equals)."""
-    candidates = correction_poses(robot, plan, pose, step_m, step_yaw_rad, keep_out)
+    candidates = correction_poses(arm_reach.robot, plan, pose, step_m, step_yaw_rad, keep_out)
     if not len(candidates) or not len(remaining):
         return None
-    answer = reachability_map.query(robot, candidates, plan.centres[remaining],
-                                    plan.normals[remaining], lift_m)
+    answer = arm_reach.query(candidates, plan.centres[remaining], plan.normals[remaining],
+                             lift_m)
     gains = answer.reachable.sum(axis=1)
     best = int(np.argmax(gains))       # nearest first among equals
     return None if gains[best] == 0 else candidates[best]

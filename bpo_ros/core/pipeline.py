@@ -308,7 +308,7 @@ def _final_plan(problem: PlacementProblem, refined, objective: str) -> tuple[Pla
     return final, rows
 
 
-def _time_sweeps(final: Plan, rows, refined, robot, reachability_map, discs,
+def _time_sweeps(final: Plan, rows, refined, arm_reach, discs,
                  options: PlannerOptions, trajectories: bool, cancelled=None) -> None:
     """
     Time each placement by the path the execution will sweep, not the search's tour.
@@ -316,6 +316,7 @@ def _time_sweeps(final: Plan, rows, refined, robot, reachability_map, discs,
     Raster passes with lifted transfers (the coverage path's model); with
     ``trajectories``, by the IK trajectory of that path (TOPP-RA within joint limits).
     """
+    robot = arm_reach.robot
     radius = float(discs.radii.max())
     for placement in final.placements:
         path = plan_coverage_path(discs.centres, discs.normals, radius,
@@ -328,7 +329,7 @@ def _time_sweeps(final: Plan, rows, refined, robot, reachability_map, discs,
             cartesian_speed_mps=robot.arm_cartesian_speed_mps)
         for placement, row in zip(final.placements, rows):
             check_cancelled(cancelled, 'the sweep timing')
-            sweep = plan_sweep(robot, reachability_map, discs.centres, discs.normals, radius,
+            sweep = plan_sweep(arm_reach, discs.centres, discs.normals, radius,
                                refined.poses[row], float(refined.lifts_m[row]),
                                placement.disc_indices, options.coverage_path,
                                trajectory_options)
@@ -339,12 +340,12 @@ def _time_sweeps(final: Plan, rows, refined, robot, reachability_map, discs,
     final.time_s = sum(p.cleaning_time_s for p in final.placements) + final.driving_time_s
 
 
-def _verify(final: Plan, rows, refined, robot, reachability_map, discs) -> None:
+def _verify(final: Plan, rows, refined, arm_reach, discs) -> None:
     """Confirm each placement's discs with IK: verified coverage, unverified discs."""
     verified, solutions = verify_assignment(
-        robot, reachability_map, discs, refined.poses[rows], refined.lifts_m[rows],
+        arm_reach, discs, refined.poses[rows], refined.lifts_m[rows],
         [p.disc_indices for p in final.placements], refined.config_index[rows],
-        refined.first_joint_rad[rows], reachability_map.cone_deg)
+        refined.first_joint_rad[rows], arm_reach.cone_deg)
     for placement, joints in zip(final.placements, solutions):
         placement.joint_solutions = joints
     covered = np.setdiff1d(np.arange(len(discs)), final.uncovered)
@@ -352,12 +353,14 @@ def _verify(final: Plan, rows, refined, robot, reachability_map, discs) -> None:
     final.unverified = covered[~verified[covered]]
 
 
-def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = PlannerOptions(),
+def plan(points: np.ndarray, arm_reach, options: PlannerOptions = PlannerOptions(),
          seed: int = 0, keep_out=(), progress=None, cancelled=None) -> PlanningResult:
     """
     Plan base placements that cover the surface sampled by ``points``.
 
     :param points: (N, 3) cloud of the fixture in the planning frame [m].
+    :param arm_reach: the robot and its reachability map
+        (:class:`~bpo_ros.core.arm_reach.ArmReach`).
     :param keep_out: floor polygons (K, 2) [m] the base must stay out of.
     :param progress: ``progress(stage, info)`` as each stage starts and after each NSGA-II
         generation (info: placements, generation, generations, best_coverage, front_size).
@@ -394,7 +397,7 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
     occupancy = Occupancy(fixture_points, options.occupancy_resolution_m) \
         if options.environment_collision else None
     problem, favoured, answer = search_problem(
-        robot, reachability_map, discs, fixture_points, options.placements, keep_out,
+        arm_reach, discs, fixture_points, options.placements, keep_out,
         options.search_lift_m, occupancy, fixture, options.robust if robust else None,
         cancelled)
     stats.update(favoured.stats)
@@ -429,7 +432,7 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
                           options.objective)]
     stats['front_size'] = len(front)
     enter('fine_tuning' if options.fine_tune else 'final_check')
-    refined = refine_chosen(robot, reachability_map, discs,
+    refined = refine_chosen(arm_reach, discs,
                             np.array([p.pose for p in chosen.placements]),
                             np.array([p.lift_m for p in chosen.placements]), fixture, keep_out,
                             problem, options.refinement, options.robust, robust,
@@ -441,16 +444,16 @@ def plan(points: np.ndarray, robot, reachability_map, options: PlannerOptions = 
     final, rows = _final_plan(problem, refined, options.objective)
     if options.time_with_trajectories:
         enter('sweep_timing')
-    _time_sweeps(final, rows, refined, robot, reachability_map, discs, options,
+    _time_sweeps(final, rows, refined, arm_reach, discs, options,
                  options.time_with_trajectories, cancelled)
     if options.verify_with_ik:
         enter('ik_verification')
-        _verify(final, rows, refined, robot, reachability_map, discs)
+        _verify(final, rows, refined, arm_reach, discs)
     enter(None)
     timings['total'] = time.perf_counter() - started
     provenance = {
-        'seed': int(seed), 'reachability_map_hash': reachability_map.content_hash,
-        'robot_hash': robot.description_hash, 'robot': robot.name,
+        'seed': int(seed), 'reachability_map_hash': arm_reach.content_hash,
+        'robot_hash': arm_reach.robot.description_hash, 'robot': arm_reach.robot.name,
         'options_yaml': yaml.safe_dump(options.to_mapping(), sort_keys=False),
     }
     return PlanningResult(plan=final, front=front, discs=discs, favoured_poses=favoured.poses,

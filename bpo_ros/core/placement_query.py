@@ -66,7 +66,7 @@ def perturbed_poses(poses: np.ndarray, offsets: np.ndarray) -> np.ndarray:
                      poses[:, None, 2] + offsets[:, 2]], axis=-1)
 
 
-def robust_reachable(robot, reachability_map, discs, poses: np.ndarray, lifts_m,
+def robust_reachable(arm_reach, discs, poses: np.ndarray, lifts_m,
                      nominal: np.ndarray, options: RobustOptions, occupancy=None,
                      cancelled=None) -> np.ndarray:
     """
@@ -109,8 +109,8 @@ def robust_reachable(robot, reachability_map, discs, poses: np.ndarray, lifts_m,
             if not len(columns):
                 break
             standing = robust[np.ix_(block, columns)]
-            answer = reachability_map.query(
-                robot, perturbed_poses(poses[block], offsets[group]).reshape(-1, 3),
+            answer = arm_reach.query(
+                perturbed_poses(poses[block], offsets[group]).reshape(-1, 3),
                 discs.centres[columns], discs.normals[columns],
                 lift_heights_m=np.repeat(lifts[block], len(group)), occupancy=occupancy,
                 asked=np.repeat(standing, len(group), axis=0))
@@ -124,18 +124,17 @@ ANSWER_ARRAYS = ('reachable', 'manipulability', 'config_index', 'first_joint_rad
                  'approach_angle_deg')
 
 
-def busiest_lift(robot, reachability_map, discs, candidates: np.ndarray,
-                 occupancy=None) -> float:
+def busiest_lift(arm_reach, discs, candidates: np.ndarray, occupancy=None) -> float:
     """Return the level (of six over the lift's travel) reaching most pairs of a sample."""
-    low, high = robot.lift_limits_m
+    low, high = arm_reach.robot.lift_limits_m
     if high <= low or not len(candidates):
         return low
     # A fixed stride through the candidates: deterministic and spread over the region.
     sample = candidates[np.linspace(0, len(candidates) - 1, min(150, len(candidates))).astype(int)]
     levels = np.linspace(low, high, 6)
     # One query of the sample at every level (the pairs' answers are their own).
-    reachable = reachability_map.query(
-        robot, np.tile(sample, (len(levels), 1)), discs.centres, discs.normals,
+    reachable = arm_reach.query(
+        np.tile(sample, (len(levels), 1)), discs.centres, discs.normals,
         lift_heights_m=np.repeat(levels, len(sample)), occupancy=occupancy).reachable
     counts = reachable.reshape(len(levels), -1).sum(axis=1)
     return float(levels[int(np.argmax(counts))])

@@ -225,7 +225,7 @@ def default_region(fixture_points: np.ndarray, reach_m: float) -> tuple:
     return (tuple(low - reach_m), tuple(high + reach_m))
 
 
-def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarray,
+def favoured_placements(arm_reach, discs, fixture_points: np.ndarray,
                         options: PlacementOptions = PlacementOptions(), keep_out=(),
                         lift_m: float | None = None, occupancy=None,
                         fixture: FloorFootprint | None = None,
@@ -233,6 +233,7 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
     """
     Filter the candidate grid to the favoured placements and query the map for them.
 
+    :param arm_reach: the robot and its map (:class:`~bpo_ros.core.arm_reach.ArmReach`).
     :param discs: the :class:`~bpo_ros.core.surface.SurfaceDiscs` to cover.
     :param fixture_points: the fixture's cloud (its floor projection is an obstacle).
     :param keep_out: floor polygons (K, 2) the footprint must not overlap.
@@ -250,7 +251,8 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
         too small); the message gives the counts of each step.
     """
     keep_out = validate_keep_out(keep_out)
-    reach = reachability_map.reach_m + \
+    robot = arm_reach.robot
+    reach = arm_reach.reach_m + \
         float(np.hypot(*robot.base_T_mount_at_zero_lift[:2, 3]))
     region = options.region if options.region is not None else \
         default_region(fixture_points, reach)
@@ -275,11 +277,10 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
             f'{MAX_PLACEMENT_DISC_PAIRS:.3g}: shrink placements.region, take larger '
             'placement steps or larger discs (surface.disc_radius_m)')
     if lift_m is None:
-        lift_m = busiest_lift(robot, reachability_map, discs, kept, occupancy)
+        lift_m = busiest_lift(arm_reach, discs, kept, occupancy)
     stats['search_lift_m'] = float(lift_m)
     if len(kept):
-        result = query_in_blocks(robot, reachability_map, kept, discs, lift_m, occupancy,
-                                 cancelled)
+        result = query_in_blocks(arm_reach, kept, discs, lift_m, occupancy, cancelled)
         useful = result.reachable.any(axis=1)
     else:
         result, useful = None, np.zeros(0, dtype=bool)
@@ -287,9 +288,9 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
     robust_rows = None
     if robust is not None and useful.any():
         robust_rows = np.zeros_like(result.reachable)
-        robust_rows[useful] = robust_reachable(robot, reachability_map, discs, kept[useful],
-                                               lift_m, result.reachable[useful], robust,
-                                               occupancy, cancelled)
+        robust_rows[useful] = robust_reachable(arm_reach, discs, kept[useful], lift_m,
+                                               result.reachable[useful], robust, occupancy,
+                                               cancelled)
         useful = robust_rows.any(axis=1)
     stats['favoured'] = int(useful.sum())
     if not useful.any():
@@ -305,7 +306,7 @@ def favoured_placements(robot, reachability_map, discs, fixture_points: np.ndarr
     return favoured, select_rows(result, useful)
 
 
-def search_problem(robot, reachability_map, discs, fixture_points: np.ndarray,
+def search_problem(arm_reach, discs, fixture_points: np.ndarray,
                    options: PlacementOptions, keep_out, lift_m: float | None, occupancy,
                    fixture: FloorFootprint, robust: RobustOptions | None, cancelled=None):
     """
@@ -317,10 +318,10 @@ def search_problem(robot, reachability_map, discs, fixture_points: np.ndarray,
         answer; manipulability at the exact poses), the favoured placements, and the map's
         answer at their exact poses.
     """
-    favoured, answer = favoured_placements(robot, reachability_map, discs, fixture_points,
-                                           options, keep_out, lift_m=lift_m,
-                                           occupancy=occupancy, fixture=fixture, robust=robust,
-                                           cancelled=cancelled)
+    favoured, answer = favoured_placements(arm_reach, discs, fixture_points, options, keep_out,
+                                           lift_m=lift_m, occupancy=occupancy, fixture=fixture,
+                                           robust=robust, cancelled=cancelled)
+    robot = arm_reach.robot
     problem = PlacementProblem(
         poses=favoured.poses,
         reachable=answer.reachable if robust is None else favoured.robust_reachable,
@@ -335,8 +336,7 @@ def search_problem(robot, reachability_map, discs, fixture_points: np.ndarray,
 QUERY_BLOCK = 512
 
 
-def query_in_blocks(robot, reachability_map, poses: np.ndarray, discs, lift_m, occupancy,
-                    cancelled):
+def query_in_blocks(arm_reach, poses: np.ndarray, discs, lift_m, occupancy, cancelled):
     """
     Query the map for ``poses`` x ``discs`` in blocks of placements, checking for a cancel.
 
@@ -345,14 +345,14 @@ def query_in_blocks(robot, reachability_map, poses: np.ndarray, discs, lift_m, o
     """
     if cancelled is None or len(poses) <= QUERY_BLOCK:
         check_cancelled(cancelled, 'the reachability query')
-        return reachability_map.query(robot, poses, discs.centres, discs.normals,
-                                      lift_heights_m=lift_m, occupancy=occupancy)
+        return arm_reach.query(poses, discs.centres, discs.normals, lift_heights_m=lift_m,
+                               occupancy=occupancy)
     lifts = np.broadcast_to(np.asarray(lift_m, dtype=float), (len(poses),))
     answers = []
     for start in range(0, len(poses), QUERY_BLOCK):
         check_cancelled(cancelled, 'the reachability query')
-        answers.append(reachability_map.query(
-            robot, poses[start:start + QUERY_BLOCK], discs.centres, discs.normals,
+        answers.append(arm_reach.query(
+            poses[start:start + QUERY_BLOCK], discs.centres, discs.normals,
             lift_heights_m=lifts[start:start + QUERY_BLOCK], occupancy=occupancy))
     return replace(answers[0], **{name: np.concatenate([getattr(a, name) for a in answers])
                                   for name in ANSWER_ARRAYS})

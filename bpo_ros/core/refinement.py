@@ -117,8 +117,8 @@ class _MapAnswers:
     values; at most :data:`_KEPT_PAIRS` pairs are kept (then rows are asked anew).
     """
 
-    def __init__(self, robot, reachability_map, discs, occupancy, robust, cancelled):
-        self._robot, self._map, self._discs = robot, reachability_map, discs
+    def __init__(self, arm_reach, discs, occupancy, robust, cancelled):
+        self._reach, self._discs = arm_reach, discs
         self._occupancy, self._options, self._cancelled = occupancy, robust, cancelled
         self._nominal, self._robust = {}, {}
         self._room = _KEPT_PAIRS // max(1, len(discs))
@@ -142,9 +142,9 @@ class _MapAnswers:
         missing = self._missing(self._nominal, keys)
         fresh = {}
         if len(missing):
-            answer = self._map.query(self._robot, poses[missing], self._discs.centres,
-                                     self._discs.normals, lift_heights_m=lifts[missing],
-                                     occupancy=self._occupancy)
+            answer = self._reach.query(poses[missing], self._discs.centres,
+                                       self._discs.normals, lift_heights_m=lifts[missing],
+                                       occupancy=self._occupancy)
             fresh = {keys[i]: tuple(getattr(answer, name)[k] for name in _ROWS)
                      for k, i in enumerate(missing)}
             self._keep(self._nominal, fresh.keys(), fresh.values())
@@ -158,7 +158,7 @@ class _MapAnswers:
         missing = self._missing(self._robust, keys)
         fresh = {}
         if len(missing):
-            answer = robust_reachable(self._robot, self._map, self._discs, poses[missing],
+            answer = robust_reachable(self._reach, self._discs, poses[missing],
                                       lifts[missing], nominal[missing], self._options,
                                       self._occupancy, self._cancelled)
             fresh = dict(zip((keys[i] for i in missing), answer))
@@ -167,7 +167,7 @@ class _MapAnswers:
         return np.array(found, dtype=bool).reshape(len(keys), len(self._discs))
 
 
-def refine(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarray,
+def refine(arm_reach, discs, poses: np.ndarray, lifts_m: np.ndarray,
            fixture, keep_out, problem: PlacementProblem, options: RefinementOptions,
            occupancy=None, fine_tune: bool = True,
            robust: RobustOptions | None = None, cancelled=None) -> RefinedSet:
@@ -182,7 +182,8 @@ def refine(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarra
     poses = np.array(poses, dtype=float)
     lifts = np.array(lifts_m, dtype=float)
     names = _ROWS
-    answers = _MapAnswers(robot, reachability_map, discs, occupancy, robust, cancelled)
+    robot = arm_reach.robot
+    answers = _MapAnswers(arm_reach, discs, occupancy, robust, cancelled)
     rows = answers.nominal(poses, lifts)
     rows['searched'] = rows['reachable'] if robust is None else \
         answers.robust(poses, lifts, rows['reachable'])
@@ -244,7 +245,7 @@ def refine(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarra
                       robust_reachable=None if robust is None else rows['searched'])
 
 
-def refine_chosen(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarray,
+def refine_chosen(arm_reach, discs, poses: np.ndarray, lifts_m: np.ndarray,
                   fixture, keep_out, problem: PlacementProblem, options: RefinementOptions,
                   robust: RobustOptions, robust_objective: bool, occupancy=None,
                   fine_tune: bool = True, cancelled=None) -> RefinedSet:
@@ -259,16 +260,16 @@ def refine_chosen(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np
     :param robust: the placement error of the robust rows.
     :param cancelled: returns True to stop (checked between blocks of work).
     """
-    refined = refine(robot, reachability_map, discs, poses, lifts_m, fixture, keep_out,
-                     problem, options, occupancy=occupancy, fine_tune=fine_tune,
+    refined = refine(arm_reach, discs, poses, lifts_m, fixture, keep_out, problem, options,
+                     occupancy=occupancy, fine_tune=fine_tune,
                      robust=robust if robust_objective else None, cancelled=cancelled)
     if refined.robust_reachable is None:
         refined.robust_reachable = robust_reachable(
-            robot, reachability_map, discs, refined.poses, refined.lifts_m, refined.reachable,
-            robust, occupancy, cancelled)
+            arm_reach, discs, refined.poses, refined.lifts_m, refined.reachable, robust,
+            occupancy, cancelled)
     if occupancy is not None:
-        unchecked = reachability_map.query(robot, refined.poses, discs.centres, discs.normals,
-                                           lift_heights_m=refined.lifts_m)
+        unchecked = arm_reach.query(refined.poses, discs.centres, discs.normals,
+                                    lift_heights_m=refined.lifts_m)
         lost = discs.areas[unchecked.reachable.any(axis=0)].sum() - \
             discs.areas[refined.reachable.any(axis=0)].sum()
         refined.environment_lost_coverage = float(lost / discs.areas.sum())

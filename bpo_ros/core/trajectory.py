@@ -162,7 +162,7 @@ class Sweep:
     trajectory: ArmTrajectory
 
 
-def plan_sweep(robot, reachability_map, centres, normals, radius_m: float, base_pose,
+def plan_sweep(arm_reach, centres, normals, radius_m: float, base_pose,
                lift_m: float, disc_indices, path_options: CoveragePathOptions,
                options: TrajectoryOptions, start_q=None, seed_poses=(),
                cancelled=None) -> Sweep | None:
@@ -188,19 +188,20 @@ def plan_sweep(robot, reachability_map, centres, normals, radius_m: float, base_
     :raises PlanningCancelled: ``cancelled()`` said so.
     :returns: None when the map reaches none of the discs or IK none of the waypoints.
     """
+    robot = arm_reach.robot
     discs = np.asarray(disc_indices, dtype=np.int64)
     if not len(discs):
         return None
     pose = np.asarray(base_pose, dtype=float)
 
     def map_seeds(at_pose) -> dict:
-        answer = reachability_map.query(robot, np.asarray(at_pose, float)[None],
-                                        centres[discs], normals[discs], lift_m)
+        answer = arm_reach.query(np.asarray(at_pose, float)[None], centres[discs],
+                                 normals[discs], lift_m)
         reachable = answer.reachable[0]
         if not reachable.any():
             return {}
-        seeds = reachability_map.joint_configurations(answer.config_index[0, reachable],
-                                                      answer.first_joint_rad[0, reachable])
+        seeds = arm_reach.joint_configurations(answer.config_index[0, reachable],
+                                               answer.first_joint_rad[0, reachable])
         return dict(zip(discs[reachable].tolist(), seeds))
 
     seed_of = map_seeds(pose)

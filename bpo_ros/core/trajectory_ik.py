@@ -13,10 +13,10 @@ line along the normal above a contact waypoint (the descent and the retract).
 from dataclasses import dataclass
 import math
 
+from bpo_ros.core.arm_reach import world_T_base
 from bpo_ros.core.coverage_path import CoveragePath
 from bpo_ros.core.errors import check_cancelled, InputError
 from bpo_ros.core.inverse_kinematics import DiscIk, IkOptions
-from bpo_ros.core.reachability import world_T_base
 from bpo_ros.core.trajectory_types import TrajectoryOptions
 import numpy as np
 

@@ -7,12 +7,12 @@ that placement's pose and lift. The plan reports both shares (map, IK) and the d
 could not confirm.
 """
 
+from bpo_ros.core.arm_reach import world_T_base
 from bpo_ros.core.inverse_kinematics import DiscIk, IkOptions
-from bpo_ros.core.reachability import world_T_base
 import numpy as np
 
 
-def verify_assignment(robot, reachability_map, discs, poses: np.ndarray, lifts_m: np.ndarray,
+def verify_assignment(arm_reach, discs, poses: np.ndarray, lifts_m: np.ndarray,
                       assigned: list[np.ndarray], config_index: np.ndarray,
                       first_joint_rad: np.ndarray, approach_cone_deg: float):
     """
@@ -23,14 +23,15 @@ def verify_assignment(robot, reachability_map, discs, poses: np.ndarray, lifts_m
     :returns: (M,) bool verified, and per placement the (n_k, 6) joint solutions (NaN rows
         where IK failed), in the order of ``assigned``.
     """
+    robot = arm_reach.robot
     verified = np.zeros(len(discs), dtype=bool)
     solutions = []
     options = IkOptions(approach_cone_deg=approach_cone_deg)
     for slot, disc_indices in enumerate(assigned):
         solver = DiscIk(robot, float(lifts_m[slot]), options)
         base_T_world = np.linalg.inv(world_T_base(poses[slot])[0])
-        seeds = reachability_map.joint_configurations(config_index[slot, disc_indices],
-                                                      first_joint_rad[slot, disc_indices])
+        seeds = arm_reach.joint_configurations(config_index[slot, disc_indices],
+                                               first_joint_rad[slot, disc_indices])
         joint_solutions = np.full((len(disc_indices), len(robot.arm_joints)), np.nan)
         for row, disc in enumerate(disc_indices):
             target = base_T_world[:3, :3] @ discs.centres[disc] + base_T_world[:3, 3]

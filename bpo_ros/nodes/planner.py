@@ -40,7 +40,7 @@ from bpo_ros.core.errors import ReachabilityMapError, RobotDescriptionError
 from bpo_ros.core.parameters import cache_root
 from bpo_ros.core.pipeline import plan
 from bpo_ros.core.placements import validate_keep_out
-from bpo_ros.core.reachability import ReachabilityMap
+from bpo_ros.core.reachability import ArmReach, ReachabilityMap
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 from bpo_ros.core.surface import check_cloud, load_cloud
 from bpo_ros.nodes.conversions import placements_to_pose_array, plan_to_message
@@ -199,7 +199,7 @@ class PlannerNode(Node):
         options = request_options(request, values)
         keep_out = validate_keep_out(polygons_to_arrays(request.keep_out))
         points = self._request_cloud(request)
-        return plan(points, self._robot, self._map, options, seed=int(request.seed),
+        return plan(points, ArmReach(self._robot, self._map), options, seed=int(request.seed),
                     keep_out=keep_out, progress=progress, cancelled=cancelled)
 
     def _answer(self, request, response, progress=None, cancelled=None) -> bool:

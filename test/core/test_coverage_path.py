@@ -292,7 +292,7 @@ def test_pass_spacing_is_the_tool_width_less_the_overlap():
                       0.075)
 
 
-def test_the_planner_times_its_plan_with_the_coverage_path(reference_robot, coarse_map):
+def test_the_planner_times_its_plan_with_the_coverage_path(reference_robot, coarse_reach):
     rng = np.random.default_rng(0)
     xs, ys = np.meshgrid(np.arange(-0.4, 0.4, 0.01), np.arange(-0.25, 0.25, 0.01))
     cloud = np.column_stack([xs.ravel(), ys.ravel(), 0.75 + rng.normal(0, 0.002, xs.size)])
@@ -304,7 +304,7 @@ def test_the_planner_times_its_plan_with_the_coverage_path(reference_robot, coar
     options = planner_options(values)
     assert options.coverage_path == CoveragePathOptions(tool_width_m=0.1,
                                                         acceleration_mps2=0.8)
-    result = plan(cloud, reference_robot, coarse_map, options, seed=2)
+    result = plan(cloud, coarse_reach, options, seed=2)
     discs = result.discs
     for placement in result.plan.placements:
         path = plan_coverage_path(discs.centres, discs.normals, RADIUS_M,
@@ -321,7 +321,7 @@ def test_the_planner_times_its_plan_with_the_coverage_path(reference_robot, coar
 
 
 def test_the_planner_times_its_plan_by_the_trajectories_the_execution_sends(
-        reference_robot, coarse_map):
+        reference_robot, coarse_reach):
     from bpo_ros.core.trajectory import plan_sweep, TrajectoryOptions
     rng = np.random.default_rng(0)
     xs, ys = np.meshgrid(np.arange(-0.4, 0.4, 0.01), np.arange(-0.25, 0.25, 0.01))
@@ -332,11 +332,11 @@ def test_the_planner_times_its_plan_by_the_trajectories_the_execution_sends(
               'planning.max_placements': 2}
     options = planner_options(values)
     assert options.time_with_trajectories
-    result = plan(cloud, reference_robot, coarse_map, options, seed=2)
+    result = plan(cloud, coarse_reach, options, seed=2)
     discs = result.discs
     assert 'sweep_timing' in result.timings
     for placement in result.plan.placements:
-        sweep = plan_sweep(reference_robot, coarse_map, discs.centres, discs.normals, RADIUS_M,
+        sweep = plan_sweep(coarse_reach, discs.centres, discs.normals, RADIUS_M,
                            placement.pose, placement.lift_m, placement.disc_indices,
                            options.coverage_path, TrajectoryOptions(
                                cartesian_speed_mps=reference_robot.arm_cartesian_speed_mps))

@@ -42,8 +42,8 @@ QUICK = PlannerOptions(optimization=NsgaOptions(population_size=16, generations=
 
 
 @pytest.fixture(scope='module')
-def table_plan(reference_robot, coarse_map):
-    result = plan(small_table(), reference_robot, coarse_map, QUICK, seed=1)
+def table_plan(reference_robot, coarse_reach):
+    result = plan(small_table(), coarse_reach, QUICK, seed=1)
     return executable_plan(result, reference_robot.description_hash, QUICK)
 
 
@@ -251,13 +251,13 @@ def test_a_plan_executes_and_every_covered_disc_is_cleaned(table_plan, reference
     assert {args[0] for args in feedback} == {0, 1}
 
 
-def test_lost_discs_move_to_a_later_placement(table_plan, reference_robot, coarse_map):
+def test_lost_discs_move_to_a_later_placement(table_plan, reference_robot, coarse_reach):
     second = table_plan.placements[1]
-    reachable, _ = reachable_discs(reference_robot, coarse_map, table_plan, second.pose,
+    reachable, _ = reachable_discs(coarse_reach, table_plan, second.pose,
                                    second.lift_m, np.arange(len(table_plan.centres)))
     lost = np.array(table_plan.placements[0].disc_indices)
     carried = {0: np.zeros(0, np.int64), 1: np.zeros(0, np.int64)}
-    rest = repartition(reference_robot, coarse_map, table_plan, 0, lost, carried)
+    rest = repartition(coarse_reach, table_plan, 0, lost, carried)
     assert set(carried[1]) == set(lost[reachable[lost]])
     assert set(rest) == set(lost[~reachable[lost]])
 

@@ -33,8 +33,8 @@ QUICK = PlannerOptions(optimization=NsgaOptions(population_size=16, generations=
 
 
 @pytest.fixture(scope='module')
-def table_plan(reference_robot, coarse_map):
-    return plan(small_table(), reference_robot, coarse_map, QUICK, seed=3)
+def table_plan(reference_robot, coarse_reach):
+    return plan(small_table(), coarse_reach, QUICK, seed=3)
 
 
 def test_plan_partitions_the_covered_discs(table_plan):
@@ -75,35 +75,35 @@ def test_placements_stay_clear_of_the_table(table_plan, reference_robot):
     assert np.all(collision_free(poses, reference_robot.footprint, fixture, []))
 
 
-def test_same_seed_same_plan(reference_robot, coarse_map, table_plan):
-    again = plan(small_table(), reference_robot, coarse_map, QUICK, seed=3)
+def test_same_seed_same_plan(reference_robot, coarse_reach, table_plan):
+    again = plan(small_table(), coarse_reach, QUICK, seed=3)
     assert np.allclose([p.pose for p in again.plan.placements],
                        [p.pose for p in table_plan.plan.placements])
     assert again.plan.coverage == table_plan.plan.coverage
 
 
-def test_keep_out_polygons_are_respected(reference_robot, coarse_map):
+def test_keep_out_polygons_are_respected(reference_robot, coarse_reach):
     keep_out = [np.array([[-2.0, -2.0], [2.0, -2.0], [2.0, -0.3], [-2.0, -0.3]])]
-    result = plan(small_table(), reference_robot, coarse_map, QUICK, seed=1, keep_out=keep_out)
+    result = plan(small_table(), coarse_reach, QUICK, seed=1, keep_out=keep_out)
     outlines = transform_polygon(reference_robot.footprint,
                                  np.array([p.pose for p in result.plan.placements]))
     assert not polygons_overlap(outlines, keep_out[0]).any()
 
 
-def test_fine_tuning_does_not_lower_coverage(reference_robot, coarse_map):
+def test_fine_tuning_does_not_lower_coverage(reference_robot, coarse_reach):
     # The coverage fine-tuning raises is the objective's: robust by default.
-    rough = plan(small_table(), reference_robot, coarse_map,
+    rough = plan(small_table(), coarse_reach,
                  PlannerOptions(**{**QUICK.__dict__, 'fine_tune': False}), seed=5)
-    tuned = plan(small_table(), reference_robot, coarse_map, QUICK, seed=5)
+    tuned = plan(small_table(), coarse_reach, QUICK, seed=5)
     assert tuned.plan.robust_coverage >= rough.plan.robust_coverage - 1e-9
     assert tuned.plan.coverage >= tuned.plan.robust_coverage - 1e-9
 
 
-def test_infeasible_requests_are_named(reference_robot, coarse_map):
+def test_infeasible_requests_are_named(reference_robot, coarse_reach):
     few = PlannerOptions(**{**QUICK.__dict__, 'placements': PlacementOptions(
         step_x_m=0.5, step_y_m=0.5, step_yaw_deg=180, region=((-0.9, -0.9), (-0.8, -0.8)))})
     with pytest.raises(Exception) as error:
-        plan(small_table(), reference_robot, coarse_map,
+        plan(small_table(), coarse_reach,
              PlannerOptions(**{**few.__dict__, 'min_placements': 3}), seed=0)
     assert isinstance(error.value, (InfeasibleRequestError,)) or 'favoured' in str(error.value)
     with pytest.raises(ConfigurationError, match='min_placements = 3 > max_placements = 2'):
@@ -144,7 +144,7 @@ def test_bad_parameters_are_named(name, value, message):
 
 
 def test_an_obstacle_over_part_of_the_table_takes_exactly_the_discs_beneath(
-        reference_robot, coarse_map):
+        reference_robot, coarse_reach):
     # A slab 0.2..0.32 m over the table's end x > 0.2 m (a shelf): within the 20 deg cone
     # the arm's last checked joint is 0.24..0.29 m above a disc (the unchecked tool
     # segment's length), so it cannot reach a disc well under the slab by any way;
@@ -156,8 +156,8 @@ def test_an_obstacle_over_part_of_the_table_takes_exactly_the_discs_beneath(
     surface = SurfaceOptions(region_of_interest=((-1.0, -1.0, 0.7), (1.0, 1.0, 0.8)))
     options = replace(QUICK, surface=surface, time_with_trajectories=False)
     cloud = np.vstack([small_table(), slab])
-    checked = plan(cloud, reference_robot, coarse_map, options, seed=2)
-    unchecked = plan(cloud, reference_robot, coarse_map,
+    checked = plan(cloud, coarse_reach, options, seed=2)
+    unchecked = plan(cloud, coarse_reach,
                      replace(options, environment_collision=False), seed=2)
     discs = checked.discs
     beneath = (discs.centres[:, 0] > 0.2 + 0.15) & (np.abs(discs.centres[:, 1]) < 0.3)
@@ -175,8 +175,8 @@ def test_an_obstacle_over_part_of_the_table_takes_exactly_the_discs_beneath(
 
 
 @pytest.mark.parametrize('objective', ['nominal', 'robust'])
-def test_the_search_matrix_has_the_environment_check(reference_robot, coarse_map, objective,
-                                                     tmp_path):
+def test_the_search_matrix_has_the_environment_check(reference_robot, coarse_map, coarse_reach,
+                                                     objective, tmp_path):
     # The slab over the table's end: the matrix NSGA-II searched (what --export-problem
     # writes) is the map's answer for the favoured poses with the fixture's voxels (and,
     # robust, from every perturbed pose too), and so never claims a disc the chosen plan's
@@ -190,14 +190,14 @@ def test_the_search_matrix_has_the_environment_check(reference_robot, coarse_map
     surface = SurfaceOptions(region_of_interest=((-1.0, -1.0, 0.7), (1.0, 1.0, 0.8)))
     options = replace(QUICK, surface=surface, time_with_trajectories=False, fine_tune=False,
                       objective=objective)
-    result = plan(cloud, reference_robot, coarse_map, options, seed=2)
+    result = plan(cloud, coarse_reach, options, seed=2)
     problem, discs = result.problem, result.discs
     assert np.array_equal(problem.poses, result.favoured_poses)
     occupancy = Occupancy(fixture_points(cloud, surface))
     lift = result.stats['search_lift_m']
-    nominal = coarse_map.query(reference_robot, problem.poses, discs.centres, discs.normals,
-                               lift, occupancy=occupancy).reachable
-    robust = robust_by_hand(reference_robot, coarse_map, problem.poses, lift, discs, nominal,
+    nominal = coarse_reach.query(problem.poses, discs.centres, discs.normals,
+                                 lift, occupancy=occupancy).reachable
+    robust = robust_by_hand(coarse_reach, problem.poses, lift, discs, nominal,
                             options.robust, occupancy)
     assert robust.sum() < nominal.sum()
     assert np.array_equal(problem.reachable, robust if objective == 'robust' else nominal)
@@ -216,7 +216,7 @@ def test_the_search_matrix_has_the_environment_check(reference_robot, coarse_map
     assert result.plan.robust_coverage <= result.plan.coverage + 1e-9
 
 
-def test_a_disc_a_2_cm_error_loses_is_not_robustly_covered(reference_robot, coarse_map):
+def test_a_disc_a_2_cm_error_loses_is_not_robustly_covered(reference_robot, coarse_reach):
     # A narrow counter running away from the robot, which may stand at one spot only: from
     # there the map reaches its nearer discs; a few of the farthest it reaches are lost
     # when the base is 2 cm off (found by plain queries of the perturbed poses; the
@@ -232,18 +232,18 @@ def test_a_disc_a_2_cm_error_loses_is_not_robustly_covered(reference_robot, coar
     options = replace(QUICK, placements=only_the_spot, min_placements=1, max_placements=1,
                       fine_tune=False, time_with_trajectories=False, search_lift_m=0.3,
                       environment_collision=False, robust=error)
-    nominal_plan = plan(cloud, reference_robot, coarse_map, replace(options, objective='nominal'))
-    robust_plan = plan(cloud, reference_robot, coarse_map, options)
+    nominal_plan = plan(cloud, coarse_reach, replace(options, objective='nominal'))
+    robust_plan = plan(cloud, coarse_reach, options)
     discs = robust_plan.discs
-    nominal = coarse_map.query(reference_robot, spot, discs.centres, discs.normals, 0.3,
-                               occupancy=None).reachable
-    lost = nominal & ~robust_by_hand(reference_robot, coarse_map, spot, 0.3, discs, nominal,
+    nominal = coarse_reach.query(spot, discs.centres, discs.normals, 0.3,
+                                 occupancy=None).reachable
+    lost = nominal & ~robust_by_hand(coarse_reach, spot, 0.3, discs, nominal,
                                      error, None)
     assert lost.sum() >= 2
     # The function: drops exactly those; no error at all: the nominal answer.
-    robust = robust_reachable(reference_robot, coarse_map, discs, spot, 0.3, nominal, error)
+    robust = robust_reachable(coarse_reach, discs, spot, 0.3, nominal, error)
     assert np.array_equal(robust, nominal & ~lost)
-    assert np.array_equal(robust_reachable(reference_robot, coarse_map, discs, spot, 0.3,
+    assert np.array_equal(robust_reachable(coarse_reach, discs, spot, 0.3,
                                            nominal, RobustOptions(0.0, 0.0)), nominal)
     # The plans: both stand at the spot facing the counter; the searched matrices differ
     # by the lost discs; the robust plan still cleans them (its nominal coverage) but does

@@ -345,9 +345,9 @@ QUICK = PlannerOptions(optimization=NsgaOptions(population_size=8, generations=3
 
 
 def test_whole_plan_runs_the_stages_in_order_and_hands_on_their_results(
-        reference_robot, coarse_map, small_table):
+        reference_robot, coarse_reach, small_table):
     stages = []
-    result = plan(small_table, reference_robot, coarse_map, QUICK, seed=2,
+    result = plan(small_table, coarse_reach, QUICK, seed=2,
                   progress=lambda stage, info: stages.append(stage))
     order = [s for i, s in enumerate(stages) if i == 0 or stages[i - 1] != s]
     assert order == ['surface_discs', 'favoured_placements', 'optimization', 'tours',
@@ -368,7 +368,7 @@ def test_whole_plan_runs_the_stages_in_order_and_hands_on_their_results(
 
 
 def test_whole_plan_cancel_stops_before_the_next_stage(
-        reference_robot, coarse_map, small_table):
+        reference_robot, coarse_reach, small_table):
     stages = []
 
     def cancelled():
@@ -377,6 +377,6 @@ def test_whole_plan_cancel_stops_before_the_next_stage(
     # latest before optimization starts.
     with pytest.raises(PlanningCancelled,
                        match='during the reachability query|before stage optimization'):
-        plan(small_table, reference_robot, coarse_map, QUICK, seed=2,
+        plan(small_table, coarse_reach, QUICK, seed=2,
              progress=lambda stage, info: stages.append(stage), cancelled=cancelled)
     assert stages == ['surface_discs', 'favoured_placements']

@@ -63,11 +63,11 @@ def counter_cloud():
     return np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, 0.85)])
 
 
-def test_favoured_placements_reach_and_stay_clear(reference_robot, coarse_map):
+def test_favoured_placements_reach_and_stay_clear(reference_robot, coarse_reach):
     cloud = counter_cloud()
     discs = fit_slds(cloud)
     favoured, answer = favoured_placements(
-        reference_robot, coarse_map, discs, cloud, PlacementOptions(region=((-1, -1.2), (1, 0))),
+        coarse_reach, discs, cloud, PlacementOptions(region=((-1, -1.2), (1, 0))),
         lift_m=0.3)
     stats = favoured.stats
     assert stats['candidates'] > stats['collision_free'] >= stats['near'] >= stats['favoured']
@@ -78,10 +78,10 @@ def test_favoured_placements_reach_and_stay_clear(reference_robot, coarse_map):
     assert np.all(collision_free(favoured.poses, reference_robot.footprint, fixture, []))
 
 
-def test_a_fixture_out_of_reach_has_no_favoured_placement(reference_robot, coarse_map):
+def test_a_fixture_out_of_reach_has_no_favoured_placement(reference_robot, coarse_reach):
     cloud = counter_cloud()
     with pytest.raises(NoFavouredPlacementError, match='no favoured base placement'):
-        favoured_placements(reference_robot, coarse_map, fit_slds(cloud), cloud,
+        favoured_placements(coarse_reach, fit_slds(cloud), cloud,
                             PlacementOptions(region=((5, 5), (6, 6))), lift_m=0.3)
 
 

@@ -15,17 +15,17 @@ QUICK = PlannerOptions(optimization=NsgaOptions(population_size=8, generations=3
                        min_placements=1, max_placements=2)
 
 
-def test_the_blocks_answer_as_the_one_query(reference_robot, coarse_map, small_table,
+def test_the_blocks_answer_as_the_one_query(reference_robot, coarse_reach, small_table,
                                             monkeypatch):
     discs = fit_slds(np.asarray(small_table))
     poses = candidate_placements(((-1.4, -1.2), (1.4, 1.2)), PlacementOptions(
         step_x_m=0.2, step_y_m=0.2))
     lifts = np.linspace(0.0, 0.4, len(poses))
-    whole = coarse_map.query(reference_robot, poses, discs.centres, discs.normals,
-                             lift_heights_m=lifts)
+    whole = coarse_reach.query(poses, discs.centres, discs.normals,
+                               lift_heights_m=lifts)
     assert whole.reachable.any()
     monkeypatch.setattr(placements, 'QUERY_BLOCK', 7)     # many blocks, a partial last one
-    blocks = query_in_blocks(reference_robot, coarse_map, poses, discs, lifts, None,
+    blocks = query_in_blocks(coarse_reach, poses, discs, lifts, None,
                              cancelled=lambda: False)
     for name in ('reachable', 'manipulability', 'config_index', 'first_joint_rad',
                  'approach_angle_deg'):
@@ -34,7 +34,7 @@ def test_the_blocks_answer_as_the_one_query(reference_robot, coarse_map, small_t
 
 @pytest.mark.parametrize('stage', ['surface_discs', 'favoured_placements', 'fine_tuning',
                                    'sweep_timing'])
-def test_a_cancel_during_a_long_stage_stops_it_there(reference_robot, coarse_map,
+def test_a_cancel_during_a_long_stage_stops_it_there(reference_robot, coarse_reach,
                                                      small_table, stage):
     announced = []
 
@@ -42,7 +42,7 @@ def test_a_cancel_during_a_long_stage_stops_it_there(reference_robot, coarse_map
         return stage in announced
 
     with pytest.raises(PlanningCancelled) as raised:
-        plan(np.asarray(small_table), reference_robot, coarse_map, QUICK, seed=1,
+        plan(np.asarray(small_table), coarse_reach, QUICK, seed=1,
              progress=lambda name, info: announced.append(name), cancelled=cancelled)
     # "before stage <next>" would mean the stage ran to its end despite the cancel.
     assert 'during' in str(raised.value), str(raised.value)

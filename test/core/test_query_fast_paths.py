@@ -2,7 +2,7 @@
 
 import math
 
-from bpo_ros.core import placement_query, reachability
+from bpo_ros.core import arm_reach, placement_query
 from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.kinematics import forward_kinematics
 from bpo_ros.core.placement_query import robust_reachable, RobustOptions
@@ -28,27 +28,27 @@ def case(reference_robot, coarse_map, small_table):
     return discs, poses, lifts, slab
 
 
-def by_pair(robot, reachability_map, poses, lifts, discs, occupancy):
+def by_pair(reach, poses, lifts, discs, occupancy):
     """One query per (pose, disc) pair: no batching, no table, no merged checks."""
     answer = {name: np.zeros((len(poses), len(discs))) for name in ANSWERS}
     for i, (pose, lift) in enumerate(zip(poses, lifts)):
         for j in range(len(discs)):
-            one = reachability_map.query(robot, pose[None], discs.centres[j:j + 1],
-                                         discs.normals[j:j + 1], lift, occupancy=occupancy)
+            one = reach.query(pose[None], discs.centres[j:j + 1],
+                              discs.normals[j:j + 1], lift, occupancy=occupancy)
             for name in ANSWERS:
                 answer[name][i, j] = getattr(one, name)[0, 0]
     return answer
 
 
 @pytest.mark.parametrize('environment', [False, True])
-def test_a_batched_query_answers_each_pair_as_alone(reference_robot, coarse_map, case,
+def test_a_batched_query_answers_each_pair_as_alone(reference_robot, coarse_reach, case,
                                                     environment):
     discs, poses, lifts, slab = case
     occupancy = slab if environment else None
     rows = np.arange(0, len(poses), 9)[:12]
-    batch = coarse_map.query(reference_robot, poses[rows], discs.centres, discs.normals,
-                             lifts[rows], occupancy=occupancy)
-    alone = by_pair(reference_robot, coarse_map, poses[rows], lifts[rows], discs, occupancy)
+    batch = coarse_reach.query(poses[rows], discs.centres, discs.normals,
+                               lifts[rows], occupancy=occupancy)
+    alone = by_pair(coarse_reach, poses[rows], lifts[rows], discs, occupancy)
     assert batch.reachable.sum() > 50
     for name in ANSWERS:
         assert np.array_equal(getattr(batch, name), alone[name]), name
@@ -57,53 +57,53 @@ def test_a_batched_query_answers_each_pair_as_alone(reference_robot, coarse_map,
 @pytest.mark.parametrize('at_once, sort_below', [(0, 0), (0, 10 ** 9), (10 ** 9, 0),
                                                  (10 ** 9, 10 ** 9)])
 def test_merged_checks_and_sorted_configurations_change_no_answer(
-        reference_robot, coarse_map, case, monkeypatch, at_once, sort_below):
+        reference_robot, coarse_reach, case, monkeypatch, at_once, sort_below):
     # Rank by rank or all ranks in one call; distinct configurations by sort or by table.
     discs, poses, lifts, slab = case
-    expected = coarse_map.query(reference_robot, poses, discs.centres, discs.normals, lifts,
+    expected = coarse_reach.query(poses, discs.centres, discs.normals, lifts,
+                                  occupancy=slab)
+    monkeypatch.setattr(arm_reach, '_CHECKS_AT_ONCE', at_once)
+    monkeypatch.setattr(arm_reach, '_SORT_BELOW', sort_below)
+    answer = coarse_reach.query(poses, discs.centres, discs.normals, lifts,
                                 occupancy=slab)
-    monkeypatch.setattr(reachability, '_CHECKS_AT_ONCE', at_once)
-    monkeypatch.setattr(reachability, '_SORT_BELOW', sort_below)
-    answer = coarse_map.query(reference_robot, poses, discs.centres, discs.normals, lifts,
-                              occupancy=slab)
     for name in ANSWERS:
         assert np.array_equal(getattr(answer, name), getattr(expected, name)), name
 
 
-def test_world_skeletons_are_the_chains_at_the_pose(reference_robot, coarse_map, case,
-                                                    monkeypatch):
+def test_world_skeletons_are_the_chains_at_the_pose(reference_robot, coarse_map, coarse_reach,
+                                                    case, monkeypatch):
     # Against forward kinematics of each pair's own joint values, placed by the mount.
     discs, poses, lifts, _ = case
-    answer = coarse_map.query(reference_robot, poses, discs.centres, discs.normals, lifts)
+    answer = coarse_reach.query(poses, discs.centres, discs.normals, lifts)
     base, disc = np.nonzero(answer.reachable)
     config, q1 = answer.config_index[base, disc], answer.first_joint_rad[base, disc]
     world_T_mount = world_T_base(poses[base]) @ reference_robot.base_T_mount(lifts[base])
-    chain = coarse_map._chain(reference_robot)
+    chain = coarse_reach.chain
     local = forward_kinematics(chain, coarse_map.joint_configurations(config, q1)).skeleton
     expected = np.einsum('pij,pkj->pki', world_T_mount[:, :3, :3], local) + \
         world_T_mount[:, None, :3, 3]
     for sort_below in (0, 10 ** 9):
-        monkeypatch.setattr(reachability, '_SORT_BELOW', sort_below)
-        got = coarse_map.world_skeletons(reference_robot, config, q1, world_T_mount)
+        monkeypatch.setattr(arm_reach, '_SORT_BELOW', sort_below)
+        got = coarse_reach.world_skeletons(config, q1, world_T_mount)
         assert np.allclose(got, expected, atol=2e-6)
 
 
-def test_asked_pairs_are_answered_as_in_the_whole_query(reference_robot, coarse_map, case):
+def test_asked_pairs_are_answered_as_in_the_whole_query(reference_robot, coarse_reach, case):
     discs, poses, lifts, slab = case
-    whole = coarse_map.query(reference_robot, poses, discs.centres, discs.normals, lifts,
-                             occupancy=slab)
+    whole = coarse_reach.query(poses, discs.centres, discs.normals, lifts,
+                               occupancy=slab)
     asked = np.random.default_rng(3).random(whole.reachable.shape) < 0.5
-    part = coarse_map.query(reference_robot, poses, discs.centres, discs.normals, lifts,
-                            occupancy=slab, asked=asked)
+    part = coarse_reach.query(poses, discs.centres, discs.normals, lifts,
+                              occupancy=slab, asked=asked)
     assert np.array_equal(part.reachable, whole.reachable & asked)
     for name in ANSWERS[1:]:
         assert np.array_equal(getattr(part, name)[asked], getattr(whole, name)[asked]), name
-    with pytest.raises(reachability.InputError, match='asked has shape'):
-        coarse_map.query(reference_robot, poses, discs.centres, discs.normals, lifts,
-                         asked=asked[1:])
+    with pytest.raises(arm_reach.InputError, match='asked has shape'):
+        coarse_reach.query(poses, discs.centres, discs.normals, lifts,
+                           asked=asked[1:])
 
 
-def robust_by_hand(robot, reachability_map, poses, lifts, discs, nominal, options, occupancy):
+def robust_by_hand(reach, poses, lifts, discs, nominal, options, occupancy):
     """AND the nominal answer with each perturbed pose's whole query (poses moved by hand)."""
     answer = nominal.copy()
     for k in range(options.perturbed_poses):
@@ -115,36 +115,36 @@ def robust_by_hand(robot, reachability_map, poses, lifts, discs, nominal, option
             poses[:, 0] + np.cos(poses[:, 2]) * dx - np.sin(poses[:, 2]) * dy,
             poses[:, 1] + np.sin(poses[:, 2]) * dx + np.cos(poses[:, 2]) * dy,
             poses[:, 2] + turn])
-        answer &= reachability_map.query(robot, moved, discs.centres, discs.normals, lifts,
-                                         occupancy=occupancy).reachable
+        answer &= reach.query(moved, discs.centres, discs.normals, lifts,
+                              occupancy=occupancy).reachable
     return answer
 
 
 @pytest.mark.parametrize('block, one_by_one_above', [(3, 0), (3, 10 ** 9), (128, 0),
                                                      (128, 10 ** 9)])
 def test_the_robust_check_is_the_whole_queries_of_the_perturbed_poses(
-        reference_robot, coarse_map, case, monkeypatch, block, one_by_one_above):
+        reference_robot, coarse_reach, case, monkeypatch, block, one_by_one_above):
     discs, poses, lifts, slab = case
     options = RobustOptions(position_error_m=0.05, yaw_error_deg=5.0, perturbed_poses=4)
-    nominal = coarse_map.query(reference_robot, poses, discs.centres, discs.normals, lifts,
-                               occupancy=slab).reachable
-    expected = robust_by_hand(reference_robot, coarse_map, poses, lifts, discs, nominal,
+    nominal = coarse_reach.query(poses, discs.centres, discs.normals, lifts,
+                                 occupancy=slab).reachable
+    expected = robust_by_hand(coarse_reach, poses, lifts, discs, nominal,
                               options, slab)
     assert 0 < expected.sum() < nominal.sum()      # the error loses some pairs, not all
     monkeypatch.setattr(placement_query, '_ROBUST_BLOCK', block)
     monkeypatch.setattr(placement_query, '_ONE_BY_ONE_ABOVE', one_by_one_above)
-    got = robust_reachable(reference_robot, coarse_map, discs, poses, lifts, nominal, options,
+    got = robust_reachable(coarse_reach, discs, poses, lifts, nominal, options,
                            slab)
     assert np.array_equal(got, expected)
 
 
-def test_the_busiest_lift_counts_each_level_as_its_own_query(reference_robot, coarse_map,
+def test_the_busiest_lift_counts_each_level_as_its_own_query(reference_robot, coarse_reach,
                                                              case):
     discs, poses, _, slab = case
     levels = np.linspace(*reference_robot.lift_limits_m, 6)
     sample = poses[np.linspace(0, len(poses) - 1, min(150, len(poses))).astype(int)]
-    counts = [coarse_map.query(reference_robot, sample, discs.centres, discs.normals, level,
-                               occupancy=slab).reachable.sum() for level in levels]
+    counts = [coarse_reach.query(sample, discs.centres, discs.normals, level,
+                                 occupancy=slab).reachable.sum() for level in levels]
     assert len(set(counts)) > 1
-    assert placement_query.busiest_lift(reference_robot, coarse_map, discs, poses, slab) == \
+    assert placement_query.busiest_lift(coarse_reach, discs, poses, slab) == \
         levels[int(np.argmax(counts))]

@@ -4,6 +4,7 @@ import json
 import math
 import threading
 
+from bpo_ros.core.arm_reach import ArmReach
 from bpo_ros.core.collision_split import split_collisions
 from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.errors import ConfigurationError, InputError, ReachabilityMapError
@@ -83,7 +84,7 @@ def test_planar_arm_matches_its_closed_form(planar_robot, planar_map):
     clear = (np.abs(distance - 0.5) > 0.03) & (np.abs(distance - 0.1) > 0.03) & \
         (np.abs(best_cosine) > 0.2)
     world = points + mount[:3, 3]
-    result = planar_map.query(planar_robot, np.zeros((1, 3)), world, -directions)
+    result = ArmReach(planar_robot, planar_map).query(np.zeros((1, 3)), world, -directions)
     got = result.reachable[0]
     assert expected[clear].sum() > 300 and (~expected[clear]).sum() > 300
     agreement = np.mean(got[clear] == expected[clear])
@@ -141,7 +142,7 @@ def test_query_agrees_with_a_brute_force_scan(reference_robot, small_map):
     centres = mount + rng.uniform([-0.8, -0.8, 0.15], [0.8, 0.8, 0.8], (150, 3))
     normals = rng.normal(size=(150, 3))
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    result = small_map.query(reference_robot, base[None], centres, normals, lift)
+    result = ArmReach(reference_robot, small_map).query(base[None], centres, normals, lift)
     expected, best = brute_force(small_map, reference_robot, base, lift, centres, normals, 20.0)
     assert expected.sum() > 20
     assert np.array_equal(result.reachable[0], expected)
@@ -158,7 +159,7 @@ def test_joint_configurations_of_a_query_reach_the_disc_cell(reference_robot, sm
     centres = rng.uniform([-0.5, -0.9, 0.7], [1.0, 0.9, 1.3], (150, 3))
     normals = rng.normal(size=(150, 3))
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    result = small_map.query(reference_robot, base[None], centres, normals, lift)
+    result = ArmReach(reference_robot, small_map).query(base[None], centres, normals, lift)
     assert result.reachable.sum() > 10
     for j in np.flatnonzero(result.reachable[0]):
         q = result.joint_configuration(0, j)
@@ -213,7 +214,7 @@ def test_a_map_of_another_robot_is_refused(tmp_path, reference_robot, planar_rob
     assert reference_robot.description_hash in message
     assert 'build_reachability_map' in message
     with pytest.raises(ReachabilityMapError, match='built for robot hash'):
-        planar_map.query(reference_robot, np.zeros((1, 3)), np.zeros((1, 3)), [[0, 0, 1]])
+        ArmReach(reference_robot, planar_map)
 
 
 def test_another_format_version_is_refused(tmp_path, small_map):
@@ -244,7 +245,8 @@ def test_a_missing_metadata_key_is_a_map_error_not_a_key_error(
     bases = np.array([[0.0, 0.0, 0.0], [0.2, -0.1, 1.0]])
     wall = Occupancy(np.random.default_rng(3).uniform([0.3, -0.3, 0.5], [0.5, 0.3, 1.5],
                                                       (400, 3)))
-    expected = small_map.query(reference_robot, bases, centres, normals, 0.2, wall).reachable
+    reach = ArmReach(reference_robot, small_map)
+    expected = reach.query(bases, centres, normals, 0.2, wall).reachable
     metadata = small_map.metadata
     held = {k: v for k, v in metadata['held_joints'].items()
             if k != metadata['arm_joints'][0]}
@@ -266,7 +268,7 @@ def test_a_missing_metadata_key_is_a_map_error_not_a_key_error(
             assert 'build_reachability_map' in str(error), name
             continue
         # What loads answers as the intact map does (the key was one the map does not read).
-        got = loaded.query(reference_robot, bases, centres, normals, 0.2, wall).reachable
+        got = ArmReach(reference_robot, loaded).query(bases, centres, normals, 0.2, wall).reachable
         assert np.array_equal(got, expected), name
     assert refused >= 20
     # Wrapping arrays and metadata directly: the same typed error.
@@ -284,10 +286,11 @@ def test_concurrent_queries_from_two_threads_answer_as_sequential_ones(reference
         bases = np.random.default_rng(seed).uniform([-0.2, -0.2, -3.0], [0.2, 0.2, 3.0],
                                                     (8, 3))
         inputs.append((bases, centres, normals, 0.1 + 0.2 * seed))
-    fresh = ReachabilityMap(dict(small_map.arrays), small_map.metadata)
+    # One query object for both threads, as the planner node's workers share one.
+    reach = ArmReach(reference_robot, ReachabilityMap(dict(small_map.arrays), small_map.metadata))
 
     def ask(bases, centres, normals, lift):
-        result = fresh.query(reference_robot, bases, centres, normals, lift, wall)
+        result = reach.query(bases, centres, normals, lift, wall)
         return result.reachable, result.config_index, result.first_joint_rad
 
     sequential = [ask(*one) for one in inputs]
@@ -313,11 +316,10 @@ def test_concurrent_queries_from_two_threads_answer_as_sequential_ones(reference
     # rarely show above; each thread must have its own (the node runs queries unlocked).
     scratch = []
     worker = threading.Thread(target=lambda: scratch.append(
-        (fresh._query_collisions(reference_robot), fresh._query_collisions(
-            reference_robot).scratch())))
+        (reach.collisions, reach.collisions.scratch())))
     worker.start()
     worker.join()
-    collisions = fresh._query_collisions(reference_robot)
+    collisions = reach.collisions
     assert collisions is scratch[0][0]                  # the collision pairs are shared
     mine = collisions.scratch()
     assert mine[0] is not scratch[0][1][0] and mine[1] is not scratch[0][1][1]
@@ -346,12 +348,13 @@ def test_occupied_voxels_keep_the_arm_out(reference_robot, small_map):
     normals = rng.normal(size=(200, 3))
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     bases = np.array([[0.0, 0.0, 0.0], [0.1, 0.1, 0.3]])
-    free = small_map.query(reference_robot, bases, centres, normals, 0.2)
+    free = ArmReach(reference_robot, small_map).query(bases, centres, normals, 0.2)
     # A column of points standing up beside the robot, through the arm's working space.
     wall = np.stack(np.meshgrid(np.linspace(0.3, 0.5, 11), np.linspace(-0.3, 0.3, 31),
                                 np.linspace(0.5, 1.6, 56)), axis=-1).reshape(-1, 3)
     occupancy = Occupancy(wall, resolution_m=0.02)
-    blocked = small_map.query(reference_robot, bases, centres, normals, 0.2, occupancy=occupancy)
+    blocked = ArmReach(reference_robot, small_map).query(bases, centres, normals, 0.2,
+                                                         occupancy=occupancy)
     assert blocked.reachable.sum() < free.reachable.sum()
     chain = arm_chain(reference_robot)
     for i, j in zip(*np.nonzero(blocked.reachable)):
@@ -379,15 +382,15 @@ def test_occupied_voxels_keep_the_arm_out(reference_robot, small_map):
 ])
 def test_bad_query_input_is_named(reference_robot, small_map, bases, centres, normals, message):
     with pytest.raises(InputError, match=message):
-        small_map.query(reference_robot, bases, centres, normals)
+        ArmReach(reference_robot, small_map).query(bases, centres, normals)
 
 
 def test_bad_lift_and_cone_are_named(reference_robot, small_map):
     one = ([[0, 0, 0]], [[1, 0, 1]], [[0, 0, 1]])
     with pytest.raises(InputError, match='outside the lift range'):
-        small_map.query(reference_robot, *one, lift_heights_m=0.9)
+        ArmReach(reference_robot, small_map).query(*one, lift_heights_m=0.9)
     with pytest.raises(InputError, match='approach_cone_deg = 30'):
-        small_map.query(reference_robot, *one, approach_cone_deg=30)
+        ArmReach(reference_robot, small_map).query(*one, approach_cone_deg=30)
 
 
 @pytest.mark.parametrize('options, message', [
@@ -423,7 +426,7 @@ def test_an_obstacle_across_the_only_way_to_a_disc_removes_exactly_that_disc(
     centres = np.array([[0.45, y, 0.75] for y in (-0.45, -0.15, 0.15, 0.45)])
     normals = np.tile([0.0, 0.0, 1.0], (len(centres), 1))
     bases, lift = np.zeros((1, 3)), 0.0
-    free = small_map.query(reference_robot, bases, centres, normals, lift)
+    free = ArmReach(reference_robot, small_map).query(bases, centres, normals, lift)
     assert free.reachable[0].all()
     # The arm's last checked joint (the skeleton's second to last point) is the length of
     # the unchecked tool segment from the tool point, inside the 20 deg cone about the
@@ -441,13 +444,13 @@ def test_an_obstacle_across_the_only_way_to_a_disc_removes_exactly_that_disc(
                     for dz in np.arange(tool_m * math.cos(math.radians(20.0)) - slop,
                                         tool_m + slop + 1e-9, 0.02)])
     occupancy = Occupancy(cap, resolution_m=0.02)
-    blocked = small_map.query(reference_robot, bases, centres, normals, lift,
-                              occupancy=occupancy)
+    blocked = ArmReach(reference_robot, small_map).query(bases, centres, normals, lift,
+                                                         occupancy=occupancy)
     assert blocked.reachable[0].tolist() == [True, True, True, False]
     # The same obstacle off the flange's cap, below the counter, takes nothing.
     below = Occupancy(cap - [0.0, 0.0, 0.5], resolution_m=0.02)
-    assert small_map.query(reference_robot, bases, centres, normals, lift,
-                           occupancy=below).reachable[0].all()
+    assert ArmReach(reference_robot, small_map).query(bases, centres, normals, lift,
+                                                      occupancy=below).reachable[0].all()
 
 
 def _dilated_collides(points, resolution_m, skeletons, radii):
@@ -584,13 +587,12 @@ def test_query_skeletons_are_the_chain_of_each_pair(reference_robot, small_map):
                                   small_map.joint_configurations(config, q1)).skeleton
     expected = np.einsum('pij,psj->psi', world_T_mount[:, :3, :3], skeleton) + \
         world_T_mount[:, None, :3, 3]
-    got = small_map.world_skeletons(reference_robot, config, q1, world_T_mount)
+    got = ArmReach(reference_robot, small_map).world_skeletons(config, q1, world_T_mount)
     assert np.allclose(got, expected, atol=1e-5)
     # The query's form: a pose per base and each pair's base.
     base_index = rng.integers(0, 50, 80)
     config, q1 = config[base_index % 50], rng.uniform(-math.pi, math.pi, 80)
-    per_base = small_map.world_skeleton_points(reference_robot, config, q1, world_T_mount,
-                                               base_index)
-    per_pair = small_map.world_skeleton_points(reference_robot, config, q1,
-                                               world_T_mount[base_index])
+    reach = ArmReach(reference_robot, small_map)
+    per_base = reach.world_skeleton_points(config, q1, world_T_mount, base_index)
+    per_pair = reach.world_skeleton_points(config, q1, world_T_mount[base_index])
     assert per_base.shape == (7, 3, 80) and np.array_equal(per_base, per_pair)

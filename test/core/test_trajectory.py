@@ -2,6 +2,7 @@
 
 import math
 
+from bpo_ros.core.arm_reach import ArmReach
 from bpo_ros.core.coverage_path import cleaning_time_s, CoveragePath, plan_coverage_path
 from bpo_ros.core.errors import InputError
 from bpo_ros.core.reachability import world_T_base
@@ -29,8 +30,8 @@ def table_patch():
 
 def seeds_from_map(robot, reachability_map, path, centres, normals):
     """Seed each waypoint with the map's configuration of its disc (NaN: the map has none)."""
-    answer = reachability_map.query(robot, POSE[None], centres[path.discs],
-                                    normals[path.discs], LIFT_M)
+    answer = ArmReach(robot, reachability_map).query(POSE[None], centres[path.discs],
+                                                     normals[path.discs], LIFT_M)
     seeds = np.full((len(path), len(robot.arm_joints)), np.nan)
     found = answer.reachable[0]
     seeds[found] = reachability_map.joint_configurations(answer.config_index[0, found],
@@ -272,14 +273,14 @@ def test_a_cancel_is_answered_within_a_block_of_waypoints(reference_robot, coars
                              cancelled=CancelAt(1))
 
 
-def test_plan_sweep_hands_the_cancel_to_the_ik_and_the_timing(reference_robot, coarse_map):
+def test_plan_sweep_hands_the_cancel_to_the_ik_and_the_timing(reference_robot, coarse_reach):
     from bpo_ros.core.coverage_path import CoveragePathOptions
     from bpo_ros.core.errors import PlanningCancelled
     from bpo_ros.core.trajectory import plan_sweep
     centres, normals = table_patch()
     discs = np.arange(len(centres))
-    arguments = (reference_robot, coarse_map, centres, normals, RADIUS_M, POSE, LIFT_M, discs,
-                 CoveragePathOptions(), OPTIONS)
+    arguments = (coarse_reach, centres, normals, RADIUS_M, POSE, LIFT_M,
+                 discs, CoveragePathOptions(), OPTIONS)
     never = CancelAt()
     sweep = plan_sweep(*arguments, start_q=STOWED, cancelled=never)
     assert sweep is not None and sweep.solution.reachable.all()

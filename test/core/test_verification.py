@@ -29,8 +29,9 @@ class Discs:
 class ClaimingMap:
     """A map claiming every disc: configuration ``i`` of its table, first joint added."""
 
-    def __init__(self, table):
+    def __init__(self, table, robot):
         self.table = np.asarray(table)
+        self.robot = robot          # verify_assignment takes the robot and map as one
 
     def joint_configurations(self, index, first_joint_rad):
         q = self.table[np.asarray(index)].copy()
@@ -72,7 +73,7 @@ def test_claimed_discs_are_verified_only_where_a_configuration_reaches(reference
     stored[:, 0] = 0.0
     config_index = np.tile(np.arange(len(table)), (2, 1))
     assigned = [np.array([2, 0, 1]), np.array([5, 6, 3, 4])]
-    verified, solutions = verify_assignment(robot, ClaimingMap(stored), discs, poses, lifts_m,
+    verified, solutions = verify_assignment(ClaimingMap(stored, robot), discs, poses, lifts_m,
                                             assigned, config_index, first_joint, 20.0)
     assert verified.dtype == bool and verified.tolist() == [True] * 6 + [False]
     assert [s.shape for s in solutions] == [(3, 6), (4, 6)]
@@ -98,7 +99,7 @@ def test_a_disc_is_checked_at_its_own_placement_and_lift(reference_robot):
     stored[0, 0] = 0.0
 
     def verify(poses, lifts_m):
-        return verify_assignment(robot, ClaimingMap(stored), discs, np.array(poses),
+        return verify_assignment(ClaimingMap(stored, robot), discs, np.array(poses),
                                  np.array(lifts_m), [np.array([0])], np.zeros((1, 1), int),
                                  np.full((1, 1), q[0]), 20.0)[0][0]
 
@@ -117,7 +118,7 @@ def test_the_plans_cone_is_the_one_checked(reference_robot, monkeypatch):
 
     monkeypatch.setattr(verification, 'DiscIk', Recording)
     discs = Discs([[0.5, 0.0, 0.8]], [[0.0, 0.0, 1.0]])
-    verify_assignment(reference_robot, ClaimingMap(np.zeros((1, 6))), discs,
+    verify_assignment(ClaimingMap(np.zeros((1, 6)), reference_robot), discs,
                       np.zeros((2, 3)), np.array([0.1, 0.3]), [np.array([0]), np.array([0])],
                       np.zeros((2, 1), int), np.zeros((2, 1)), 12.5)
     assert asked == [(0.1, 12.5), (0.3, 12.5)]

@@ -37,7 +37,7 @@ def table_plan():
     """Make a two-placement plan of the core tests' small table, as the planner sends it."""
     from bpo_ros.core.pipeline import plan
     from bpo_ros.core.config import reachability_map_path
-    from bpo_ros.core.reachability import ReachabilityMap
+    from bpo_ros.core.reachability import ArmReach, ReachabilityMap
     from bpo_ros.core.robot import load_robot
     from bpo_ros.nodes.conversions import plan_to_message
     from std_msgs.msg import Header
@@ -48,7 +48,7 @@ def table_plan():
     # room for the kill mid-drive below (the 12-pose default's stand 0.07 m apart).
     options = replace(QUICK, robust=RobustOptions(position_error_m=0.02, yaw_error_deg=2.0,
                                                   perturbed_poses=4))
-    result = plan(small_table(), reference, reachability_map, options, seed=1)
+    result = plan(small_table(), ArmReach(reference, reachability_map), options, seed=1)
     message = plan_to_message(result.plan, result.discs, Header(frame_id='map'),
                               result.provenance)
     assert len(message.placements) == 2
