@@ -17,103 +17,21 @@ from dataclasses import asdict, dataclass, field, replace
 import math
 import time
 
-from bpo_ros.core.coverage_path import cleaning_time_s, CoveragePathOptions
-from bpo_ros.core.coverage_path import plan_coverage_path
+from bpo_ros.core.coverage_path import cleaning_time_s, plan_coverage_path
 from bpo_ros.core.environment import Occupancy
-from bpo_ros.core.errors import check_cancelled, ConfigurationError, InfeasibleRequestError
-from bpo_ros.core.errors import PlanningCancelled
+from bpo_ros.core.errors import check_cancelled, InfeasibleRequestError, PlanningCancelled
 from bpo_ros.core.objectives import evaluate, PlacementProblem, TourCache
-from bpo_ros.core.optimization import nsga2_runs, NsgaOptions
-from bpo_ros.core.placements import FloorFootprint, PlacementOptions, RobustOptions
-from bpo_ros.core.placements import search_problem, validate_keep_out
-from bpo_ros.core.refinement import refine_chosen, RefinementOptions
+from bpo_ros.core.optimization import nsga2_runs
+from bpo_ros.core.placements import FloorFootprint, search_problem, validate_keep_out
+# The options were this module's: importers of them from here keep working.
+from bpo_ros.core.planner_options import OBJECTIVES, PlannerOptions  # noqa: F401
+from bpo_ros.core.planner_options import SELECTION_POLICIES  # noqa: F401
+from bpo_ros.core.refinement import refine_chosen
 from bpo_ros.core.surface import fit_slds, fixture_points as obstacle_points, SurfaceDiscs
-from bpo_ros.core.surface import SurfaceOptions
 from bpo_ros.core.trajectory import plan_sweep, TrajectoryOptions
 from bpo_ros.core.verification import verify_assignment
 import numpy as np
 import yaml
-
-SELECTION_POLICIES = ('max_coverage', 'min_time', 'knee')
-OBJECTIVES = ('robust', 'nominal')
-
-
-@dataclass(frozen=True)
-class PlannerOptions:
-    """Every setting of the planner; see config/planner.yaml for units and defaults."""
-
-    surface: SurfaceOptions = SurfaceOptions()
-    placements: PlacementOptions = PlacementOptions()
-    optimization: NsgaOptions = NsgaOptions()
-    refinement: RefinementOptions = RefinementOptions()
-    #: Raster passes over each placement's discs: the chosen plan's cleaning time, and
-    #: the path the execution sweeps.
-    coverage_path: CoveragePathOptions = CoveragePathOptions()
-    #: NSGA-II runs with m genes for m in [min_placements, max_placements].
-    min_placements: int = 2
-    max_placements: int = 4
-    #: Which front member to take: 'max_coverage' (the paper's; ties -> lower time),
-    #: 'min_time' (fastest with coverage >= target_coverage), or 'knee'.
-    selection_policy: str = 'max_coverage'
-    target_coverage: float = 0.95
-    fine_tune: bool = True
-    #: Confirm the chosen plan's discs with inverse kinematics.
-    verify_with_ik: bool = True
-    #: Time each chosen placement's sweep by its IK trajectory (TOPP-RA within the joint
-    #: limits, what the execution sends), not by the coverage path's Cartesian model alone:
-    #: near a singularity the joints' speed limits slow the tool (on the L-shaped counter
-    #: one sweep took 542 s where the model said 299 s).
-    time_with_trajectories: bool = True
-    #: Keep the arm out of the fixture's own voxels: in the matrix the candidates are
-    #: screened and searched on, in fine-tuning and in the final answer.
-    environment_collision: bool = True
-    occupancy_resolution_m: float = 0.02
-    #: Lift height during the search [m]; None = the level reaching most (candidate,
-    #: disc) pairs. Fine-tuning then sets each placement's own lift.
-    search_lift_m: float | None = None
-    #: What the search maximises: 'robust' coverage (reached under the placement error of
-    #: ``robust``) or 'nominal' coverage (at the exact pose).
-    objective: str = 'robust'
-    robust: RobustOptions = RobustOptions()
-
-    def __post_init__(self):
-        if not isinstance(self.min_placements, int) or not isinstance(self.max_placements, int) \
-                or self.min_placements < 1 or self.max_placements > 6:
-            raise ConfigurationError(
-                f'min_placements = {self.min_placements!r}, max_placements = '
-                f'{self.max_placements!r}; expected whole numbers in [1, 6]')
-        if self.min_placements > self.max_placements:
-            raise ConfigurationError(
-                f'min_placements = {self.min_placements} > max_placements = '
-                f'{self.max_placements}')
-        if self.objective not in OBJECTIVES:
-            raise ConfigurationError(f'objective = {self.objective!r}; expected one of '
-                                     f'{", ".join(OBJECTIVES)}')
-        if self.selection_policy not in SELECTION_POLICIES:
-            raise ConfigurationError(
-                f'selection_policy = {self.selection_policy!r}; expected one of '
-                f'{", ".join(SELECTION_POLICIES)}')
-        if not (isinstance(self.target_coverage, (int, float)) and
-                0.0 < self.target_coverage <= 1.0):
-            raise ConfigurationError(
-                f'target_coverage = {self.target_coverage!r}; expected a number in (0, 1]')
-        if not (self.occupancy_resolution_m > 0):
-            raise ConfigurationError(
-                f'occupancy_resolution_m = {self.occupancy_resolution_m!r}; expected > 0')
-
-    def to_mapping(self) -> dict:
-        """Plain nested mapping (for YAML provenance)."""
-        return _plain(asdict(self))
-
-
-def _plain(value):
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (tuple, list)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
 
 
 @dataclass
@@ -353,6 +271,102 @@ def _verify(final: Plan, rows, refined, arm_reach, discs) -> None:
     final.unverified = covered[~verified[covered]]
 
 
+class _Stages:
+    """Each stage's wall time, the cancel between stages, the progress callback."""
+
+    def __init__(self, progress, cancelled):
+        self.timings, self._progress, self._cancelled = {}, progress, cancelled
+        self._started = self._since = time.perf_counter()
+        self._name = None
+
+    def enter(self, name: str | None) -> None:
+        """Close the running stage (its time), honour a cancel, announce the next."""
+        now = time.perf_counter()
+        if self._name is not None:
+            self.timings[self._name] = now - self._since
+        if self._cancelled is not None and self._cancelled():
+            raise PlanningCancelled(f'cancelled before stage {name or "the end"}')
+        self._name, self._since = name, now
+        if self._progress and name is not None:
+            self._progress(name, {})
+
+    def finish(self) -> dict:
+        """Close the last stage; return the timings with the total."""
+        self.enter(None)
+        self.timings['total'] = time.perf_counter() - self._started
+        return self.timings
+
+
+@dataclass
+class _Search:
+    """What the favoured-placements stage leaves for the later ones."""
+
+    problem: PlacementProblem
+    favoured: object
+    #: The map's answer at the favoured poses themselves (the nominal rows).
+    answer: object
+    fixture: FloorFootprint
+    occupancy: Occupancy | None
+
+
+def _search(arm_reach, discs, fixture_points, options: PlannerOptions, keep_out,
+            cancelled) -> _Search:
+    """Favoured placements and the matrix the search runs on (the paper's III-C)."""
+    fixture = FloorFootprint(fixture_points, options.placements.footprint_resolution_m,
+                             options.placements.clearance_m)
+    # The search works on the matrix the plan is judged by, so fine-tuning refines rather
+    # than repairs and the exported problem's optimum bounds the answer.
+    occupancy = Occupancy(fixture_points, options.occupancy_resolution_m) \
+        if options.environment_collision else None
+    problem, favoured, answer = search_problem(
+        arm_reach, discs, fixture_points, options.placements, keep_out,
+        options.search_lift_m, occupancy, fixture,
+        options.robust if options.objective == 'robust' else None, cancelled)
+    if options.min_placements > len(favoured):
+        raise InfeasibleRequestError(
+            f'min_placements = {options.min_placements} but only {len(favoured)} favoured '
+            'placements exist')
+    return _Search(problem, favoured, answer, fixture, occupancy)
+
+
+def _optimise(problem: PlacementProblem, favoured: int, options: PlannerOptions, seed: int,
+              progress, cancelled) -> tuple[np.ndarray, dict]:
+    """
+    Run NSGA-II once per placement count m (the paper's III-D); pool the fronts' sets.
+
+    :returns: the distinct sets (rows of problem indices, -1 padded, sorted) and each
+        run's per-generation history by m.
+    """
+    runs = list(range(options.min_placements, min(options.max_placements, favoured) + 1))
+
+    def generation_done(m, statistics):
+        if progress:
+            progress('optimization', {
+                'placements': m, 'generation': statistics.generation,
+                'generations': options.optimization.generations,
+                'best_coverage': statistics.coverage[2],
+                'front_size': statistics.front_size})
+    # One run per m (on optimization.workers processes; the same fronts whatever the count).
+    results = nsga2_runs(problem, runs, options.optimization, [seed * 1009 + m for m in runs],
+                         progress=generation_done, cancelled=cancelled)
+    all_sets, history = [], {}
+    for m, result in zip(runs, results):
+        history[m] = [asdict(h) for h in result.history]
+        padded = np.full((len(result.front), options.max_placements), -1, dtype=np.int64)
+        padded[:, :m] = result.front
+        all_sets.append(padded)
+    return np.unique(np.sort(np.vstack(all_sets), axis=1), axis=0), history
+
+
+def _provenance(seed: int, arm_reach, options: PlannerOptions) -> dict:
+    """Return what made the plan: seed, map and robot hashes, the options as YAML."""
+    return {
+        'seed': int(seed), 'reachability_map_hash': arm_reach.content_hash,
+        'robot_hash': arm_reach.robot.description_hash, 'robot': arm_reach.robot.name,
+        'options_yaml': yaml.safe_dump(options.to_mapping(), sort_keys=False),
+    }
+
+
 def plan(points: np.ndarray, arm_reach, options: PlannerOptions = PlannerOptions(),
          seed: int = 0, keep_out=(), progress=None, cancelled=None) -> PlanningResult:
     """
@@ -367,95 +381,44 @@ def plan(points: np.ndarray, arm_reach, options: PlannerOptions = PlannerOptions
     :param cancelled: returns True to stop; the planning then raises PlanningCancelled.
     :raises BpoError: subclasses name what is wrong (cloud, placements, request).
     """
-    started = time.perf_counter()
-    timings, stats = {}, {}
-
-    current = {'name': None, 'since': started}
-
-    def enter(name):
-        """Close the running stage (its time), honour a cancel, announce the next."""
-        now = time.perf_counter()
-        if current['name'] is not None:
-            timings[current['name']] = now - current['since']
-        if cancelled is not None and cancelled():
-            raise PlanningCancelled(f'cancelled before stage {name or "the end"}')
-        current.update(name=name, since=now)
-        if progress and name is not None:
-            progress(name, {})
-
+    stages = _Stages(progress, cancelled)
     keep_out = validate_keep_out(keep_out)
     robust = options.objective == 'robust'
-    enter('surface_discs')
+    stages.enter('surface_discs')
     discs = fit_slds(points, options.surface, cancelled)
     fixture_points = obstacle_points(points, options.surface, cancelled)
-    stats['discs'], stats['objective'] = len(discs), options.objective
-    enter('favoured_placements')
-    fixture = FloorFootprint(fixture_points, options.placements.footprint_resolution_m,
-                             options.placements.clearance_m)
-    # The search works on the matrix the plan is judged by, so fine-tuning refines rather
-    # than repairs and the exported problem's optimum bounds the answer.
-    occupancy = Occupancy(fixture_points, options.occupancy_resolution_m) \
-        if options.environment_collision else None
-    problem, favoured, answer = search_problem(
-        arm_reach, discs, fixture_points, options.placements, keep_out,
-        options.search_lift_m, occupancy, fixture, options.robust if robust else None,
-        cancelled)
+    stats = {'discs': len(discs), 'objective': options.objective}
+    stages.enter('favoured_placements')
+    search = _search(arm_reach, discs, fixture_points, options, keep_out, cancelled)
+    problem, favoured = search.problem, search.favoured
     stats.update(favoured.stats)
-    if options.min_placements > len(favoured):
-        raise InfeasibleRequestError(
-            f'min_placements = {options.min_placements} but only {len(favoured)} favoured '
-            'placements exist')
-    enter('optimization')
-    runs = list(range(options.min_placements, min(options.max_placements, len(favoured)) + 1))
-    all_sets, history = [], {}
-
-    def generation_done(m, statistics):
-        if progress:
-            progress('optimization', {
-                'placements': m, 'generation': statistics.generation,
-                'generations': options.optimization.generations,
-                'best_coverage': statistics.coverage[2],
-                'front_size': statistics.front_size})
-    # One run per m (on optimization.workers processes; the same fronts whatever the count).
-    results = nsga2_runs(problem, runs, options.optimization, [seed * 1009 + m for m in runs],
-                         progress=generation_done, cancelled=cancelled)
-    for m, result in zip(runs, results):
-        history[m] = [asdict(h) for h in result.history]
-        padded = np.full((len(result.front), options.max_placements), -1, dtype=np.int64)
-        padded[:, :m] = result.front
-        all_sets.append(padded)
-    enter('tours')
-    sets = np.unique(np.sort(np.vstack(all_sets), axis=1), axis=0)
+    stages.enter('optimization')
+    sets, history = _optimise(problem, len(favoured), options, seed, progress, cancelled)
+    stages.enter('tours')
     lifts = np.full(len(favoured), favoured.stats['search_lift_m'])
-    front = _front(problem, sets, lifts, answer.reachable if robust else None, options.objective)
+    front = _front(problem, sets, lifts, search.answer.reachable if robust else None,
+                   options.objective)
     chosen = front[select(front, options.selection_policy, options.target_coverage,
                           options.objective)]
     stats['front_size'] = len(front)
-    enter('fine_tuning' if options.fine_tune else 'final_check')
-    refined = refine_chosen(arm_reach, discs,
-                            np.array([p.pose for p in chosen.placements]),
-                            np.array([p.lift_m for p in chosen.placements]), fixture, keep_out,
-                            problem, options.refinement, options.robust, robust,
-                            occupancy=occupancy, fine_tune=options.fine_tune,
+    stages.enter('fine_tuning' if options.fine_tune else 'final_check')
+    refined = refine_chosen(arm_reach, discs, np.array([p.pose for p in chosen.placements]),
+                            np.array([p.lift_m for p in chosen.placements]), search.fixture,
+                            keep_out, problem, options.refinement, options.robust, robust,
+                            occupancy=search.occupancy, fine_tune=options.fine_tune,
                             cancelled=cancelled)
     if refined.environment_lost_coverage is not None:
         stats['environment_collision_lost_coverage'] = refined.environment_lost_coverage
     stats['fine_tuning_moves'] = refined.moves
     final, rows = _final_plan(problem, refined, options.objective)
     if options.time_with_trajectories:
-        enter('sweep_timing')
+        stages.enter('sweep_timing')
     _time_sweeps(final, rows, refined, arm_reach, discs, options,
                  options.time_with_trajectories, cancelled)
     if options.verify_with_ik:
-        enter('ik_verification')
+        stages.enter('ik_verification')
         _verify(final, rows, refined, arm_reach, discs)
-    enter(None)
-    timings['total'] = time.perf_counter() - started
-    provenance = {
-        'seed': int(seed), 'reachability_map_hash': arm_reach.content_hash,
-        'robot_hash': arm_reach.robot.description_hash, 'robot': arm_reach.robot.name,
-        'options_yaml': yaml.safe_dump(options.to_mapping(), sort_keys=False),
-    }
     return PlanningResult(plan=final, front=front, discs=discs, favoured_poses=favoured.poses,
-                          timings=timings, stats=stats, provenance=provenance, history=history,
+                          timings=stages.finish(), stats=stats,
+                          provenance=_provenance(seed, arm_reach, options), history=history,
                           problem=problem)

@@ -167,6 +167,38 @@ class _MapAnswers:
         return np.array(found, dtype=bool).reshape(len(keys), len(self._discs))
 
 
+def _best_move(answers, problem: PlacementProblem, poses: np.ndarray, rows: dict, slot: int,
+               candidates: np.ndarray, candidate_lifts: np.ndarray, robust):
+    """
+    Return the best of one stage's candidates for ``slot``, if it beats the current placement.
+
+    :returns: (the candidate's index, its map rows, its searched row), or None.
+    """
+    result = answers.nominal(candidates, candidate_lifts)
+    now_coverage, now_time = _scores_replacing(
+        problem, poses, rows['searched'], rows['manipulability'], slot,
+        poses[slot:slot + 1], rows['searched'][slot:slot + 1],
+        rows['manipulability'][slot:slot + 1])
+    searched = result['reachable']
+    if robust is not None:
+        # Robust rows are subsets of the nominal ones: a candidate whose set falls short
+        # of the current coverage even nominally cannot win.
+        bound, _ = _scores_replacing(
+            problem, poses, rows['searched'], rows['manipulability'], slot,
+            candidates, result['reachable'], result['manipulability'])
+        hopeful = bound >= now_coverage[0] - 1e-6
+        searched = np.zeros_like(result['reachable'])
+        searched[hopeful] = answers.robust(candidates[hopeful], candidate_lifts[hopeful],
+                                           result['reachable'][hopeful])
+    coverage, time_s = _scores_replacing(
+        problem, poses, rows['searched'], rows['manipulability'], slot,
+        candidates, searched, result['manipulability'])
+    best = int(np.lexsort((time_s, -np.round(coverage, 6)))[0])
+    if not _better((coverage[best], time_s[best]), (now_coverage[0], now_time[0])):
+        return None
+    return best, result, searched
+
+
 def refine(arm_reach, discs, poses: np.ndarray, lifts_m: np.ndarray,
            fixture, keep_out, problem: PlacementProblem, options: RefinementOptions,
            occupancy=None, fine_tune: bool = True,
@@ -209,28 +241,10 @@ def refine(arm_reach, discs, poses: np.ndarray, lifts_m: np.ndarray,
                 candidates, candidate_lifts = candidates[free], candidate_lifts[free]
                 if not len(candidates):
                     continue
-                result = answers.nominal(candidates, candidate_lifts)
-                now_coverage, now_time = _scores_replacing(
-                    problem, poses, rows['searched'], rows['manipulability'], slot,
-                    poses[slot:slot + 1], rows['searched'][slot:slot + 1],
-                    rows['manipulability'][slot:slot + 1])
-                searched = result['reachable']
-                if robust is not None:
-                    # Robust rows are subsets of the nominal ones: a candidate whose set
-                    # falls short of the current coverage even nominally cannot win.
-                    bound, _ = _scores_replacing(
-                        problem, poses, rows['searched'], rows['manipulability'], slot,
-                        candidates, result['reachable'], result['manipulability'])
-                    hopeful = bound >= now_coverage[0] - 1e-6
-                    searched = np.zeros_like(result['reachable'])
-                    searched[hopeful] = answers.robust(candidates[hopeful],
-                                                       candidate_lifts[hopeful],
-                                                       result['reachable'][hopeful])
-                coverage, time_s = _scores_replacing(
-                    problem, poses, rows['searched'], rows['manipulability'], slot,
-                    candidates, searched, result['manipulability'])
-                best = int(np.lexsort((time_s, -np.round(coverage, 6)))[0])
-                if _better((coverage[best], time_s[best]), (now_coverage[0], now_time[0])):
+                move = _best_move(answers, problem, poses, rows, slot, candidates,
+                                  candidate_lifts, robust)
+                if move is not None:
+                    best, result, searched = move
                     poses[slot], lifts[slot] = candidates[best], candidate_lifts[best]
                     for name in names:
                         rows[name][slot] = result[name][best]
