@@ -125,7 +125,7 @@ def by_rows(points):
                                             (18_000.0, 0.00125)])   # the last: rows of 3
 def test_voxel_means_are_open3d_voxel_down_sample(scale, voxel_m):
     rng = np.random.default_rng(3)
-    # Two blocks of rows (bpo_ros.core.surface._BLOCK_POINTS): voxels merged across them.
+    # Two blocks of rows (bpo_ros.core.point_cloud._BLOCK_POINTS): voxels merged across them.
     points = rng.uniform(-0.5, 0.5, (700_000, 3)) * [scale, 0.6 * scale, 0.01]
     points[:1000] = points[0]        # a crowded voxel
     theirs = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
