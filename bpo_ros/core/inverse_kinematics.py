@@ -17,7 +17,7 @@ import pinocchio as pin
 
 @dataclass(frozen=True)
 class IkOptions:
-    """Tolerances and iteration limits of :func:`solve_disc_ik`."""
+    """Tolerances and iteration limits of :class:`DiscIk`."""
 
     #: Largest accepted distance between tool point and target [m].
     position_tolerance_m: float = 0.005
@@ -77,11 +77,6 @@ class DiscIk:
         wrapped = self._low + np.mod(q - self._low, 2.0 * math.pi)
         return np.clip(np.where(self._wraps & ((q < self._low) | (q > self._high)), wrapped, q),
                        self._low, self._high)
-
-    def _tool_state(self, q_full: np.ndarray):
-        pin.framesForwardKinematics(self.robot.model, self._data, q_full)
-        pose = self._data.oMf[self._tool]
-        return pose.translation.copy(), pose.rotation @ self.robot.approach_axis
 
     def solve(self, target_m: np.ndarray, direction: np.ndarray,
               seeds: np.ndarray) -> IkSolution:
