@@ -29,14 +29,15 @@ def quick_plan():
     """Plan the core tests' small table (two placements) with the default map."""
     from bpo_ros.core.config import reachability_map_path
     from bpo_ros.core.pipeline import plan
-    from bpo_ros.core.reachability import ReachabilityMap
+    from bpo_ros.core.reachability import ArmReach, ReachabilityMap
     from bpo_ros.core.robot import load_robot
     from bpo_ros.nodes.conversions import plan_to_message
     from std_msgs.msg import Header
     from test.core.test_execution import QUICK, small_table
     robot = load_robot()
-    result = plan(small_table(), robot,
-                  ReachabilityMap.load(reachability_map_path('', robot), robot), QUICK, seed=1)
+    result = plan(small_table(),
+                  ArmReach(robot, ReachabilityMap.load(reachability_map_path('', robot), robot)),
+                  QUICK, seed=1)
     return plan_to_message(result.plan, result.discs, Header(frame_id='map'),
                            result.provenance)
 
