@@ -20,6 +20,7 @@ degree).
 
     python bench/base_control_lag.py                       # delays 0 .. 0.8 s, 5 seeds
     python bench/base_control_lag.py --delays 0.4 --seeds 10
+    python bench/base_control_lag.py --delays 0 0.1 --stall-s 0.4   # 10 % of updates 0.4 s late
 """
 
 import argparse
@@ -34,6 +35,7 @@ PHYSICS_STEP_S = 0.01
 ODOMETRY_PERIOD_S = 0.02
 CONTROL_PERIOD_S = 0.05
 LIMIT_S = 60.0
+CMD_VEL_TIMEOUT_S = 0.5
 
 #: Goals from the start pose (0, 0, 0): x [m], y [m], yaw [rad].
 GOALS = {
@@ -46,8 +48,15 @@ GOALS = {
 }
 
 
-def run(goal, delay_s: float, seed: int, options: DriveOptions = DriveOptions()) -> dict:
-    """Drive to ``goal`` with commands ``delay_s`` late; return what happened."""
+def run(goal, delay_s: float, seed: int, options: DriveOptions = DriveOptions(),
+        stall_s: float = 0.0, stall_share: float = 0.0) -> dict:
+    """
+    Drive to ``goal`` with commands ``delay_s`` late; return what happened.
+
+    :param stall_s: with probability ``stall_share`` an update comes this much late (the
+        controller stalled, the base holds the last command as long as the simulator's
+        ``cmd_vel_timeout_s``, 0.5 s, allows).
+    """
     rng = np.random.default_rng(seed)
     base = DiffDriveSim((0.0, 0.0, 0.0), linear_scale_error=rng.uniform(-0.01, 0.01),
                         angular_scale_error=rng.uniform(-0.02, 0.02))
@@ -80,6 +89,8 @@ def run(goal, delay_s: float, seed: int, options: DriveOptions = DriveOptions())
             arrivals.append(t_s + delay_s)
             commands.append(command)
             next_control_s += CONTROL_PERIOD_S * rng.uniform(0.9, 1.1)
+            if stall_share > 0.0 and rng.uniform() < stall_share:
+                next_control_s += stall_s
             if controller.phase == 'turn_to_goal' and last_turn_sign is None:
                 last_turn_sign = math.copysign(1.0, wrap_angle(goal_in_estimate[2] - seen[2]))
             if controller.done:
@@ -89,7 +100,8 @@ def run(goal, delay_s: float, seed: int, options: DriveOptions = DriveOptions())
             history.append(controller.phase)
         if done_since_s is not None and t_s - done_since_s >= hold_s:
             break
-        v, w = commands[bisect.bisect_right(arrivals, t_s) - 1]
+        i = bisect.bisect_right(arrivals, t_s) - 1
+        v, w = commands[i] if t_s - arrivals[i] <= CMD_VEL_TIMEOUT_S else (0.0, 0.0)
         base.step(v, w, PHYSICS_STEP_S)
         t_s += PHYSICS_STEP_S
         here = estimate(base.odometry_pose)
@@ -114,32 +126,41 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--delays', type=float, nargs='+', default=[0.0, 0.1, 0.2, 0.4, 0.8])
     parser.add_argument('--seeds', type=int, default=5)
+    parser.add_argument('--stall-s', type=float, default=0.0,
+                        help='updates that come this much late (a stalled controller) [s]')
+    parser.add_argument('--stall-share', type=float, default=0.1,
+                        help='share of the updates that stall (with --stall-s)')
     args = parser.parse_args()
-    if not 1 <= args.seeds <= 1000 or any(not 0.0 <= d <= 5.0 for d in args.delays):
-        parser.error('--seeds 1..1000, --delays 0..5 s')
+    if not 1 <= args.seeds <= 1000 or any(not 0.0 <= d <= 5.0 for d in args.delays) or \
+            not 0.0 <= args.stall_s <= 5.0 or not 0.0 <= args.stall_share <= 1.0:
+        parser.error('--seeds 1..1000, --delays 0..5 s, --stall-s 0..5 s, --stall-share 0..1')
     print(f'{"delay s":>7}  {"goal":<14} {"settled":>7} {"in tol":>6} {"time s":>7} {"err mm":>7} '
           f'{"err mrad":>8} {"over mm":>7} {"over mrad":>9}')
     totals = {}
     for delay_s in args.delays:
         for name, goal in GOALS.items():
-            runs = [run(goal, delay_s, seed) for seed in range(args.seeds)]
+            runs = [run(goal, delay_s, seed, stall_s=args.stall_s,
+                        stall_share=args.stall_share if args.stall_s > 0.0 else 0.0)
+                    for seed in range(args.seeds)]
             settled = [r for r in runs if r['settled']]
             times = [r['time_s'] for r in settled]
             median = {key: float(np.median([r[key] for r in runs])) for key in runs[0]
                       if key not in ('settled', 'within', 'time_s')}
             totals.setdefault(delay_s, []).append(
-                (len(settled), float(np.median(times)) if times else math.nan))
+                (len(settled), sum(r['within'] for r in runs),
+                 float(np.median(times)) if times else math.nan))
             print(f'{delay_s:7.2f}  {name:<14} {len(settled):>3}/{len(runs):<3} '
                   f'{sum(r["within"] for r in runs):>6} '
                   f'{np.median(times) if times else math.nan:7.2f} '
                   f'{1e3 * median["position_error_m"]:7.1f} '
                   f'{1e3 * median["yaw_error_rad"]:8.1f} {1e3 * median["overshoot_m"]:7.1f} '
                   f'{1e3 * median["yaw_overshoot_rad"]:9.1f}')
-    print('\ndelay s  settled  sum of median times s (goals that all settled)')
+    print('\ndelay s  settled  in tol  sum of median times s (goals that all settled)')
     for delay_s, rows in totals.items():
-        n = sum(k for k, _ in rows)
-        complete = [t for k, t in rows if k == args.seeds]
-        print(f'{delay_s:7.2f}  {n:>3}/{args.seeds * len(rows):<3}  {sum(complete):7.2f} '
+        n = sum(k for k, _, _ in rows)
+        complete = [t for k, _, t in rows if k == args.seeds]
+        print(f'{delay_s:7.2f}  {n:>3}/{args.seeds * len(rows):<3} '
+              f'{sum(w for _, w, _ in rows):>6}  {sum(complete):7.2f} '
               f'({len(complete)} of {len(rows)} goals)')
 
 

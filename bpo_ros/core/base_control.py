@@ -18,8 +18,20 @@ controller's own previous command. The phases:
    was pushed, a localisation fix moved the estimate) starts over from ``turn_to_path``.
 
 A goal closer than the position tolerance is only turned to.
+
+Command lag: a command may reach the base a while after it was given (transport, a real
+base's 50-150 ms, a simulator running faster than the wall clock). Every phase is decided
+on the pose predicted for when the next command arrives: the estimate moved on along the
+commands still under way (a Smith predictor). The lag is measured on phases that start
+with the base at rest: the time between a command and the motion it caused, found by
+matching the motion observed since the phase began against the motion commanded since
+then (before that, :attr:`DriveOptions.command_lag_s` is assumed). ``done`` waits
+until the last moving command has had time to arrive and the base is seen at rest where
+it should be. (Without the prediction, with the proportional gains near the goal, 0.4 s of
+lag made the base limit-cycle round the goal; bench/base_control_lag.py.)
 """
 
+from collections import deque
 from dataclasses import dataclass
 import math
 
@@ -53,6 +65,23 @@ STEERING_FREEZE_TOLERANCES = 5.0
 ARRIVAL_SHARE = 0.2
 #: The final turn aims this far inside the yaw tolerance, for the same reason.
 YAW_SETTLE_SHARE = 0.5
+#: Motion a phase must have shown before its lag is measured (turns [rad], drives [m]):
+#: far enough from its start that estimate noise of a few millimetres or milliradians
+#: moves the measurement by tens of milliseconds at most.
+LAG_PROBE_RAD = 0.08
+LAG_PROBE_M = 0.03
+#: A measurement counts only where the commands moved the base at least this share of
+#: the speed limit: where they crept (the end of a turn, heading corrections), a 2 %
+#: odometry scale error would stretch into a lag of seconds.
+LAG_PROBE_SPEED_SHARE = 0.2
+#: Longest lag measured [s]; also how far back the commands are kept (a longer lag is
+#: taken as this one).
+MAX_LAG_S = 2.0
+#: Commands kept at most, whatever the control period (bounds the memory at tiny periods).
+MAX_KEPT_COMMANDS = 4096
+#: ``done`` waits this share of the lag beyond it after the last moving command, for the
+#: lag's measurement error.
+LAG_SETTLE_MARGIN = 0.5
 
 PHASES = ('turn_to_path', 'drive', 'turn_to_goal', 'done')
 
@@ -89,13 +118,19 @@ class DriveOptions:
     yaw_tolerance_rad: float = 0.0175
     #: Drive backwards rather than turn round for a goal behind.
     allow_reverse: bool = True
+    #: Lag of a command until the base follows it, assumed until the first measurement
+    #: of a drive [s] (each phase measures it again).
+    command_lag_s: float = 0.0
 
     def __post_init__(self):
-        for name, high in (('max_linear_speed_mps', 10.0), ('max_angular_speed_radps', 20.0),
-                           ('max_linear_acceleration_mps2', 50.0),
-                           ('max_angular_acceleration_radps2', 100.0),
-                           ('position_tolerance_m', 1.0), ('yaw_tolerance_rad', 1.0)):
-            check_number(name, getattr(self, name), 1e-6, high, prefix='drive options: ')
+        for name, low, high in (('max_linear_speed_mps', 1e-6, 10.0),
+                                ('max_angular_speed_radps', 1e-6, 20.0),
+                                ('max_linear_acceleration_mps2', 1e-6, 50.0),
+                                ('max_angular_acceleration_radps2', 1e-6, 100.0),
+                                ('position_tolerance_m', 1e-6, 1.0),
+                                ('yaw_tolerance_rad', 1e-6, 1.0),
+                                ('command_lag_s', 0.0, MAX_LAG_S)):
+            check_number(name, getattr(self, name), low, high, prefix='drive options: ')
         if not isinstance(self.allow_reverse, bool):
             raise ConfigurationError(f'drive options: allow_reverse = {self.allow_reverse!r}; '
                                      'expected true or false')
@@ -127,8 +162,9 @@ class PoseController:
     """
     Take a differential-drive base to one goal pose; one :meth:`update` per control cycle.
 
-    The controller assumes the base starts at rest and that its commands are executed
-    (the acceleration limits apply to its own previous command, not to a measured twist).
+    The controller assumes the base starts at rest and that its commands are executed,
+    possibly late (the acceleration limits apply to its own previous command, not to a
+    measured twist; the lag is measured, see the module's docstring).
     """
 
     def __init__(self, goal, options: DriveOptions = DriveOptions()):
@@ -149,6 +185,22 @@ class PoseController:
         self._direction = 1.0          # +1 forwards, -1 backwards, for this drive
         self._line = (1.0, 0.0)        # unit direction of the driving line
         self._held_heading = None      # heading kept in the last few centimetres
+        self._clock_s = 0.0            # the sum of the updates' dt_s
+        self._lag_s = options.command_lag_s
+        # (time given, v, w, distance and turn commanded before it), oldest first.
+        self._sent = deque(maxlen=MAX_KEPT_COMMANDS)
+        self._commanded = (0.0, 0.0)   # distance [m] and turn [rad] commanded so far
+        self._moving_until_s = 0.0     # when the last moving command was given
+        self._last_phase = None
+        # Per axis (distance, turn): (commanded, pose) where its lag measurement began;
+        # (None, None) once measured.
+        self._probes = [None, None]
+        self._axis_moving_until_s = [-math.inf, -math.inf]
+
+    @property
+    def lag_s(self) -> float:
+        """Return the command lag measured last (or the assumed one) [s]."""
+        return self._lag_s
 
     @property
     def phase(self) -> str:
@@ -177,10 +229,15 @@ class PoseController:
         :return: (v [m/s], w [rad/s]).
         :raises InputError: a pose that is not three finite numbers, a negative ``dt_s``.
         """
-        x, y, yaw = _pose(pose, 'pose')
+        seen = _pose(pose, 'pose')
         if isinstance(dt_s, bool) or not isinstance(dt_s, (int, float)) or \
                 not math.isfinite(dt_s) or dt_s < 0.0:
             raise InputError(f'dt_s = {dt_s!r}; expected a finite number >= 0 [s]')
+        self._clock_s += dt_s
+        self._commanded = (self._commanded[0] + self._command[0] * dt_s,
+                           self._commanded[1] + self._command[1] * dt_s)
+        self._measure_lag(seen)
+        x, y, yaw = self._predicted(seen)
         options = self.options
         goal_x, goal_y, goal_yaw = self.goal
         error_x, error_y = goal_x - x, goal_y - y
@@ -229,9 +286,104 @@ class PoseController:
                      options.max_angular_acceleration_radps2 * dt_s,
                      options.max_angular_speed_radps)
         self._command = (v, w)
-        if settled and v == 0.0 and w == 0.0:
+        if v != 0.0 or w != 0.0:
+            self._moving_until_s = self._clock_s
+        elif settled and self._clock_s - self._moving_until_s >= \
+                (1.0 + LAG_SETTLE_MARGIN) * self._lag_s:
             self._phase = 'done'
+        self._sent.append((self._clock_s, v, w) + self._commanded)
+        while self._sent and self._sent[0][0] < self._clock_s - MAX_LAG_S:
+            self._sent.popleft()
+        if self._phase != self._last_phase and self._phase != 'done':
+            # A new phase measures the lag again on its axis if the base is at rest there
+            # as far as the lag known tells (motion still under way would be taken for
+            # the new commands'), unless the last measurement there still waits for
+            # motion (it began at rest).
+            axis = 0 if self._phase == 'drive' else 1
+            quiet = self._clock_s - self._axis_moving_until_s[axis] > \
+                (1.0 + LAG_SETTLE_MARGIN) * self._lag_s
+            if self._probes[axis] is None or (self._probes[axis][0] is None and quiet):
+                self._probes[axis] = (self._commanded[axis], seen)
+        self._last_phase = self._phase
+        for axis, value in enumerate(self._command):
+            if value != 0.0:
+                self._axis_moving_until_s[axis] = self._clock_s
         return self._command
+
+    def _measure_lag(self, seen) -> None:
+        """
+        Measure the lag once a phase has moved the base far enough.
+
+        The motion since the phase began (its distance in a drive, its yaw in a turn) is
+        matched with the motion commanded since then: the lag is how long ago the
+        commands had asked for as much. Until then, once they asked for twice the probe's
+        motion, the time since they asked for the probe's is a lower bound.
+        """
+        for axis, probe in enumerate(self._probes):
+            if probe is None or probe[0] is None:
+                continue
+            commanded, start = probe
+            asked = self._commanded[axis] - commanded
+            sign = math.copysign(1.0, asked)
+            asked *= sign
+            # A drive is straight: its distance from the start, whatever the heading the
+            # turn before it still changes.
+            moved = math.hypot(seen[0] - start[0], seen[1] - start[1]) if axis == 0 else \
+                sign * wrap_angle(seen[2] - start[2])
+            least = LAG_PROBE_M if axis == 0 else LAG_PROBE_RAD
+            if moved < least:
+                # Twice as much asked: not a scale error of odometry's.
+                if asked > 2.0 * least:
+                    self._lag_s = max(self._lag_s, self._commanded_at(
+                        axis, commanded, sign, least, asked)[0])
+                continue
+            lag_s, rate = (0.0, math.inf) if moved >= asked else \
+                self._commanded_at(axis, commanded, sign, moved, asked)
+            speed_limit = self.options.max_angular_speed_radps if axis else \
+                self.options.max_linear_speed_mps
+            if rate >= LAG_PROBE_SPEED_SHARE * speed_limit:
+                self._probes[axis] = (None, None)
+                self._lag_s = lag_s
+
+    def _commanded_at(self, axis: int, commanded, sign: float, moved: float,
+                      asked: float) -> tuple[float, float]:
+        """
+        Return how long ago the commands since ``commanded`` had asked for ``moved`` [s].
+
+        Also the rate the commands asked for then, along the axis [m/s or rad/s].
+        """
+        # Back through the commands: when had they asked for `moved`?
+        later_s, later_asked = self._clock_s, asked
+        for given_s, _, _, distance, turn in reversed(self._sent):
+            then = sign * ((distance, turn)[axis] - commanded)
+            if then <= moved:
+                rate = (later_asked - then) / (later_s - given_s) if later_s > given_s else 0.0
+                at_s = given_s + ((moved - then) / rate if rate > 0.0 else 0.0)
+                return min(max(self._clock_s - at_s, 0.0), MAX_LAG_S), rate
+            later_s, later_asked = given_s, then
+        return min(self._clock_s - later_s, MAX_LAG_S), 0.0
+
+    def _predicted(self, seen) -> tuple[float, float, float]:
+        """Return the pose ``seen`` moved on by the commands still under way (the lag's)."""
+        if self._lag_s <= 0.0:
+            return seen
+        since_s = self._clock_s - self._lag_s
+        until_s, pending = self._clock_s, []
+        for given_s, v, w, _, _ in reversed(self._sent):
+            if until_s <= since_s:
+                break
+            step_s = until_s - max(given_s, since_s)
+            if step_s > 0.0 and (v != 0.0 or w != 0.0):
+                pending.append((v, w, step_s))
+            until_s = given_s
+        x, y, yaw = seen
+        for v, w, step_s in reversed(pending):         # in the order the base follows them
+            # The exact arc of a constant twist: its chord, along the mean heading.
+            half = 0.5 * w * step_s
+            chord = v * step_s * (math.sin(half) / half if half != 0.0 else 1.0)
+            x, y = x + chord * math.cos(yaw + half), y + chord * math.sin(yaw + half)
+            yaw = wrap_angle(yaw + 2.0 * half)
+        return x, y, yaw
 
     def _start_path(self, error_x: float, error_y: float, yaw: float) -> str:
         bearing = math.atan2(error_y, error_x)

@@ -1,0 +1,204 @@
+"""
+The base's pose controller when its commands reach the base late.
+
+The plant here is an ideal unicycle that follows each command ``lag`` seconds after it was
+given (integrated in exact arcs of 10 ms, written out here: no code shared with the
+controller). The checks are on the unicycle's true poses after the controller is done
+and the commands still under way have all arrived: at rest, within tolerance, done for
+good, never past the goal along the driving line, within a time bound.
+"""
+
+from dataclasses import dataclass
+import math
+
+from bpo_ros.core.base_control import DriveOptions, PoseController
+from bpo_ros.core.errors import ConfigurationError
+import numpy as np
+import pytest
+
+GOAL = (0.7, -0.3, 0.4)
+PERIOD_S = 0.05
+SUBSTEP_S = 0.01
+#: How long the controller must stay done, the base at rest, to count as settled [s].
+HOLD_S = 3.0
+
+
+def angle_difference(a_rad, b_rad):
+    return math.atan2(math.sin(a_rad - b_rad), math.cos(a_rad - b_rad))
+
+
+def arc_step(pose, v_mps, w_radps, dt_s):
+    x, y, yaw = pose
+    if abs(w_radps) < 1e-12:
+        return x + v_mps * dt_s * math.cos(yaw), y + v_mps * dt_s * math.sin(yaw), yaw
+    radius = v_mps / w_radps
+    end_yaw = yaw + w_radps * dt_s
+    return (x + radius * (math.sin(end_yaw) - math.sin(yaw)),
+            y - radius * (math.cos(end_yaw) - math.cos(yaw)), end_yaw)
+
+
+@dataclass
+class LaggedRun:
+    """True poses (every 10 ms), when the controller was done for good, the controller."""
+
+    poses: np.ndarray
+    done_at_s: float | None
+    done_pose: tuple | None          # the true pose then
+    at_rest: bool
+    controller: PoseController
+
+
+def drive_lagged(start, lag_s, goal=GOAL, options=DriveOptions(), limit_s=60.0,
+                 noise=(0.0, 0.0), seed=0, scale_errors=(0.0, 0.0)):
+    """
+    Run controller and lagged unicycle until done for HOLD_S (or time is up).
+
+    :param scale_errors: the estimate is odometry that takes the unicycle's distances and
+        turns this much (relative) too long; the poses returned are the odometry's then.
+    """
+    rng = np.random.default_rng(seed)
+    controller = PoseController(goal, options)
+    pose = tuple(start)
+    poses = [pose]
+    given = [(-math.inf, 0.0, 0.0)]            # (arrives at [s], v, w), in order
+    t_s, done_since_s, done_pose = 0.0, None, None
+    substeps = round(PERIOD_S / SUBSTEP_S)
+    for tick in range(round(limit_s / SUBSTEP_S)):
+        if tick % substeps == 0:
+            estimate = (pose[0] + rng.normal(0.0, noise[0]),
+                        pose[1] + rng.normal(0.0, noise[0]), pose[2] + rng.normal(0.0, noise[1]))
+            command = controller.update(estimate, PERIOD_S)
+            given.append((t_s + lag_s, *command))
+            if controller.done:
+                if done_since_s is None:
+                    done_since_s, done_pose = t_s, pose
+                if t_s - done_since_s >= HOLD_S:
+                    break
+            else:
+                done_since_s = None
+        _, v, w = [g for g in given if g[0] <= t_s + 1e-9][-1]
+        pose = arc_step(pose, v * (1.0 + scale_errors[0]), w * (1.0 + scale_errors[1]),
+                        SUBSTEP_S)
+        poses.append(pose)
+        t_s += SUBSTEP_S
+    finished = done_since_s is not None and t_s - done_since_s >= HOLD_S
+    arrived = [g for g in given if g[0] <= t_s + 1e-9][-1]
+    return LaggedRun(np.array(poses), done_since_s if finished else None, done_pose,
+                     arrived[1:] == (0.0, 0.0), controller)
+
+
+def starts(radii_m=(0.05, 0.4, 2.0), positions=4, headings=3):
+    out = []
+    for radius in radii_m:
+        for a in np.linspace(0.3, 0.3 + 2.0 * math.pi, positions, endpoint=False):
+            for yaw in np.linspace(-math.pi, math.pi, headings, endpoint=False):
+                out.append((GOAL[0] + radius * math.cos(a), GOAL[1] + radius * math.sin(a),
+                            GOAL[2] + yaw + 0.2))
+    return out
+
+
+def time_bound_s(start, lag_s, options=DriveOptions()):
+    """Turn, drive, turn at full speed with time to speed up and stop, + 3 s, + 6 lags."""
+    distance = math.hypot(GOAL[0] - start[0], GOAL[1] - start[1])
+    return distance / options.max_linear_speed_mps + \
+        2.0 * math.pi / options.max_angular_speed_radps + \
+        2.0 * options.max_linear_speed_mps / options.max_linear_acceleration_mps2 + \
+        4.0 * options.max_angular_speed_radps / options.max_angular_acceleration_radps2 + \
+        3.0 + 6.0 * lag_s
+
+
+@pytest.mark.parametrize('lag_s', [0.2, 0.4, 0.8])
+@pytest.mark.parametrize('start', starts(), ids=lambda s: '%.2f,%.2f,%.2f' % s)
+def test_a_lagged_base_settles_within_tolerance(start, lag_s):
+    """0.4 s of lag made the controller limit-cycle round the goal (issue 10)."""
+    options = DriveOptions()
+    run = drive_lagged(start, lag_s)
+    assert run.done_at_s is not None and run.done_at_s < time_bound_s(start, lag_s)
+    assert run.at_rest
+    end = run.poses[-1]
+    # Done when the commands under way have arrived: the base stood still from then on.
+    assert math.hypot(end[0] - run.done_pose[0], end[1] - run.done_pose[1]) <= 1e-3
+    assert abs(angle_difference(end[2], run.done_pose[2])) <= 1e-3
+    assert math.hypot(end[0] - GOAL[0], end[1] - GOAL[1]) <= options.position_tolerance_m
+    assert abs(angle_difference(end[2], GOAL[2])) <= options.yaw_tolerance_rad
+    # The commands under way carried it no farther than the goal (a counter stands there).
+    line = np.array(GOAL[:2]) - start[:2]
+    line /= np.linalg.norm(line)
+    assert ((run.poses[:, :2] - GOAL[:2]) @ line).max() <= options.position_tolerance_m
+    # The lag it measured.
+    assert abs(run.controller.lag_s - lag_s) <= 0.1
+
+
+@pytest.mark.parametrize('lag_s', [0.2, 0.4])
+@pytest.mark.parametrize('seed', range(4))
+def test_a_lagged_base_settles_with_a_noisy_estimate(lag_s, seed):
+    """Estimate noise 5 mm, 0.003 rad: done in bounded time, close to the goal really."""
+    start = starts(radii_m=(1.0,))[seed]
+    run = drive_lagged(start, lag_s, noise=(0.005, 0.003), seed=seed)
+    assert run.done_at_s is not None and run.done_at_s < time_bound_s(start, lag_s)
+    end = run.poses[-1]
+    assert math.hypot(end[0] - GOAL[0], end[1] - GOAL[1]) <= 0.01 + 3 * 0.005
+    assert abs(angle_difference(end[2], GOAL[2])) <= 0.0175 + 3 * 0.003
+
+
+@pytest.mark.parametrize('yaw_offset_rad', [0.15, -0.3, 1.5])
+def test_a_turn_with_a_known_lag_does_not_overshoot(yaw_offset_rad):
+    """Told the lag, even the first turn (before any measurement) stops on the goal yaw."""
+    lag_s = 0.4
+    options = DriveOptions(command_lag_s=lag_s)
+    start = (GOAL[0], GOAL[1], GOAL[2] + yaw_offset_rad)
+    run = drive_lagged(start, lag_s, options=options)
+    assert run.done_at_s is not None
+    turned = np.unwrap(run.poses[:, 2]) - start[2]
+    assert np.max(np.abs(turned)) <= abs(yaw_offset_rad) + options.yaw_tolerance_rad
+    assert abs(angle_difference(run.poses[-1, 2], GOAL[2])) <= options.yaw_tolerance_rad
+
+
+def test_no_lag_is_measured_as_none():
+    run = drive_lagged((GOAL[0] - 1.0, GOAL[1] + 0.5, 2.0), 0.0)
+    assert run.done_at_s is not None and run.controller.lag_s <= 1e-9
+
+
+def test_the_assumed_lag_is_checked():
+    with pytest.raises(ConfigurationError, match='command_lag_s'):
+        DriveOptions(command_lag_s=-0.1)
+    with pytest.raises(ConfigurationError, match='command_lag_s'):
+        DriveOptions(command_lag_s=5.0)
+    assert PoseController(GOAL, DriveOptions(command_lag_s=0.3)).lag_s == 0.3
+
+
+@pytest.mark.parametrize('lag_s', [0.0, 0.4])
+@pytest.mark.parametrize('scale_errors', [(0.01, 0.02), (-0.01, -0.02)])
+def test_odometry_scale_errors_are_not_taken_for_lag(lag_s, scale_errors):
+    """
+    Odometry 1 % / 2 % off: the lag measured is the lag.
+
+    (Matched where the commands crept, at a turn's end or in heading corrections, the 2 %
+    stretched into tenths of a second.)
+    """
+    c, s = math.cos(GOAL[2]), math.sin(GOAL[2])
+    # Also backwards to a goal behind, after a turn too short to measure the lag on (it
+    # stops 0.05 rad short): the turning left to measure it on is heading corrections.
+    behind = [(GOAL[0] + 0.6 * c, GOAL[1] + 0.6 * s, GOAL[2] + yaw)
+              for yaw in (0.09, -0.1, 0.12)]
+    for start in starts(radii_m=(0.6,), positions=3, headings=3) + behind:
+        run = drive_lagged(start, lag_s, scale_errors=scale_errors)
+        assert run.done_at_s is not None and run.done_at_s < time_bound_s(start, lag_s)
+        assert abs(run.controller.lag_s - lag_s) <= (0.06 if lag_s else 0.01), start
+        end = run.poses[-1]
+        assert math.hypot(end[0] - GOAL[0], end[1] - GOAL[1]) <= 0.01
+
+
+@pytest.mark.parametrize('yaw_offset_rad', [0.3, -0.3])
+def test_a_short_first_turn_with_an_unknown_lag_overshoots_little(yaw_offset_rad):
+    """
+    0.8 s of lag, not known: a short first turn stops within 0.1 rad of the goal yaw.
+
+    The turn's commands are over before its motion shows; that it has not shown after the
+    commands asked for it bounds the lag from below (0.5 rad past the goal without it).
+    """
+    start = (GOAL[0], GOAL[1], GOAL[2] + yaw_offset_rad)
+    run = drive_lagged(start, 0.8)
+    assert run.done_at_s is not None
+    turned = np.unwrap(run.poses[:, 2]) - start[2]
+    assert np.max(np.abs(turned)) <= abs(yaw_offset_rad) + 0.1
