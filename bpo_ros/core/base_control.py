@@ -91,6 +91,28 @@ def wrap_angle(angle_rad: float) -> float:
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def arc(pose, v_mps: float, w_radps: float, dt_s: float) -> tuple[float, float, float]:
+    """
+    Move a pose along the exact arc of a constant twist for ``dt_s``.
+
+    The chord of the arc has length ``2 (v / w) sin(w dt / 2) = v dt sinc(w dt / 2)`` and
+    points along the mean heading.
+    """
+    x, y, yaw = pose
+    turn = w_radps * dt_s
+    half = 0.5 * turn
+    sinc = math.sin(half) / half if half != 0.0 else 1.0
+    chord = v_mps * dt_s * sinc
+    heading = yaw + half
+    return x + chord * math.cos(heading), y + chord * math.sin(heading), wrap_angle(yaw + turn)
+
+
+def limited(target: float, previous: float, max_change: float, max_abs: float) -> float:
+    """Return ``target`` within ``±max_abs`` and within ``max_change`` of ``previous``."""
+    target = min(max(target, -max_abs), max_abs)
+    return min(max(target, previous - max_change), previous + max_change)
+
+
 def compose_floor_poses(a_T_b, b_T_c) -> np.ndarray:
     """Return the floor pose a_T_c = a_T_b ∘ b_T_c, each (x [m], y [m], yaw [rad])."""
     c, s = math.cos(a_T_b[2]), math.sin(a_T_b[2])
@@ -151,11 +173,6 @@ def _profile(error: float, deceleration: float, gain: float) -> float:
     magnitude = abs(error)
     return math.copysign(min(math.sqrt(2.0 * deceleration * magnitude), gain * magnitude),
                          error)
-
-
-def _limited(target: float, previous: float, max_change: float, max_abs: float) -> float:
-    target = min(max(target, -max_abs), max_abs)
-    return min(max(target, previous - max_change), previous + max_change)
 
 
 class PoseController:
@@ -280,11 +297,10 @@ class PoseController:
             if not settled:
                 w_target = self._turn(yaw_error)
 
-        v = _limited(v_target, self._command[0], options.max_linear_acceleration_mps2 * dt_s,
-                     options.max_linear_speed_mps)
-        w = _limited(w_target, self._command[1],
-                     options.max_angular_acceleration_radps2 * dt_s,
-                     options.max_angular_speed_radps)
+        v = limited(v_target, self._command[0], options.max_linear_acceleration_mps2 * dt_s,
+                    options.max_linear_speed_mps)
+        w = limited(w_target, self._command[1], options.max_angular_acceleration_radps2 * dt_s,
+                    options.max_angular_speed_radps)
         self._command = (v, w)
         if v != 0.0 or w != 0.0:
             self._moving_until_s = self._clock_s
@@ -376,14 +392,9 @@ class PoseController:
             if step_s > 0.0 and (v != 0.0 or w != 0.0):
                 pending.append((v, w, step_s))
             until_s = given_s
-        x, y, yaw = seen
         for v, w, step_s in reversed(pending):         # in the order the base follows them
-            # The exact arc of a constant twist: its chord, along the mean heading.
-            half = 0.5 * w * step_s
-            chord = v * step_s * (math.sin(half) / half if half != 0.0 else 1.0)
-            x, y = x + chord * math.cos(yaw + half), y + chord * math.sin(yaw + half)
-            yaw = wrap_angle(yaw + 2.0 * half)
-        return x, y, yaw
+            seen = arc(seen, v, w, step_s)
+        return seen
 
     def _start_path(self, error_x: float, error_y: float, yaw: float) -> str:
         bearing = math.atan2(error_y, error_x)

@@ -20,33 +20,13 @@ Poses are (x [m], y [m], yaw [rad]); times are simulated seconds.
 from dataclasses import dataclass
 import math
 
+from bpo_ros.core.base_control import arc, limited, wrap_angle
 from bpo_ros.core.errors import check_number, ConfigurationError, InputError
 import numpy as np
 
 #: The joint_trajectory_controller's bound on a last point's velocity (a C++ float's
 #: epsilon): anything faster is a trajectory that would not end at rest.
 FLOAT_EPSILON = float(np.finfo(np.float32).eps)
-
-
-def wrap_angle(angle_rad: float) -> float:
-    """Return an angle wrapped into [-pi, pi) [rad]."""
-    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def arc(pose, v_mps: float, w_radps: float, dt_s: float) -> tuple[float, float, float]:
-    """
-    Move a pose along the exact arc of a constant twist for ``dt_s``.
-
-    The chord of the arc has length ``2 (v / w) sin(w dt / 2) = v dt sinc(w dt / 2)`` and
-    points along the mean heading.
-    """
-    x, y, yaw = pose
-    turn = w_radps * dt_s
-    half = 0.5 * turn
-    sinc = math.sin(half) / half if half != 0.0 else 1.0
-    chord = v_mps * dt_s * sinc
-    heading = yaw + half
-    return x + chord * math.cos(heading), y + chord * math.sin(heading), wrap_angle(yaw + turn)
 
 
 def _finite_pose(value, what: str) -> tuple[float, float, float]:
@@ -61,7 +41,13 @@ def _finite_pose(value, what: str) -> tuple[float, float, float]:
 
 @dataclass(frozen=True)
 class BaseLimits:
-    """What the simulated base can do (its motor controller's limits)."""
+    """
+    What the simulated base can do (its motor controller's limits).
+
+    The same four names as the pose controller's limits
+    (:class:`~bpo_ros.core.base_control.DriveOptions`), not the same thing: those are what
+    the controller plans within, set below these (0.3 m/s against 0.5 by default).
+    """
 
     max_linear_speed_mps: float = 0.5
     max_angular_speed_radps: float = 1.5
@@ -134,18 +120,13 @@ class DiffDriveSim:
         if not math.isfinite(dt_s) or dt_s < 0.0:
             raise InputError(f'dt_s = {dt_s!r}; expected a finite number >= 0 [s]')
         limits = self.limits
-        v = _towards(self._twist[0], v_cmd_mps, limits.max_linear_acceleration_mps2 * dt_s,
-                     limits.max_linear_speed_mps)
-        w = _towards(self._twist[1], w_cmd_radps, limits.max_angular_acceleration_radps2 * dt_s,
-                     limits.max_angular_speed_radps)
+        v = limited(v_cmd_mps, self._twist[0], limits.max_linear_acceleration_mps2 * dt_s,
+                    limits.max_linear_speed_mps)
+        w = limited(w_cmd_radps, self._twist[1], limits.max_angular_acceleration_radps2 * dt_s,
+                    limits.max_angular_speed_radps)
         self._twist = (v, w)
         self._pose = arc(self._pose, v, w, dt_s)
         self._odometry_pose = arc(self._odometry_pose, *self.odometry_twist, dt_s)
-
-
-def _towards(current: float, target: float, max_change: float, max_abs: float) -> float:
-    target = min(max(target, -max_abs), max_abs)
-    return min(max(target, current - max_change), current + max_change)
 
 
 class JointTrajectoryFollower:
