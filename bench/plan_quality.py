@@ -21,7 +21,6 @@ Then the whole washbasin plan with the default options (m = 2..4) is timed.
 
 import argparse
 import json
-import math
 from pathlib import Path
 import statistics
 import sys
@@ -52,12 +51,18 @@ def scene_options(scene, **changes) -> PlannerOptions:
 
 
 def exact_max_coverage(reachable: np.ndarray, areas: np.ndarray, m: int,
-                       time_limit_s: float = 120.0) -> tuple[float, float, float]:
+                       time_limit_s: float = 120.0,
+                       known_area: float = 0.0) -> tuple[float, float, float]:
     """
     Maximum coverage of m placements by MILP, after dropping dominated placements.
 
-    :returns: the best coverage found, HiGHS's upper bound on it (equal to it when solved
-        to optimality within ``time_limit_s``), and the solve time [s].
+    :param known_area: the covered area of a set known to be feasible (greedy's): HiGHS
+        may stop at its time limit with no set of its own, and a best-known value below
+        a feasible one would flatter the search.
+    :returns: the best coverage known (HiGHS's, or ``known_area``'s when larger), an upper
+        bound on the optimum (HiGHS's dual bound; the LP relaxation's when HiGHS stopped
+        before it had one; equal to the best when solved to optimality within
+        ``time_limit_s``), and the solve time [s].
     """
     from scipy.optimize import Bounds, LinearConstraint, milp
     from scipy.sparse import csr_matrix, hstack, identity
@@ -83,9 +88,17 @@ def exact_max_coverage(reachable: np.ndarray, areas: np.ndarray, m: int,
                                      LinearConstraint(count, 0, m)],
                   integrality=np.concatenate([np.ones(placements), np.zeros(discs)]),
                   bounds=Bounds(0, 1), options={'time_limit': time_limit_s})
-    best = -result.fun if result.fun is not None else math.nan       # None: none found
-    bound = getattr(result, 'mip_dual_bound', None)
-    bound = best if result.status == 0 or bound is None else -bound
+    best = max(-result.fun if result.fun is not None else 0.0, known_area)
+    if result.status == 0:
+        bound = -result.fun
+    elif getattr(result, 'mip_dual_bound', None) is not None and \
+            np.isfinite(result.mip_dual_bound):
+        bound = -result.mip_dual_bound
+    else:
+        relaxed = milp(cost, constraints=[LinearConstraint(cover, -np.inf, 0.0),
+                                          LinearConstraint(count, 0, m)],
+                       bounds=Bounds(0, 1))
+        bound = -relaxed.fun if relaxed.fun is not None else float(areas.sum())
     return best / areas.sum(), bound / areas.sum(), time.perf_counter() - started
 
 
@@ -114,11 +127,12 @@ def run_scene(name, robot, reachability_map, seeds, placements_counts, objective
                 # The matrix NSGA-II searched (what --export-problem writes): the same for
                 # every seed, since the screening draws nothing at random.
                 problem = result.problem
-                optimum, bound, ilp_s = exact_max_coverage(problem.reachable, problem.areas,
-                                                           m, milp_time_limit_s)
                 greedy = evaluate(problem, np.array([greedy_cover(
                     problem, m, np.ones(len(problem.poses), bool),
                     options.optimization.min_spacing_m)])).coverage[0]
+                optimum, bound, ilp_s = exact_max_coverage(
+                    problem.reachable, problem.areas, m, milp_time_limit_s,
+                    known_area=float(greedy) * float(problem.areas.sum()))
                 rnd = random_best(problem, m, np.random.default_rng(0))
             chosen.append(searched_coverage(result.plan, objective))
             nominal.append(result.plan.coverage)
@@ -126,7 +140,8 @@ def run_scene(name, robot, reachability_map, seeds, placements_counts, objective
             print(f'  {name:10s} m={m} seed {seed}: chosen {100 * chosen[-1]:6.2f} % '
                   f'(nominal {100 * nominal[-1]:6.2f} %)  optimum of the export '
                   f'{100 * optimum:6.2f} % (bound {100 * bound:6.2f} %)  '
-                  f'gap {100 * (chosen[-1] - bound):+5.2f} pp  '
+                  f'gap {100 * (chosen[-1] - optimum):+5.2f} pp '
+                  f'(to the bound {100 * (chosen[-1] - bound):+5.2f} pp)  '
                   f'plan {walls[-1]:.2f} s  milp {ilp_s:.2f} s', flush=True)
             times.append(result.plan.time_s)
             manips.append(result.plan.manipulability)
@@ -141,8 +156,9 @@ def run_scene(name, robot, reachability_map, seeds, placements_counts, objective
             'candidates': result.stats['candidates'],
             'exact_optimum': round(optimum, 4), 'milp_bound': round(bound, 4),
             'ilp_s': round(ilp_s, 2),
-            'gap_pp_min': round(100 * (min(chosen) - bound), 2),
-            'gap_pp_per_seed': [round(100 * (c - bound), 2) for c in chosen],
+            'gap_pp_min': round(100 * (min(chosen) - optimum), 2),
+            'gap_pp_per_seed': [round(100 * (c - optimum), 2) for c in chosen],
+            'gap_to_bound_pp_min': round(100 * (min(chosen) - bound), 2),
             'wall_s_per_seed': [round(w, 2) for w in walls],
             'nominal_coverage_median': round(statistics.median(nominal), 4),
             'greedy': round(float(greedy), 4), 'random_best_of_1000': round(rnd, 4),
