@@ -10,7 +10,9 @@ controller's own previous command. The phases:
    backwards needs less turning in all (``allow_reverse``).
 2. ``drive``: the straight segment, with heading correction towards the goal, under a
    deceleration profile ``|v| <= sqrt(2 a d)`` on the distance left along the driving
-   line, so the base stops at the goal instead of passing it. A heading error beyond
+   line, so the base stops at the goal instead of passing it; it ends there only once the
+   base can stop within a period (one held too long at speed brakes and backs up what it
+   passed while still in the drive). A heading error beyond
    :data:`REALIGN_HEADING_RAD` (a localisation fix moved the estimate sideways) brakes
    and turns again on the spot.
 3. ``turn_to_goal``: turn on the spot to the goal yaw.
@@ -284,7 +286,10 @@ class PoseController:
         if self._phase == 'drive':
             along_m = error_x * self._line[0] + error_y * self._line[1]
             heading_error = self._drive_heading_error(distance, error_x, error_y, yaw)
-            if along_m <= ARRIVAL_SHARE * tolerance:
+            # Arrived, and able to stop within this period: a base still fast there (a
+            # stalled caller left it a command too long) brakes and backs up first.
+            arrived = along_m <= ARRIVAL_SHARE * tolerance
+            if arrived and abs(self._command[0]) <= options.max_linear_acceleration_mps2 * dt_s:
                 self._phase = 'turn_to_goal' if distance <= tolerance else self._start_path(
                     error_x, error_y, yaw)
             elif abs(heading_error) > REALIGN_HEADING_RAD:

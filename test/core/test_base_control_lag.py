@@ -202,3 +202,29 @@ def test_a_short_first_turn_with_an_unknown_lag_overshoots_little(yaw_offset_rad
     assert run.done_at_s is not None
     turned = np.unwrap(run.poses[:, 2]) - start[2]
     assert np.max(np.abs(turned)) <= abs(yaw_offset_rad) + 0.1
+
+
+@pytest.mark.parametrize('left_m', [0.10, 0.11, 0.12])
+def test_a_stall_that_carries_the_base_onto_the_goal_at_speed_is_braked_and_undone(left_m):
+    """
+    A stalled caller: one command at full speed lasts 0.4 s, ``left_m`` from the goal.
+
+    The base still moves fast when it reaches the goal; the drive brakes (and backs up
+    what it passed) before it ends, instead of leaving the braking to the final turn,
+    which would not look at the position until it is 3 tolerances off.
+    """
+    options = DriveOptions()
+    controller = PoseController(GOAL, options)
+    pose = (GOAL[0] - 1.0, GOAL[1], 0.0)
+    stalled, step_s = False, PERIOD_S
+    for _ in range(3000):
+        v, w = controller.update(pose, step_s)
+        if controller.done:
+            break
+        step_s = PERIOD_S
+        if not stalled and controller.phase == 'drive' and \
+                math.hypot(GOAL[0] - pose[0], GOAL[1] - pose[1]) < left_m:
+            step_s, stalled = 0.4, True            # this command lasts this long
+        pose = arc_step(pose, v, w, step_s)
+    assert stalled and controller.done
+    assert math.hypot(pose[0] - GOAL[0], pose[1] - GOAL[1]) <= options.position_tolerance_m
