@@ -96,6 +96,8 @@ execution_node:
       yaw_tolerance_rad: 0.0175
       # drive backwards rather than turn round
       allow_reverse: true
+      # delay of a base command until the base follows it, assumed until a drive measures it [s] [0.0 .. 2.0]
+      command_lag_s: 0.0
       # longest drive to one placement [s] [1.0 .. 3600.0]
       timeout_s: 60.0
       # a reached pose farther than this from the placement is driven to once more [m] [0.005 .. 1.0]

@@ -7,7 +7,7 @@ two equal) and :func:`execution_options` turns the flat values into validated
 :class:`~bpo_ros.core.execution.ExecutionOptions`.
 """
 
-from bpo_ros.core.base_control import DriveOptions
+from bpo_ros.core.base_control import DriveOptions, MAX_LAG_S
 from bpo_ros.core.execution import ExecutionOptions
 from bpo_ros.core.parameters import Parameter, ParameterTable
 from bpo_ros.core.trajectory import TrajectoryOptions
@@ -110,6 +110,9 @@ EXECUTION_PARAMETERS = ParameterTable('execution_node', (
     Parameter('drive.yaw_tolerance_rad', 0.0175, 'placement reached within [rad]', 0.001,
               0.5),
     Parameter('drive.allow_reverse', True, 'drive backwards rather than turn round'),
+    Parameter('drive.command_lag_s', DriveOptions.command_lag_s, 'delay of a base command '
+              'until the base follows it, assumed until a drive measures it [s]', 0.0,
+              MAX_LAG_S),
     Parameter('drive.timeout_s', 60.0, 'longest drive to one placement [s]', 1.0, 3600.0),
     Parameter('drive.redrive_distance_m', 0.05, 'a reached pose farther than this from '
               'the placement is driven to once more [m]', 0.005, 1.0),
@@ -138,7 +141,8 @@ def execution_options(values: dict, robot) -> ExecutionOptions:
         drive=DriveOptions(**{name.split('.', 1)[1]: merged[name] for name in (
             'drive.max_linear_speed_mps', 'drive.max_angular_speed_radps',
             'drive.max_linear_acceleration_mps2', 'drive.max_angular_acceleration_radps2',
-            'drive.position_tolerance_m', 'drive.yaw_tolerance_rad', 'drive.allow_reverse')}),
+            'drive.position_tolerance_m', 'drive.yaw_tolerance_rad', 'drive.allow_reverse',
+            'drive.command_lag_s')}),
         trajectory=TrajectoryOptions(
             cartesian_speed_mps=speed,
             max_joint_acceleration_radps2=merged['arm.max_joint_acceleration_radps2'],

@@ -6,10 +6,15 @@ the robot description hash) and holds what was done: the placements finished, th
 of every placement started (its discs cleaned, path executed and times: the interrupted
 one's too) and the lost discs moved to later placements. :class:`ProgressStore` keeps one
 record, ``execution_progress.json`` in its directory, written atomically (a temporary
-file in the same directory, flushed and fsynced, then ``os.replace``, then the directory
-fsynced): a node killed at any instant leaves the previous record or the new one, never a
-torn file. Nothing is written anywhere but that directory. A record that does not parse,
-does not fit its plan or is not a regular file is reported and ignored, never trusted.
+file in the same directory, then ``os.replace``): a node killed at any instant leaves the
+previous record or the new one, never a torn file, since both live in the page cache,
+which outlasts the process. Making the record durable against a power loss (fsync of the
+file and of the directory) is a background thread's job: under disk load one fsync took up
+to 1.1 s, and a cancel's answer waited for it (the record is saved once the robot is at
+rest). A power loss between the rename and the fsyncs leaves at worst an empty or older
+record, which is reported unusable or resumed from; never a wrong one. Nothing is written
+anywhere but that directory. A record that does not parse, does not fit its plan or is
+not a regular file is reported and ignored, never trusted.
 """
 
 from dataclasses import dataclass, field
@@ -19,6 +24,7 @@ import math
 import os
 from pathlib import Path
 import tempfile
+import threading
 import time
 
 from bpo_ros.core.errors import ConfigurationError
@@ -183,6 +189,7 @@ class ProgressStore:
             raise ConfigurationError(f'data_directory {self.directory} exists and is not a '
                                      'directory')
         self.path = self.directory / RECORD_FILE
+        self._durability = _Durability(self.directory, self.path)
 
     def load(self, plan: ExecutablePlan, key: str) -> tuple[ProgressRecord | None, str]:
         """
@@ -219,25 +226,62 @@ class ProgressStore:
         try:
             with os.fdopen(descriptor, 'w') as stream:
                 stream.write(text)
-                stream.flush()
-                os.fsync(stream.fileno())
             os.replace(temporary, self.path)
             temporary = None
-            self._sync_directory()
         finally:
             if temporary is not None:
                 Path(temporary).unlink(missing_ok=True)
+        self._durability.request()
 
     def clear(self) -> None:
         """Remove the record (a run finished, or a new one starts)."""
         if self.path.is_symlink() or self.path.is_file():
             self.path.unlink(missing_ok=True)
-            self._sync_directory()
+            self._durability.request()
 
-    def _sync_directory(self):
-        """Make the rename itself durable (the directory entry)."""
-        descriptor = os.open(self.directory, os.O_RDONLY)
-        try:
-            os.fsync(descriptor)
-        finally:
-            os.close(descriptor)
+    def wait_durable(self, timeout_s: float | None = None) -> bool:
+        """Wait until what was saved or cleared is on disk; False if ``timeout_s`` passed."""
+        return self._durability.wait(timeout_s)
+
+
+class _Durability:
+    """One thread that fsyncs the record and its directory after each change, latest first."""
+
+    def __init__(self, directory: Path, path: Path):
+        self._directory, self._path = directory, path
+        self._changed = threading.Condition()
+        self._pending = 0           # changes not yet on disk
+        self._thread = None
+
+    def request(self) -> None:
+        with self._changed:
+            self._pending += 1
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._run, name='progress-fsync',
+                                                daemon=True)
+                self._thread.start()
+            self._changed.notify_all()
+
+    def wait(self, timeout_s: float | None) -> bool:
+        with self._changed:
+            return self._changed.wait_for(lambda: self._pending == 0, timeout_s)
+
+    def _run(self) -> None:
+        while True:
+            with self._changed:
+                self._changed.wait_for(lambda: self._pending > 0)
+                covered = self._pending     # one pair of fsyncs covers every change so far
+            for target in (self._path, self._directory):
+                try:
+                    descriptor = os.open(target, os.O_RDONLY)
+                except OSError:             # the record was cleared meanwhile
+                    continue
+                try:
+                    os.fsync(descriptor)
+                except OSError:
+                    pass                    # durability is best effort; the rename stands
+                finally:
+                    os.close(descriptor)
+            with self._changed:
+                self._pending -= covered
+                self._changed.notify_all()

@@ -246,6 +246,10 @@ class ExecutionNode(Node):
         """Whether an execution is still running (it releases the lock when at rest)."""
         return self._busy.locked()
 
+    def progress_durable(self, timeout_s: float) -> bool:
+        """Wait at most ``timeout_s`` for the progress record's background fsyncs."""
+        return self._progress is None or self._progress.wait_durable(timeout_s)
+
     def command_rest(self) -> None:
         """Command the base to zero (once more, for a controller that missed the last one)."""
         self._interfaces.base.command(0.0, 0.0)
@@ -294,6 +298,7 @@ def main(args=None):
         spin_until(executor, lambda: not node.executing(), SHUTDOWN_GRACE_S)
         node.command_rest()
         spin_until(executor, lambda: False, 0.2)      # let the last answers leave
+        node.progress_durable(0.5)                    # the record's fsyncs, if still under way
     except ExternalShutdownException:
         pass
     finally:

@@ -575,3 +575,40 @@ def test_a_damaged_or_foreign_record_is_not_trusted(table_plan, tmp_path):
     store.path.symlink_to(outside)
     record, note = store.load(table_plan, key)
     assert record is None and 'not a regular file' in note
+
+
+def test_a_save_is_visible_at_once_and_made_durable_behind_it(table_plan, tmp_path,
+                                                              monkeypatch):
+    # The cancel's answer waits for the save: a disk that takes 0.4 s per fsync must
+    # not delay it, and the fsyncs (record, then directory) must still follow.
+    import os
+    import time
+    from bpo_ros.core import execution_progress
+    from bpo_ros.core.execution_progress import plan_key, ProgressRecord, ProgressStore
+    synced = []
+    real_fsync = os.fsync
+
+    def slow_fsync(descriptor):
+        time.sleep(0.4)
+        synced.append(os.readlink(f'/proc/self/fd/{descriptor}'))
+        real_fsync(descriptor)
+
+    monkeypatch.setattr(execution_progress.os, 'fsync', slow_fsync)
+    from bpo_ros.core.execution_plan import PlacementReport
+    key = plan_key(table_plan)
+    store = ProgressStore(tmp_path / 'data')
+    task = table_plan.placements[0]
+    done = PlacementReport(planned_pose=task.pose, lift_m=task.lift_m,
+                           planned_discs=np.asarray(task.disc_indices),
+                           cleaned_discs=np.asarray(task.disc_indices))
+    started = time.monotonic()
+    store.save(ProgressRecord(plan_key=key, finished=[0], placements=[done]))
+    assert time.monotonic() - started < 0.2
+    # Another process (a restarted node) reads it at once: the rename is done.
+    record, note = ProgressStore(tmp_path / 'data').load(table_plan, key)
+    assert record is not None and record.finished == [0], note
+    assert store.wait_durable(5.0)
+    assert synced[-2:] == [str(store.path), str(store.directory)]
+    store.clear()
+    assert not store.path.exists()
+    assert store.wait_durable(5.0) and synced[-1] == str(store.directory)
