@@ -276,6 +276,19 @@ def test_a_missing_metadata_key_is_a_map_error_not_a_key_error(
         ReachabilityMap(dict(small_map.arrays), variants['no radial_cells'])
 
 
+def test_the_map_keeps_nothing_of_the_robots_that_ask_it(reference_robot, small_map):
+    # The robot's caches (chain, collision pairs, scratch) are the ArmReach's: a map shared
+    # by queries of several ArmReach objects is never written.
+    fresh = ReachabilityMap(dict(small_map.arrays), small_map.metadata)
+    before = {name: id(value) for name, value in vars(fresh).items()}
+    centres, normals = _low_discs(80, 31)
+    bases = np.array([[0.0, 0.0, 0.0], [0.1, -0.1, 2.0]])
+    answers = [ArmReach(reference_robot, fresh).query(bases, centres, normals, 0.2).reachable
+               for _ in range(2)]
+    assert answers[0].any() and np.array_equal(answers[0], answers[1])
+    assert {name: id(value) for name, value in vars(fresh).items()} == before
+
+
 def test_concurrent_queries_from_two_threads_answer_as_sequential_ones(reference_robot,
                                                                        small_map):
     wall = Occupancy(np.random.default_rng(6).uniform([0.3, -0.3, 0.5], [0.5, 0.3, 1.5],
