@@ -17,7 +17,16 @@ _BLOCK_ELEMENTS = 1_000_000
 
 
 def transform_polygon(polygon: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """Place a base-frame polygon (K, 2) at each pose (N, 3): (N, K, 2) in the world."""
+    """
+    Place a base-frame polygon (K, 2) at each pose (N, 3): (N, K, 2) in the world.
+
+    The core's one planar transform of base-frame points: footprints, the arm mount
+    (placements' reach filter, objectives' partition) and the robust check's perturbed
+    poses (placement_query). Those two summed ``(x + c dx) - s dy`` before, which differs
+    from this ``(c dx - s dy) + x`` by up to 4.4e-16 m in 17 % of the perturbed
+    positions; the washbasin and L-counter plans (and their searched matrices) came out
+    byte-identical with this order.
+    """
     cos_y, sin_y = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
     x = cos_y * polygon[None, :, 0] - sin_y * polygon[None, :, 1] + poses[:, None, 0]
     y = sin_y * polygon[None, :, 0] + cos_y * polygon[None, :, 1] + poses[:, None, 1]

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from functools import cached_property
 from itertools import permutations
 
+from bpo_ros.core.floor_polygons import transform_polygon
 from bpo_ros.core.tour import open_tour
 import numpy as np
 
@@ -56,10 +57,8 @@ class PlacementProblem:
     def mount_positions(self, rows: np.ndarray) -> np.ndarray:
         """Floor positions (..., 2) of the arm mount at favoured placements ``rows``."""
         pose = self.poses[rows]
-        cos_y, sin_y = np.cos(pose[..., 2]), np.sin(pose[..., 2])
-        dx, dy = self.mount_offset_m
-        return np.stack([pose[..., 0] + cos_y * dx - sin_y * dy,
-                         pose[..., 1] + sin_y * dx + cos_y * dy], axis=-1)
+        mount = np.array([self.mount_offset_m], dtype=float)
+        return transform_polygon(mount, pose.reshape(-1, 3))[:, 0].reshape(pose.shape[:-1] + (2,))
 
     @property
     def total_area(self) -> float:

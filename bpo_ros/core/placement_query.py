@@ -10,6 +10,7 @@ from dataclasses import dataclass, replace
 import math
 
 from bpo_ros.core.errors import check_cancelled, check_number
+from bpo_ros.core.floor_polygons import transform_polygon
 import numpy as np
 
 
@@ -60,10 +61,8 @@ _ONE_BY_ONE_ABOVE = 20_000
 
 def perturbed_poses(poses: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """Poses (N, 3) moved by base-frame offsets (k, 3): (N, k, 3) in the world."""
-    cos_y, sin_y = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
-    return np.stack([poses[:, None, 0] + cos_y * offsets[:, 0] - sin_y * offsets[:, 1],
-                     poses[:, None, 1] + sin_y * offsets[:, 0] + cos_y * offsets[:, 1],
-                     poses[:, None, 2] + offsets[:, 2]], axis=-1)
+    positions = transform_polygon(offsets[:, :2], poses)
+    return np.concatenate([positions, (poses[:, None, 2] + offsets[:, 2])[..., None]], axis=-1)
 
 
 def robust_reachable(arm_reach, discs, poses: np.ndarray, lifts_m,
