@@ -36,9 +36,11 @@ UNIT_TESTS = ['test/core/test_inverse_kinematics.py', 'test/core/test_verificati
 #: crowding distances) against the optimization modules' mutants. Not test_parallel_runs:
 #: with its worker processes, the mutants no other test kills (< for <= on a random draw
 #: among them) ran past mutmut's wall limit on a loaded machine (34 s, the tests' time
-#: estimated at 3.6 s) and were counted as caught.
+#: estimated at 3.6 s) and were counted as caught. test_optimization_mutants checks the
+#: runs' parallel path in this process instead (a thread pool for the worker processes,
+#: the same results per seed) and ``_pool`` on real pools that run no NSGA-II.
 OPTIMIZATION_TESTS = ['test/core/test_optimization.py', 'test/core/test_optimization_oracles.py',
-                      'test/core/test_objectives.py']
+                      'test/core/test_objectives.py', 'test/core/test_optimization_mutants.py']
 
 #: name: (module, mutant-name globs, tests).
 TARGETS = {
@@ -187,6 +189,19 @@ EQUIVALENT.update({
     _GREEDY + '103': 'as _102',
     _GREEDY + '111': 'a gain exactly 1e-12 above what the slot adds: measure zero',
 })
+_RUNS = 'bpo_ros.core.optimization.x_'
+EQUIVALENT.update({
+    _RUNS + '_offspring__mutmut_19': _DRAW,
+    _RUNS + '_offspring__mutmut_25': _DRAW,
+    _RUNS + 'nsga2__mutmut_94': 'first_front_only returns the first front before k is read '
+                                '(k only cuts the later fronts)',
+    _RUNS + 'nsga2__mutmut_116': "np.array of Python ints is int64 without the dtype "
+                                 "(numpy >= 2's default integer)",
+    _RUNS + 'nsga2__mutmut_118': 'as _116',
+    _RUNS + '_pool__mutmut_8': 'the default (1, None) for (0, None): with no pool either '
+                               'makes one',
+    _RUNS + '_pool__mutmut_13': 'shutdown(wait=None): None is falsy like False',
+})
 _PIPELINE = 'bpo_ros.core.pipeline.'
 EQUIVALENT.update({
     _PIPELINE + 'x__plan_of_set__mutmut_26': 'an inactive gene is masked by active[:, None]: '
@@ -206,17 +221,30 @@ EQUIVALENT.update({
 })
 
 
-def copy_tree(destination: Path):
-    """Copy what the tests need (the package, the tests, the config) into ``destination``."""
+#: What the tests need: the package, the config and the core's unit tests.
+_TREE = ('bpo_ros', 'config', 'test/__init__.py', 'test/conftest.py', 'test/data', 'test/core',
+         'pytest.ini')
+
+
+def copy_tree(destination: Path, commit: str | None = None):
+    """
+    Copy what the tests need into ``destination``: of the work tree, or of ``commit``.
+
+    A commit's files come from ``git archive`` (the work tree is not touched): other
+    sessions' uncommitted edits in the shared tree are then left out of the run.
+    """
+    if commit is not None:
+        archive = subprocess.run(['git', '-C', str(ROOT), 'archive', '--format=tar', commit,
+                                  *_TREE], check=True, capture_output=True).stdout
+        subprocess.run(['tar', '-x', '-C', str(destination)], input=archive, check=True)
+        return
     ignore = shutil.ignore_patterns('__pycache__', '*.pyc')
-    for name in ('bpo_ros', 'config'):
-        shutil.copytree(ROOT / name, destination / name, ignore=ignore)
-    (destination / 'test').mkdir()
-    for name in ('__init__.py', 'conftest.py'):
-        shutil.copy(ROOT / 'test' / name, destination / 'test' / name)
-    shutil.copytree(ROOT / 'test' / 'data', destination / 'test' / 'data', ignore=ignore)
-    shutil.copytree(ROOT / 'test' / 'core', destination / 'test' / 'core', ignore=ignore)
-    shutil.copy(ROOT / 'pytest.ini', destination / 'pytest.ini')
+    for name in _TREE:
+        if (ROOT / name).is_dir():
+            shutil.copytree(ROOT / name, destination / name, ignore=ignore)
+        else:
+            (destination / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(ROOT / name, destination / name)
 
 
 def write_config(destination: Path, module: str, tests: list[str]):
@@ -243,11 +271,13 @@ def mutmut(directory: Path, *arguments) -> str:
     return result.stdout
 
 
-def run_target(name: str, jobs: int, keep: Path | None) -> tuple[Counter, list[str]]:
+def run_target(name: str, jobs: int, keep: Path | None, commit: str | None = None,
+               only: list[str] | None = None) -> tuple[Counter, list[str]]:
     module, globs, tests = TARGETS[name]
+    globs = only or globs
     directory = Path(tempfile.mkdtemp(prefix=f'bpo_mutation_{name}_'))
     try:
-        copy_tree(directory)
+        copy_tree(directory, commit)
         write_config(directory, module, tests)
         patterns = [f'bpo_ros.core.{module}.' + (glob.lstrip('*') or '*') for glob in globs]
         mutmut(directory, 'run', '--max-children', str(jobs), *patterns)
@@ -284,6 +314,12 @@ def main(argv=None) -> int:
     parser.add_argument('--jobs', type=int, default=2, help='mutants run at once (default 2)')
     parser.add_argument('--keep', type=Path, help='move each run directory here (mutmut '
                         'browse / show work there)')
+    parser.add_argument('--commit', help='mutate and test this commit (git archive) instead '
+                        "of the work tree, e.g. HEAD: leaves other sessions' uncommitted "
+                        'edits out')
+    parser.add_argument('--only', nargs='+', metavar='GLOB', help="mutate only these "
+                        "mutant-name globs of the target (e.g. '*nsga2_runs*'): a quick "
+                        'check of new tests, not a score')
     parser.add_argument('--list', action='store_true', help='print the targets and exit')
     arguments = parser.parse_args(argv)
     unknown = sorted(set(arguments.targets) - set(TARGETS))
@@ -296,7 +332,8 @@ def main(argv=None) -> int:
         return 0
     rows = []
     for name in arguments.targets:
-        counts, survivors = run_target(name, arguments.jobs, arguments.keep)
+        counts, survivors = run_target(name, arguments.jobs, arguments.keep,
+                                       arguments.commit, arguments.only)
         total = sum(counts.values())
         caught = counts['killed'] + counts['timeout']
         score = 100.0 * caught / total if total else float('nan')
