@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import math
 
 from bpo_ros.core.errors import check_number, ConfigurationError, InputError
+from bpo_ros.core.floor_polygons import transform_polygon
 import numpy as np
 
 #: Heading error below which the straight drive starts [rad]; heading correction takes
@@ -116,10 +117,15 @@ def limited(target: float, previous: float, max_change: float, max_abs: float) -
 
 
 def compose_floor_poses(a_T_b, b_T_c) -> np.ndarray:
-    """Return the floor pose a_T_c = a_T_b ∘ b_T_c, each (x [m], y [m], yaw [rad])."""
-    c, s = math.cos(a_T_b[2]), math.sin(a_T_b[2])
-    return np.array([a_T_b[0] + c * b_T_c[0] - s * b_T_c[1],
-                     a_T_b[1] + s * b_T_c[0] + c * b_T_c[1], wrap_angle(a_T_b[2] + b_T_c[2])])
+    """
+    Return the floor pose a_T_c = a_T_b ∘ b_T_c, each (x [m], y [m], yaw [rad]).
+
+    The position is b_T_c's placed at a_T_b by the core's one planar transform
+    (:func:`~bpo_ros.core.floor_polygons.transform_polygon`).
+    """
+    a_T_b, b_T_c = np.asarray(a_T_b, dtype=float), np.asarray(b_T_c, dtype=float)
+    x, y = transform_polygon(b_T_c[None, :2], a_T_b[None])[0, 0]
+    return np.array([x, y, wrap_angle(a_T_b[2] + b_T_c[2])])
 
 
 def invert_floor_pose(a_T_b) -> np.ndarray:
