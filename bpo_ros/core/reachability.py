@@ -14,7 +14,7 @@ import types
 # ArmReach, QueryResult and world_T_base were this module's: importers of them keep working.
 from bpo_ros.core.arm_reach import ArmReach, QueryResult, world_T_base  # noqa: F401
 from bpo_ros.core.errors import ReachabilityMapError
-from bpo_ros.core.reachability_build import build_map
+from bpo_ros.core.reachability_build import _Sampling, build_map
 from bpo_ros.core.reachability_format import MapOptions, read_map_file, write_map_file
 from bpo_ros.core.robot import Robot
 import numpy as np
@@ -47,11 +47,14 @@ class ReachabilityMap:
         self._arrays = arrays
         self.metadata = metadata
         arm_joints = metadata['arm_joints']
-        self._sampled_columns = [arm_joints.index(j) for j in metadata['sampled_joints']]
-        self._held = {arm_joints.index(j): float(v) for j, v in metadata['held_joints'].items()}
+        # The build's joint grid, as the file keeps it: grid index -> joint values in one
+        # place (_Sampling.configurations) for the build and the map's readers.
+        self._sampling = _Sampling(
+            values=[np.asarray(v, dtype=float) for v in metadata['joint_grid']],
+            sampled=np.array([arm_joints.index(j) for j in metadata['sampled_joints']]),
+            fixed={arm_joints.index(j): float(v) for j, v in metadata['held_joints'].items()})
         #: Joint 1's value in every stored configuration [rad] (the map's symmetry).
         self.first_joint_held_rad = float(metadata['held_joints'][arm_joints[0]])
-        self._grid = [np.asarray(v, dtype=float) for v in metadata['joint_grid']]
         self.first_joint_limits_rad = np.asarray(metadata['joint_limits'], dtype=float)[0, :2]
         #: Tops of the stationary base and the lift-carried parts in the mount frame [m]
         #: (None: no such part); configurations reaching below them are checked against
@@ -141,12 +144,8 @@ class ReachabilityMap:
                              first_joint_rad: np.ndarray) -> np.ndarray:
         """Arm joint values (P, n) of stored configurations with the first joint set."""
         config_index = np.asarray(config_index, dtype=np.int64)
-        grid_index = self._arrays['config_grid_index'][config_index]
-        q = np.zeros((len(config_index), len(self.metadata['arm_joints'])))
-        for joint, value in self._held.items():
-            q[:, joint] = value
-        for column, joint in enumerate(self._sampled_columns):
-            q[:, joint] = self._grid[column][grid_index[:, column]]
+        q = self._sampling.configurations(self._arrays['config_grid_index'][config_index],
+                                          len(self.metadata['arm_joints']))
         q[:, 0] = first_joint_rad
         return q
 
