@@ -49,8 +49,8 @@ class Execution:
     """
     One run of a plan on a robot; :meth:`run` does it, :attr:`report` tells what was done.
 
-    :param reachability_map: the robot's map (for the discs reachable from a reached pose
-        and the IK seeds).
+    :param reachability_map: the robot's map; with ``robot``, the :class:`ArmReach` that
+        says which discs a reached pose reaches and seeds the sweep's IK.
     :param feedback: ``feedback(placement_index, stage, stage_progress, path_coverage,
         base_pose)``, called as stages start and while driving and cleaning.
     :param cancelled: returns True to stop (base to zero, arm and lift held).
@@ -63,7 +63,6 @@ class Execution:
                  keep_out=(), feedback=None, cancelled=None, log=None,
                  progress: ProgressStore | None = None, resume: bool = False):
         self.robot = robot
-        self.map = reachability_map
         self.arm_reach = ArmReach(robot, reachability_map)
         self.plan = plan
         self.io = interfaces
@@ -77,6 +76,7 @@ class Execution:
         self.resume = resume
         self._record = None
         self._record_failed = False
+        self._durability_failed = False
 
     def stop(self):
         """Command the robot to rest (after a cancel or a fault)."""
@@ -275,6 +275,12 @@ class Execution:
             if not self._record_failed:     # once: the execution goes on without a record
                 self._log(f'progress not recorded in {self.progress.directory}: {error}')
             self._record_failed = True
+            return
+        error = self.progress.durability_error      # of an earlier save, found by its fsync
+        if error is not None and not self._durability_failed:
+            self._log(f'progress recorded in {self.progress.directory} but not made durable '
+                      f'(a power loss may lose it): {error}')
+            self._durability_failed = True
 
     def _clear_progress(self):
         if self.progress is None:

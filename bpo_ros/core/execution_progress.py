@@ -240,18 +240,36 @@ class ProgressStore:
             self._durability.request()
 
     def wait_durable(self, timeout_s: float | None = None) -> bool:
-        """Wait until what was saved or cleared is on disk; False if ``timeout_s`` passed."""
+        """
+        Wait until what was saved or cleared is on disk.
+
+        :returns: False if ``timeout_s`` passed first, or an fsync failed
+            (:attr:`durability_error` says how).
+        """
         return self._durability.wait(timeout_s)
+
+    @property
+    def durability_error(self) -> OSError | None:
+        """Return the last fsync's failure (of the record or its directory), if it failed."""
+        return self._durability.error
 
 
 class _Durability:
-    """One thread that fsyncs the record and its directory after each change, latest first."""
+    """
+    A thread that fsyncs the record and its directory after each change.
+
+    It ends after :data:`IDLE_S` without a change and is started again by the next one, so
+    stores made and dropped leave no thread behind.
+    """
+
+    IDLE_S = 5.0
 
     def __init__(self, directory: Path, path: Path):
         self._directory, self._path = directory, path
         self._changed = threading.Condition()
         self._pending = 0           # changes not yet on disk
         self._thread = None
+        self.error = None
 
     def request(self) -> None:
         with self._changed:
@@ -264,24 +282,33 @@ class _Durability:
 
     def wait(self, timeout_s: float | None) -> bool:
         with self._changed:
-            return self._changed.wait_for(lambda: self._pending == 0, timeout_s)
+            done = self._changed.wait_for(lambda: self._pending == 0, timeout_s)
+            return done and self.error is None
 
     def _run(self) -> None:
         while True:
             with self._changed:
-                self._changed.wait_for(lambda: self._pending > 0)
+                if not self._changed.wait_for(lambda: self._pending > 0, self.IDLE_S):
+                    self._thread = None
+                    return
                 covered = self._pending     # one pair of fsyncs covers every change so far
+            error = None
             for target in (self._path, self._directory):
                 try:
-                    descriptor = os.open(target, os.O_RDONLY)
-                except OSError:             # the record was cleared meanwhile
+                    # Non-blocking: a FIFO put in the record's place must not hang the open.
+                    descriptor = os.open(target, os.O_RDONLY | os.O_NONBLOCK)
+                except FileNotFoundError:   # the record was cleared meanwhile
+                    continue
+                except OSError as failure:
+                    error = failure
                     continue
                 try:
                     os.fsync(descriptor)
-                except OSError:
-                    pass                    # durability is best effort; the rename stands
+                except OSError as failure:
+                    error = failure         # the rename stands: the record is only not durable
                 finally:
                     os.close(descriptor)
             with self._changed:
                 self._pending -= covered
+                self.error = error
                 self._changed.notify_all()

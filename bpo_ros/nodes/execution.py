@@ -247,7 +247,7 @@ class ExecutionNode(Node):
         return self._busy.locked()
 
     def progress_durable(self, timeout_s: float) -> bool:
-        """Wait at most ``timeout_s`` for the progress record's background fsyncs."""
+        """Wait at most ``timeout_s`` for the progress record's background fsyncs to end."""
         return self._progress is None or self._progress.wait_durable(timeout_s)
 
     def command_rest(self) -> None:
@@ -298,7 +298,10 @@ def main(args=None):
         spin_until(executor, lambda: not node.executing(), SHUTDOWN_GRACE_S)
         node.command_rest()
         spin_until(executor, lambda: False, 0.2)      # let the last answers leave
-        node.progress_durable(0.5)                    # the record's fsyncs, if still under way
+        if not node.progress_durable(0.0):
+            # The exit loses nothing (the kernel writes the renamed record back); only a
+            # power loss before that would.
+            node.get_logger().warn('stopping before the progress record was fsynced')
     except ExternalShutdownException:
         pass
     finally:

@@ -612,3 +612,33 @@ def test_a_save_is_visible_at_once_and_made_durable_behind_it(table_plan, tmp_pa
     store.clear()
     assert not store.path.exists()
     assert store.wait_durable(5.0) and synced[-1] == str(store.directory)
+
+
+def test_a_failed_fsync_is_told_and_the_fsync_thread_ends_when_idle(table_plan, tmp_path,
+                                                                    monkeypatch):
+    import errno
+    import os
+    from bpo_ros.core import execution_progress
+    from bpo_ros.core.execution_progress import plan_key, ProgressRecord, ProgressStore
+
+    def failing_fsync(descriptor):
+        raise OSError(errno.EIO, 'input/output error')
+
+    real_fsync = os.fsync
+    monkeypatch.setattr(execution_progress._Durability, 'IDLE_S', 0.2)
+    store = ProgressStore(tmp_path / 'data')
+    monkeypatch.setattr(execution_progress.os, 'fsync', failing_fsync)
+    store.save(ProgressRecord(plan_key=plan_key(table_plan)))
+    assert not store.wait_durable(5.0)
+    assert store.durability_error is not None and store.durability_error.errno == errno.EIO
+    # The record itself stands (renamed into place), and a later good fsync clears the error.
+    assert store.path.exists()
+    monkeypatch.setattr(execution_progress.os, 'fsync', real_fsync)
+    store.save(ProgressRecord(plan_key=plan_key(table_plan)))
+    assert store.wait_durable(5.0) and store.durability_error is None
+    thread = store._durability._thread
+    assert thread is not None
+    thread.join(timeout=5.0)
+    assert not thread.is_alive() and store._durability._thread is None
+    store.clear()                       # a change after the idle end starts a thread again
+    assert store.wait_durable(5.0)
