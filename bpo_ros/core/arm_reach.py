@@ -367,7 +367,13 @@ class QueryResult:
 
 
 def world_T_base(bases: np.ndarray) -> np.ndarray:
-    """Floor poses (N, 3) of x [m], y [m], yaw [rad] as 4x4 transforms (N, 4, 4)."""
+    """
+    Floor poses (N, 3) of x [m], y [m], yaw [rad] as 4x4 transforms (N, 4, 4).
+
+    The core's one pose -> matrix; points placed on the floor at poses go through
+    :func:`~bpo_ros.core.floor_polygons.transform_polygon` instead (no (N, 4, 4) array,
+    and the bits the plans were measured with).
+    """
     bases = np.atleast_2d(np.asarray(bases, dtype=float))
     poses = np.zeros((len(bases), 4, 4))
     cos_y, sin_y = np.cos(bases[:, 2]), np.sin(bases[:, 2])
