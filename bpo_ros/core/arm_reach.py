@@ -51,9 +51,9 @@ class ArmReach:
 
         :raises ReachabilityMapError: the map was built for another robot description.
         """
-        if robot.description_hash != reachability_map.metadata['robot_hash']:
+        if robot.description_hash != reachability_map.robot_hash:
             raise ReachabilityMapError(
-                f'this map was built for robot hash {reachability_map.metadata["robot_hash"]}; '
+                f'this map was built for robot hash {reachability_map.robot_hash}; '
                 f'{robot.description_path} has hash {robot.description_hash}')
         self.robot = robot
         self.reachability_map = reachability_map

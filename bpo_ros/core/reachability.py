@@ -46,6 +46,8 @@ class ReachabilityMap:
     def _unpack(self, arrays: dict, metadata: dict) -> None:
         self._arrays = arrays
         self.metadata = metadata
+        #: The robot description the map was built for (its SHA-256).
+        self.robot_hash = str(metadata['robot_hash'])
         arm_joints = metadata['arm_joints']
         # The build's joint grid, as the file keeps it: grid index -> joint values in one
         # place (_Sampling.configurations) for the build and the map's readers.

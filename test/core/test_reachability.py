@@ -274,6 +274,9 @@ def test_a_missing_metadata_key_is_a_map_error_not_a_key_error(
     # Wrapping arrays and metadata directly: the same typed error.
     with pytest.raises(ReachabilityMapError, match='radial_cells'):
         ReachabilityMap(dict(small_map.arrays), variants['no radial_cells'])
+    with pytest.raises(ReachabilityMapError, match='robot_hash'):
+        ArmReach(reference_robot, ReachabilityMap(dict(small_map.arrays),
+                                                  variants['no robot_hash']))
 
 
 def test_the_map_keeps_nothing_of_the_robots_that_ask_it(reference_robot, small_map):
