@@ -13,9 +13,12 @@ Interfaces (names relative to the node's namespace):
   ``~/markers`` (visualization_msgs/MarkerArray, for RViz users)
 
 One planning runs at a time (DEAP and the map's scratch state are per process), in a
-thread of its own; the service and action callbacks only wait for it, so a request that
-arrives meanwhile is answered at once with error code BUSY
-(:mod:`~bpo_ros.nodes.planner_worker`). A failed request publishes nothing and leaves the
+process of its own started with the node (parameter ``planning_worker``: ``process``, or
+``thread`` for a thread of the node's process); the service and action callbacks only
+wait for it, so a request that arrives meanwhile is answered at once with error code BUSY
+(:mod:`~bpo_ros.nodes.planner_worker`). A cancelled planning that does not stop within
+a quarter of a second has its process ended and a fresh one started
+(:mod:`~bpo_ros.nodes.planner_process`). A failed request publishes nothing and leaves the
 last good plan in place. The last good plan is also kept in ``data_directory`` (written
 atomically) and republished when the node starts again
 (:mod:`~bpo_ros.nodes.planner_outputs`). SIGINT or SIGTERM cancel the planning, answer
@@ -33,24 +36,24 @@ import traceback
 from bpo_interfaces.action import PlanBasePlacements
 from bpo_interfaces.msg import PlacementPlan
 from bpo_interfaces.srv import ComputeBasePlacements
-from bpo_ros.core.config import planner_options, PLANNER_PARAMETERS, reachability_map_path
+from bpo_ros.core.config import planner_options, PLANNER_PARAMETERS
 from bpo_ros.core.config import resolve_path
 from bpo_ros.core.errors import BpoError, ConfigurationError, PlanningCancelled
 from bpo_ros.core.errors import ReachabilityMapError, RobotDescriptionError
-from bpo_ros.core.parameters import cache_root
-from bpo_ros.core.pipeline import plan
+from bpo_ros.core.parameters import cache_root, Parameter, ParameterTable
 from bpo_ros.core.placements import validate_keep_out
-from bpo_ros.core.reachability import ArmReach, ReachabilityMap
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 from bpo_ros.core.surface import check_cloud, load_cloud
 from bpo_ros.nodes.conversions import placements_to_pose_array, plan_to_message
 from bpo_ros.nodes.conversions import polygons_to_arrays, timings_to_messages
 from bpo_ros.nodes.parameters import declare_table
 from bpo_ros.nodes.planner_outputs import LastPlanStore, plan_markers, UnusableLastPlan
+from bpo_ros.nodes.planner_process import load_arm_reach, PlanningJob
 from bpo_ros.nodes.planner_requests import check_node_value, Codes, error_code, error_message
 from bpo_ros.nodes.planner_requests import NoCloudError, points_in_planning_frame
 from bpo_ros.nodes.planner_requests import request_options
-from bpo_ros.nodes.planner_worker import PlanningWorker, SHUTDOWN_GRACE_S
+from bpo_ros.nodes.planner_worker import PlanningWorker, ProcessPlanningWorker
+from bpo_ros.nodes.planner_worker import SHUTDOWN_GRACE_S
 from bpo_ros.nodes.shutdown import exit_now, spin_until
 from geometry_msgs.msg import PoseArray
 import numpy as np
@@ -72,6 +75,13 @@ import yaml
 REQUEST_QUEUE_DEPTH = 256
 #: Executor threads: one waits for the planning, the others answer everything else.
 EXECUTOR_THREADS = 6
+#: The node's own settings, read at start (the planning's are PLANNER_PARAMETERS).
+NODE_PARAMETERS = ParameterTable('planner_node', (
+    Parameter('planning_worker', 'process', 'where the planning runs: a process of its own '
+              '(the callbacks keep the interpreter lock; a cancel not honoured in 0.25 s '
+              'ends it and starts a fresh one) or a thread of the node', choices=(
+                  'process', 'thread'), read_only=True),
+))
 
 
 def default_data_directory() -> Path:
@@ -85,18 +95,28 @@ class PlannerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('planner_node', **kwargs)
         self._values = self._declare_parameters()
-        self._robot = load_robot(resolve_path(self._values['robot_description'])
-                                 if self._values['robot_description'] else REFERENCE_ROBOT)
-        map_path = reachability_map_path(self._values['reachability_map'], self._robot)
-        self._map = ReachabilityMap.load(map_path, self._robot)
+        self._mode = declare_table(self, NODE_PARAMETERS)['planning_worker']
+        sources = (self._values['robot_description'], self._values['reachability_map'])
+        if self._mode == 'process':
+            # The process loads robot and map itself; the node keeps the robot only (its
+            # footprint and hash), not a second copy of the map.
+            self._worker = ProcessPlanningWorker(self.get_logger(), *sources)
+            self._robot = load_robot(resolve_path(sources[0]) if sources[0]
+                                     else REFERENCE_ROBOT)
+            facts = self._worker.facts
+        else:
+            arm_reach, map_path = load_arm_reach(*sources)
+            self._worker = PlanningWorker(self.get_logger(), arm_reach)
+            self._robot = arm_reach.robot
+            facts = {'map_path': map_path, 'content_hash': arm_reach.content_hash,
+                     'configurations': arm_reach.reachability_map.stored_configurations}
         self.get_logger().info(
-            f'robot {self._robot.name}, reachability map {map_path} '
-            f'({self._map.stored_configurations} configurations)')
+            f'robot {self._robot.name}, reachability map {facts["map_path"]} '
+            f'({facts["configurations"]} configurations), planning in a {self._mode}')
         self._last_plan = LastPlanStore(
             (resolve_path(self._values['data_directory']) if self._values['data_directory']
              else default_data_directory()).resolve(),
-            self._robot.description_hash, self._map.content_hash)
-        self._worker = PlanningWorker(self.get_logger())
+            self._robot.description_hash, facts['content_hash'])
         self._cloud_lock = threading.Lock()
         self._latest_cloud = None
         self._tf_buffer = self._make_tf_buffer()
@@ -194,20 +214,17 @@ class PlannerNode(Node):
 
     # -- planning --------------------------------------------------------------------------
 
-    def _compute(self, request, values, progress, cancelled):
-        """Run the core planning for one request (in the planning thread)."""
+    def _job(self, request, values) -> PlanningJob:
+        """Prepare one request's planning: its options, keep-out polygons and cloud."""
         options = request_options(request, values)
         keep_out = validate_keep_out(polygons_to_arrays(request.keep_out))
-        points = self._request_cloud(request)
-        return plan(points, ArmReach(self._robot, self._map), options, seed=int(request.seed),
-                    keep_out=keep_out, progress=progress, cancelled=cancelled)
+        return PlanningJob(self._request_cloud(request), options, int(request.seed), keep_out)
 
     def _answer(self, request, response, progress=None, cancelled=None) -> bool:
         """Fill ``response`` (service response or action result); True on success."""
         values = dict(self._values)      # the parameters as they are now, for this request
-        result, error = self._worker.run(
-            lambda report, stop: self._compute(request, values, report, stop),
-            progress, cancelled)
+        result, error = self._worker.plan(lambda: self._job(request, values), progress,
+                                          cancelled)
         stopping = self._worker.stopping
         if error is None and stopping.is_set():
             error = PlanningCancelled('planner_node is shutting down; the plan is not '
@@ -335,6 +352,11 @@ class PlannerNode(Node):
     def planning_alive(self) -> bool:
         """Tell whether a planning thread is still running (it ignored the cancel)."""
         return self._worker.planning_alive()
+
+    def destroy_node(self):
+        """End the planning process (if any), then destroy the node."""
+        self._worker.close()
+        super().destroy_node()
 
 
 def main(args=None):

@@ -1,32 +1,42 @@
 """
-planner_node's planning worker: one planning at a time, in a thread of its own.
+planner_node's planning worker: one planning at a time, in a process or a thread of its own.
 
-The service and action callbacks only wait for the planning thread (:meth:`PlanningWorker.
-run`), so a request that arrives meanwhile is refused at once with BUSY
-(:meth:`PlanningWorker.refusal`), however many arrive together. A shutdown
-(:meth:`PlanningWorker.begin_shutdown`) cancels the planning: it stops at its next cancel
-check, and a caller waits for it at most :data:`SHUTDOWN_GRACE_S` before it is answered
-CANCELLED (the thread, a daemon, is abandoned then).
+The service and action callbacks only wait for the planning (:meth:`PlanningWorker.plan`),
+so a request that arrives meanwhile is refused at once with BUSY
+(:meth:`PlanningWorker.refusal`), however many arrive together. The planning runs in a
+persistent process (:class:`ProcessPlanningWorker`, parameter ``planning_worker:
+process``, :mod:`~bpo_ros.nodes.planner_process`) or in a thread of the node's process
+(:class:`PlanningWorker`, ``thread``; it shares the interpreter lock with the callbacks).
+A shutdown (:meth:`PlanningWorker.begin_shutdown`) cancels the planning: it stops at its
+next cancel check, and a caller waits for it at most :data:`SHUTDOWN_GRACE_S` before it is
+answered CANCELLED (the thread, a daemon, is abandoned then; the process ended).
 """
 
 import contextlib
-import ctypes
-import ctypes.util
+import multiprocessing
+import os
 import threading
+import time
 import traceback
 
 from bpo_ros.core.errors import PlanningCancelled
+from bpo_ros.nodes.planner_process import CANCEL_GRACE_S, release_freed_memory, serve
+from bpo_ros.nodes.planner_process import START_TIMEOUT_S
 from bpo_ros.nodes.planner_requests import Codes, error_code
 
 #: After SIGINT/SIGTERM, how long the planning may take to notice the cancel [s].
 SHUTDOWN_GRACE_S = 0.5
+#: How often a waiting caller looks at the cancel and the pipe [s].
+POLL_S = 0.01
 
 
 class PlanningWorker:
     """The busy flag, the waiting callers, the planning thread and the shutdown flag."""
 
-    def __init__(self, logger):
+    def __init__(self, logger, arm_reach=None):
+        """Plan in threads with ``arm_reach`` (the robot and map the node loaded)."""
         self._logger = logger
+        self.arm_reach = arm_reach
         self._busy = threading.Lock()
         self.stopping = threading.Event()
         self._waiting = 0
@@ -68,7 +78,20 @@ class PlanningWorker:
     def release(self):
         """Let the next request plan; hand the planning's freed memory back."""
         self._busy.release()
-        _release_freed_memory()
+        release_freed_memory()
+
+    def plan(self, prepare, progress=None, cancelled=None):
+        """
+        Plan ``prepare()``'s :class:`PlanningJob` and wait for it (or for shutdown).
+
+        ``progress(stage, info)`` is passed the planning's progress; ``cancelled()`` true
+        stops it. :returns: (result, None) or (None, the exception).
+        """
+        return self.run(lambda report, stop: prepare().run(self.arm_reach, report, stop),
+                        progress, cancelled)
+
+    def close(self):
+        """End what the worker started (a thread ends with the process)."""
 
     def run(self, compute, progress=None, cancelled=None):
         """
@@ -120,15 +143,150 @@ class PlanningWorker:
         return thread is not None and thread.is_alive()
 
 
-_LIBC = ctypes.CDLL(ctypes.util.find_library('c')) if ctypes.util.find_library('c') else None
-
-
-def _release_freed_memory():
+class ProcessPlanningWorker(PlanningWorker):
     """
-    Hand freed heap pages back to the system after a planning (glibc ``malloc_trim``).
+    A :class:`PlanningWorker` whose planning runs in a persistent process of its own.
 
-    A planning allocates and frees a few hundred MB of numpy arrays; without this, the
-    node's resident size steps up now and then and stays there on a long-running robot.
+    The process (:func:`~bpo_ros.nodes.planner_process.serve`) loads the robot and map
+    itself; :attr:`facts` holds what it reported (map path, content hash, configurations).
     """
-    if _LIBC is not None and hasattr(_LIBC, 'malloc_trim'):
-        _LIBC.malloc_trim(0)
+
+    def __init__(self, logger, robot_description: str, reachability_map: str):
+        """
+        Start the planning process and wait until it has loaded robot and map.
+
+        :raises BpoError: the process could not load them (the node cannot start).
+        """
+        super().__init__(logger)
+        self._context = multiprocessing.get_context('spawn')   # never fork after rclpy init
+        self._stop = self._context.Event()
+        self._sources = (robot_description, reachability_map)
+        self._process = self._connection = None
+        self._ready = False
+        self._jobs = 0
+        self._start()
+        self.facts = self._wait_ready(START_TIMEOUT_S)
+
+    def _start(self):
+        node_end, process_end = self._context.Pipe()
+        self._process = self._context.Process(
+            target=serve, args=(process_end, self._stop, *self._sources, os.getpid()),
+            name='planning', daemon=True)
+        self._process.start()
+        process_end.close()
+        self._connection, self._ready = node_end, False
+
+    def _wait_ready(self, timeout_s: float) -> dict:
+        """Read the process's first message; its facts, or raise what it failed on."""
+        if not self._connection.poll(timeout_s):
+            raise RuntimeError(f'the planning process did not load robot and map within '
+                               f'{timeout_s:.0f} s')
+        try:
+            kind, payload = self._connection.recv()
+        except EOFError:
+            self._process.join(timeout=1.0)
+            raise RuntimeError(f'the planning process ended while loading robot and map '
+                               f'(exit code {self._process.exitcode})') from None
+        if kind == 'failed':
+            raise payload
+        self._ready = True
+        return payload
+
+    def _restart(self, why: str):
+        """End the planning process and start a fresh one (it loads in the background)."""
+        self._end_process()
+        if self.stopping.is_set():      # shutting down: no fresh process
+            return
+        self._logger.warning(f'planning process restarted: {why}')
+        self._stop.clear()
+        self._start()
+
+    def _end_process(self):
+        if self._process is not None and self._process.is_alive():
+            self._process.kill()
+            self._process.join(timeout=2.0)
+        if self._connection is not None:
+            self._connection.close()
+
+    def refusal(self, response) -> bool:
+        """Answer at once when shutting down, busy or restarting; True if answered."""
+        if super().refusal(response):
+            return True
+        # Holding the worker now: no other caller reads the pipe meanwhile.
+        try:
+            if not self._ready and self._connection.poll(0):
+                self._wait_ready(0)
+        except BaseException as error:      # the fresh process failed to load: again
+            self._restart(f'the fresh process failed to load robot and map: {error}')
+        if not self._ready:
+            response.error_code = Codes.BUSY
+            response.error_msg = ('the planning process is restarting (a cancelled planning '
+                                  'did not stop in time); try again in a few seconds')
+            self._busy.release()
+            return True
+        return False
+
+    def plan(self, prepare, progress=None, cancelled=None):
+        """Send ``prepare()``'s job to the planning process and wait for its answer."""
+        try:
+            job = prepare()
+        except BaseException as error:      # the request itself: its cloud, its options
+            return None, error
+        self._jobs += 1
+        number = self._jobs
+        self._stop.clear()
+        try:
+            self._connection.send(('plan', number, job))
+        except (OSError, ValueError) as error:      # the process died since its last job
+            self._restart(f'the job could not be sent: {error}')
+            return None, RuntimeError(f'the planning process was gone ({error}); it is '
+                                      'restarting')
+        stopped_at = None
+        while True:
+            if stopped_at is None and (self.stopping.is_set() or
+                                       (cancelled is not None and cancelled())):
+                self._stop.set()
+                stopped_at = time.monotonic()
+            grace = SHUTDOWN_GRACE_S if self.stopping.is_set() else CANCEL_GRACE_S
+            if stopped_at is not None and time.monotonic() - stopped_at > grace:
+                self._restart(f'the planning did not stop within {grace} s of the cancel')
+                return None, PlanningCancelled(
+                    f'planning cancelled (its process was ended: no cancel check within '
+                    f'{grace} s)')
+            try:
+                if not self._connection.poll(POLL_S):
+                    if not self._process.is_alive():
+                        code = self._process.exitcode
+                        self._restart(f'the planning process died (exit code {code})')
+                        return None, RuntimeError(f'the planning process died (exit code '
+                                                  f'{code})')
+                    continue
+                message = self._connection.recv()
+            except (EOFError, OSError) as error:
+                self._restart(f'its pipe broke: {error}')
+                return None, RuntimeError(f"the planning process's pipe broke: {error}")
+            kind, answered = message[0], message[1]
+            if answered != number:
+                continue                    # a message of an earlier, abandoned job
+            if kind == 'progress':
+                if progress is not None and not self.stopping.is_set():
+                    progress(message[2], message[3])
+            elif kind == 'result':
+                return message[2], None
+            else:
+                error, trace = message[2], message[3]
+                if error_code(error) == Codes.INTERNAL_ERROR:
+                    self._logger.error(f'planning failed: {trace}')
+                return None, error
+
+    def release(self):
+        """Let the next request plan (the process hands its own memory back)."""
+        self._busy.release()
+
+    def planning_alive(self) -> bool:
+        """Tell whether a planning is still running (stopped or not, the process ends)."""
+        return False
+
+    def close(self):
+        """End the planning process."""
+        self._end_process()
