@@ -15,7 +15,9 @@ controller's own previous command. The phases:
    passed while still in the drive). A heading error beyond
    :data:`REALIGN_HEADING_RAD` (a localisation fix moved the estimate sideways) brakes
    and turns again on the spot.
-3. ``turn_to_goal``: turn on the spot to the goal yaw.
+3. ``turn_to_goal``: turn on the spot to the goal yaw; then ``done`` if the position is
+   within tolerance, else the path again (a fix, or a lag measured a little off, moved
+   the estimate during the turn).
 4. ``done``: at rest within tolerance. A position error beyond three tolerances (the base
    was pushed, a localisation fix moved the estimate) starts over from ``turn_to_path``.
 
@@ -27,7 +29,10 @@ on the pose predicted for when the next command arrives: the estimate moved on a
 commands still under way (a Smith predictor). The lag is measured on phases that start
 with the base at rest: the time between a command and the motion it caused, found by
 matching the motion observed since the phase began against the motion commanded since
-then (before that, :attr:`DriveOptions.command_lag_s` is assumed). ``done`` waits
+then (before that, :attr:`DriveOptions.command_lag_s` is assumed); a measurement that saw
+more motion than was commanded (a fix, motion still under way) begins again, and one whose
+motion has not shown yet bounds the lag from below (up to :data:`MAX_LAG_BOUND_S`).
+``done`` waits
 until the last moving command has had time to arrive and the base is seen at rest where
 it should be. (Without the prediction, with the proportional gains near the goal, 0.4 s of
 lag made the base limit-cycle round the goal; bench/base_control_lag.py.)
@@ -85,6 +90,17 @@ MAX_KEPT_COMMANDS = 4096
 #: ``done`` waits this share of the lag beyond it after the last moving command, for the
 #: lag's measurement error.
 LAG_SETTLE_MARGIN = 0.5
+#: A probe that has seen more motion than its commands asked for, beyond this share (the
+#: odometry's scale error) plus this share of the probe's motion (estimate noise), saw a
+#: localisation fix or motion still under way, not the lag: it begins again from there.
+#: (Taken for lag 0, a 3.5 cm fix toward the goal made every later probe measure 0 again
+#: while the true 0.8 s lag kept the base looping round the goal.)
+LAG_PROBE_SCALE_MARGIN = 0.05
+LAG_PROBE_NOISE_SHARE = 0.25
+#: Longest lag a probe's lower bound (the motion has not shown yet) raises the lag to
+#: beyond the assumed one [s]: a base that never moves (blocked, odometry frozen) would
+#: otherwise raise it to :data:`MAX_LAG_S`, predicting 2 s of motion that never comes.
+MAX_LAG_BOUND_S = 1.0
 
 PHASES = ('turn_to_path', 'drive', 'turn_to_goal', 'done')
 
@@ -215,10 +231,10 @@ class PoseController:
         # (time given, v, w, distance and turn commanded before it), oldest first.
         self._sent = deque(maxlen=MAX_KEPT_COMMANDS)
         self._commanded = (0.0, 0.0)   # distance [m] and turn [rad] commanded so far
-        self._moving_until_s = 0.0     # when the last moving command was given
+        self._moving_until_s = -math.inf   # when the last moving command was given
         self._last_phase = None
-        # Per axis (distance, turn): (commanded, pose) where its lag measurement began;
-        # (None, None) once measured.
+        # Per axis (distance, turn): (commanded, pose, lower bound of the lag [s]) where
+        # its lag measurement began; (None, None, 0.0) once measured.
         self._probes = [None, None]
         self._axis_moving_until_s = [-math.inf, -math.inf]
 
@@ -246,8 +262,9 @@ class PoseController:
         """
         Return the next command for a pose estimate.
 
-        (One function on purpose: the phase changes read top to bottom in the order they
-        can happen within one control cycle.)
+        (The phase changes read top to bottom in the order they can happen within one
+        control cycle; the lag's bookkeeping is in :meth:`_record_command` and
+        :meth:`_start_probe`.)
 
         :param pose: (x [m], y [m], yaw [rad]) of the base in the goal's frame.
         :param dt_s: time since the previous update [s]; bounds the change of the command.
@@ -270,16 +287,7 @@ class PoseController:
         yaw_error = wrap_angle(goal_yaw - yaw)
         tolerance = options.position_tolerance_m
 
-        if self._phase is None:
-            self._phase = 'turn_to_goal' if distance <= tolerance else self._start_path(
-                error_x, error_y, yaw)
-        elif self._phase in ('turn_to_goal', 'done') and \
-                distance > REENTRY_TOLERANCES * tolerance:
-            self._phase = self._start_path(error_x, error_y, yaw)
-        elif self._phase == 'done' and \
-                abs(yaw_error) > REENTRY_TOLERANCES * options.yaw_tolerance_rad:
-            self._phase = 'turn_to_goal'
-
+        self._reenter(distance, yaw_error, error_x, error_y, yaw)
         v_target, w_target = 0.0, 0.0
         if self._phase == 'turn_to_path':
             heading_error = self._heading_error(error_x, error_y, yaw)
@@ -308,34 +316,76 @@ class PoseController:
             if not settled:
                 w_target = self._turn(yaw_error)
 
+        if self._record_command(v_target, w_target, dt_s) and settled:
+            # Done only where the prediction stands within tolerance now: the final turn
+            # looked at the position only beyond three tolerances, and a lag measured a
+            # little off (or changing) left the base up to 1.5 cm from the goal.
+            self._phase = 'done' if distance <= tolerance else self._start_path(
+                error_x, error_y, yaw)
+        self._start_probe(seen)
+        return self._command
+
+    def _reenter(self, distance: float, yaw_error: float, error_x: float, error_y: float,
+                 yaw: float) -> None:
+        """Choose the first phase, or go back one where the pose moved away from the goal."""
+        tolerance = self.options.position_tolerance_m
+        if self._phase is None:
+            self._phase = 'turn_to_goal' if distance <= tolerance else self._start_path(
+                error_x, error_y, yaw)
+        elif self._phase in ('turn_to_goal', 'done') and \
+                distance > REENTRY_TOLERANCES * tolerance:
+            self._phase = self._start_path(error_x, error_y, yaw)
+        elif self._phase == 'done' and \
+                abs(yaw_error) > REENTRY_TOLERANCES * self.options.yaw_tolerance_rad:
+            self._phase = 'turn_to_goal'
+
+    def _record_command(self, v_target: float, w_target: float, dt_s: float) -> bool:
+        """
+        Give the command nearest the targets within the limits; keep it for the lag.
+
+        (The prediction and the lag's measurement read the commands kept.)
+
+        :return: whether the commands given have all had time to arrive (the lag and its
+            margin since the last moving one) and this one is at rest too.
+        """
+        options = self.options
         v = limited(v_target, self._command[0], options.max_linear_acceleration_mps2 * dt_s,
                     options.max_linear_speed_mps)
         w = limited(w_target, self._command[1], options.max_angular_acceleration_radps2 * dt_s,
                     options.max_angular_speed_radps)
         self._command = (v, w)
-        if v != 0.0 or w != 0.0:
+        resting = v == 0.0 and w == 0.0
+        if not resting:
             self._moving_until_s = self._clock_s
-        elif settled and self._clock_s - self._moving_until_s >= \
-                (1.0 + LAG_SETTLE_MARGIN) * self._lag_s:
-            self._phase = 'done'
+        arrived = resting and self._clock_s - self._moving_until_s >= \
+            (1.0 + LAG_SETTLE_MARGIN) * self._lag_s
         self._sent.append((self._clock_s, v, w) + self._commanded)
-        while self._sent and self._sent[0][0] < self._clock_s - MAX_LAG_S:
+        # The oldest command kept is the one in force MAX_LAG_S ago (the prediction over
+        # the longest lag starts inside it): drop one only once its successor is as old.
+        while len(self._sent) > 1 and self._sent[1][0] <= self._clock_s - MAX_LAG_S:
             self._sent.popleft()
+        return arrived
+
+    def _start_probe(self, seen) -> None:
+        """
+        Begin a lag measurement on the axis of a phase just begun, at rest there.
+
+        At rest as far as the lag tells (motion still under way would be taken for the
+        new commands'), judged with the longer of the measured and the assumed lag (one
+        measured too short would call the base at rest while it still moves), unless the
+        last measurement there still waits for motion (it began at rest).
+        """
         if self._phase != self._last_phase and self._phase != 'done':
-            # A new phase measures the lag again on its axis if the base is at rest there
-            # as far as the lag known tells (motion still under way would be taken for
-            # the new commands'), unless the last measurement there still waits for
-            # motion (it began at rest).
             axis = 0 if self._phase == 'drive' else 1
             quiet = self._clock_s - self._axis_moving_until_s[axis] > \
-                (1.0 + LAG_SETTLE_MARGIN) * self._lag_s
-            if self._probes[axis] is None or (self._probes[axis][0] is None and quiet):
-                self._probes[axis] = (self._commanded[axis], seen)
+                (1.0 + LAG_SETTLE_MARGIN) * max(self._lag_s, self.options.command_lag_s)
+            probe = self._probes[axis]
+            if probe is None or (probe[0] is None and quiet):
+                self._probes[axis] = (self._commanded[axis], seen, 0.0)
         self._last_phase = self._phase
         for axis, value in enumerate(self._command):
             if value != 0.0:
                 self._axis_moving_until_s[axis] = self._clock_s
-        return self._command
 
     def _measure_lag(self, seen) -> None:
         """
@@ -344,12 +394,14 @@ class PoseController:
         The motion since the phase began (its distance in a drive, its yaw in a turn) is
         matched with the motion commanded since then: the lag is how long ago the
         commands had asked for as much. Until then, once they asked for twice the probe's
-        motion, the time since they asked for the probe's is a lower bound.
+        motion, the time since they asked for the probe's is a lower bound (the lag is
+        never set below it, nor raised by it beyond :data:`MAX_LAG_BOUND_S` or the assumed
+        lag). A probe that saw more motion than was asked begins again from there.
         """
         for axis, probe in enumerate(self._probes):
             if probe is None or probe[0] is None:
                 continue
-            commanded, start = probe
+            commanded, start, bound_s = probe
             asked = self._commanded[axis] - commanded
             sign = math.copysign(1.0, asked)
             asked *= sign
@@ -361,16 +413,27 @@ class PoseController:
             if moved < least:
                 # Twice as much asked: not a scale error of odometry's.
                 if asked > 2.0 * least:
-                    self._lag_s = max(self._lag_s, self._commanded_at(
-                        axis, commanded, sign, least, asked)[0])
+                    bound_s = max(bound_s, min(self._commanded_at(
+                        axis, commanded, sign, least, asked)[0],
+                        max(MAX_LAG_BOUND_S, self.options.command_lag_s)))
+                    self._probes[axis] = (commanded, start, bound_s)
+                    self._lag_s = max(self._lag_s, bound_s)
+                continue
+            if moved > (1.0 + LAG_PROBE_SCALE_MARGIN) * asked + LAG_PROBE_NOISE_SHARE * least:
+                # Begin again from here, keeping what the probe has bounded.
+                self._probes[axis] = (self._commanded[axis], seen, bound_s)
+                continue
+            if moved >= asked and sign * self._command[axis] <= 0.0:
+                # As much motion as asked, but the commands turned back: it may be the
+                # earlier ones' still under way (a lag, not none).
                 continue
             lag_s, rate = (0.0, math.inf) if moved >= asked else \
                 self._commanded_at(axis, commanded, sign, moved, asked)
             speed_limit = self.options.max_angular_speed_radps if axis else \
                 self.options.max_linear_speed_mps
             if rate >= LAG_PROBE_SPEED_SHARE * speed_limit:
-                self._probes[axis] = (None, None)
-                self._lag_s = lag_s
+                self._probes[axis] = (None, None, 0.0)
+                self._lag_s = max(lag_s, bound_s)
 
     def _commanded_at(self, axis: int, commanded, sign: float, moved: float,
                       asked: float) -> tuple[float, float]:

@@ -46,29 +46,40 @@ class LaggedRun:
     done_pose: tuple | None          # the true pose then
     at_rest: bool
     controller: PoseController
+    estimate_offset: tuple = (0.0, 0.0, 0.0)   # estimate - true pose at the end
+    lags: tuple = ()                           # (time [s], controller.lag_s) per update
 
 
 def drive_lagged(start, lag_s, goal=GOAL, options=DriveOptions(), limit_s=60.0,
-                 noise=(0.0, 0.0), seed=0, scale_errors=(0.0, 0.0)):
+                 noise=(0.0, 0.0), seed=0, scale_errors=(0.0, 0.0), step=None):
     """
     Run controller and lagged unicycle until done for HOLD_S (or time is up).
 
+    :param lag_s: the lag [s], or a function of the time a command is given returning it.
     :param scale_errors: the estimate is odometry that takes the unicycle's distances and
         turns this much (relative) too long; the poses returned are the odometry's then.
+    :param step: (time [s], (dx [m], dy [m], dyaw [rad])): from then on the estimate is
+        off by this much (a localisation fix); the run's ``estimate_offset``.
     """
+    lag_at = lag_s if callable(lag_s) else (lambda _: lag_s)
+    offset = (0.0, 0.0, 0.0)
     rng = np.random.default_rng(seed)
     controller = PoseController(goal, options)
     pose = tuple(start)
     poses = [pose]
     given = [(-math.inf, 0.0, 0.0)]            # (arrives at [s], v, w), in order
-    t_s, done_since_s, done_pose = 0.0, None, None
+    t_s, done_since_s, done_pose, lags = 0.0, None, None, []
     substeps = round(PERIOD_S / SUBSTEP_S)
     for tick in range(round(limit_s / SUBSTEP_S)):
         if tick % substeps == 0:
-            estimate = (pose[0] + rng.normal(0.0, noise[0]),
-                        pose[1] + rng.normal(0.0, noise[0]), pose[2] + rng.normal(0.0, noise[1]))
+            if step is not None and t_s >= step[0] - 1e-9:
+                offset = step[1]
+            estimate = (pose[0] + offset[0] + rng.normal(0.0, noise[0]),
+                        pose[1] + offset[1] + rng.normal(0.0, noise[0]),
+                        pose[2] + offset[2] + rng.normal(0.0, noise[1]))
             command = controller.update(estimate, PERIOD_S)
-            given.append((t_s + lag_s, *command))
+            lags.append((t_s, controller.lag_s))
+            given.append((t_s + lag_at(t_s), *command))
             if controller.done:
                 if done_since_s is None:
                     done_since_s, done_pose = t_s, pose
@@ -84,7 +95,7 @@ def drive_lagged(start, lag_s, goal=GOAL, options=DriveOptions(), limit_s=60.0,
     finished = done_since_s is not None and t_s - done_since_s >= HOLD_S
     arrived = [g for g in given if g[0] <= t_s + 1e-9][-1]
     return LaggedRun(np.array(poses), done_since_s if finished else None, done_pose,
-                     arrived[1:] == (0.0, 0.0), controller)
+                     arrived[1:] == (0.0, 0.0), controller, offset, tuple(lags))
 
 
 def starts(radii_m=(0.05, 0.4, 2.0), positions=4, headings=3):
@@ -228,3 +239,135 @@ def test_a_stall_that_carries_the_base_onto_the_goal_at_speed_is_braked_and_undo
         pose = arc_step(pose, v, w, step_s)
     assert stalled and controller.done
     assert math.hypot(pose[0] - GOAL[0], pose[1] - GOAL[1]) <= options.position_tolerance_m
+
+
+def estimate_error_m(run, goal=GOAL):
+    """Distance of the controller's own estimate from the goal at the end of a run [m]."""
+    x, y = run.poses[-1, 0] + run.estimate_offset[0], run.poses[-1, 1] + run.estimate_offset[1]
+    return math.hypot(x - goal[0], y - goal[1])
+
+
+def facing_the_goal(distance_m, bearing_rad):
+    """Return a start ``distance_m`` short of the goal, heading at it along ``bearing_rad``."""
+    return (GOAL[0] - distance_m * math.cos(bearing_rad),
+            GOAL[1] - distance_m * math.sin(bearing_rad), bearing_rad)
+
+
+def step_towards_the_goal(start, step_m, at_s=0.3):
+    """Return ``drive_lagged``'s ``step``: the estimate moved ``step_m`` towards the goal."""
+    bearing = math.atan2(GOAL[1] - start[1], GOAL[0] - start[0])
+    return at_s, (step_m * math.cos(bearing), step_m * math.sin(bearing), 0.0)
+
+
+@pytest.mark.parametrize('lag_s', [0.4, 0.8])
+@pytest.mark.parametrize('bearing_rad', [0.0, 2.5])
+def test_done_only_within_tolerance_after_a_fix_during_the_lag_probe(lag_s, bearing_rad):
+    """
+    A 1 cm fix towards the goal while the drive measures the lag: done within tolerance.
+
+    The lag came out a little short; the final turn looked at the position only beyond
+    three tolerances and was done 11-15 mm from the goal by the controller's own estimate.
+    """
+    start = facing_the_goal(1.0, bearing_rad)
+    run = drive_lagged(start, lag_s, step=step_towards_the_goal(start, 0.01))
+    assert run.done_at_s is not None and run.done_at_s < time_bound_s(start, lag_s)
+    assert run.at_rest
+    assert estimate_error_m(run) <= DriveOptions().position_tolerance_m
+
+
+@pytest.mark.parametrize('start', starts(radii_m=(0.4,)),
+                         ids=lambda s: '%.2f,%.2f,%.2f' % s)
+def test_done_only_within_tolerance_when_the_lag_grows_mid_drive(start):
+    """
+    The lag grows from 0.1 to 0.4 s 2 s into the run (was done up to 24 mm off).
+
+    The time bound allows one more path (a full turn in all): the lag measured before it
+    grew may leave the base off by more than the tolerance after the final turn.
+    """
+    run = drive_lagged(start, lambda given_s: 0.1 if given_s < 2.0 else 0.4)
+    bound_s = time_bound_s(start, 0.4) + 2.0 * math.pi / DriveOptions().max_angular_speed_radps
+    assert run.done_at_s is not None and run.done_at_s < bound_s
+    assert run.at_rest
+    assert estimate_error_m(run) <= DriveOptions().position_tolerance_m
+
+
+@pytest.mark.parametrize('distance_m', [0.5, 1.0])
+def test_a_fix_seen_as_more_motion_than_commanded_is_not_taken_for_no_lag(distance_m):
+    """
+    0.8 s of lag, a 3.5 cm fix forwards 0.3 s into the drive: the lag is still measured.
+
+    The probe saw more motion than its commands asked for and took it for lag 0; with lag
+    0 every later probe began while motion was still under way and measured 0 again: the
+    base looped round the goal, not done after 60 s.
+    """
+    start = facing_the_goal(distance_m, 0.0)
+    run = drive_lagged(start, 0.8, step=step_towards_the_goal(start, 0.035))
+    assert run.done_at_s is not None and run.done_at_s < time_bound_s(start, 0.8)
+    assert estimate_error_m(run) <= DriveOptions().position_tolerance_m
+    assert abs(run.controller.lag_s - 0.8) <= 0.1
+
+
+@pytest.mark.parametrize('step_m, at_s', [(0.02, 1.2), (0.05, 1.0), (0.1, 1.0)])
+def test_a_measurement_never_falls_below_the_bound_its_probe_reached(step_m, at_s):
+    """
+    0.8 s of lag, a fix forwards just as the motion shows: the lag does not fall.
+
+    Until the drive's motion showed, its probe bounded the lag from below (rising towards
+    0.8 s); the fix made the motion seen larger, matched with commands given earlier: a
+    lag shorter than the bound already known.
+    """
+    start = facing_the_goal(1.0, 0.0)
+    run = drive_lagged(start, 0.8, step=step_towards_the_goal(start, step_m, at_s))
+    assert run.done_at_s is not None
+    first_drive = [lag_s for t_s, lag_s in run.lags if t_s <= 2.5]
+    assert max(first_drive) >= 0.5                 # the bound rose ...
+    assert all(b >= a for a, b in zip(first_drive, first_drive[1:]))   # ... and held
+
+
+@pytest.mark.parametrize('dt_s', [0.03, 0.05, 0.07])
+def test_the_prediction_over_the_longest_lag_keeps_the_command_in_force_then(dt_s):
+    """
+    Told a 2 s lag: the pose predicted is the estimate moved on by 2 s of the commands.
+
+    (The commands given over the last 2 s, as the test sums them; pruning dropped the one
+    still in force 2 s ago: one period short, 0.585 m for 0.6.)
+    """
+    controller = PoseController((10.0, 0.0, 0.0), DriveOptions(command_lag_s=2.0))
+    given, clock_s = [], 0.0
+    rng = np.random.default_rng(1)
+    for _ in range(round(6.0 / dt_s)):
+        step_s = dt_s * rng.uniform(0.9, 1.1)
+        clock_s += step_s
+        if given:
+            given[-1][1] = clock_s               # the previous command held until now
+        given.append([clock_s, None, controller.update((0.0, 0.0, 0.0), step_s)[0]])
+    expected = sum(v * max(0.0, min(until_s, clock_s) - max(from_s, clock_s - 2.0))
+                   for from_s, until_s, v in given[:-1])
+    assert expected == pytest.approx(0.6, abs=1e-6)     # at full speed throughout
+    predicted = controller._predicted((0.0, 0.0, 0.0))
+    assert predicted[0] == pytest.approx(expected, abs=1e-9)
+
+
+@pytest.mark.parametrize('assumed_s', [0.0, 1.5])
+def test_a_base_that_never_moves_is_not_taken_for_one_two_seconds_late(assumed_s):
+    """
+    A blocked base (the estimate frozen): the lag is bounded below, but not up to 2 s.
+
+    (With 2 s, the controller predicted 0.6 m of motion that never came and waited 3 s
+    before it was done.)
+    """
+    controller = PoseController((GOAL[0] + 1.0, GOAL[1], 0.0),
+                                DriveOptions(command_lag_s=assumed_s))
+    lags = []
+    for _ in range(200):
+        controller.update((GOAL[0], GOAL[1], 0.0), PERIOD_S)
+        lags.append(controller.lag_s)
+    assert max(lags) <= max(1.0, assumed_s) + 1e-9
+    assert lags[-1] >= 0.5                      # the bound still holds the lag up
+
+
+def test_a_goal_reached_already_is_done_at_once_whatever_the_lag_assumed():
+    """Nothing was commanded: nothing is under way to wait for (was done after 0.7 s)."""
+    controller = PoseController(GOAL, DriveOptions(command_lag_s=0.5))
+    assert controller.update(GOAL, PERIOD_S) == (0.0, 0.0)
+    assert controller.done
