@@ -195,11 +195,14 @@ class ProcessPlanningWorker(PlanningWorker):
     def _restart(self, why: str):
         """End the planning process and start a fresh one (it loads in the background)."""
         self._end_process()
+        self._connection, self._ready = None, False
         if self.stopping.is_set():      # shutting down: no fresh process
             return
         self._logger.warning(f'planning process restarted: {why}')
         self._stop.clear()
-        self._start()
+        # Started from a thread: the caller is answered now, not after the spawn (0.1 s
+        # and more on the loaded machine); refusals say BUSY until the pipe is there.
+        threading.Thread(target=self._start, name='planning_restart', daemon=True).start()
 
     def _end_process(self):
         if self._process is not None and self._process.is_alive():
@@ -214,7 +217,8 @@ class ProcessPlanningWorker(PlanningWorker):
             return True
         # Holding the worker now: no other caller reads the pipe meanwhile.
         try:
-            if not self._ready and self._connection.poll(0):
+            if not self._ready and self._connection is not None and \
+                    self._connection.poll(0):
                 self._wait_ready(0)
         except BaseException as error:      # the fresh process failed to load: again
             self._restart(f'the fresh process failed to load robot and map: {error}')
