@@ -18,6 +18,11 @@ its own rclpy context and DDS participant.
 
     nice -n 10 python bench/reliability.py                 # all three, 1000 requests
     nice -n 10 python bench/reliability.py --parts soak --requests 200
+    nice -n 10 python bench/reliability.py --parts cancel --trace --worker thread
+
+``--worker`` sets the node's ``planning_worker`` (process by default); ``--trace`` runs
+the node as bench/planner_trace.py and splits each cancel latency at the node's clocks
+(client -> cancel callback -> the planning's next cancel check -> result sent -> client).
 
 Prints a table and writes bench/results/reliability.json.
 """
@@ -53,7 +58,7 @@ STAGES = ('surface_discs', 'favoured_placements', 'optimization', 'tours', 'fine
           'sweep_timing', 'ik_verification')
 
 
-def node_figures(pid: int) -> dict:
+def process_figures(pid: int) -> dict:
     """Read resident memory [MB], threads and open file descriptors of a process."""
     status = Path(f'/proc/{pid}/status').read_text().splitlines()
     fields = dict(line.split(':', 1) for line in status if ':' in line)
@@ -61,6 +66,27 @@ def node_figures(pid: int) -> dict:
             'peak_rss_mb': int(fields['VmHWM'].split()[0]) / 1024.0,
             'threads': int(fields['Threads']),
             'fds': len(os.listdir(f'/proc/{pid}/fd'))}
+
+
+def node_figures(pid: int) -> dict:
+    """
+    Sum :func:`process_figures` over the node and its child processes (the planning one).
+
+    ``children``: the child processes' pids (a changed pid: the planning process restarted).
+    """
+    children = []
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        children += [int(c) for c in (task / 'children').read_text().split()]
+    total = process_figures(pid)
+    for child in children:
+        try:
+            figures = process_figures(child)
+        except FileNotFoundError:       # ended meanwhile
+            continue
+        for key in total:
+            total[key] += figures[key]
+    total['children'] = sorted(children)
+    return total
 
 
 # -- the caller processes ---------------------------------------------------------------
@@ -209,12 +235,16 @@ class Goal:
 def set_parameter(client, name: str, value: int):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
-    service = client.node.create_client(SetParameters, '/planner_node/set_parameters')
-    assert service.wait_for_service(timeout_sec=10)
+    # One client, made before the callers start: a DDS reader created with 50 callers'
+    # participants around once hung in Fast DDS (createSendResources' mutex) for minutes.
+    if not hasattr(client, 'set_parameters'):
+        client.set_parameters = client.node.create_client(SetParameters,
+                                                          '/planner_node/set_parameters')
+    assert client.set_parameters.wait_for_service(timeout_sec=10)
     request = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(
         type=ParameterType.PARAMETER_INTEGER, integer_value=value))])
-    assert client.wait(service.call_async(request), 10, 'set_parameters').results[0].successful
-    client.node.destroy_client(service)
+    assert client.wait(client.set_parameters.call_async(request), 10,
+                       'set_parameters').results[0].successful
 
 
 def load_part(client, action, callers, count: int, pid: int) -> dict:
@@ -261,8 +291,45 @@ def burst_figures(answers: list[dict], codes) -> dict:
             (not busy or max(busy) < BUSY_BOUND_S) and max(took) < PLAN_BOUND_S}
 
 
+class TraceReader:
+    """The ``PLANNER_TRACE`` lines of a node started as bench.planner_trace, read as they come."""
+
+    def __init__(self, node):
+        self._node = node
+        self._read = 0
+
+    def new(self) -> list[dict]:
+        lines = [line for line in self._node.output().splitlines()
+                 if line.startswith('PLANNER_TRACE ')]
+        fresh, self._read = lines[self._read:], len(lines)
+        return [json.loads(line.split(' ', 1)[1]) for line in fresh]
+
+
+def cancel_split(asked: float, result_at: float, events: list[dict]) -> dict:
+    """Split one cancel's latency [s] at the node's trace (None where a clock is missing)."""
+    at = {}
+    for event in events:
+        at.setdefault(event['event'], event)
+    times = [asked] + [at[k]['t'] if k in at else None
+                       for k in ('cancel_callback', 'stop_seen', 'answered')] + [result_at]
+    names = ('to_cancel_callback', 'to_stop_seen', 'to_answered', 'to_client_result')
+    split = {name: None if a is None or b is None else round(b - a, 3)
+             for name, a, b in zip(names, times, times[1:])}
+    if 'stop_seen' in at:
+        seen = at['stop_seen']
+        split['stop_stage'] = seen['stage']
+        if seen['previous_check'] is not None and 'cancel_callback' in at:
+            # How long before the cancel arrived the planning last looked (its gap).
+            split['check_gap_s'] = round(seen['t'] - seen['previous_check'], 3)
+    if 'answered' in at:
+        split['gil_worst_late_s'] = at['answered']['gil_worst_late_s']
+    if 'check_gaps' in at:
+        split['stage_check_gaps_s'] = at['check_gaps']['gaps']
+    return split
+
+
 def cancel_part(client, action, callers, cancels: int, pause: float,
-                other_stages=STAGES) -> dict:
+                other_stages=STAGES, traces=None) -> dict:
     """
     Cancel (b): in every stage, while the callers keep calling.
 
@@ -280,7 +347,14 @@ def cancel_part(client, action, callers, cancels: int, pause: float,
                 set_parameter(client, 'optimization.generations', wanted)
                 generations = wanted
             goal = Goal(client, action, seed=100 + index)
-            if not goal.wait_for('surface_discs', timeout=60):
+            # BUSY while a fresh planning process loads (the last cancel ended the old one).
+            deadline = time.monotonic() + PLAN_BOUND_S
+            while not goal.wait_for('surface_discs', timeout=60) and goal.result.done() and \
+                    goal.result.result().result.error_code == Codes.BUSY and \
+                    time.monotonic() < deadline:
+                time.sleep(1.0)
+                goal = Goal(client, action, seed=100 + index)
+            if not any(s == 'surface_discs' for _, s, _ in goal.feedback):
                 samples.append({'stage': stage, 'reached': False, 'why': 'never started'})
                 print(f'  cancel {index}: {samples[-1]}', flush=True)
                 continue
@@ -288,15 +362,22 @@ def cancel_part(client, action, callers, cancels: int, pause: float,
             # In NSGA-II: a few generations in; elsewhere: as the stage starts.
             reached = goal.wait_for(stage, timeout=300,
                                     generation=3 * (stage == 'optimization'))
+            if traces is not None:
+                traces.new()            # this goal's lines from here on
             asked = time.monotonic()
             client.wait(goal.handle.cancel_goal_async(), 30, 'cancel')
             answer = client.wait(goal.result, 600, 'cancelled goal')
+            result_at = time.monotonic()
             samples.append({'stage': stage, 'reached': reached,
                             'stage_at_cancel': goal.feedback[-1][1] if goal.feedback else None,
-                            'latency_s': round(time.monotonic() - asked, 3),
+                            'latency_s': round(result_at - asked, 3),
                             'status': int(answer.status),
                             'cancelled': answer.result.error_code == Codes.CANCELLED,
-                            'error_msg': answer.result.error_msg[:120]})
+                            'error_msg': answer.result.error_msg[:120],
+                            'load_1min': round(os.getloadavg()[0], 1)})
+            if traces is not None:
+                time.sleep(0.2)         # the node's last lines reach its log
+                samples[-1]['split'] = cancel_split(asked, result_at, traces.new())
             print(f'  cancel {index}: {samples[-1]}', flush=True)
             answers += callers.idle(PLAN_BOUND_S)
     finally:
@@ -310,6 +391,15 @@ def cancel_part(client, action, callers, cancels: int, pause: float,
             report['per_stage'][stage] = {'cancels': len(latencies),
                                           'median_s': round(statistics.median(latencies), 3),
                                           'max_s': round(max(latencies), 3)}
+    for stage, figures in report['per_stage'].items():
+        splits = [s['split'] for s in samples if s['stage'] == stage and s['reached'] and
+                  'split' in s]
+        for part in ('to_cancel_callback', 'to_stop_seen', 'to_answered', 'to_client_result',
+                     'gil_worst_late_s'):
+            values = [v[part] for v in splits if v.get(part) is not None]
+            if values:
+                figures[f'{part}_median'] = round(statistics.median(values), 3)
+                figures[f'{part}_max'] = round(max(values), 3)
     every = [s['latency_s'] for s in samples if s['reached']]
     report['all_stages'] = {'cancels': len(every),
                             'median_s': round(statistics.median(every), 3) if every else None,
@@ -362,6 +452,8 @@ def soak_part(client, pid: int, requests: int, until: float = float('inf')) -> d
                        'drift_percent': round(100.0 * (last - after) / after, 2),
                        'max_drift_percent': round(100.0 * (highest - after) / after, 2)}
     report['peak_rss_mb'] = samples[-1]['peak_rss_mb']
+    # Node + planning process; more than one child pid over the run: it was restarted.
+    report['planning_processes'] = sorted({c for s in samples for c in s['children']})
     return report
 
 
@@ -388,6 +480,12 @@ def print_table(report: dict):
                          f'{figures["cancels"]} cancels: median {figures["median_s"]} s, '
                          f'max {figures["max_s"]} s',
                          'ok' if figures['max_s'] <= CANCEL_TARGET_S else 'over 0.5 s'))
+            if 'to_cancel_callback_median' in figures:
+                rows.append(('    split (median / max)', ', '.join(
+                    f'{part} {figures[part + "_median"]} / {figures[part + "_max"]}'
+                    for part in ('to_cancel_callback', 'to_stop_seen', 'to_answered',
+                                 'to_client_result', 'gil_worst_late_s')
+                    if part + '_median' in figures), ''))
         every = report['cancel']['all_stages']
         rows.append(('(b) cancel, all stages', f'{every["cancels"]} cancels: median '
                      f'{every["median_s"]} s, max {every["max_s"]} s',
@@ -412,7 +510,7 @@ def print_table(report: dict):
                      'ok' if not soak['failures'] else 'FAIL'))
     width = max(len(r[0]) for r in rows)
     for what, figures, verdict in rows:
-        print(f'{what:<{width}}  {figures}  [{verdict}]')
+        print(f'{what:<{width}}  {figures}' + (f'  [{verdict}]' if verdict else ''))
 
 
 def until_epoch(text) -> float:
@@ -438,6 +536,10 @@ def main(argv=None):
                         help='stages to cancel in twice besides NSGA-II (comma-separated)')
     parser.add_argument('--pause', type=float, default=1.0,
                         help='pause of each caller between its calls during (b) [s]')
+    parser.add_argument('--worker', choices=('process', 'thread'), default='process',
+                        help="the node's planning_worker parameter")
+    parser.add_argument('--trace', action='store_true',
+                        help='split each cancel latency at the node (bench/planner_trace.py)')
     parser.add_argument('--requests', type=int, default=1000, help='soak requests')
     parser.add_argument('--until', default=None,
                         help='end the soak at this UTC time (HH:MM) with the requests done')
@@ -445,25 +547,32 @@ def main(argv=None):
                         default=Path(__file__).parent / 'results' / 'reliability.json')
     arguments = parser.parse_args(argv)
     parts = set(arguments.parts.split(','))
+    worker = f'    planning_worker: {arguments.worker}\n'
 
     from bpo_ros.cli.ros_domain import claim_domain
     domain = claim_domain(50, 101)     # loopback only, a domain of this run's own
     from bpo_interfaces.action import PlanBasePlacements
     from test.reliability.conftest import PlannerClient, start_planner
 
-    report = {'clients': arguments.clients, 'domain': domain,
+    report = {'clients': arguments.clients, 'domain': domain, 'worker': arguments.worker,
+              'command': ' '.join(sys.argv),
               'started': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
               'bounds': {'busy_s': BUSY_BOUND_S, 'plan_s': PLAN_BOUND_S,
                          'cancel_target_s': CANCEL_TARGET_S,
                          'drift_target_percent': DRIFT_TARGET_PERCENT}}
     folder = Path(tempfile.mkdtemp(prefix='bpo_reliability_'))
+    load_started = [round(v, 1) for v in os.getloadavg()]
     if parts & {'load', 'cancel'}:
         (folder / 'load').mkdir()
-        node = start_planner(folder / 'load', generations=150)
+        if arguments.trace:     # the node with its cancel clocks (bench/planner_trace.py)
+            os.environ['BPO_ROS_TEST_PLANNER_MODULE'] = 'bench.planner_trace'
+        node = start_planner(folder / 'load', generations=150, extra=worker)
+        os.environ.pop('BPO_ROS_TEST_PLANNER_MODULE', None)
         client = PlannerClient('reliability_bench', node)
         # Its requests are sent holding the spinning thread (bpo_ros.testing.ros_client).
         action = client.action_client(PlanBasePlacements, 'plan_base_placements')
         assert action.wait_for_server(timeout_sec=60)
+        set_parameter(client, 'optimization.generations', 150)    # its client, made now
         print(f'starting {arguments.clients} caller processes ...', flush=True)
         started = time.monotonic()
         callers = Callers(arguments.clients, PLAN_BOUND_S)
@@ -476,7 +585,8 @@ def main(argv=None):
             if 'cancel' in parts:
                 report['cancel'] = cancel_part(
                     client, action, callers, arguments.cancels, arguments.pause,
-                    [s for s in arguments.other_stages.split(',') if s])
+                    [s for s in arguments.other_stages.split(',') if s],
+                    TraceReader(node) if arguments.trace else None)
                 print(json.dumps(report['cancel']['per_stage']), flush=True)
             report['load_node_exit_code'] = None
         finally:
@@ -488,7 +598,7 @@ def main(argv=None):
         report['load_node_crashed'] = code != 0 or 'Traceback' in node.output()
     if 'soak' in parts:
         (folder / 'soak').mkdir()
-        node = start_planner(folder / 'soak', generations=4, extra=SOAK)
+        node = start_planner(folder / 'soak', generations=4, extra=SOAK + worker)
         client = PlannerClient('reliability_soak', node)
         try:
             report['soak'] = soak_part(client, node.process.pid, arguments.requests,
@@ -498,7 +608,11 @@ def main(argv=None):
             code = node.stop()
         report['soak']['node_exit_code'] = code
     report['finished'] = time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())
+    report['load_average'] = {'started': load_started, 'finished': [
+        round(v, 1) for v in os.getloadavg()]}
     print_table(report)
+    print(f'worker {arguments.worker}; load average (1, 5, 15 min) at start '
+          f'{report["load_average"]["started"]}, at end {report["load_average"]["finished"]}')
     if arguments.json.exists():
         # The parts not run now keep their figures from the last run (and say when).
         earlier = json.loads(arguments.json.read_text())
