@@ -27,7 +27,8 @@ import argparse
 import bisect
 import math
 
-from bpo_ros.core.base_control import DriveOptions, PoseController, wrap_angle
+from bpo_ros.core.base_control import DriveOptions, PoseController
+from bpo_ros.core.floor_pose import wrap_angle
 from bpo_ros.core.simulation import DiffDriveSim, LocalisationModel
 import numpy as np
 

@@ -32,10 +32,9 @@ matching the motion observed since the phase began against the motion commanded 
 then (before that, :attr:`DriveOptions.command_lag_s` is assumed); a measurement that saw
 more motion than was commanded (a fix, motion still under way) begins again, and one whose
 motion has not shown yet bounds the lag from below (up to :data:`MAX_LAG_BOUND_S`).
-``done`` waits
-until the last moving command has had time to arrive and the base is seen at rest where
-it should be. (Without the prediction, with the proportional gains near the goal, 0.4 s of
-lag made the base limit-cycle round the goal; bench/base_control_lag.py.)
+``done`` waits until the last moving command has had time to arrive and the base is seen
+at rest where it should be. (Without the prediction, with the proportional gains near
+the goal, 0.4 s of lag made the base limit-cycle round the goal; bench/base_control_lag.py.)
 """
 
 from collections import deque
@@ -43,8 +42,7 @@ from dataclasses import dataclass
 import math
 
 from bpo_ros.core.errors import check_number, ConfigurationError, InputError
-from bpo_ros.core.floor_polygons import transform_polygon
-import numpy as np
+from bpo_ros.core.floor_pose import arc, checked_floor_pose, limited, wrap_angle
 
 #: Heading error below which the straight drive starts [rad]; heading correction takes
 #: the rest out while driving.
@@ -105,51 +103,6 @@ MAX_LAG_BOUND_S = 1.0
 PHASES = ('turn_to_path', 'drive', 'turn_to_goal', 'done')
 
 
-def wrap_angle(angle_rad: float) -> float:
-    """Return an angle wrapped into [-pi, pi) [rad]."""
-    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def arc(pose, v_mps: float, w_radps: float, dt_s: float) -> tuple[float, float, float]:
-    """
-    Move a pose along the exact arc of a constant twist for ``dt_s``.
-
-    The chord of the arc has length ``2 (v / w) sin(w dt / 2) = v dt sinc(w dt / 2)`` and
-    points along the mean heading.
-    """
-    x, y, yaw = pose
-    turn = w_radps * dt_s
-    half = 0.5 * turn
-    sinc = math.sin(half) / half if half != 0.0 else 1.0
-    chord = v_mps * dt_s * sinc
-    heading = yaw + half
-    return x + chord * math.cos(heading), y + chord * math.sin(heading), wrap_angle(yaw + turn)
-
-
-def limited(target: float, previous: float, max_change: float, max_abs: float) -> float:
-    """Return ``target`` within ``±max_abs`` and within ``max_change`` of ``previous``."""
-    target = min(max(target, -max_abs), max_abs)
-    return min(max(target, previous - max_change), previous + max_change)
-
-
-def compose_floor_poses(a_T_b, b_T_c) -> np.ndarray:
-    """
-    Return the floor pose a_T_c = a_T_b ∘ b_T_c, each (x [m], y [m], yaw [rad]).
-
-    The position is b_T_c's placed at a_T_b by the core's one planar transform
-    (:func:`~bpo_ros.core.floor_polygons.transform_polygon`).
-    """
-    a_T_b, b_T_c = np.asarray(a_T_b, dtype=float), np.asarray(b_T_c, dtype=float)
-    x, y = transform_polygon(b_T_c[None, :2], a_T_b[None])[0, 0]
-    return np.array([x, y, wrap_angle(a_T_b[2] + b_T_c[2])])
-
-
-def invert_floor_pose(a_T_b) -> np.ndarray:
-    """Return b_T_a for a floor pose a_T_b (x [m], y [m], yaw [rad])."""
-    c, s = math.cos(a_T_b[2]), math.sin(a_T_b[2])
-    return np.array([-c * a_T_b[0] - s * a_T_b[1], s * a_T_b[0] - c * a_T_b[1], -a_T_b[2]])
-
-
 @dataclass(frozen=True)
 class DriveOptions:
     """Limits and tolerances of the base's pose controller."""
@@ -182,16 +135,6 @@ class DriveOptions:
                                      'expected true or false')
 
 
-def _pose(value, what: str) -> tuple[float, float, float]:
-    try:
-        x, y, yaw = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise InputError(f'{what} = {value!r}; expected (x [m], y [m], yaw [rad])') from None
-    if not all(math.isfinite(v) for v in (x, y, yaw)):
-        raise InputError(f'{what} = {value!r}; expected finite numbers')
-    return x, y, yaw
-
-
 def _profile(error: float, deceleration: float, gain: float) -> float:
     """Speed towards a target ``error`` away that can still stop on it, signed like it."""
     magnitude = abs(error)
@@ -218,7 +161,7 @@ class PoseController:
         """
         if not isinstance(options, DriveOptions):
             raise ConfigurationError(f'options = {options!r}; expected DriveOptions')
-        x, y, yaw = _pose(goal, 'goal')
+        x, y, yaw = checked_floor_pose(goal, 'goal')
         self.goal = (x, y, wrap_angle(yaw))
         self.options = options
         self._phase = None             # chosen at the first update, from the first pose
@@ -271,7 +214,7 @@ class PoseController:
         :return: (v [m/s], w [rad/s]).
         :raises InputError: a pose that is not three finite numbers, a negative ``dt_s``.
         """
-        seen = _pose(pose, 'pose')
+        seen = checked_floor_pose(pose, 'pose')
         if isinstance(dt_s, bool) or not isinstance(dt_s, (int, float)) or \
                 not math.isfinite(dt_s) or dt_s < 0.0:
             raise InputError(f'dt_s = {dt_s!r}; expected a finite number >= 0 [s]')

@@ -27,7 +27,6 @@ disc it cleaned. A run that succeeds removes the record.
 import math
 
 from bpo_ros.core.arm_reach import ArmReach
-from bpo_ros.core.base_control import wrap_angle
 from bpo_ros.core.coverage_path import cleaning_time_s, plan_coverage_path
 from bpo_ros.core.errors import ExecutionCancelled, ExecutionFault, InputError
 from bpo_ros.core.errors import PlanningCancelled
@@ -36,6 +35,7 @@ from bpo_ros.core.execution_plan import PlacementTask, validate_plan
 from bpo_ros.core.execution_progress import plan_key, ProgressRecord, ProgressStore
 from bpo_ros.core.execution_stages import ExecutionOptions, PlacementStages, STAGE_CLEANING
 from bpo_ros.core.execution_stages import STAGE_CORRECTING, STAGE_REPLANNING
+from bpo_ros.core.floor_pose import wrap_angle
 from bpo_ros.core.local_base_search import best_correction, repartition
 from bpo_ros.core.placements import validate_keep_out
 from bpo_ros.core.robot_interfaces import RobotInterfaces

@@ -12,11 +12,11 @@ robot's clock (and at once after a stage that does not wait, such as replanning)
 from dataclasses import dataclass
 import math
 
-from bpo_ros.core.base_control import compose_floor_poses, DriveOptions, invert_floor_pose
-from bpo_ros.core.base_control import PoseController
+from bpo_ros.core.base_control import DriveOptions, PoseController
 from bpo_ros.core.errors import ArmFailed, ConfigurationError, ControllerTimeout, DriveFailed
 from bpo_ros.core.errors import ExecutionCancelled, JointStatesTimeout, OdometryTimeout
 from bpo_ros.core.errors import RelocalizationFailed, UnknownJointsError
+from bpo_ros.core.floor_pose import compose_floor_poses, invert_floor_pose
 from bpo_ros.core.robot_interfaces import ClockStalled, JointController, RobotInterfaces
 from bpo_ros.core.trajectory import ArmTrajectory, joint_move, TrajectoryOptions
 import numpy as np

@@ -9,7 +9,7 @@ most of them chosen (:func:`best_correction`). Pure functions of the map, the ro
 the plan; :mod:`bpo_ros.core.execution` drives, relocalises and cleans.
 """
 
-from bpo_ros.core.base_control import compose_floor_poses
+from bpo_ros.core.floor_pose import compose_floor_poses
 from bpo_ros.core.placements import polygons_overlap, transform_polygon
 import numpy as np
 

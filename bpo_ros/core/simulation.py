@@ -20,8 +20,8 @@ Poses are (x [m], y [m], yaw [rad]); times are simulated seconds.
 from dataclasses import dataclass
 import math
 
-from bpo_ros.core.base_control import arc, limited, wrap_angle
 from bpo_ros.core.errors import check_number, ConfigurationError, InputError
+from bpo_ros.core.floor_pose import arc, limited, wrap_angle
 import numpy as np
 
 #: The joint_trajectory_controller's bound on a last point's velocity (a C++ float's
