@@ -25,6 +25,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -53,12 +54,15 @@ TARGETS = {
     # and our own dominance-matrix NSGA-II sort and selection.
     'optimization_encoding': ('optimization_encoding', ['*'], OPTIMIZATION_TESTS),
     'optimization_selection': ('optimization_selection', ['*'], OPTIMIZATION_TESTS),
-    # The pipeline's stage logic: the front's filter, the choice, a set's plan and the
-    # result's summary, against the fast stage tests (plan() itself is run by the
+    # The pipeline's stage logic: the front's filter, the choice, a set's plan, the
+    # result's summary, the front's plans and the stage clock (b059267's seams of plan),
+    # against the fast stage tests (plan() itself is run by the
     # whole-plan tests: minutes a mutant, so they are deselected here).
     'pipeline': ('pipeline', ['*x__non_dominated__*', '*x_select__*', '*x__plan_of_set__*',
-                              '*xǁPlanningResultǁsummary__*'],
-                 ['test/core/test_pipeline_stages.py', '-k', 'not whole_plan']),
+                              '*xǁPlanningResultǁsummary__*', '*x__front__*',
+                              '*xǁ_Stagesǁ*'],
+                 ['test/core/test_pipeline_stages.py', 'test/core/test_pipeline_mutants.py',
+                  '-k', 'not whole_plan']),
 }
 
 #: Surviving mutants judged equivalent (same behaviour for every input the code can
@@ -169,6 +173,11 @@ EQUIVALENT.update({
                                            'last of equal drives instead of the first',
     _OBJECTIVES + 'x__driving__mutmut_91': 'numpy >= 2.3: take_along_axis defaults to axis -1, '
                                            'the axis given',
+    _OBJECTIVES + 'xǁPlacementProblemǁmount_positions__mutmut_4': _FLOAT,
+    _OBJECTIVES + 'xǁPlacementProblemǁmount_positions__mutmut_6': _FLOAT,
+    _OBJECTIVES + 'xǁPlacementProblemǁmount_positions__mutmut_17': 'numpy takes any negative '
+                                                                   'size as the one inferred '
+                                                                   '(-2 as -1)',
     _OBJECTIVES + 'xǁTourCacheǁtour__mutmut_3': 'the memo key as float64 bytes: as injective '
                                                 'on disc indices as int32',
 })
@@ -332,25 +341,27 @@ def main(argv=None) -> int:
         return 0
     rows = []
     for name in arguments.targets:
+        start = time.monotonic()
         counts, survivors = run_target(name, arguments.jobs, arguments.keep,
                                        arguments.commit, arguments.only)
+        minutes = (time.monotonic() - start) / 60
         total = sum(counts.values())
         caught = counts['killed'] + counts['timeout']
         score = 100.0 * caught / total if total else float('nan')
         rows.append((name, counts, total, score,
-                     sum(mutant in EQUIVALENT for mutant, _ in survivors)))
+                     sum(mutant in EQUIVALENT for mutant, _ in survivors), minutes))
         print(f'{name}: {score:.1f} % of {total} mutants killed '
-              f'({dict(sorted(counts.items()))})', flush=True)
+              f'({dict(sorted(counts.items()))}, {minutes:.1f} min)', flush=True)
         for mutant, diff in survivors:
             verdict = EQUIVALENT.get(mutant, 'NOT JUDGED: a test may be missing')
             print(f'  survived {mutant}: {verdict}\n' +
                   '\n'.join('    ' + line for line in diff.strip().splitlines()[2:]))
-    print('\ntarget               mutants  killed  survived  timeout  score')
-    for name, counts, total, score, equivalent in rows:
+    print('\ntarget               mutants  killed  survived  timeout  score  (wall time)')
+    for name, counts, total, score, equivalent, minutes in rows:
         caught = counts['killed'] + counts['timeout']
         judged = 100.0 * caught / (total - equivalent) if total > equivalent else float('nan')
         print(f'{name:20s} {total:7d} {counts["killed"]:7d} {counts["survived"]:9d} '
-              f'{counts["timeout"]:8d}  {score:5.1f} %'
+              f'{counts["timeout"]:8d}  {score:5.1f} %  ({minutes:.1f} min)'
               + (f'  ({equivalent} judged equivalent: {judged:.1f} % of the rest)'
                  if equivalent else ''))
     return 0

@@ -1,0 +1,130 @@
+"""
+The stage seams plan() is made of (b059267): the front's plans, the stage clock and cancel.
+
+Fast, so mutation testing runs them per mutant (the whole-plan tests take minutes):
+``_front`` against plain-loop Pareto filtering of every set's plan, ``_Stages`` against
+a hand-kept record of what it was told.
+"""
+
+from dataclasses import replace
+import time
+
+from bpo_ros.core.errors import PlanningCancelled
+from bpo_ros.core.objectives import PlacementProblem, TourCache
+from bpo_ros.core.pipeline import _front, _plan_of_set, _Stages
+import numpy as np
+import pytest
+
+from .test_pipeline_stages import kept_by_loops
+
+SETS = np.array([[0, 1], [3, 1], [0, -1], [3, -1], [1, 2], [0, 2], [2, -1], [1, 0]])
+LIFTS = np.array([0.1, 0.2, 0.3, 0.4])
+
+
+def line_problem():
+    """
+    Four placements that each reach one disc (no tour: time is driving), by hand.
+
+    P0 (0, 0), P1 (1, 0), P2 (3, 0) reach discs 0, 1, 2 (areas 1, 2, 3) with
+    manipulability 0.5, 0.6, 0.4; P3 (0, 0.5) reaches disc 0 with 0.1. So P3 alone is
+    beaten by P0 alone, {P3, P1} by {P0, P1} (a longer drive), {P0, P2} by {P1, P2}.
+    """
+    reachable = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 0, 0]], dtype=bool)
+    return PlacementProblem(
+        poses=np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [3.0, 0.0, 0.0], [0.0, 0.5, 0.0]]),
+        reachable=reachable,
+        manipulability=reachable * np.array([[0.5], [0.6], [0.4], [0.1]]),
+        centres=np.array([[0.0, 0.5, 0.8], [1.0, 0.5, 0.8], [3.0, 0.5, 0.8]]),
+        areas=np.array([1.0, 2.0, 3.0]), pitch_m=0.1, arm_speed_mps=0.1,
+        base_speed_mps=0.2)
+
+
+def front_by_loops(problem, nominal, objective):
+    """Every set's plan, the non-dominated ones kept by plain loops, fastest first."""
+    plans = [_plan_of_set(problem, TourCache(problem), genes, LIFTS, nominal)[0]
+             for genes in SETS]
+    rows = [((p.robust_coverage if objective == 'robust' else p.coverage), p.time_s,
+             p.manipulability) for p in plans]
+    kept = [p for p, keep in zip(plans, kept_by_loops(rows)) if keep]
+    return sorted(kept, key=lambda p: p.time_s)
+
+
+def summary(plans):
+    """Return each plan's objectives and poses, to 1e-9."""
+    def rounded(value):
+        return None if value is None else round(value, 9)
+    return [(rounded(p.coverage), rounded(p.robust_coverage), rounded(p.time_s),
+             rounded(p.manipulability), [q.pose.tolist() for q in p.placements])
+            for p in plans]
+
+
+def test_front_keeps_the_non_dominated_plans_fastest_first():
+    problem = line_problem()
+    front = _front(problem, SETS, LIFTS, None, 'nominal')
+    expected = front_by_loops(problem, None, 'nominal')
+    assert summary(front) == summary(expected)
+    # {P3}, {P3, P1} and {P0, P2} are beaten; {P0, P1} twice (as [1, 0] too).
+    assert len(front) == len(SETS) - 3
+    assert [p.time_s for p in front] == sorted(p.time_s for p in front)
+    assert all(p.robust_coverage is None for p in front)
+
+
+def test_front_of_the_robust_objective_filters_on_robust_coverage():
+    """P1 reaches disc 1 only at its exact pose: robustly it covers nothing."""
+    problem = line_problem()
+    robust = problem.reachable.copy()
+    robust[1, 1] = False
+    robust_problem = replace(problem, reachable=robust)
+    front = _front(robust_problem, SETS, LIFTS, problem.reachable, 'robust')
+    expected = front_by_loops(robust_problem, problem.reachable, 'robust')
+    assert summary(front) == summary(expected)
+    assert all(p.robust_coverage is not None for p in front)
+    # A plan with P1 covers disc 1 (2 of 6) nominally, not robustly.
+    with_p1 = [p for p in front if any(np.allclose(q.pose, problem.poses[1])
+                                       for q in p.placements)]
+    assert with_p1 and all(p.coverage - p.robust_coverage == pytest.approx(2 / 6)
+                           for p in with_p1)
+    # Filtered on the robust coverage: {P0, P2} (4 of 6 robustly) is kept now.
+    assert any(sorted(q.pose[0] for q in p.placements) == [0.0, 3.0] for p in front)
+    nominal_filter = front_by_loops(robust_problem, problem.reachable, 'nominal')
+    assert summary(nominal_filter) != summary(front)
+
+
+def test_stages_time_each_stage_and_report_it_once():
+    seen = []
+    stages = _Stages(lambda name, details: seen.append((name, details)), None)
+    stages.enter('surface_discs')
+    time.sleep(0.05)
+    stages.enter('favoured_placements')
+    timings = stages.finish()
+    assert list(timings) == ['surface_discs', 'favoured_placements', 'total']
+    assert timings['surface_discs'] >= 0.05
+    assert 0.0 <= timings['favoured_placements'] < timings['surface_discs']
+    assert timings['total'] >= timings['surface_discs'] + timings['favoured_placements']
+    assert seen == [('surface_discs', {}), ('favoured_placements', {})]
+    # No callbacks at all: the same clock.
+    quiet = _Stages(None, None)
+    quiet.enter('tours')
+    assert list(quiet.finish()) == ['tours', 'total']
+
+
+@pytest.mark.parametrize('looks, message', [(1, 'cancelled before stage surface_discs'),
+                                            (2, 'cancelled before stage tours'),
+                                            (3, 'cancelled before stage the end')])
+def test_stages_honour_a_cancel_before_the_next_stage(looks, message):
+    seen, asked = [], []
+
+    def cancelled():
+        asked.append(1)
+        return len(asked) >= looks
+
+    stages = _Stages(lambda name, details: seen.append(name), cancelled)
+    with pytest.raises(PlanningCancelled, match=f'^{message}$'):
+        stages.enter('surface_discs')
+        stages.enter('tours')
+        stages.finish()
+    # Announced only the stages that started; the one cancelled is not.
+    assert seen == ['surface_discs', 'tours'][:looks - 1]
+    never = _Stages(None, lambda: False)
+    never.enter('tours')
+    assert 'total' in never.finish()
