@@ -92,15 +92,18 @@ def test_front_of_the_robust_objective_filters_on_robust_coverage():
 
 def test_stages_time_each_stage_and_report_it_once():
     seen = []
+    before = time.perf_counter()
     stages = _Stages(lambda name, details: seen.append((name, details)), None)
     stages.enter('surface_discs')
     time.sleep(0.05)
     stages.enter('favoured_placements')
     timings = stages.finish()
+    wall = time.perf_counter() - before
     assert list(timings) == ['surface_discs', 'favoured_placements', 'total']
     assert timings['surface_discs'] >= 0.05
     assert 0.0 <= timings['favoured_placements'] < timings['surface_discs']
-    assert timings['total'] >= timings['surface_discs'] + timings['favoured_placements']
+    assert wall >= timings['total'] >= timings['surface_discs'] + \
+        timings['favoured_placements']
     assert seen == [('surface_discs', {}), ('favoured_placements', {})]
     # No callbacks at all: the same clock.
     quiet = _Stages(None, None)
