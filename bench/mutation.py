@@ -55,12 +55,13 @@ TARGETS = {
     'optimization_encoding': ('optimization_encoding', ['*'], OPTIMIZATION_TESTS),
     'optimization_selection': ('optimization_selection', ['*'], OPTIMIZATION_TESTS),
     # The pipeline's stage logic: the front's filter, the choice, a set's plan, the
-    # result's summary, the front's plans and the stage clock (b059267's seams of plan),
+    # result's summary, the front's plans, the final plan and the stage clock (b059267's
+    # seams of plan),
     # against the fast stage tests (plan() itself is run by the
     # whole-plan tests: minutes a mutant, so they are deselected here).
     'pipeline': ('pipeline', ['*x__non_dominated__*', '*x_select__*', '*x__plan_of_set__*',
                               '*xǁPlanningResultǁsummary__*', '*x__front__*',
-                              '*xǁ_Stagesǁ*'],
+                              '*x__final_plan__*', '*xǁ_Stagesǁ*'],
                  ['test/core/test_pipeline_stages.py', 'test/core/test_pipeline_mutants.py',
                   '-k', 'not whole_plan']),
 }

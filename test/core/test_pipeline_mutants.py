@@ -1,9 +1,9 @@
 """
-The stage seams plan() is made of (b059267): the front's plans, the stage clock and cancel.
+The stage seams plan() is made of (b059267): the front's plans, the final plan, the clock.
 
 Fast, so mutation testing runs them per mutant (the whole-plan tests take minutes):
-``_front`` against plain-loop Pareto filtering of every set's plan, ``_Stages`` against
-a hand-kept record of what it was told.
+``_front`` against plain-loop Pareto filtering of every set's plan, ``_final_plan`` by
+hand, ``_Stages`` against a hand-kept record of what it was told.
 """
 
 from dataclasses import replace
@@ -11,7 +11,8 @@ import time
 
 from bpo_ros.core.errors import PlanningCancelled
 from bpo_ros.core.objectives import PlacementProblem, TourCache
-from bpo_ros.core.pipeline import _front, _plan_of_set, _Stages
+from bpo_ros.core.pipeline import _final_plan, _front, _plan_of_set, _Stages
+from bpo_ros.core.refinement import RefinedSet
 import numpy as np
 import pytest
 
@@ -131,3 +132,38 @@ def test_stages_honour_a_cancel_before_the_next_stage(looks, message):
     never = _Stages(None, lambda: False)
     never.enter('tours')
     assert 'total' in never.finish()
+
+
+def refined_line():
+    """
+    Fine-tune the line problem's P0, P1, P2 by hand; add P3 (0, -1), far behind P0.
+
+    Nominally P3 reaches discs 0 and 1, each nearer to P0 or P1, so it cleans nothing;
+    robustly P1 loses disc 1, which then only P3 reaches.
+    """
+    reachable = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0]], dtype=bool)
+    robust = reachable.copy()
+    robust[1, 1] = False
+    return RefinedSet(
+        poses=np.array([[0.0, 0.0, 0.1], [1.0, 0.0, 0.2], [3.0, 0.0, 0.3], [0.0, -1.0, 0.0]]),
+        lifts_m=np.array([0.1, 0.2, 0.3, 0.4]), reachable=reachable,
+        manipulability=reachable * 0.5, config_index=np.zeros((4, 3), dtype=np.int64),
+        first_joint_rad=np.zeros((4, 3)), robust_reachable=robust)
+
+
+@pytest.mark.parametrize('objective', ['nominal', 'robust'])
+def test_final_plan_by_hand(objective):
+    refined = refined_line()
+    final, rows = _final_plan(line_problem(), refined, objective)
+    # Nominal: P3 cleans nothing and is left out; robustly it cleans disc 1, P1 nothing.
+    cleaning = [0, 1, 2] if objective == 'nominal' else [0, 2, 3]
+    assert sorted(rows) == cleaning
+    for placement, row in zip(final.placements, rows):
+        assert np.array_equal(placement.pose, refined.poses[row])
+        assert placement.lift_m == refined.lifts_m[row]
+    owner = {int(d): row for placement, row in zip(final.placements, rows)
+             for d in placement.disc_indices}
+    assert owner == ({0: 0, 1: 1, 2: 2} if objective == 'nominal' else {0: 0, 1: 3, 2: 2})
+    assert final.coverage == pytest.approx(1.0)
+    # Robust coverage by the rows kept: discs 0 and 2 (4 of 6) without P3, all with it.
+    assert final.robust_coverage == pytest.approx(4 / 6 if objective == 'nominal' else 1.0)
