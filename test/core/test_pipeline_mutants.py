@@ -13,6 +13,7 @@ from bpo_ros.core.errors import PlanningCancelled
 from bpo_ros.core.objectives import PlacementProblem, TourCache
 from bpo_ros.core.pipeline import _final_plan, _front, _plan_of_set, _Stages
 from bpo_ros.core.refinement import RefinedSet
+from bpo_ros.core.tour import open_tour
 import numpy as np
 import pytest
 
@@ -139,16 +140,19 @@ def refined_line():
     Fine-tune the line problem's P0, P1, P2 by hand; add P3 (0, -1), far behind P0.
 
     Nominally P3 reaches discs 0 and 1, each nearer to P0 or P1, so it cleans nothing;
-    robustly P1 loses disc 1, which then only P3 reaches.
+    robustly P1 loses disc 1, which then only P3 reaches, and P2 loses disc 2, which no
+    placement reaches robustly (P2 keeps it: the nominal fallback). Manipulability 0.7,
+    0.8, 0.9, 0.3 per placement (the problem's own differ).
     """
     reachable = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0]], dtype=bool)
     robust = reachable.copy()
-    robust[1, 1] = False
+    robust[1, 1] = robust[2, 2] = False
     return RefinedSet(
         poses=np.array([[0.0, 0.0, 0.1], [1.0, 0.0, 0.2], [3.0, 0.0, 0.3], [0.0, -1.0, 0.0]]),
         lifts_m=np.array([0.1, 0.2, 0.3, 0.4]), reachable=reachable,
-        manipulability=reachable * 0.5, config_index=np.zeros((4, 3), dtype=np.int64),
-        first_joint_rad=np.zeros((4, 3)), robust_reachable=robust)
+        manipulability=reachable * np.array([[0.7], [0.8], [0.9], [0.3]]),
+        config_index=np.zeros((4, 3), dtype=np.int64), first_joint_rad=np.zeros((4, 3)),
+        robust_reachable=robust)
 
 
 @pytest.mark.parametrize('objective', ['nominal', 'robust'])
@@ -164,6 +168,29 @@ def test_final_plan_by_hand(objective):
     owner = {int(d): row for placement, row in zip(final.placements, rows)
              for d in placement.disc_indices}
     assert owner == ({0: 0, 1: 1, 2: 2} if objective == 'nominal' else {0: 0, 1: 3, 2: 2})
+    # Disc 2 (3 of 6) robustly unreached is still covered, by the nominal fallback.
     assert final.coverage == pytest.approx(1.0)
-    # Robust coverage by the rows kept: discs 0 and 2 (4 of 6) without P3, all with it.
-    assert final.robust_coverage == pytest.approx(4 / 6 if objective == 'nominal' else 1.0)
+    assert final.uncovered.tolist() == []
+    # Robust coverage by the rows kept: disc 0 (1 of 6) without P3, discs 0, 1 with it.
+    assert final.robust_coverage == pytest.approx(1 / 6 if objective == 'nominal' else 3 / 6)
+    # The fine-tuned manipulability, not the problem's.
+    assert [p.manipulability for p in final.placements] == \
+        pytest.approx([{0: 0.7, 1: 0.8, 2: 0.9, 3: 0.3}[row] for row in rows])
+    assert final.manipulability == pytest.approx(2.4 if objective == 'nominal' else 1.9)
+
+
+def test_final_plan_polishes_its_tours():
+    """20 discs round one placement whose Or-opt polish shortens the 2-opt tour."""
+    rng = np.random.default_rng(0)
+    centres = np.column_stack([rng.uniform(0, 0.5, 20), rng.uniform(0, 0.5, 20),
+                               np.full(20, 0.8)])
+    problem = PlacementProblem(np.array([[0.25, -0.3, 0.0]]), np.ones((1, 20), bool),
+                               np.full((1, 20), 0.1), centres, np.ones(20), 0.1, 0.1, 0.2)
+    refined = RefinedSet(problem.poses, np.zeros(1), problem.reachable, problem.manipulability,
+                         np.zeros((1, 20), np.int64), np.zeros((1, 20)),
+                         robust_reachable=problem.reachable)
+    final, rows = _final_plan(problem, refined, 'nominal')
+    polished, _ = open_tour(centres, polish=True)
+    plain, _ = open_tour(centres, polish=False)
+    assert rows == [0] and polished < plain - 0.01
+    assert final.placements[0].tour_length_m == pytest.approx(polished)
