@@ -3,6 +3,7 @@ Mutation testing of the core's deciding parts: how many planted bugs the unit te
 
     nice -n 19 python bench/mutation.py                    # every target
     nice -n 19 python bench/mutation.py optimization_selection --jobs 1   # 5-7 min
+    nice -n 19 python bench/mutation.py optimization --jobs 1 --commit HEAD  # 18 min, load 15
     nice -n 19 python bench/mutation.py objectives verification --jobs 1
     python bench/mutation.py --list                        # the targets and their tests
 
@@ -227,6 +228,10 @@ EQUIVALENT.update({
     _PIPELINE + 'x_select__mutmut_21': "after the min_time fallback only 'not knee' "
                                        'matters: the max_coverage lines run',
     _PIPELINE + 'x_select__mutmut_22': 'as _21',
+    _PIPELINE + 'x__final_plan__mutmut_34': "the nominal objective's plan given its own reach "
+                                            'as the nominal: no disc unowned but reachable, '
+                                            'coverage and manipulability the same sums (the '
+                                            'robust coverage is overwritten after)',
     _PIPELINE + 'x_select__mutmut_23': 'as _21',
 })
 
