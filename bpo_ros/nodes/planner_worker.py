@@ -194,15 +194,23 @@ class ProcessPlanningWorker(PlanningWorker):
 
     def _restart(self, why: str):
         """End the planning process and start a fresh one (it loads in the background)."""
-        self._end_process()
+        old = self._process
+        if old.is_alive():
+            old.kill()
+        self._connection.close()
         self._connection, self._ready = None, False
         if self.stopping.is_set():      # shutting down: no fresh process
             return
         self._logger.warning(f'planning process restarted: {why}')
         self._stop.clear()
-        # Started from a thread: the caller is answered now, not after the spawn (0.1 s
-        # and more on the loaded machine); refusals say BUSY until the pipe is there.
-        threading.Thread(target=self._start, name='planning_restart', daemon=True).start()
+
+        def start():
+            old.join(timeout=5.0)       # its memory handed back before a second copy loads
+            self._start()
+        # The caller is answered now, not after the old process is reaped (0.1-0.2 s for
+        # its 500 MB on the loaded machine) and the new one spawned; refusals say BUSY
+        # until the new pipe is there.
+        threading.Thread(target=start, name='planning_restart', daemon=True).start()
 
     def _end_process(self):
         if self._process is not None and self._process.is_alive():
