@@ -206,7 +206,7 @@ EQUIVALENT.update({
     _RUNS + '_offspring__mutmut_25': _DRAW,
     _RUNS + 'nsga2__mutmut_94': 'first_front_only returns the first front before k is read '
                                 '(k only cuts the later fronts)',
-    _RUNS + 'nsga2__mutmut_116': "np.array of Python ints is int64 without the dtype "
+    _RUNS + 'nsga2__mutmut_116': 'np.array of Python ints is int64 without the dtype '
                                  "(numpy >= 2's default integer)",
     _RUNS + 'nsga2__mutmut_118': 'as _116',
     _RUNS + '_pool__mutmut_8': 'the default (1, None) for (0, None): with no pool either '
@@ -332,7 +332,7 @@ def main(argv=None) -> int:
     parser.add_argument('--commit', help='mutate and test this commit (git archive) instead '
                         "of the work tree, e.g. HEAD: leaves other sessions' uncommitted "
                         'edits out')
-    parser.add_argument('--only', nargs='+', metavar='GLOB', help="mutate only these "
+    parser.add_argument('--only', nargs='+', metavar='GLOB', help='mutate only these '
                         "mutant-name globs of the target (e.g. '*nsga2_runs*'): a quick "
                         'check of new tests, not a score')
     parser.add_argument('--list', action='store_true', help='print the targets and exit')

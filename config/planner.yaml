@@ -17,6 +17,8 @@ planner_node:
     default_cloud: ''
     # directory of the last good plan (republished after a restart); nothing is written outside it; empty = $BPO_ROS_CACHE/planner_node (default ~/.cache/bpo_ros/planner_node) (read at start)
     data_directory: ''
+    # where the planning runs: a process of its own (the callbacks keep the interpreter lock; a cancel not honoured in 0.25 s ends it and starts a fresh one) or a thread of the node (process | thread) (read at start)
+    planning_worker: 'process'
     surface:
       # disc (SLD) radius [m] [0.005 .. 0.5]
       disc_radius_m: 0.04

@@ -38,6 +38,10 @@ PLANNER_PARAMETERS = ParameterTable('planner_node', (
     Parameter('data_directory', '', 'directory of the last good plan (republished after a '
               'restart); nothing is written outside it; empty = $BPO_ROS_CACHE/planner_node '
               '(default ~/.cache/bpo_ros/planner_node)', read_only=True),
+    Parameter('planning_worker', 'process', 'where the planning runs: a process of its own '
+              '(the callbacks keep the interpreter lock; a cancel not honoured in 0.25 s '
+              'ends it and starts a fresh one) or a thread of the node',
+              choices=('process', 'thread'), read_only=True),
     # Surface discs.
     Parameter('surface.disc_radius_m', _SURFACE.disc_radius_m,
               'disc (SLD) radius [m]', 0.005, 0.5),

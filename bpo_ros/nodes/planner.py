@@ -40,7 +40,7 @@ from bpo_ros.core.config import planner_options, PLANNER_PARAMETERS
 from bpo_ros.core.config import resolve_path
 from bpo_ros.core.errors import BpoError, ConfigurationError, PlanningCancelled
 from bpo_ros.core.errors import ReachabilityMapError, RobotDescriptionError
-from bpo_ros.core.parameters import cache_root, Parameter, ParameterTable
+from bpo_ros.core.parameters import cache_root
 from bpo_ros.core.placements import validate_keep_out
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 from bpo_ros.core.surface import check_cloud, load_cloud
@@ -75,13 +75,6 @@ import yaml
 REQUEST_QUEUE_DEPTH = 256
 #: Executor threads: one waits for the planning, the others answer everything else.
 EXECUTOR_THREADS = 6
-#: The node's own settings, read at start (the planning's are PLANNER_PARAMETERS).
-NODE_PARAMETERS = ParameterTable('planner_node', (
-    Parameter('planning_worker', 'process', 'where the planning runs: a process of its own '
-              '(the callbacks keep the interpreter lock; a cancel not honoured in 0.25 s '
-              'ends it and starts a fresh one) or a thread of the node', choices=(
-                  'process', 'thread'), read_only=True),
-))
 
 
 def default_data_directory() -> Path:
@@ -95,7 +88,7 @@ class PlannerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('planner_node', **kwargs)
         self._values = self._declare_parameters()
-        self._mode = declare_table(self, NODE_PARAMETERS)['planning_worker']
+        self._mode = self._values['planning_worker']
         sources = (self._values['robot_description'], self._values['reachability_map'])
         if self._mode == 'process':
             # The process loads robot and map itself; the node keeps the robot only (its
