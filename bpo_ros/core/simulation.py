@@ -21,22 +21,12 @@ from dataclasses import dataclass
 import math
 
 from bpo_ros.core.errors import check_number, ConfigurationError, InputError
-from bpo_ros.core.floor_pose import arc, limited, wrap_angle
+from bpo_ros.core.floor_pose import arc, checked_floor_pose, limited, wrap_angle
 import numpy as np
 
 #: The joint_trajectory_controller's bound on a last point's velocity (a C++ float's
 #: epsilon): anything faster is a trajectory that would not end at rest.
 FLOAT_EPSILON = float(np.finfo(np.float32).eps)
-
-
-def _finite_pose(value, what: str) -> tuple[float, float, float]:
-    try:
-        x, y, yaw = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise InputError(f'{what} = {value!r}; expected (x [m], y [m], yaw [rad])') from None
-    if not all(math.isfinite(v) for v in (x, y, yaw)):
-        raise InputError(f'{what} = {value!r}; expected finite numbers')
-    return x, y, yaw
 
 
 @dataclass(frozen=True)
@@ -83,7 +73,7 @@ class DiffDriveSim:
         self.limits = limits
         self.linear_scale_error = float(linear_scale_error)
         self.angular_scale_error = float(angular_scale_error)
-        self._pose = _finite_pose(initial_pose, 'initial_pose')
+        self._pose = checked_floor_pose(initial_pose, 'initial_pose')
         self._pose = self._pose[:2] + (wrap_angle(self._pose[2]),)
         self._odometry_pose = (0.0, 0.0, 0.0)
         self._twist = (0.0, 0.0)
@@ -371,7 +361,7 @@ class LocalisationModel:
 
     def fix(self, true_pose) -> LocalisationFix:
         """Return a fix of the base at ``true_pose`` (x [m], y [m], yaw [rad])."""
-        x, y, yaw = _finite_pose(true_pose, 'true_pose')
+        x, y, yaw = checked_floor_pose(true_pose, 'true_pose')
         noise_x, noise_y = self._rng.normal(0.0, self.sigma_xy_m, 2)
         noise_yaw = self._rng.normal(0.0, self.sigma_yaw_rad)
         pose = (x + self.bias[0] + noise_x + self.jump_m, y + self.bias[1] + noise_y,

@@ -16,25 +16,14 @@ from bpo_ros.core.errors import ConfigurationError
 import numpy as np
 import pytest
 
+# The ideal unicycle both controller tests drive (an oracle sharing no code with the core).
+from .test_base_control import angle_difference, unicycle_step
+
 GOAL = (0.7, -0.3, 0.4)
 PERIOD_S = 0.05
 SUBSTEP_S = 0.01
 #: How long the controller must stay done, the base at rest, to count as settled [s].
 HOLD_S = 3.0
-
-
-def angle_difference(a_rad, b_rad):
-    return math.atan2(math.sin(a_rad - b_rad), math.cos(a_rad - b_rad))
-
-
-def arc_step(pose, v_mps, w_radps, dt_s):
-    x, y, yaw = pose
-    if abs(w_radps) < 1e-12:
-        return x + v_mps * dt_s * math.cos(yaw), y + v_mps * dt_s * math.sin(yaw), yaw
-    radius = v_mps / w_radps
-    end_yaw = yaw + w_radps * dt_s
-    return (x + radius * (math.sin(end_yaw) - math.sin(yaw)),
-            y - radius * (math.cos(end_yaw) - math.cos(yaw)), end_yaw)
 
 
 @dataclass
@@ -88,8 +77,8 @@ def drive_lagged(start, lag_s, goal=GOAL, options=DriveOptions(), limit_s=60.0,
             else:
                 done_since_s = None
         _, v, w = [g for g in given if g[0] <= t_s + 1e-9][-1]
-        pose = arc_step(pose, v * (1.0 + scale_errors[0]), w * (1.0 + scale_errors[1]),
-                        SUBSTEP_S)
+        pose = unicycle_step(pose, v * (1.0 + scale_errors[0]),
+                             w * (1.0 + scale_errors[1]), SUBSTEP_S)
         poses.append(pose)
         t_s += SUBSTEP_S
     finished = done_since_s is not None and t_s - done_since_s >= HOLD_S
@@ -236,7 +225,7 @@ def test_a_stall_that_carries_the_base_onto_the_goal_at_speed_is_braked_and_undo
         if not stalled and controller.phase == 'drive' and \
                 math.hypot(GOAL[0] - pose[0], GOAL[1] - pose[1]) < left_m:
             step_s, stalled = 0.4, True            # this command lasts this long
-        pose = arc_step(pose, v, w, step_s)
+        pose = unicycle_step(pose, v, w, step_s)
     assert stalled and controller.done
     assert math.hypot(pose[0] - GOAL[0], pose[1] - GOAL[1]) <= options.position_tolerance_m
 
