@@ -1,6 +1,5 @@
 """Test-session setup: keep ROS traffic on loopback, in a DDS domain of this session's own."""
 
-import os
 from pathlib import Path
 
 from bpo_ros.cli.ros_domain import claim_domain
@@ -10,12 +9,6 @@ import pytest
 def pytest_configure(config):
     # Loopback only, and a domain of this session's own (50..101; shells take 1..49).
     claim_domain(50, 101)
-    # UDP on loopback, not Fast DDS's shared memory: the suite kills nodes on purpose
-    # (SIGINT, SIGTERM, kill -9), and the shared-memory ports they leave behind delayed
-    # the next nodes' traffic (after test_shutdown's four kills, test_burst's first
-    # answers came 3 s late and requests were served one after another; with UDPv4 the
-    # two modules pass together). The nodes this session starts inherit it.
-    os.environ.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
 
 
 @pytest.fixture(scope='session')
