@@ -70,6 +70,9 @@ def test_a_burst_gets_one_plan_and_busy_for_the_rest_at_once(client, callers):
 
 
 def test_callers_during_a_goal_are_answered_busy_and_the_goal_still_cancels(client, callers):
+    # The latched plan as this case finds it (not the one the case before left, should
+    # that case have failed before setting it).
+    latched_before = plan_key(client.latched())
     action = client.action_client(PlanBasePlacements, 'plan_base_placements')
     assert action.wait_for_server(timeout_sec=20)
     feedback = []
@@ -96,7 +99,7 @@ def test_callers_during_a_goal_are_answered_busy_and_the_goal_still_cancels(clie
     result = client.wait(handle.get_result_async(), 10, 'cancelled result').result
     assert result.error_code == Codes.CANCELLED
     assert time.monotonic() - asked < 1.0
-    assert plan_key(client.latched()) == plan_key(client.baseline.plan)
+    assert plan_key(client.latched()) == latched_before
     action.destroy()
 
 
