@@ -31,7 +31,10 @@ with the base at rest: the time between a command and the motion it caused, foun
 matching the motion observed since the phase began against the motion commanded since
 then (before that, :attr:`DriveOptions.command_lag_s` is assumed); a measurement that saw
 more motion than was commanded (a fix, motion still under way) begins again, and one whose
-motion has not shown yet bounds the lag from below (up to :data:`MAX_LAG_BOUND_S`).
+motion has not shown yet bounds the lag from below (up to :data:`MAX_LAG_BOUND_S`), and a
+turn that keeps reversing round its target drops the lag for the assumed one and
+measures it again (:data:`MAX_TURN_REVERSALS`: a stalled caller's stale estimate can bound
+it far above the true one).
 ``done`` waits until the last moving command has had time to arrive and the base is seen
 at rest where it should be. (Without the prediction, with the proportional gains near
 the goal, 0.4 s of lag made the base limit-cycle round the goal; bench/base_control_lag.py.)
@@ -99,6 +102,12 @@ LAG_PROBE_NOISE_SHARE = 0.25
 #: beyond the assumed one [s]: a base that never moves (blocked, odometry frozen) would
 #: otherwise raise it to :data:`MAX_LAG_S`, predicting 2 s of motion that never comes.
 MAX_LAG_BOUND_S = 1.0
+#: A turn whose command has reversed this many times without settling is circling its
+#: target on a wrong lag (one raised by a stall of the caller or of the pose estimate,
+#: say): the lag goes back to the assumed one and is measured again from there. (At 1 s
+#: where 0.1 s was true, the final turn swung +-0.3 rad round the goal yaw until the drive
+#: timed out: test_execution_faults on an idle machine.)
+MAX_TURN_REVERSALS = 10
 
 PHASES = ('turn_to_path', 'drive', 'turn_to_goal', 'done')
 
@@ -180,6 +189,7 @@ class PoseController:
         # its lag measurement began; (None, None, 0.0) once measured.
         self._probes = [None, None]
         self._axis_moving_until_s = [-math.inf, -math.inf]
+        self._reversals = 0            # of the turn command in this turn phase
 
     @property
     def lag_s(self) -> float:
@@ -259,6 +269,7 @@ class PoseController:
             if not settled:
                 w_target = self._turn(yaw_error)
 
+        self._count_reversals(w_target, seen)
         if self._record_command(v_target, w_target, dt_s) and settled:
             # Done only where the prediction stands within tolerance now: the final turn
             # looked at the position only beyond three tolerances, and a lag measured a
@@ -308,6 +319,18 @@ class PoseController:
         while len(self._sent) > 1 and self._sent[1][0] <= self._clock_s - MAX_LAG_S:
             self._sent.popleft()
         return arrived
+
+    def _count_reversals(self, w_target: float, seen) -> None:
+        """Measure the lag again where a turn keeps reversing (see MAX_TURN_REVERSALS)."""
+        if self._phase not in ('turn_to_path', 'turn_to_goal') or \
+                self._phase != self._last_phase:
+            self._reversals = 0
+        elif w_target * self._command[1] < 0.0:
+            self._reversals += 1
+            if self._reversals >= MAX_TURN_REVERSALS:
+                self._reversals = 0
+                self._lag_s = self.options.command_lag_s
+                self._probes = [None, (self._commanded[1], seen, 0.0)]
 
     def _start_probe(self, seen) -> None:
         """

@@ -360,3 +360,60 @@ def test_a_goal_reached_already_is_done_at_once_whatever_the_lag_assumed():
     controller = PoseController(GOAL, DriveOptions(command_lag_s=0.5))
     assert controller.update(GOAL, PERIOD_S) == (0.0, 0.0)
     assert controller.done
+
+
+def drive_with_stalls(start, goal, seed, lag_s=0.15, stall_share=0.04, limit_s=60.0):
+    """
+    Run controller and lagged unicycle with the caller stalling now and then.
+
+    A stall (``stall_share`` of the updates) holds the next update back 0.5-1.3 s while the
+    base goes on with the last command, and the two updates after it still see the pose
+    from before it: the process that stalled had not yet read the odometry that came
+    meanwhile (what the execution node's trace showed at 10 x sim time on an idle machine).
+
+    :return: whether the controller was done for HOLD_S, and the lag it ended with.
+    """
+    rng = np.random.default_rng(seed)
+    controller = PoseController(goal)
+    pose, t_s = tuple(start), 0.0
+    given = [(-math.inf, 0.0, 0.0)]             # (arrives at [s], v, w), in order
+    next_s, last_s, stale, stale_pose, done_since_s = 0.0, -PERIOD_S, 0, pose, None
+    while t_s < limit_s:
+        if t_s >= next_s - 1e-9:
+            estimate = stale_pose if stale else pose
+            stale = max(stale - 1, 0)
+            command = controller.update(estimate, t_s - last_s)
+            last_s = t_s
+            given.append((t_s + lag_s, *command))
+            next_s = t_s + PERIOD_S * rng.uniform(0.9, 1.1)
+            if rng.uniform() < stall_share:
+                stale, stale_pose = 2, pose
+                next_s += rng.uniform(0.5, 1.3)
+            if not controller.done:
+                done_since_s = None
+            elif done_since_s is None:
+                done_since_s = t_s
+            elif t_s - done_since_s >= HOLD_S:
+                return True, controller.lag_s
+        _, v, w = [g for g in given if g[0] <= t_s + 1e-9][-1]
+        pose = unicycle_step(pose, v, w, SUBSTEP_S)
+        t_s += SUBSTEP_S
+    return False, controller.lag_s
+
+
+@pytest.mark.parametrize('seed', range(10))
+@pytest.mark.parametrize('start, goal', [
+    ((0.0, 0.0, 0.0), GOAL), ((0.0, 0.0, 0.0), (0.05, 0.02, 0.1)),
+    ((0.0, 0.0, 0.0), (0.0, 0.0, -2.5)), ((0.0, 0.0, 0.0), (-0.6, 0.05, 0.0)),
+    ((GOAL[0] - 0.01, GOAL[1] - 0.01, -0.4), GOAL)], ids=['medium', 'short', 'turn',
+                                                          'reverse', 'final turn'])
+def test_stalls_with_a_stale_estimate_do_not_leave_the_base_circling(start, goal, seed):
+    """
+    A lag raised by a stall is measured again once a turn keeps reversing.
+
+    (Before, a stall's stale estimate bounded the lag at 1 s where 0.15 s was true; the
+    bound stuck, and the final turn swung round the goal yaw until the drive timed out:
+    5 of these 50 runs, and test_execution_faults' "placement 0 not reached".)
+    """
+    settled, lag_s = drive_with_stalls(start, goal, seed)
+    assert settled, f'never settled; lag {lag_s:.2f} s'
