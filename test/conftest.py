@@ -2,13 +2,19 @@
 
 from pathlib import Path
 
-from bpo_ros.cli.ros_domain import claim_domain
+from bpo_ros.cli.ros_domain import claim_domain, remove_dead_shared_memory
 import pytest
 
 
 def pytest_configure(config):
     # Loopback only, and a domain of this session's own (50..101; shells take 1..49).
     claim_domain(50, 101)
+
+
+@pytest.fixture(autouse=True, scope='module')
+def no_dead_shared_memory():
+    """Remove what nodes killed by the modules before left of Fast DDS's shared memory."""
+    remove_dead_shared_memory()
 
 
 @pytest.fixture(scope='session')

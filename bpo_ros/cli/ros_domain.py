@@ -6,11 +6,17 @@ Every script, test session and benchmark of bpo_ros keeps discovery on loopback
 lock file per domain, held until the process exits. Ranges: shells 1..49 (scripts/env.bash
 picks one per checkout), test sessions and scripted runs 50..101 (ids above 101 overlap
 Linux's ephemeral ports).
+
+Taking a domain also removes the Fast DDS shared-memory files of processes that died
+without deleting their participant (killed, or left without finalisation).
 """
 
 import fcntl
 import os
 from pathlib import Path
+import shutil
+import subprocess
+import sys
 import tempfile
 
 _LOCKS = Path(tempfile.gettempdir()) / 'bpo_ros_test_domains'
@@ -35,6 +41,30 @@ def domains_in_use() -> set[int]:
     return used
 
 
+def remove_dead_shared_memory() -> bool:
+    """
+    Remove Fast DDS's shared-memory segments and ports whose owner process is gone.
+
+    A segment or port whose lock file no one holds belongs to a process that died without
+    deleting its participant (kill -9, a crash). Left there, its ports are reused by the
+    next participants of the domain and their traffic came seconds late or not at all
+    (test_burst after the modules that kill nodes on purpose). Fast DDS's own
+    ``fastdds shm clean`` does it (the ROS wheels install it beside the interpreter).
+
+    :return: whether the tool ran (False where it is not installed).
+    """
+    tool = Path(sys.executable).parent / 'fastdds'
+    command = [str(tool)] if tool.is_file() else [shutil.which('fastdds') or '']
+    if not command[0]:
+        return False
+    try:
+        subprocess.run(command + ['shm', 'clean'], stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL, timeout=30, check=False)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return True
+
+
 def claim_domain(first: int = 50, last: int = 101) -> int:
     """
     Take the first free domain in [first, last], set it (and loopback discovery) in os.environ.
@@ -57,6 +87,7 @@ def claim_domain(first: int = 50, last: int = 101) -> int:
         _held.append(stream)    # held (and the domain ours) until this process exits
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         os.environ['ROS_DOMAIN_ID'] = str(domain)
+        remove_dead_shared_memory()
         return domain
     raise RuntimeError(f'no free ROS domain in {first}..{last}: every lock in {_LOCKS} is held')
 

@@ -276,6 +276,11 @@ def _summary(report, result) -> dict:
 
 
 def main(args=None):
+    """Run the node until SIGINT or SIGTERM; leave at once (see exit_now)."""
+    exit_now(_run(args))
+
+
+def _run(args) -> int:
     # Our own SIGINT/SIGTERM handlers: rclpy's shut the context down at once, so the running
     # execution could no longer command the base to rest nor its goal be answered.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -308,7 +313,7 @@ def main(args=None):
         executor.shutdown(timeout_sec=0.5)
         node.destroy_node()
         rclpy.try_shutdown()
-    exit_now(0)         # the robot is commanded to rest: no callback is waited for
+    return 0            # the robot is commanded to rest: no callback is waited for
 
 
 if __name__ == '__main__':

@@ -353,6 +353,11 @@ class PlannerNode(Node):
 
 
 def main(args=None):
+    """Run the node until SIGINT or SIGTERM; leave at once (see exit_now)."""
+    exit_now(_run(args))
+
+
+def _run(args) -> int:
     # Our own SIGINT/SIGTERM handlers: rclpy's would shut the context down at once, and
     # the waiting callers could no longer be answered.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -386,7 +391,7 @@ def main(args=None):
     if abandoned:
         node.get_logger().warn('the planning was inside a step without a cancel check: '
                                'not waiting for it')
-    exit_now(0)
+    return 0
 
 
 if __name__ == '__main__':

@@ -1,8 +1,11 @@
 """The nodes' way out: spin while a condition is pending, then leave the process at once."""
 
+import gc
 import os
 import sys
 import time
+
+import rclpy
 
 
 def spin_until(executor, done, timeout_s: float) -> None:
@@ -19,9 +22,21 @@ def exit_now(code: int = 0) -> None:
     Finalising open3d, pinocchio and coal took over a second on a loaded machine (a node's
     exit 2.5-2.9 s after SIGINT against a 2 s bound), and a callback thread still inside a
     long computation would hold it without bound (its pool thread is joined there). Call
-    it after ``rclpy.try_shutdown()``: the node's files are written atomically when they
-    change, so nothing is left to flush but the output streams.
+    it after ``rclpy.try_shutdown()``, from a frame that no longer holds the node and its
+    executor: the node's files are written atomically when they change, so nothing is
+    left to flush but the output streams, and the DDS participant is deleted here.
     """
+    # Finalisation skipped, the DDS participant must be deleted here: with it go its Fast
+    # DDS shared-memory segment and port (left behind, they piled up in /dev/shm with every
+    # exit, and nodes started later on those port numbers got their traffic seconds late or
+    # never: test_burst after test_shutdown). The context is finalised once nothing refers
+    # to its nodes and executors: the caller's frame holding them has returned, and the
+    # collection frees their reference cycles.
+    gc.collect()
+    try:
+        rclpy.utilities.get_default_context().destroy()
+    except Exception:           # never initialised, or destroyed already: nothing to free
+        pass
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)
