@@ -333,7 +333,7 @@ def test_the_prediction_over_the_longest_lag_keeps_the_command_in_force_then(dt_
     expected = sum(v * max(0.0, min(until_s, clock_s) - max(from_s, clock_s - 2.0))
                    for from_s, until_s, v in given[:-1])
     assert expected == pytest.approx(0.6, abs=1e-6)     # at full speed throughout
-    predicted = controller._predicted((0.0, 0.0, 0.0))
+    predicted = controller._lag.predicted((0.0, 0.0, 0.0))
     assert predicted[0] == pytest.approx(expected, abs=1e-9)
 
 
