@@ -27,12 +27,38 @@ def set_generations(client, generations):
     assert client.wait(service.call_async(request), 10, 'set_parameters').results[0].successful
 
 
+def handshake(client, made, tries=5):
+    """
+    Have every caller's request answered once (a refusal: min above max), resending.
+
+    wait_for_service tells that the caller sees the server, not that the server sees the
+    caller's reply reader: an answer sent before that goes nowhere (a caller of a burst
+    sent right after its creation waited 10 s in vain, one in 20, in the full suite).
+    """
+    request = ComputeBasePlacements.Request(min_placements=3, max_placements=2)
+    waiting = list(made)
+    for _ in range(tries):
+        futures = [(c, c.call_async(request)) for c in waiting]
+        deadline = time.monotonic() + 5.0
+        while not all(f.done() for _, f in futures) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        for _, future in futures:
+            if future.done():
+                # Refused, or BUSY while another caller's refusal held the node.
+                assert future.result().error_code in (Codes.INVALID_REQUEST, Codes.BUSY)
+        waiting = [c for c, f in futures if not f.done()]
+        if not waiting:
+            return
+    pytest.fail(f'{len(waiting)} of {len(made)} callers never got an answer')
+
+
 @pytest.fixture
 def callers(client):
-    """CALLERS service clients of their own (one DDS endpoint each), discovered."""
+    """CALLERS service clients of their own (one DDS endpoint each), discovered both ways."""
     made = [client.node.create_client(ComputeBasePlacements, 'compute_base_placements')
             for _ in range(CALLERS)]
     assert all(c.wait_for_service(timeout_sec=20) for c in made)
+    handshake(client, made)
     set_generations(client, 150)          # a planning of several seconds
     yield made
     set_generations(client, 12)
