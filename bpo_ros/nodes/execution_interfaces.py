@@ -31,6 +31,12 @@ LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
 
 
+#: Longest wait for the first /clock message [s of wall time] when the stall timeout is
+#: shorter: a node started a moment before may not have matched the clock's publisher yet
+#: (over 2 s after a restart in the full test suite, the simulator running throughout).
+FIRST_CLOCK_TIMEOUT_S = 10.0
+
+
 class RosClock(Clock):
     """The node's clock (sim time with use_sim_time); a clock that stops is a fault."""
 
@@ -47,13 +53,14 @@ class RosClock(Clock):
 
         Timeouts measured from 0 would all expire at once when the first /clock arrives.
 
-        :raises JointStatesTimeout: no clock within the stall timeout (wall time).
+        :raises JointStatesTimeout: no clock within the stall timeout, or within
+            :data:`FIRST_CLOCK_TIMEOUT_S` if that is longer (wall time).
         """
-        since = time.monotonic()
+        since, timeout_s = time.monotonic(), max(self._stall_timeout_s, FIRST_CLOCK_TIMEOUT_S)
         while self.now() <= 0.0:
-            if time.monotonic() - since > self._stall_timeout_s:
+            if time.monotonic() - since > timeout_s:
                 raise JointStatesTimeout(
-                    f'the clock has not started within {self._stall_timeout_s} s of wall time '
+                    f'the clock has not started within {timeout_s} s of wall time '
                     '(use_sim_time is on and no /clock arrived: is the simulator running?)')
             time.sleep(0.005)
 
