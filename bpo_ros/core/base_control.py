@@ -35,7 +35,7 @@ import math
 
 from bpo_ros.core.command_lag import CommandLag, MAX_LAG_S
 from bpo_ros.core.errors import check_number, ConfigurationError, InputError
-from bpo_ros.core.floor_pose import checked_floor_pose, limited, wrap_angle
+from bpo_ros.core.floor_pose import checked_floor_pose, limited_twist, wrap_angle
 
 #: Heading error below which the straight drive starts [rad]; heading correction takes
 #: the rest out while driving.
@@ -248,13 +248,8 @@ class PoseController:
         :return: whether the commands given have all had time to arrive (the lag and its
             margin since the last moving one) and this one is at rest too.
         """
-        options = self.options
-        v = limited(v_target, self._command[0], options.max_linear_acceleration_mps2 * dt_s,
-                    options.max_linear_speed_mps)
-        w = limited(w_target, self._command[1], options.max_angular_acceleration_radps2 * dt_s,
-                    options.max_angular_speed_radps)
-        self._command = (v, w)
-        return self._lag.record(v, w)
+        self._command = limited_twist((v_target, w_target), self._command, self.options, dt_s)
+        return self._lag.record(*self._command)
 
     def _start_path(self, error_x: float, error_y: float, yaw: float) -> str:
         bearing = math.atan2(error_y, error_x)

@@ -42,6 +42,20 @@ def limited(target: float, previous: float, max_change: float, max_abs: float) -
     return min(max(target, previous - max_change), previous + max_change)
 
 
+def limited_twist(target, previous, limits, dt_s: float) -> tuple[float, float]:
+    """
+    Return the twist (v [m/s], w [rad/s]) nearest ``target`` within a base's limits.
+
+    :param limits: ``max_linear_speed_mps``, ``max_angular_speed_radps`` and the two
+        accelerations (``max_linear_acceleration_mps2``, ``max_angular_acceleration_radps2``)
+        that bound the change from ``previous`` over ``dt_s`` [s].
+    """
+    return (limited(target[0], previous[0], limits.max_linear_acceleration_mps2 * dt_s,
+                    limits.max_linear_speed_mps),
+            limited(target[1], previous[1], limits.max_angular_acceleration_radps2 * dt_s,
+                    limits.max_angular_speed_radps))
+
+
 def compose_floor_poses(a_T_b, b_T_c) -> np.ndarray:
     """
     Return the floor pose a_T_c = a_T_b ∘ b_T_c, each (x [m], y [m], yaw [rad]).

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import math
 
 from bpo_ros.core.errors import check_number, ConfigurationError, InputError
-from bpo_ros.core.floor_pose import arc, checked_floor_pose, limited, wrap_angle
+from bpo_ros.core.floor_pose import arc, checked_floor_pose, limited_twist, wrap_angle
 import numpy as np
 
 #: The joint_trajectory_controller's bound on a last point's velocity (a C++ float's
@@ -109,12 +109,8 @@ class DiffDriveSim:
             raise InputError(f'command ({v_cmd_mps!r}, {w_cmd_radps!r}); expected finite')
         if not math.isfinite(dt_s) or dt_s < 0.0:
             raise InputError(f'dt_s = {dt_s!r}; expected a finite number >= 0 [s]')
-        limits = self.limits
-        v = limited(v_cmd_mps, self._twist[0], limits.max_linear_acceleration_mps2 * dt_s,
-                    limits.max_linear_speed_mps)
-        w = limited(w_cmd_radps, self._twist[1], limits.max_angular_acceleration_radps2 * dt_s,
-                    limits.max_angular_speed_radps)
-        self._twist = (v, w)
+        self._twist = limited_twist((v_cmd_mps, w_cmd_radps), self._twist, self.limits, dt_s)
+        v, w = self._twist
         self._pose = arc(self._pose, v, w, dt_s)
         self._odometry_pose = arc(self._odometry_pose, *self.odometry_twist, dt_s)
 
