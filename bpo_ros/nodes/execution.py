@@ -36,7 +36,6 @@ record, or a record of another plan, the goal starts anew and ``error_msg`` says
 log too). A goal without ``resume`` starts anew and replaces any record.
 """
 
-import signal
 import sys
 import threading
 import traceback
@@ -61,14 +60,13 @@ from bpo_ros.nodes.conversions import polygons_to_arrays, yaw_pose
 from bpo_ros.nodes.execution_interfaces import LATCHED, Latest, RosBase, RosClock
 from bpo_ros.nodes.execution_interfaces import RosJointController, RosJointStates, RosLocaliser
 from bpo_ros.nodes.parameters import declare_table
-from bpo_ros.nodes.shutdown import exit_now, spin_until
+from bpo_ros.nodes.shutdown import exit_now, init_with_stop_signals, spin_until
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 import yaml
 
@@ -281,12 +279,7 @@ def main(args=None):
 
 
 def _run(args) -> int:
-    # Our own SIGINT/SIGTERM handlers: rclpy's shut the context down at once, so the running
-    # execution could no longer command the base to rest nor its goal be answered.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(number, lambda *_: stop.set())
+    stop = init_with_stop_signals(args)
     try:
         node = ExecutionNode()
     except (ReachabilityMapError, RobotDescriptionError, ConfigurationError, BpoError) as error:

@@ -28,7 +28,6 @@ second (:func:`main`). A request's cloud, options and error codes:
 """
 
 from pathlib import Path
-import signal
 import sys
 import threading
 import traceback
@@ -54,7 +53,7 @@ from bpo_ros.nodes.planner_requests import NoCloudError, points_in_planning_fram
 from bpo_ros.nodes.planner_requests import request_options
 from bpo_ros.nodes.planner_worker import PlanningWorker, ProcessPlanningWorker
 from bpo_ros.nodes.planner_worker import SHUTDOWN_GRACE_S
-from bpo_ros.nodes.shutdown import exit_now, spin_until
+from bpo_ros.nodes.shutdown import exit_now, init_with_stop_signals, spin_until
 from geometry_msgs.msg import PoseArray
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -64,7 +63,6 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header, String
 from visualization_msgs.msg import MarkerArray
@@ -358,12 +356,7 @@ def main(args=None):
 
 
 def _run(args) -> int:
-    # Our own SIGINT/SIGTERM handlers: rclpy's would shut the context down at once, and
-    # the waiting callers could no longer be answered.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(number, lambda *_: stop.set())
+    stop = init_with_stop_signals(args)
     try:
         node = PlannerNode()
     except (ReachabilityMapError, RobotDescriptionError, ConfigurationError) as error:

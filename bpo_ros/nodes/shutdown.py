@@ -2,10 +2,27 @@
 
 import gc
 import os
+import signal
 import sys
+import threading
 import time
 
 import rclpy
+from rclpy.signals import SignalHandlerOptions
+
+
+def init_with_stop_signals(args) -> threading.Event:
+    """
+    Initialise rclpy with our own SIGINT/SIGTERM handlers; return the event they set.
+
+    rclpy's handlers would shut the context down at once: the waiting callers (the running
+    goal) could no longer be answered, nor the base commanded to rest.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: stop.set())
+    return stop
 
 
 def spin_until(executor, done, timeout_s: float) -> None:
