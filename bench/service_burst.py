@@ -49,7 +49,7 @@ def main(argv=None):
         made = [p.node.create_client(ComputeBasePlacements, 'compute_base_placements')
                 for p in participants for _ in range(args.clients_each)]
         assert all(c.wait_for_service(timeout_sec=30) for c in made)
-        handshake(client, made)
+        handshake(made)
         set_generations(client, 150)
         request = ComputeBasePlacements.Request(cloud=points_to_cloud(table_points(), 'map'),
                                                 seed=GOOD_SEED, omit_pareto_front=True)

@@ -53,12 +53,12 @@ def remove_dead_shared_memory() -> bool:
 
     :return: whether the tool ran (False where it is not installed).
     """
-    tool = Path(sys.executable).parent / 'fastdds'
-    command = [str(tool)] if tool.is_file() else [shutil.which('fastdds') or '']
-    if not command[0]:
+    beside = Path(sys.executable).parent / 'fastdds'
+    tool = str(beside) if beside.is_file() else shutil.which('fastdds')
+    if tool is None:
         return False
     try:
-        subprocess.run(command + ['shm', 'clean'], stdout=subprocess.DEVNULL,
+        subprocess.run([tool, 'shm', 'clean'], stdout=subprocess.DEVNULL,
                        stderr=subprocess.DEVNULL, timeout=30, check=False)
     except (OSError, subprocess.TimeoutExpired):
         return False

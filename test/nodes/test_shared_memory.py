@@ -5,9 +5,7 @@ Left behind, a dead participant's ports are reused by the next participants of t
 and their traffic came seconds late or not at all (test_burst after test_shutdown).
 """
 
-import os
 from pathlib import Path
-import signal
 import time
 
 from bpo_ros.cli import ros_domain
@@ -58,7 +56,7 @@ def test_a_killed_nodes_shared_memory_is_removed(tmp_path):
     mine = its_files(before)
     ros_domain.remove_dead_shared_memory()
     assert mine <= lock_files()                 # alive: its files stay
-    os.kill(node.process.pid, signal.SIGKILL)
+    node.process.kill()
     node.process.wait()
     node.stop()
     assert mine <= lock_files()                 # killed: they stay behind...

@@ -27,7 +27,7 @@ def set_generations(client, generations):
     assert client.wait(service.call_async(request), 10, 'set_parameters').results[0].successful
 
 
-def handshake(client, made, tries=5):
+def handshake(made, tries=5):
     """
     Have every caller's request answered once (a refusal: min above max), resending.
 
@@ -58,7 +58,7 @@ def callers(client):
     made = [client.node.create_client(ComputeBasePlacements, 'compute_base_placements')
             for _ in range(CALLERS)]
     assert all(c.wait_for_service(timeout_sec=20) for c in made)
-    handshake(client, made)
+    handshake(made)
     set_generations(client, 150)          # a planning of several seconds
     yield made
     set_generations(client, 12)
