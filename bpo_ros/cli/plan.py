@@ -21,7 +21,7 @@ from bpo_ros.core.config import resolve_path
 from bpo_ros.core.errors import BpoError
 from bpo_ros.core.pipeline import plan, PlannerOptions
 from bpo_ros.core.reachability import ReachabilityMap
-from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
+from bpo_ros.core.robot import load_robot, robot_description_path
 from bpo_ros.core.surface import load_cloud
 import numpy as np
 
@@ -156,8 +156,8 @@ def main(argv=None) -> int:
         if arguments.no_fine_tuning:
             values['planning.fine_tune'] = False
         options = planner_options(values)
-        robot_file = arguments.robot or (resolve_path(values['robot_description'])
-                                         if values.get('robot_description') else REFERENCE_ROBOT)
+        robot_file = arguments.robot or robot_description_path(
+            values.get('robot_description', ''))
         robot = load_robot(robot_file)
         map_file = arguments.map or reachability_map_path(values.get('reachability_map', ''),
                                                           robot)

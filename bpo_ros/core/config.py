@@ -12,10 +12,10 @@ from pathlib import Path
 
 from bpo_ros.core.coverage_path import CoveragePathOptions
 from bpo_ros.core.optimization import NsgaOptions
-from bpo_ros.core.parameters import Parameter, ParameterTable, resolve_path
+from bpo_ros.core.parameters import Parameter, ParameterTable, resolve_path  # noqa: F401
 from bpo_ros.core.pipeline import OBJECTIVES, PlannerOptions, SELECTION_POLICIES
 from bpo_ros.core.placements import PlacementOptions, RobustOptions
-from bpo_ros.core.reachability_format import default_map_path
+from bpo_ros.core.reachability_format import reachability_map_path  # noqa: F401
 from bpo_ros.core.refinement import RefinementOptions
 from bpo_ros.core.surface import SurfaceOptions
 
@@ -200,11 +200,6 @@ def planner_options(values: dict) -> PlannerOptions:
                           refinement=refinement, search_lift_m=None if lift < 0 else lift,
                           robust=robust,
                           coverage_path=coverage_path, **planning)
-
-
-def reachability_map_path(text: str, robot) -> Path:
-    """Return the map file a ``reachability_map`` value names; empty: the robot's default map."""
-    return resolve_path(text) if text else default_map_path(robot)
 
 
 def parameter_file_text() -> str:

@@ -24,7 +24,7 @@ import tempfile
 import zipfile
 
 from bpo_ros.core.errors import check_number, ConfigurationError, ReachabilityMapError
-from bpo_ros.core.parameters import cache_root
+from bpo_ros.core.parameters import cache_root, resolve_path
 from bpo_ros.core.robot import Robot
 import numpy as np
 import yaml
@@ -338,6 +338,11 @@ def default_map_options() -> MapOptions:
     """Build parameters of the default map: :func:`default_map_options_file`, else defaults."""
     path = default_map_options_file()
     return load_map_options(path) if path is not None else MapOptions()
+
+
+def reachability_map_path(text: str, robot) -> Path:
+    """Return the map file a ``reachability_map`` value names; empty: the robot's default map."""
+    return resolve_path(text) if text else default_map_path(robot)
 
 
 def default_map_path(robot: Robot, options: MapOptions | None = None) -> Path:

@@ -267,6 +267,12 @@ def _place_mount(robot: Robot) -> None:
     object.__setattr__(robot, 'lift_axis_in_base', lift_axis)
 
 
+def robot_description_path(text: str) -> Path:
+    """Return the robot.yaml a ``robot_description`` value names; empty: the reference robot."""
+    from bpo_ros.core.parameters import resolve_path
+    return resolve_path(text) if text else REFERENCE_ROBOT
+
+
 def load_robot(path: str | Path = REFERENCE_ROBOT) -> Robot:
     """
     Load a robot from its ``robot.yaml``.

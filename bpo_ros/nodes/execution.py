@@ -52,8 +52,8 @@ from bpo_ros.core.execution_config import execution_options, EXECUTION_PARAMETER
 from bpo_ros.core.execution_progress import default_progress_directory, ProgressStore
 from bpo_ros.core.parameters import resolve_path
 from bpo_ros.core.reachability import ReachabilityMap
-from bpo_ros.core.reachability_format import default_map_path
-from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
+from bpo_ros.core.reachability_format import reachability_map_path
+from bpo_ros.core.robot import load_robot, robot_description_path
 from bpo_ros.core.robot_interfaces import RobotInterfaces
 from bpo_ros.nodes.conversions import execution_result, message_to_executable_plan
 from bpo_ros.nodes.conversions import polygons_to_arrays, yaw_pose
@@ -99,10 +99,8 @@ class ExecutionNode(Node):
         super().__init__('execution_node', **kwargs)
         self._values = declare_table(self, EXECUTION_PARAMETERS)
         values = self._values
-        self._robot = load_robot(resolve_path(values['robot_description'])
-                                 if values['robot_description'] else REFERENCE_ROBOT)
-        map_path = resolve_path(values['reachability_map']) if values['reachability_map'] \
-            else default_map_path(self._robot)
+        self._robot = load_robot(robot_description_path(values['robot_description']))
+        map_path = reachability_map_path(values['reachability_map'], self._robot)
         self._map = ReachabilityMap.load(map_path, self._robot)
         self._options = execution_options(values, self._robot)
         self._progress = ProgressStore(resolve_path(values['data_directory'])

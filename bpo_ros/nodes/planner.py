@@ -41,7 +41,7 @@ from bpo_ros.core.errors import BpoError, ConfigurationError, PlanningCancelled
 from bpo_ros.core.errors import ReachabilityMapError, RobotDescriptionError
 from bpo_ros.core.parameters import cache_root
 from bpo_ros.core.placements import validate_keep_out
-from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
+from bpo_ros.core.robot import load_robot, robot_description_path
 from bpo_ros.core.surface import check_cloud, load_cloud
 from bpo_ros.nodes.conversions import placements_to_pose_array, plan_to_message
 from bpo_ros.nodes.conversions import polygons_to_arrays, timings_to_messages
@@ -92,8 +92,7 @@ class PlannerNode(Node):
             # The process loads robot and map itself; the node keeps the robot only (its
             # footprint and hash), not a second copy of the map.
             self._worker = ProcessPlanningWorker(self.get_logger(), *sources)
-            self._robot = load_robot(resolve_path(sources[0]) if sources[0]
-                                     else REFERENCE_ROBOT)
+            self._robot = load_robot(robot_description_path(sources[0]))
             facts = self._worker.facts
         else:
             arm_reach, map_path = load_arm_reach(*sources)

@@ -87,11 +87,10 @@ def portable(error: BaseException) -> BaseException:
 
 def load_arm_reach(robot_description: str, reachability_map: str):
     """Load the robot and its reachability map as the node's parameters name them."""
-    from bpo_ros.core.config import reachability_map_path, resolve_path
+    from bpo_ros.core.config import reachability_map_path
     from bpo_ros.core.reachability import ArmReach, ReachabilityMap
-    from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
-    robot = load_robot(resolve_path(robot_description) if robot_description
-                       else REFERENCE_ROBOT)
+    from bpo_ros.core.robot import load_robot, robot_description_path
+    robot = load_robot(robot_description_path(robot_description))
     map_path = reachability_map_path(reachability_map, robot)
     return ArmReach(robot, ReachabilityMap.load(map_path, robot)), map_path
 

@@ -36,8 +36,7 @@ import threading
 import time
 
 from bpo_ros.core.errors import ConfigurationError, RobotDescriptionError
-from bpo_ros.core.parameters import resolve_path
-from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
+from bpo_ros.core.robot import load_robot, robot_description_path
 from bpo_ros.core.simulation import BaseLimits, DiffDriveSim, JointTrajectoryFollower
 from bpo_ros.core.simulation import LocalisationModel
 from bpo_ros.core.simulation_config import ARRAY_LENGTHS, parameter_file_text
@@ -91,8 +90,7 @@ class SimRobotNode(Node):
         super().__init__('sim_robot', **kwargs)
         values = self._declare_parameters()
         self._values = values
-        self._robot = load_robot(resolve_path(values['robot_description'])
-                                 if values['robot_description'] else REFERENCE_ROBOT)
+        self._robot = load_robot(robot_description_path(values['robot_description']))
         self._lock = threading.Lock()
         self._time_s = START_TIME_S
         self._base = DiffDriveSim(values['initial_pose'], BaseLimits(
