@@ -102,6 +102,7 @@ def caller(index: int, commands, results, deadline_s: float):
     from bpo_interfaces.srv import ComputeBasePlacements
     from bpo_ros.cli.ros_domain import die_with_parent
     from bpo_ros.nodes.conversions import points_to_cloud
+    from bpo_ros.testing.ros_client import CALLER_QOS
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from test.reliability.conftest import GOOD_SEED, table_points
@@ -112,7 +113,8 @@ def caller(index: int, commands, results, deadline_s: float):
     node = rclpy.create_node(f'reliability_caller_{index}', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    client = node.create_client(ComputeBasePlacements, 'compute_base_placements')
+    client = node.create_client(ComputeBasePlacements, 'compute_base_placements',
+                                qos_profile=CALLER_QOS)
     request = ComputeBasePlacements.Request(cloud=points_to_cloud(table_points(), 'map'),
                                             seed=GOOD_SEED, omit_pareto_front=True)
     # While hammering: `ros2 service call ... "{}"` (a BUSY answer needs no 72 kB cloud).

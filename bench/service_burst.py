@@ -6,19 +6,25 @@ this run's own), makes ``--participants`` callers (each a DDS participant of its
 this process) with ``--clients-each`` service clients, has every client's request answered
 once, then sends ``--bursts`` bursts of one request per client at once (the table's 72 kB
 cloud) and prints, per burst, each client's answer code (0 plan, 7 BUSY, None: none within
-15 s) and whether a later request of a client whose answer never came is answered.
+15 s), the slowest BUSY answer, and whether a later request of a client whose answer never
+came is answered.
 
     python bench/service_burst.py                            # 20 participants x 1 client
     python bench/service_burst.py --participants 1 --clients-each 20
-    FASTDDS_BUILTIN_TRANSPORTS=UDPv4 python bench/service_burst.py
+    python bench/service_burst.py --depth 10 --fastdds-defaults   # as before the fixes
 
-(Measured 2026-12-15, idle machine: 20 x 1: 5-6 of the 19 BUSY answers of every burst
-never arrived, SHM and UDPv4 alike, although the node's log shows all 20 requests received
-and answered; a later request of the same caller was answered. 1 x 20: a few requests
-reached the node 3 s late, on the writer's next heartbeat. See the README's known issues.)
+Two causes, both in the callers' DDS side, were found with it (2026-12-15, idle machine):
+
+- Fast DDS delivers every answer of a service to every client's reply reader, which keeps
+  its last ``depth`` untaken. At the default depth 10, 1-7 of each burst's 19 BUSY
+  answers never arrived at 20 one-client participants; none at CALLER_QOS's 64.
+- One participant writing 20 requests of 72 kB at once overfills its shared-memory
+  segment; the requests that did not fit were repaired on the writer's heartbeat, 3 s by
+  default: BUSY 3.0 s late. With config/fastdds_profile.xml (heartbeat 0.1 s), 0.2 s.
 """
 
 import argparse
+import os
 from pathlib import Path
 import sys
 import tempfile
@@ -33,12 +39,21 @@ def main(argv=None):
     parser.add_argument('--participants', type=int, default=20)
     parser.add_argument('--clients-each', type=int, default=1)
     parser.add_argument('--bursts', type=int, default=3)
+    parser.add_argument('--fastdds-defaults', action='store_true',
+                        help="Fast DDS's own defaults, not config/fastdds_profile.xml")
+    parser.add_argument('--depth', type=int, default=None,
+                        help="the clients' reply depth (default: CALLER_QOS's, 64)")
     args = parser.parse_args(argv)
+    if args.fastdds_defaults:
+        empty = Path(tempfile.mkdtemp()) / 'no_profiles.xml'
+        empty.write_text('<profiles><data_writer profile_name="unused"/></profiles>\n')
+        os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(empty)
     from bpo_ros.cli.ros_domain import claim_domain
     claim_domain(50, 101)
     from bpo_interfaces.srv import ComputeBasePlacements
     from bpo_ros.nodes.conversions import points_to_cloud
-    from bpo_ros.testing.ros_client import SpinningClient
+    from bpo_ros.testing.ros_client import CALLER_QOS, SpinningClient
+    from rclpy.qos import QoSProfile
     from test.reliability.conftest import GOOD_SEED, PlannerClient, start_planner, table_points
     from test.reliability.test_burst import burst, handshake, set_generations
 
@@ -46,7 +61,11 @@ def main(argv=None):
     client = PlannerClient('service_burst', node)
     participants = [SpinningClient(f'service_burst_{i}') for i in range(args.participants)]
     try:
-        made = [p.node.create_client(ComputeBasePlacements, 'compute_base_placements')
+        qos = CALLER_QOS if args.depth is None else QoSProfile(
+            history=CALLER_QOS.history, depth=args.depth, reliability=CALLER_QOS.reliability,
+            durability=CALLER_QOS.durability)
+        made = [p.node.create_client(ComputeBasePlacements, 'compute_base_placements',
+                                     qos_profile=qos)
                 for p in participants for _ in range(args.clients_each)]
         assert all(c.wait_for_service(timeout_sec=30) for c in made)
         handshake(made)

@@ -8,7 +8,8 @@ picks one per checkout), test sessions and scripted runs 50..101 (ids above 101 
 Linux's ephemeral ports).
 
 Taking a domain also removes the Fast DDS shared-memory files of processes that died
-without deleting their participant (killed, or left without finalisation).
+without deleting their participant (killed, or left without finalisation), and points
+Fast DDS at the project's profile (:func:`use_fastdds_profile`), as the nodes do at start.
 """
 
 import fcntl
@@ -65,6 +66,28 @@ def remove_dead_shared_memory() -> bool:
     return True
 
 
+#: Environment variable naming Fast DDS's XML profiles file (Fast DDS 2.x).
+FASTDDS_PROFILES_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+
+
+def use_fastdds_profile() -> str | None:
+    """
+    Have this process's DDS participants (and its children's) use ``config/fastdds_profile.xml``.
+
+    Call it before rclpy is initialised: Fast DDS reads the file when its first participant
+    is made. A file the environment names already is kept (the user's own tuning).
+
+    :return: the profiles file in effect; None where the shipped one is not found.
+    """
+    from bpo_ros.core.parameters import shipped_config_file
+    if not os.environ.get(FASTDDS_PROFILES_VARIABLE):
+        shipped = shipped_config_file('fastdds_profile.xml')
+        if shipped is None:
+            return None
+        os.environ[FASTDDS_PROFILES_VARIABLE] = str(shipped)
+    return os.environ[FASTDDS_PROFILES_VARIABLE]
+
+
 def claim_domain(first: int = 50, last: int = 101) -> int:
     """
     Take the first free domain in [first, last], set it (and loopback discovery) in os.environ.
@@ -87,6 +110,7 @@ def claim_domain(first: int = 50, last: int = 101) -> int:
         _held.append(stream)    # held (and the domain ours) until this process exits
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         os.environ['ROS_DOMAIN_ID'] = str(domain)
+        use_fastdds_profile()
         remove_dead_shared_memory()
         return domain
     raise RuntimeError(f'no free ROS domain in {first}..{last}: every lock in {_LOCKS} is held')

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import math
 import os
 from pathlib import Path
+import sys
 
 from bpo_ros.core.errors import ConfigurationError
 import yaml
@@ -195,6 +196,30 @@ def cache_root() -> Path:
     """
     return Path(os.environ.get('BPO_ROS_CACHE') or os.path.join(
         os.environ.get('XDG_CACHE_HOME') or os.path.expanduser('~/.cache'), 'bpo_ros'))
+
+
+#: The source tree's config directory (installed: ``<prefix>/share/bpo_ros/config``).
+SOURCE_CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'
+
+
+def shipped_config_file(name: str, source: Path | None = None) -> Path | None:
+    """
+    Return the shipped ``config/<name>``: of the source tree, else of the installed package.
+
+    The source tree's is ``source`` (default ``SOURCE_CONFIG_DIR / name``); the installed
+    one is ``<prefix>/share/bpo_ros/config/<name>`` of the first prefix in
+    ``$AMENT_PREFIX_PATH`` that has it (where ament_index finds the package), or of
+    ``sys.prefix``. None if there is none.
+    """
+    source = SOURCE_CONFIG_DIR / name if source is None else source
+    if source.is_file():
+        return source
+    prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    for prefix in prefixes + [sys.prefix]:
+        installed = Path(prefix) / 'share' / 'bpo_ros' / 'config' / name
+        if installed.is_file():
+            return installed
+    return None
 
 
 def resolve_path(text: str) -> Path:

@@ -19,12 +19,11 @@ import json
 import math
 import os
 from pathlib import Path
-import sys
 import tempfile
 import zipfile
 
 from bpo_ros.core.errors import check_number, ConfigurationError, ReachabilityMapError
-from bpo_ros.core.parameters import cache_root, resolve_path
+from bpo_ros.core.parameters import cache_root, resolve_path, shipped_config_file
 from bpo_ros.core.robot import Robot
 import numpy as np
 import yaml
@@ -317,21 +316,8 @@ DEFAULT_MAP_OPTIONS_FILE = Path(__file__).resolve().parents[2] / 'config' / \
 
 
 def default_map_options_file() -> Path | None:
-    """
-    Return ``config/reachability_map.yaml``: of the source tree, else of the installed package.
-
-    The installed one is ``<prefix>/share/bpo_ros/config/`` of the first prefix in
-    ``$AMENT_PREFIX_PATH`` that has it (where ament_index finds the package), or of
-    ``sys.prefix``; None if there is none.
-    """
-    if DEFAULT_MAP_OPTIONS_FILE.is_file():
-        return DEFAULT_MAP_OPTIONS_FILE
-    prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
-    for prefix in prefixes + [sys.prefix]:
-        installed = Path(prefix) / 'share' / 'bpo_ros' / 'config' / 'reachability_map.yaml'
-        if installed.is_file():
-            return installed
-    return None
+    """Return ``config/reachability_map.yaml`` (:func:`shipped_config_file`), None if none."""
+    return shipped_config_file('reachability_map.yaml', DEFAULT_MAP_OPTIONS_FILE)
 
 
 def default_map_options() -> MapOptions:

@@ -7,6 +7,7 @@ import sys
 import threading
 import time
 
+from bpo_ros.cli.ros_domain import use_fastdds_profile
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
@@ -16,8 +17,10 @@ def init_with_stop_signals(args) -> threading.Event:
     Initialise rclpy with our own SIGINT/SIGTERM handlers; return the event they set.
 
     rclpy's handlers would shut the context down at once: the waiting callers (the running
-    goal) could no longer be answered, nor the base commanded to rest.
+    goal) could no longer be answered, nor the base commanded to rest. Fast DDS gets the
+    project's profile first (use_fastdds_profile).
     """
+    use_fastdds_profile()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     for number in (signal.SIGINT, signal.SIGTERM):

@@ -1,6 +1,7 @@
 """The planner's parameter table: one place for each default; one way to the default map."""
 
 from dataclasses import fields
+import sys
 
 from bpo_ros.cli import build_reachability_map
 from bpo_ros.core import reachability_format as reachability
@@ -73,7 +74,7 @@ def test_the_default_map_follows_config_reachability_map_yaml(
 def test_without_a_config_file_the_defaults_apply(tmp_path, monkeypatch):
     monkeypatch.setattr(reachability, 'DEFAULT_MAP_OPTIONS_FILE', tmp_path / 'none.yaml')
     monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path))
-    monkeypatch.setattr(reachability.sys, 'prefix', str(tmp_path))
+    monkeypatch.setattr(sys, 'prefix', str(tmp_path))
     assert default_map_options() == MapOptions()
     share = tmp_path / 'share' / 'bpo_ros' / 'config'
     share.mkdir(parents=True)

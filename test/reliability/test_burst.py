@@ -7,7 +7,7 @@ import time
 from bpo_interfaces.action import PlanBasePlacements
 from bpo_interfaces.srv import ComputeBasePlacements
 from bpo_ros.nodes.conversions import points_to_cloud
-from bpo_ros.testing.ros_client import SpinningClient
+from bpo_ros.testing.ros_client import CALLER_QOS, SpinningClient
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -55,8 +55,8 @@ def handshake(made, tries=5):
 @pytest.fixture
 def callers(client):
     """CALLERS service clients of their own (one DDS endpoint each), discovered both ways."""
-    made = [client.node.create_client(ComputeBasePlacements, 'compute_base_placements')
-            for _ in range(CALLERS)]
+    made = [client.node.create_client(ComputeBasePlacements, 'compute_base_placements',
+                                      qos_profile=CALLER_QOS) for _ in range(CALLERS)]
     assert all(c.wait_for_service(timeout_sec=20) for c in made)
     handshake(made)
     set_generations(client, 150)          # a planning of several seconds
