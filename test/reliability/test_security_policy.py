@@ -27,6 +27,12 @@ NODES = {'planner_node': 'bpo_ros.nodes.planner', 'execution_node': 'bpo_ros.nod
 RULES = {'topics': ('topic', {'publish': 'publish', 'subscribe': 'subscribe'}),
          'services': ('service', {'reply': 'serve', 'request': 'call'}),
          'actions': ('action', {'execute': 'action server', 'call': 'action client'})}
+#: What each node logs once it has made all its endpoints. The parameter services come
+#: first, with the node: planner_node then loads its map, and in the clean-clone suite its
+#: other endpoints were still missing after 2 s of a stable graph.
+STARTED = {'planner_node': 'ready: service compute_base_placements',
+           'execution_node': 'ready: action execute_base_placements',
+           'sim_robot': 'real-time factor'}
 #: Grants used only where tf2_ros is importable (a ROS install; not this PyPI venv).
 WITH_TF2 = {('planner_node', 'subscribe', '/tf'), ('planner_node', 'subscribe', '/tf_static')}
 #: As bringup.launch.py sim:=true: planner and executor on the simulator's clock.
@@ -125,16 +131,20 @@ def three_nodes(tmp_path_factory):
 
 
 def settled_endpoints(graph, processes, timeout=180.0) -> dict:
-    """Wait until every node is up (its service counts stay put for 2 s); their endpoints."""
+    """
+    Wait until every node is up, then until the graph stays put for 2 s; their endpoints.
+
+    Up: the node has logged that it made its endpoints (:data:`STARTED`).
+    """
     deadline = time.monotonic() + timeout
     last, since = None, time.monotonic()
     while True:
         names = {n for n, ns in graph.get_node_names_and_namespaces() if ns == '/'}
         now = {n: endpoints(graph, n) for n in NODES if n in names}
-        if now != last:
+        started = all(STARTED[n] in processes[n].output() for n in NODES)
+        if now != last or not started:
             last, since = now, time.monotonic()
-        elif len(now) == len(NODES) and time.monotonic() - since > 2.0 and \
-                all(('serve', f'/{n}/set_parameters') in now[n] for n in NODES):
+        elif len(now) == len(NODES) and time.monotonic() - since > 2.0:
             return now
         for name, process in processes.items():
             assert process.process.poll() is None, f'{name} exited: {process.output()}'
