@@ -74,6 +74,13 @@ Result = ExecuteBasePlacements.Result
 #: How long a stopping node waits for the running execution to bring the robot to rest [s]
 #: (the stages check for a cancel every control period, and a sweep's replanning per block).
 SHUTDOWN_GRACE_S = 1.2
+#: The interpreter's thread switch interval in this node [s] (CPython's default: 0.005).
+#: The sweep's replanning is seconds of Python-level IK in the goal's thread; every time
+#: an executor thread gives the interpreter lock up (each call into rcl) it waited up to a
+#: whole interval to get it back, and a cancel's dozens of such calls took 0.20 s median,
+#: 0.45 s at most, to be answered during a replanning (bench/execution_cancel.py
+#: --replanning, idle machine), against 0.04 s while driving.
+SWITCH_INTERVAL_S = 0.0005
 
 
 def error_code(error: BaseException) -> int:
@@ -278,6 +285,7 @@ def main(args=None):
 
 def _run(args) -> int:
     stop = init_with_stop_signals(args)
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     try:
         node = ExecutionNode()
     except (ReachabilityMapError, RobotDescriptionError, ConfigurationError, BpoError) as error:
