@@ -45,6 +45,8 @@ LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
 ROBOT = load_robot()
 #: Wall-time bound of every wait: generous, for a loaded 2-core machine.
 DEADLINE_S = 30.0
+#: The observer's queue per topic of sim_robot (8 s of wall time at RATE).
+QUEUE = 2000
 
 
 def planar(pose):
@@ -118,12 +120,15 @@ class Observer:
         self.wall_of_clock = []
         self.messages = {'odom': [], 'truth': [], 'joints': [], 'fixes': []}
         self.node.create_subscription(Clock, '/clock', self._on_clock, 10)
+        # 50 Hz of sim time at RATE x is 250 messages a second per topic: a queue of 100
+        # held 0.4 s of wall time, and a client stalled longer on a loaded machine lost
+        # samples (in ci27, no odometry and ground truth of one step for 5.8 s of sim time).
         self.node.create_subscription(Odometry, 'diff_drive_controller/odom',
-                                      lambda m: self._keep('odom', m), 100)
+                                      lambda m: self._keep('odom', m), QUEUE)
         self.node.create_subscription(PoseStamped, 'sim_robot/ground_truth',
-                                      lambda m: self._keep('truth', m), 100)
+                                      lambda m: self._keep('truth', m), QUEUE)
         self.node.create_subscription(JointState, 'joint_states',
-                                      lambda m: self._keep('joints', m), 100)
+                                      lambda m: self._keep('joints', m), QUEUE)
         self.node.create_subscription(PoseWithCovarianceStamped, 'amcl_pose',
                                       lambda m: self._keep('fixes', m), LATCHED)
         self.cmd_vel = self.node.create_publisher(TwistStamped, 'diff_drive_controller/cmd_vel',
@@ -239,15 +244,18 @@ def observer(sim):
     client.close()
 
 
-def stamped_pair(observer, t_s):
-    """Ground truth and odometry published in the same step, at or after t_s."""
+def stamped_pair(observer, t_s, until_s=math.inf):
+    """Ground truth and odometry published in the same step, stamped in [t_s, until_s]."""
     def find():
         odometry = {seconds(m.header.stamp): m for m in observer.since('odom', t_s)}
         for truth in observer.since('truth', t_s):
             if seconds(truth.header.stamp) in odometry:
                 return truth, odometry[seconds(truth.header.stamp)]
         return None
-    return observer.wait_for(find, f'ground truth and odometry stamped after {t_s}')
+    truth, odometry = observer.wait_for(find, f'ground truth and odometry stamped after {t_s}')
+    assert seconds(truth.header.stamp) <= until_s, \
+        f'no ground truth and odometry of one step stamped in [{t_s}, {until_s}] s received'
+    return truth, odometry
 
 
 @pytest.mark.ros
@@ -278,8 +286,8 @@ def test_twist_commands_move_ground_truth_and_odometry_as_integrated(observer):
     observer.wait_at_rest()
     # In the last second before: at the commanded speed exactly, along the heading;
     # odometry reads 1 % more (its linear scale error).
-    truth_a, odometry_a = stamped_pair(observer, brake_s - 1.2)
-    truth_b, odometry_b = stamped_pair(observer, brake_s - 0.2)
+    truth_a, odometry_a = stamped_pair(observer, brake_s - 1.2, brake_s - 0.7)
+    truth_b, odometry_b = stamped_pair(observer, brake_s - 0.2, brake_s - 0.05)
     elapsed_s = seconds(truth_b.header.stamp) - seconds(truth_a.header.stamp)
     (xa, ya, _), (xb, yb, yaw_b) = planar(truth_a.pose), planar(truth_b.pose)
     assert math.hypot(xb - xa, yb - ya) == pytest.approx(0.2 * elapsed_s, abs=1e-6)
@@ -307,8 +315,8 @@ def test_twist_commands_move_ground_truth_and_odometry_as_integrated(observer):
     truth_0, odometry_0 = stamped_pair(observer, observer.now())
     brake_s = observer.drive(0.0, 0.5, 1.5) + TIMEOUT_S
     observer.wait_at_rest()
-    truth_a, _ = stamped_pair(observer, brake_s - 1.2)
-    truth_b, _ = stamped_pair(observer, brake_s - 0.2)
+    truth_a, _ = stamped_pair(observer, brake_s - 1.2, brake_s - 0.7)
+    truth_b, _ = stamped_pair(observer, brake_s - 0.2, brake_s - 0.05)
     turning_s = seconds(truth_b.header.stamp) - seconds(truth_a.header.stamp)
     assert angle_difference(planar(truth_b.pose)[2], planar(truth_a.pose)[2]) == \
         pytest.approx(0.5 * turning_s, abs=1e-9)
