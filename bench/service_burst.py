@@ -52,8 +52,7 @@ def main(argv=None):
     claim_domain(50, 101)
     from bpo_interfaces.srv import ComputeBasePlacements
     from bpo_ros.nodes.conversions import points_to_cloud
-    from bpo_ros.testing.ros_client import CALLER_QOS, SpinningClient
-    from rclpy.qos import QoSProfile
+    from bpo_ros.testing.ros_client import CALLER_QOS, caller_qos, SpinningClient
     from test.reliability.conftest import GOOD_SEED, PlannerClient, start_planner, table_points
     from test.reliability.test_burst import burst, handshake, set_generations
 
@@ -61,9 +60,7 @@ def main(argv=None):
     client = PlannerClient('service_burst', node)
     participants = [SpinningClient(f'service_burst_{i}') for i in range(args.participants)]
     try:
-        qos = CALLER_QOS if args.depth is None else QoSProfile(
-            history=CALLER_QOS.history, depth=args.depth, reliability=CALLER_QOS.reliability,
-            durability=CALLER_QOS.durability)
+        qos = CALLER_QOS if args.depth is None else caller_qos(args.depth)
         made = [p.node.create_client(ComputeBasePlacements, 'compute_base_placements',
                                      qos_profile=qos)
                 for p in participants for _ in range(args.clients_each)]

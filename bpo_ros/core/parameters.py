@@ -202,16 +202,16 @@ def cache_root() -> Path:
 SOURCE_CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'
 
 
-def shipped_config_file(name: str, source: Path | None = None) -> Path | None:
+def shipped_config_file(name: str) -> Path | None:
     """
     Return the shipped ``config/<name>``: of the source tree, else of the installed package.
 
-    The source tree's is ``source`` (default ``SOURCE_CONFIG_DIR / name``); the installed
-    one is ``<prefix>/share/bpo_ros/config/<name>`` of the first prefix in
-    ``$AMENT_PREFIX_PATH`` that has it (where ament_index finds the package), or of
-    ``sys.prefix``. None if there is none.
+    The source tree's is in :data:`SOURCE_CONFIG_DIR`; the installed one is
+    ``<prefix>/share/bpo_ros/config/<name>`` of the first prefix in ``$AMENT_PREFIX_PATH``
+    that has it (where ament_index finds the package), or of ``sys.prefix``. None if there
+    is none.
     """
-    source = SOURCE_CONFIG_DIR / name if source is None else source
+    source = SOURCE_CONFIG_DIR / name
     if source.is_file():
         return source
     prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]

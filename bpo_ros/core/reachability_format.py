@@ -310,14 +310,10 @@ def integrity_problem(arrays: dict, metadata: dict) -> str | None:
 
 # --- the default map --------------------------------------------------------------------
 
-#: The default map's build parameters in the source tree (installed: the share directory).
-DEFAULT_MAP_OPTIONS_FILE = Path(__file__).resolve().parents[2] / 'config' / \
-    'reachability_map.yaml'
-
 
 def default_map_options_file() -> Path | None:
     """Return ``config/reachability_map.yaml`` (:func:`shipped_config_file`), None if none."""
-    return shipped_config_file('reachability_map.yaml', DEFAULT_MAP_OPTIONS_FILE)
+    return shipped_config_file('reachability_map.yaml')
 
 
 def default_map_options() -> MapOptions:

@@ -15,6 +15,7 @@ first before it spins again.
 """
 
 from contextlib import contextmanager
+import copy
 import threading
 import time
 
@@ -23,16 +24,21 @@ from rclpy.action import ActionClient
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import qos_profile_services_default, QoSProfile
 
+
+def caller_qos(depth: int = 64) -> QoSProfile:
+    """Return rclpy's default services QoS with reply depth ``depth``."""
+    qos = copy.copy(qos_profile_services_default)
+    qos.depth = depth
+    return qos
+
+
 #: QoS of a service client that is one of many callers of a service at once. Fast DDS
 #: delivers each answer of a service to every client's reply reader (the rmw keeps the
 #: caller's own on take), and a reader keeps its last ``depth`` untaken: with the default
 #: 10, a caller whose answer came early in a burst lost it to ten others before it took it
 #: (bench/service_burst.py, 20 participants of one client: 1-7 of 19 BUSY answers lost per
 #: burst at depth 10, none at 64).
-CALLER_QOS = QoSProfile(
-    history=qos_profile_services_default.history, depth=64,
-    reliability=qos_profile_services_default.reliability,
-    durability=qos_profile_services_default.durability)
+CALLER_QOS = caller_qos()
 
 #: Longest the spinning thread waits for work before it looks at its stop flag [s].
 SPIN_PERIOD_S = 0.05

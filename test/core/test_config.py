@@ -4,7 +4,7 @@ from dataclasses import fields
 import sys
 
 from bpo_ros.cli import build_reachability_map
-from bpo_ros.core import reachability_format as reachability
+from bpo_ros.core import parameters
 from bpo_ros.core.config import planner_options, PLANNER_PARAMETERS, reachability_map_path
 from bpo_ros.core.pipeline import PlannerOptions
 from bpo_ros.core.reachability_format import default_map_options, default_map_path
@@ -52,14 +52,14 @@ def test_every_table_default_is_the_option_dataclasses_default():
 def test_the_default_map_follows_config_reachability_map_yaml(
         tmp_path, monkeypatch, capsys, reference_robot):
     # As shipped: the file's parameters are the ones the map is found by.
-    shipped = load_map_options(reachability.DEFAULT_MAP_OPTIONS_FILE)
+    shipped = load_map_options(parameters.SOURCE_CONFIG_DIR / 'reachability_map.yaml')
     assert default_map_options() == shipped
     assert default_map_path(reference_robot) == default_map_path(reference_robot, shipped)
     # Changed: setup (build_reachability_map), the nodes and the plan command all follow.
     changed = tmp_path / 'reachability_map.yaml'
-    changed.write_text(reachability.DEFAULT_MAP_OPTIONS_FILE.read_text().replace(
-        'resolution_m: 0.02', 'resolution_m: 0.03'))
-    monkeypatch.setattr(reachability, 'DEFAULT_MAP_OPTIONS_FILE', changed)
+    changed.write_text((parameters.SOURCE_CONFIG_DIR / 'reachability_map.yaml').read_text()
+                       .replace('resolution_m: 0.02', 'resolution_m: 0.03'))
+    monkeypatch.setattr(parameters, 'SOURCE_CONFIG_DIR', tmp_path)
     assert default_map_options().resolution_m == 0.03
     assert build_reachability_map.main(['--print-default-path']) == 0
     built = capsys.readouterr().out.strip()
@@ -72,7 +72,7 @@ def test_the_default_map_follows_config_reachability_map_yaml(
 
 
 def test_without_a_config_file_the_defaults_apply(tmp_path, monkeypatch):
-    monkeypatch.setattr(reachability, 'DEFAULT_MAP_OPTIONS_FILE', tmp_path / 'none.yaml')
+    monkeypatch.setattr(parameters, 'SOURCE_CONFIG_DIR', tmp_path / 'no_source_tree')
     monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path))
     monkeypatch.setattr(sys, 'prefix', str(tmp_path))
     assert default_map_options() == MapOptions()
