@@ -9,8 +9,8 @@
   from one process overfill its 512 kB shared-memory segment, and the requests that did
   not fit reached the planner on the next heartbeat (bench/service_burst.py,
   one participant of 20 clients: slowest BUSY 3.0 s with the default period, 0.2 s with
-  this one). Heartbeats are sent only while a sample is unacknowledged, so a
-  short period costs nothing at rest.
+  this one). A reliable writer heartbeats while a sample of it is unacknowledged (the
+  RTPS design; the extra traffic at rest was not measured here).
 
   Nothing else is changed: transports, discovery (ROS_AUTOMATIC_DISCOVERY_RANGE) and the
   QoS that ROS sets are the rmw's.
