@@ -78,10 +78,25 @@ def burst(callers, request):
     return calls
 
 
+def answered(client, calls, timeout):
+    """
+    Wait for every call of a burst, and for its answer's time to be filed; the answers.
+
+    rclpy runs a done callback as a task of the spinning executor, after the future is
+    done: a future can be done while its call has no answer time yet (ci32, at d3264f8).
+    """
+    answers = [client.wait(c['future'], timeout, f'caller {i}') for i, c in enumerate(calls)]
+    deadline = time.monotonic() + 5.0
+    while not all('answered' in c for c in calls):
+        assert time.monotonic() < deadline, 'a done callback never ran'
+        time.sleep(0.01)
+    return answers
+
+
 def test_a_burst_gets_one_plan_and_busy_for_the_rest_at_once(client, callers):
     calls = burst(callers, ComputeBasePlacements.Request(
         cloud=points_to_cloud(table_points(), 'map'), seed=GOOD_SEED))
-    answers = [client.wait(c['future'], 90, f'caller {i}') for i, c in enumerate(calls)]
+    answers = answered(client, calls, 90)
     codes = [a.error_code for a in answers]
     assert codes.count(Codes.NONE) == 1, codes
     assert codes.count(Codes.BUSY) == CALLERS - 1, codes
@@ -112,7 +127,7 @@ def test_callers_during_a_goal_are_answered_busy_and_the_goal_still_cancels(clie
         time.sleep(0.01)
     calls = burst(callers, ComputeBasePlacements.Request(seed=1))
     goals = [action.send_goal_async(PlanBasePlacements.Goal(seed=2)) for _ in range(5)]
-    answers = [client.wait(c['future'], 10, f'caller {i}') for i, c in enumerate(calls)]
+    answers = answered(client, calls, 10)
     assert [a.error_code for a in answers] == [Codes.BUSY] * CALLERS
     assert max(c['answered'] - c['sent'] for c in calls) < 1.5
     for goal in goals:
