@@ -162,6 +162,24 @@ class Sweep:
     trajectory: ArmTrajectory
 
 
+def _seed_sets(robot, path, lift_m: float, seed_of: dict, map_seeds, seed_poses, options,
+               cancelled):
+    """Yield the per-waypoint IK seeds (W, n) the sweep is solved from, one set at a time."""
+    yield np.array([seed_of[int(d)] for d in path.discs])
+    for other in seed_poses:
+        seeds = {**seed_of, **map_seeds(other)}
+        there = np.array([seeds[int(d)] for d in path.discs])
+        yield there
+        # The path solved at the other pose from the same seeds: a few centimetres away,
+        # the IK started from the map's (discrete) configurations can settle on a slower
+        # branch than it did there, while the solution found there lies a few hundredths
+        # of a radian from the same branch here.
+        solved = solve_path_ik(robot, np.asarray(other, float), lift_m, path, there,
+                               options, cancelled)
+        if solved.reachable.any():
+            yield np.where(solved.reachable[:, None], solved.q, there)
+
+
 def plan_sweep(arm_reach, centres, normals, radius_m: float, base_pose,
                lift_m: float, disc_indices, path_options: CoveragePathOptions,
                options: TrajectoryOptions, start_q=None, seed_poses=(),
@@ -176,10 +194,14 @@ def plan_sweep(arm_reach, centres, normals, radius_m: float, base_pose,
     :param disc_indices: the discs to sweep (indices into ``centres``).
     :param start_q: the arm's joints before the sweep [rad]; None = already over the
         first waypoint (no approach).
-    :param seed_poses: other base poses whose map configurations seed the IK too (the
-        execution passes the planned pose): a few centimetres move the map's seeds onto
-        another branch of the arm, and near a singularity one branch sweeps twice as slowly
-        as another. The sweep that reaches the most waypoints, then the fastest, is kept.
+    :param seed_poses: other base poses whose map configurations seed the IK too, and
+        the path's IK solved at each of them from those (the execution passes the planned
+        pose): a few centimetres move the map's seeds onto another branch of the arm, and
+        near a singularity one branch sweeps twice as slowly as another. Of the sweeps
+        from each set of seeds, the one that reaches the most discs, then the fastest, is
+        kept: a disc is cleaned once any of its waypoints is swept, and ranking by
+        waypoints made the execution take a sweep 25-30 % slower for one more waypoint of
+        a disc the faster sweep reached too.
     :param cancelled: returns True to stop: looked at every few waypoints of the IK
         (:data:`~bpo_ros.core.trajectory_ik.CANCEL_BLOCK_WAYPOINTS`) and before each
         strip's timing, so a cancel is answered within about a tenth of a second (the
@@ -213,17 +235,16 @@ def plan_sweep(arm_reach, centres, normals, radius_m: float, base_pose,
         return None
     path = path.subset(usable)
     best, best_key = None, None
-    for seeds in [seed_of] + [{**seed_of, **map_seeds(other)} for other in seed_poses]:
-        solution = solve_path_ik(robot, pose, lift_m, path,
-                                 np.array([seeds[int(d)] for d in path.discs]), options,
-                                 cancelled)
+    for waypoint_seeds in _seed_sets(robot, path, lift_m, seed_of, map_seeds, seed_poses,
+                                     options, cancelled):
+        solution = solve_path_ik(robot, pose, lift_m, path, waypoint_seeds, options, cancelled)
         if not solution.reachable.any():
             continue
         first_q = solution.q[np.flatnonzero(solution.reachable)[0]]
         trajectory = build_arm_trajectory(robot, pose, lift_m, path, solution,
                                           first_q if start_q is None else start_q, options,
                                           cancelled)
-        key = (-int(solution.reachable.sum()),
+        key = (-len(np.unique(path.discs[solution.reachable])),
                trajectory.cleaning_end_s - trajectory.cleaning_start_s)
         if best_key is None or key < best_key:
             best, best_key = Sweep(path=path, solution=solution, trajectory=trajectory), key
