@@ -60,13 +60,19 @@ def cancel_once(client, goal, stage: str, twists: list, done: float = 0.2) -> di
     handle = client.wait(client.action.send_goal_async(
         goal, feedback_callback=lambda f: feedback.append(f.feedback)), 20, 'goal')
     deadline = time.monotonic() + 120
+    ended = handle.get_result_async()
     while not any(f.stage == stage and f.stage_progress > done for f in feedback):
+        if ended.done():
+            # Not cancelled but ended: say how, rather than wait out the deadline.
+            result = ended.result().result
+            raise RuntimeError(f'the goal ended (error code {result.error_code}: '
+                               f'{result.error_msg}) before {stage}')
         if time.monotonic() > deadline:
             raise RuntimeError(f'no {stage} within 120 s')
         time.sleep(0.001)
     asked = time.monotonic()
     cancel = handle.cancel_goal_async()
-    result = client.wait(handle.get_result_async(), 20, 'cancelled result').result
+    result = client.wait(ended, 20, 'cancelled result').result
     answered = time.monotonic() - asked
     client.wait(cancel, 5, 'cancel response')
     deadline = time.monotonic() + 2.0
