@@ -293,9 +293,15 @@ class PlacementStages:
             at, error = self._matching_instant(trajectory, actual, sample.stamp_s - start)
             if path_tolerance > 0 and error > path_tolerance:
                 self.hold()
+                # Which joint, where, and how old its sample: enough to tell a lagging
+                # joint from a sample that does not belong to this trajectory.
+                expected = trajectory.position_at(np.array([at]))[0]
+                worst = int(np.argmax(np.abs(expected - actual)))
                 raise ArmFailed(f'{", ".join(names)} {error:.3f} from the trajectory at '
                                 f'{at:.2f} s of {duration:.2f} s while {stage} (path tolerance '
-                                f'{path_tolerance})')
+                                f'{path_tolerance}; {names[worst]} at {actual[worst]:.3f} '
+                                f'against {expected[worst]:.3f}, in joint states stamped '
+                                f'{sample.stamp_s - start:.3f} s after the send)')
             followed = max(followed, at)
             if progress is not None:
                 progress(followed)

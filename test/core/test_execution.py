@@ -7,6 +7,7 @@ what is refused, and which fault ends it how.
 """
 
 import math
+import re
 import time
 
 from bpo_ros.core.base_control import DriveOptions
@@ -385,6 +386,28 @@ def test_each_fault_ends_with_its_error_and_the_base_at_rest(table_plan, referen
         execute()
     assert world.time_s - started < 120
     assert world.commands and world.commands[-1][1:] == (0.0, 0.0)
+
+
+def test_an_arm_off_its_trajectory_is_named_with_its_joint_and_sample(
+        table_plan, reference_robot, coarse_map):
+    world = World(reference_robot, start_pose(table_plan))
+    execution, execute = run(table_plan, reference_robot, coarse_map, world, OPTIONS)
+    original = execution.stages.notify
+
+    def notify(stage, progress=0.0):
+        if stage == 'cleaning':
+            world.faults.add('arm_stalled')
+        original(stage, progress)
+    execution.stages.notify = notify
+    with pytest.raises(ArmFailed) as failed:
+        execute()
+    found = re.search(r'; (\w+) at (-?\d+\.\d+) against (-?\d+\.\d+), in joint states '
+                      r'stamped (-?\d+\.\d+) s after the send\)$', str(failed.value))
+    assert found, str(failed.value)
+    joint, actual, expected, since = found.groups()
+    assert joint in reference_robot.arm_joints
+    assert abs(float(actual) - float(expected)) > OPTIONS.arm_path_tolerance_rad
+    assert float(since) >= 0.0
 
 
 def test_an_uncertain_or_jumping_fix_is_refused(table_plan, reference_robot, coarse_map):
