@@ -10,7 +10,7 @@ from pathlib import Path
 
 from bpo_ros.core.arm_reach import ArmReach
 from bpo_ros.core.config import load_parameter_file, planner_options
-from bpo_ros.core.execution_config import EXECUTION_PARAMETERS, execution_options
+from bpo_ros.core.execution_config import execution_options, EXECUTION_PARAMETERS
 from bpo_ros.core.pipeline import plan, PlannerOptions
 from bpo_ros.core.placements import PlacementOptions
 from bpo_ros.core.reachability import ReachabilityMap

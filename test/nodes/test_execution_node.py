@@ -202,10 +202,16 @@ def test_a_two_placement_plan_executes(robot, washbasin_plan):
         planned = np.array(pose_yaw(placement.planned_pose))
         assert np.hypot(*(reached - planned)[:2]) < 0.1
         assert placement.cleaning_time > 0 and placement.executed_path_length > 0
-        # Never much slower than the planner's sweep: the execution also tries the planned
-        # pose's IK seeds. (It can be faster: a few centimetres off, the IK may find a
-        # faster branch of the arm than the planner did.)
-        assert placement.cleaning_time <= 1.1 * placement.planned_cleaning_time + 1.0
+        # Never much slower than the planner's sweep: the execution also solves from the
+        # planned pose's IK (test/core/test_replanned_sweep.py). Some reached poses make a
+        # disc dear, and the sweep keeps it: 1 in 48 draws at sigma 2 cm / 2 deg took a
+        # placement 1.25 x its planned time (bench/replanned_sweep.py --rng 3; ci33 saw
+        # 50.5 s against 40.5 s). (It can be faster: a few centimetres off, the IK may find
+        # a faster branch of the arm than the planner did.)
+        assert placement.cleaning_time <= 1.35 * placement.planned_cleaning_time + 1.0
+    # In all, within 10 %.
+    assert sum(p.cleaning_time for p in result.placements) <= \
+        1.1 * sum(p.planned_cleaning_time for p in result.placements) + 1.0
     stages = [f.stage for f in feedback]
     for stage in ('driving', 'relocalizing', 'replanning', 'cleaning'):
         assert stage in stages
