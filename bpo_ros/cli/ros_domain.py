@@ -9,7 +9,7 @@ Linux's ephemeral ports).
 
 Taking a domain also removes the Fast DDS shared-memory files of processes that died
 without deleting their participant (killed, or left without finalisation), and points
-Fast DDS at the project's profile (:func:`prepare_dds`, which the nodes call at start).
+Fast DDS at the project's profile (:func:`use_fastdds_profile`), as the nodes do at start.
 """
 
 import fcntl
@@ -88,17 +88,6 @@ def use_fastdds_profile() -> str | None:
     return os.environ[FASTDDS_PROFILES_VARIABLE]
 
 
-def prepare_dds() -> None:
-    """
-    Ready this process for its DDS participants: the project's profile, no dead ports.
-
-    The nodes call it before rclpy is initialised, so a node restarted after a kill -9
-    (systemd's Restart=, a launch's respawn) takes none of its dead predecessor's ports.
-    """
-    use_fastdds_profile()
-    remove_dead_shared_memory()
-
-
 def claim_domain(first: int = 50, last: int = 101) -> int:
     """
     Take the first free domain in [first, last], set it (and loopback discovery) in os.environ.
@@ -121,7 +110,8 @@ def claim_domain(first: int = 50, last: int = 101) -> int:
         _held.append(stream)    # held (and the domain ours) until this process exits
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         os.environ['ROS_DOMAIN_ID'] = str(domain)
-        prepare_dds()
+        use_fastdds_profile()
+        remove_dead_shared_memory()
         return domain
     raise RuntimeError(f'no free ROS domain in {first}..{last}: every lock in {_LOCKS} is held')
 

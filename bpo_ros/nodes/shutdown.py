@@ -7,7 +7,7 @@ import sys
 import threading
 import time
 
-from bpo_ros.cli.ros_domain import prepare_dds
+from bpo_ros.cli.ros_domain import use_fastdds_profile
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
@@ -18,10 +18,9 @@ def init_with_stop_signals(args) -> threading.Event:
 
     rclpy's handlers would shut the context down at once: the waiting callers (the running
     goal) could no longer be answered, nor the base commanded to rest. Fast DDS gets the
-    project's profile, and a killed predecessor's shared memory is removed, first
-    (prepare_dds).
+    project's profile first (use_fastdds_profile).
     """
-    prepare_dds()
+    use_fastdds_profile()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     for number in (signal.SIGINT, signal.SIGTERM):

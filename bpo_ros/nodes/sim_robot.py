@@ -35,7 +35,7 @@ import math
 import threading
 import time
 
-from bpo_ros.cli.ros_domain import prepare_dds
+from bpo_ros.cli.ros_domain import use_fastdds_profile
 from bpo_ros.core.errors import ConfigurationError, RobotDescriptionError
 from bpo_ros.core.robot import load_robot, robot_description_path
 from bpo_ros.core.simulation import BaseLimits, DiffDriveSim, JointTrajectoryFollower
@@ -362,7 +362,7 @@ class SimRobotNode(Node):
 
 
 def main(args=None):
-    prepare_dds()
+    use_fastdds_profile()
     rclpy.init(args=args)
     try:
         node = SimRobotNode()

@@ -1,9 +1,6 @@
 """
 Fast DDS's shared memory: a node's exit leaves none behind; a killed one's is removed.
 
-By the tool (claim_domain, each test module), and by the next node to start (a restart
-after a kill -9).
-
 Left behind, a dead participant's ports are reused by the next participants of the domain
 and their traffic came seconds late or not at all (test_burst after test_shutdown).
 """
@@ -67,31 +64,3 @@ def test_a_killed_nodes_shared_memory_is_removed(tmp_path):
     assert not mine & lock_files()              # ...until removed
     for name in mine:
         assert not (SHM / name[:-3]).exists()
-
-
-@pytest.mark.ros
-def test_a_node_started_after_a_kill_removes_the_dead_ones_shared_memory(tmp_path):
-    ros_domain.remove_dead_shared_memory()
-    before = lock_files()
-    killed = NodeProcess('bpo_ros.nodes.sim_robot', [ROOT / 'config' / 'sim_robot.yaml'],
-                         tmp_path / 'killed.log')
-    mine = its_files(before)
-    killed.process.kill()
-    killed.process.wait()
-    killed.stop()
-    # The files by inode: the next participant takes the same port numbers, so the same
-    # names; removed and made again, they are new files.
-    dead = {(name, (SHM / name).stat().st_ino) for name in mine}
-    # No removal here: the restarted node does it before its participant is made.
-    restarted = NodeProcess('bpo_ros.nodes.sim_robot', [ROOT / 'config' / 'sim_robot.yaml'],
-                            tmp_path / 'restarted.log')
-    try:
-        deadline = time.monotonic() + 30
-        while 'real-time factor' not in restarted.output():
-            assert restarted.process.poll() is None and time.monotonic() < deadline, \
-                restarted.output()
-            time.sleep(0.1)
-        now = {(p.name, p.stat().st_ino) for p in SHM.glob('fastrtps_*')}
-        assert not dead & now, f'{sorted(dead & now)} of the killed node left in /dev/shm'
-    finally:
-        restarted.stop()
