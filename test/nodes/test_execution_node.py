@@ -103,6 +103,26 @@ class Watch:
 
 @pytest.fixture(scope='module')
 def robot(robot_nodes):
+    client = robot_client(robot_nodes)
+    yield client
+    client.close()
+
+
+def reconnect(client, robot_nodes):
+    """
+    Give the test's client a DDS participant of its own anew (the same object, fresh inside).
+
+    After a node is killed -9 and started again, a participant that outlived it may keep
+    writing into the shared-memory port of the dead one (Fast DDS 2.14: eProsima/Fast-DDS
+    #5469, #5053): the restarted node then never got this client's goals (test_execution_
+    faults, 1 run in 7: no answer within 60 s, and none in the cases after it).
+    """
+    client.close()
+    client.__dict__.update(robot_client(robot_nodes).__dict__)
+
+
+def robot_client(robot_nodes):
+    """Make the client of the tests: action client, watch, execute and set_fault."""
     from .conftest import Client
     client = Client('execution_test_client')
     client.action = client.action_client(ExecuteBasePlacements, 'execute_base_placements')
@@ -137,8 +157,7 @@ def robot(robot_nodes):
         answer = client.wait(service.call_async(request), 10, 'set_parameters').results[0]
         assert answer.successful, answer.reason
     client.set_fault = set_fault
-    yield client
-    client.close()
+    return client
 
 
 @pytest.fixture(scope='module')

@@ -166,6 +166,8 @@ def restart_execution_node(robot_nodes, robot, extra=(), kill=False):
         assert old.stop() == 0, old.output()
     new = start_execution_node(robot_nodes['folder'], extra)
     robot_nodes['execution'] = robot.execution = new
+    if kill:
+        node_tests.reconnect(robot, robot_nodes)
     # A killed server stays in the ROS graph until its lease ends, and a goal sent before
     # the client has matched the new one goes nowhere: send an empty goal (NO_PLAN at
     # once: the new node has nothing latched) until one is answered.
