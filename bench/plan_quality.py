@@ -27,27 +27,14 @@ import sys
 import time
 
 from bpo_ros.core.arm_reach import ArmReach
-from bpo_ros.core.config import load_parameter_file, planner_options
 from bpo_ros.core.objectives import evaluate, PlacementProblem
 from bpo_ros.core.optimization import greedy_cover
 from bpo_ros.core.pipeline import plan, PlannerOptions, searched_coverage
-from bpo_ros.core.placements import PlacementOptions
 from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.reachability_format import default_map_path
 from bpo_ros.core.robot import load_robot
-from bpo_ros.core.scenes import SCENES
-from bpo_ros.core.surface import SurfaceOptions
+from bpo_ros.core.scenes import scene_options, SCENES
 import numpy as np
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def scene_options(scene, **changes) -> PlannerOptions:
-    """Return the default options (config/planner.yaml) with the scene's surface and region."""
-    base = planner_options(load_parameter_file(ROOT / 'config' / 'planner.yaml'))
-    return PlannerOptions(**{**base.__dict__, **changes,
-                             'surface': SurfaceOptions(exclusion_boxes=scene.exclusion_boxes),
-                             'placements': PlacementOptions(region=scene.placement_region)})
 
 
 def exact_max_coverage(reachable: np.ndarray, areas: np.ndarray, m: int,

@@ -47,10 +47,10 @@ from bpo_ros.core.pipeline import plan  # noqa: E402
 from bpo_ros.core.reachability import ReachabilityMap  # noqa: E402
 from bpo_ros.core.reachability_format import default_map_path  # noqa: E402
 from bpo_ros.core.robot import load_robot  # noqa: E402
-from bpo_ros.core.scenes import SCENES  # noqa: E402
+from bpo_ros.core.scenes import scene_options, SCENES  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from plan_quality import exact_max_coverage, scene_options  # noqa: E402, I100
+from plan_quality import exact_max_coverage  # noqa: E402, I100
 
 #: The issue's targets for the whole plan [s] (median, one core).
 TARGETS_S = {'washbasin': 1.0, 'l_counter': 3.0}

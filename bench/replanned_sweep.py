@@ -18,7 +18,6 @@ import math
 import os
 from pathlib import Path
 import statistics
-import sys
 import time
 
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
@@ -30,12 +29,9 @@ from bpo_ros.core.pipeline import plan  # noqa: E402
 from bpo_ros.core.reachability import ReachabilityMap  # noqa: E402
 from bpo_ros.core.reachability_format import default_map_path  # noqa: E402
 from bpo_ros.core.robot import load_robot  # noqa: E402
-from bpo_ros.core.scenes import SCENES  # noqa: E402
+from bpo_ros.core.scenes import scene_options, SCENES  # noqa: E402
 from bpo_ros.core.trajectory import plan_sweep  # noqa: E402
 import numpy as np  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from plan_quality import scene_options  # noqa: E402, I100
 
 ROOT = Path(__file__).resolve().parents[1]
 

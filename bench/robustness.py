@@ -31,12 +31,9 @@ from bpo_ros.core.placements import robust_reachable, RobustOptions
 from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.reachability_format import default_map_path
 from bpo_ros.core.robot import load_robot
-from bpo_ros.core.scenes import SCENES
+from bpo_ros.core.scenes import scene_options, SCENES
 from bpo_ros.core.surface import fixture_points
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from plan_quality import scene_options  # noqa: E402  (the benchmarks' shared scene options)
 
 SIGMA_M = 0.02
 SIGMA_DEG = 2.0

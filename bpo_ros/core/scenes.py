@@ -8,6 +8,11 @@ out, where the robot may stand). World frame: z up, the floor at z = 0.
 
 from dataclasses import dataclass
 
+from bpo_ros.core.config import load_parameter_file, planner_options
+from bpo_ros.core.parameters import shipped_config_file
+from bpo_ros.core.placements import PlacementOptions
+from bpo_ros.core.planner_options import PlannerOptions
+from bpo_ros.core.surface import SurfaceOptions
 import numpy as np
 
 
@@ -23,6 +28,20 @@ class Scene:
     #: Floor rectangle [[xmin, ymin], [xmax, ymax]] the candidate placements come from [m].
     placement_region: tuple
     description: str
+
+
+def scene_options(scene: Scene, **changes) -> PlannerOptions:
+    """
+    Return the shipped planner defaults with the scene's surface and placement region.
+
+    The defaults are ``config/planner.yaml``'s (the table's own where it is not shipped);
+    ``changes`` replace other options.
+    """
+    shipped = shipped_config_file('planner.yaml')
+    base = planner_options(load_parameter_file(shipped) if shipped is not None else {})
+    return PlannerOptions(**{**base.__dict__, **changes,
+                             'surface': SurfaceOptions(exclusion_boxes=scene.exclusion_boxes),
+                             'placements': PlacementOptions(region=scene.placement_region)})
 
 
 def _jitter(points: np.ndarray, rng: np.random.Generator, spacing: float,

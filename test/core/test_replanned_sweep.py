@@ -9,14 +9,11 @@ sweep 1.2-1.6 times slower than the planner's (ci30: 74.1 s against 40.5 s plann
 from pathlib import Path
 
 from bpo_ros.core.arm_reach import ArmReach
-from bpo_ros.core.config import load_parameter_file, planner_options
 from bpo_ros.core.execution_config import execution_options, EXECUTION_PARAMETERS
-from bpo_ros.core.pipeline import plan, PlannerOptions
-from bpo_ros.core.placements import PlacementOptions
+from bpo_ros.core.pipeline import plan
 from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.reachability_format import default_map_path
-from bpo_ros.core.scenes import SCENES
-from bpo_ros.core.surface import SurfaceOptions
+from bpo_ros.core.scenes import scene_options, SCENES
 from bpo_ros.core.trajectory import plan_sweep
 import numpy as np
 import pytest
@@ -40,10 +37,7 @@ def washbasin(reference_robot):
                          ReachabilityMap.load(default_map_path(reference_robot),
                                               reference_robot))
     scene = SCENES['washbasin']()
-    base = planner_options(load_parameter_file(CONFIG / 'planner.yaml'))
-    options = PlannerOptions(**{
-        **base.__dict__, 'surface': SurfaceOptions(exclusion_boxes=scene.exclusion_boxes),
-        'placements': PlacementOptions(region=scene.placement_region)})
+    options = scene_options(scene)
     result = plan(scene.points, arm_reach, options, seed=0)
     execution = execution_options(EXECUTION_PARAMETERS.load_file(CONFIG / 'execution.yaml'),
                                   reference_robot)
