@@ -276,8 +276,12 @@ class PlacementStages:
         options, clock = self.options, self.io.clock
         names = trajectory.joint_names
         self.joint_positions(names)
-        controller.send(trajectory)
+        # The time before the send: the controller starts the trajectory at or after it,
+        # so the trajectory's time at a sample is at most the sample's time since then. Taken
+        # after the send, a sender descheduled as the controller started (tenths of a
+        # second of sim time at a real-time factor of 10) saw the arm ahead of its path.
         start = clock.now()
+        controller.send(trajectory)
         duration = trajectory.duration_s
         bound = duration + options.goal_time_margin_s + 0.1 * duration
         followed = 0.0
@@ -323,9 +327,10 @@ class PlacementStages:
         """
         Return (instant [s], joint error) of the trajectory that best matches ``actual``.
 
-        The controller starts the trajectory when it arrives, some time after it was sent
-        (a long one takes tens of milliseconds to serialise): compare with the best
-        matching instant of a bounded window before the sample's time.
+        The controller starts the trajectory when it arrives, some time after the send
+        began (a long one takes tens of milliseconds to serialise): compare with the best
+        matching instant of a bounded window before the sample's time since then
+        (``since_sent_s``, an upper bound of the trajectory's time at the sample).
         """
         latest = min(max(since_sent_s, 0.0), trajectory.duration_s)
         window = np.linspace(max(latest - self.options.start_latency_s, 0.0), latest, 21)

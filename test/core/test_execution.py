@@ -410,6 +410,37 @@ def test_an_arm_off_its_trajectory_is_named_with_its_joint_and_sample(
     assert float(since) >= 0.0
 
 
+class LateSender(FakeController):
+    """The controller starts the trajectory at once; the sender runs again only later."""
+
+    def __init__(self, world, key, names, late_s):
+        super().__init__(world, key, names)
+        self.late_s = late_s
+
+    def send(self, trajectory):
+        super().send(trajectory)
+        self.world.advance(self.world.time_s + self.late_s)
+
+
+def test_a_send_that_returns_late_leaves_the_arm_on_its_path(table_plan, reference_robot,
+                                                             coarse_map):
+    # A sender descheduled while the controller starts: the arm moves before send()
+    # returns (0.59 s of wall time seen on a loaded machine; tenths of sim seconds at a
+    # real-time factor of 10).
+    robot = reference_robot
+    world = World(robot, start_pose(table_plan))
+    world.joints.update(zip(robot.arm_joints, np.array(REFERENCE_STOW) + 1.0))
+    io = interfaces(world, robot)
+    io = RobotInterfaces(io.clock, io.base, LateSender(world, 'arm', robot.arm_joints, 0.6),
+                         io.lift, io.joint_states, io.localiser)
+    execution = Execution(robot, coarse_map, table_plan, io, OPTIONS)
+    execution.stages.stow()
+    trajectory = world.sent['arm'][-1]
+    assert trajectory.duration_s > 1.0               # it moved while the sender was away
+    assert np.allclose([world.joints[n] for n in robot.arm_joints], REFERENCE_STOW,
+                       atol=OPTIONS.arm_goal_tolerance_rad)
+
+
 def test_an_uncertain_or_jumping_fix_is_refused(table_plan, reference_robot, coarse_map):
     world = World(reference_robot, start_pose(table_plan))
     world.fix_std = 0.2
