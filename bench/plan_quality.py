@@ -37,6 +37,27 @@ from bpo_ros.core.scenes import scene_options, SCENES
 import numpy as np
 
 
+def undominated(reachable: np.ndarray) -> np.ndarray:
+    """
+    Return the distinct rows that reach some disc and lie inside no other row.
+
+    A placement whose disc set is inside another's never helps coverage: row i is inside
+    row j when it has no disc j lacks (the rows are distinct, so j is bigger). Being
+    inside is transitive: the rows kept from several matrices' kept rows stacked are the
+    stack's (bench/lift_levels.py reduces its six levels so, once).
+    """
+    rows = np.unique(reachable[reachable.any(axis=1)], axis=0)
+    inside = rows.astype(np.float32)
+    outside = (~rows).astype(np.float32).T
+    keep = np.ones(len(rows), dtype=bool)
+    for start in range(0, len(rows), 1024):
+        missing = inside[start:start + 1024] @ outside                 # (b, F) discs j lacks
+        block = np.arange(len(missing))
+        missing[block, start + block] = 1.0                            # not inside itself
+        keep[start:start + 1024] = ~np.any(missing == 0, axis=1)
+    return rows[keep]
+
+
 def exact_max_coverage(reachable: np.ndarray, areas: np.ndarray, m: int,
                        time_limit_s: float = 120.0,
                        known_area: float = 0.0) -> tuple[float, float, float]:
@@ -54,18 +75,7 @@ def exact_max_coverage(reachable: np.ndarray, areas: np.ndarray, m: int,
     from scipy.optimize import Bounds, LinearConstraint, milp
     from scipy.sparse import csr_matrix, hstack, identity
     started = time.perf_counter()
-    rows = np.unique(reachable[reachable.any(axis=1)], axis=0)
-    # A placement whose disc set is inside another's never helps coverage: row i is
-    # inside row j when it has no disc j lacks (the rows are distinct, so j is bigger).
-    inside = rows.astype(np.float32)
-    outside = (~rows).astype(np.float32).T
-    keep = np.ones(len(rows), dtype=bool)
-    for start in range(0, len(rows), 1024):
-        missing = inside[start:start + 1024] @ outside                 # (b, F) discs j lacks
-        block = np.arange(len(missing))
-        missing[block, start + block] = 1.0                            # not inside itself
-        keep[start:start + 1024] = ~np.any(missing == 0, axis=1)
-    rows = rows[keep]
+    rows = undominated(reachable)
     placements, discs = rows.shape
     # Variables: x (placements, binary) then y (discs, [0, 1]); maximise areas . y.
     cost = np.concatenate([np.zeros(placements), -areas])

@@ -321,7 +321,8 @@ def _search(arm_reach, discs, fixture_points, options: PlannerOptions, keep_out,
     problem, favoured, answer = search_problem(
         arm_reach, discs, fixture_points, options.placements, keep_out,
         options.search_lift_m, occupancy, fixture,
-        options.robust if options.objective == 'robust' else None, cancelled)
+        options.robust if options.objective == 'robust' else None, cancelled,
+        tuple(range(options.min_placements, options.max_placements + 1)))
     if options.min_placements > len(favoured):
         raise InfeasibleRequestError(
             f'min_placements = {options.min_placements} but only {len(favoured)} favoured '

@@ -123,20 +123,61 @@ ANSWER_ARRAYS = ('reachable', 'manipulability', 'config_index', 'first_joint_rad
                  'approach_angle_deg')
 
 
-def busiest_lift(arm_reach, discs, candidates: np.ndarray, occupancy=None) -> float:
-    """Return the level (of six over the lift's travel) reaching most pairs of a sample."""
+#: Candidates of the sample :func:`search_lift` asks at every level.
+SEARCH_LIFT_SAMPLE = 150
+#: Lift levels over the lift's travel :func:`search_lift` chooses among.
+SEARCH_LIFT_LEVELS = 6
+
+
+def search_lift(arm_reach, discs, candidates: np.ndarray, occupancy=None,
+                robust: RobustOptions | None = None, placement_counts=(2, 3, 4),
+                cancelled=None) -> float:
+    """
+    Return the lift level the search runs at: the one whose sample covers most, greedily.
+
+    A sample of the candidates (a fixed stride, :data:`SEARCH_LIFT_SAMPLE`) is asked at
+    every level (:data:`SEARCH_LIFT_LEVELS` over the lift's travel). Each level scores
+    the area its sample's rows cover by greedy maximum coverage (1-swap improved),
+    summed over ``placement_counts``: robust rows under ``robust``, as the search counts
+    them, else the map's. Ties go to the level reaching more pairs, then to the lower.
+
+    Why coverage and not reached pairs (the choice before): the level reaching most pairs
+    was 0.4 m on the three bundled scenes, where 0.5 m raises the exact optimum of the
+    searched (robust) matrix by 2-6 pp (``bench/lift_levels.py``); pairs count discs
+    many placements reach, not the surface few of them cover. Searching (pose, lift)
+    candidates of every level together beat the best single level by at most 0.04 pp
+    there, for 5-6 times the screening, so the search stays at one level.
+
+    :param cancelled: returns True to stop (between the robust check's queries).
+    """
     low, high = arm_reach.robot.lift_limits_m
     if high <= low or not len(candidates):
         return low
-    # A fixed stride through the candidates: deterministic and spread over the region.
-    sample = candidates[np.linspace(0, len(candidates) - 1, min(150, len(candidates))).astype(int)]
-    levels = np.linspace(low, high, 6)
+    sample = candidates[np.linspace(0, len(candidates) - 1,
+                                    min(SEARCH_LIFT_SAMPLE, len(candidates))).astype(int)]
+    levels = np.linspace(low, high, SEARCH_LIFT_LEVELS)
     # One query of the sample at every level (the pairs' answers are their own).
-    reachable = arm_reach.query(
-        np.tile(sample, (len(levels), 1)), discs.centres, discs.normals,
-        lift_heights_m=np.repeat(levels, len(sample)), occupancy=occupancy).reachable
-    counts = reachable.reshape(len(levels), -1).sum(axis=1)
-    return float(levels[int(np.argmax(counts))])
+    poses, lifts = np.tile(sample, (len(levels), 1)), np.repeat(levels, len(sample))
+    reachable = arm_reach.query(poses, discs.centres, discs.normals, lift_heights_m=lifts,
+                                occupancy=occupancy).reachable
+    if robust is not None:
+        reachable = robust_reachable(arm_reach, discs, poses, lifts, reachable, robust,
+                                     occupancy, cancelled)
+    # Imported here: the optimiser's module loads DEAP and open3d, which a map query
+    # alone does not need.
+    from bpo_ros.core.objectives import PlacementProblem
+    from bpo_ros.core.optimization import greedy_cover
+    robot = arm_reach.robot
+    scores = []
+    for rows in reachable.reshape(len(levels), len(sample), -1):
+        problem = PlacementProblem(sample, rows, np.zeros(rows.shape), discs.centres,
+                                   discs.areas, discs.pitch_m, robot.arm_cartesian_speed_mps,
+                                   robot.base_speed_mps)
+        covered = sum(float(discs.areas[rows[greedy_cover(problem, m, np.ones(len(rows), bool),
+                                                          0.0)].any(axis=0)].sum())
+                      for m in placement_counts)
+        scores.append((round(covered / float(discs.areas.sum()), 9), int(rows.sum())))
+    return float(levels[max(range(len(levels)), key=lambda k: scores[k])])
 
 
 def select_rows(result, rows: np.ndarray):

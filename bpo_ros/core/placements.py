@@ -23,8 +23,8 @@ from bpo_ros.core.floor_polygons import check_keep_out_sizes, polygons_overlap  
 from bpo_ros.core.floor_polygons import footprints_overlap, points_in_polygon
 from bpo_ros.core.floor_polygons import transform_polygon, validate_keep_out
 from bpo_ros.core.objectives import PlacementProblem
-from bpo_ros.core.placement_query import ANSWER_ARRAYS, busiest_lift, robust_reachable
-from bpo_ros.core.placement_query import RobustOptions, select_rows
+from bpo_ros.core.placement_query import ANSWER_ARRAYS, robust_reachable, RobustOptions
+from bpo_ros.core.placement_query import search_lift, select_rows
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
@@ -229,7 +229,8 @@ def favoured_placements(arm_reach, discs, fixture_points: np.ndarray,
                         options: PlacementOptions = PlacementOptions(), keep_out=(),
                         lift_m: float | None = None, occupancy=None,
                         fixture: FloorFootprint | None = None,
-                        robust: RobustOptions | None = None, cancelled=None):
+                        robust: RobustOptions | None = None, cancelled=None,
+                        placement_counts=(2, 3, 4)):
     """
     Filter the candidate grid to the favoured placements and query the map for them.
 
@@ -238,7 +239,8 @@ def favoured_placements(arm_reach, discs, fixture_points: np.ndarray,
     :param fixture_points: the fixture's cloud (its floor projection is an obstacle).
     :param keep_out: floor polygons (K, 2) the footprint must not overlap.
     :param lift_m: lift height of the query [m]; None = the level (of six over the lift's
-        travel) that reaches most (candidate, disc) pairs of a sample of 150 candidates.
+        travel) whose sample of candidates covers most, robustly under ``robust``
+        (:func:`~bpo_ros.core.placement_query.search_lift`, over ``placement_counts``).
     :param occupancy: the fixture's voxels the arm must keep out of, in the query and the
         lift choice (:class:`~bpo_ros.core.environment.Occupancy`), or None.
     :param fixture: the fixture's floor footprint, if the caller has it already.
@@ -277,7 +279,8 @@ def favoured_placements(arm_reach, discs, fixture_points: np.ndarray,
             f'{MAX_PLACEMENT_DISC_PAIRS:.3g}: shrink placements.region, take larger '
             'placement steps or larger discs (surface.disc_radius_m)')
     if lift_m is None:
-        lift_m = busiest_lift(arm_reach, discs, kept, occupancy)
+        lift_m = search_lift(arm_reach, discs, kept, occupancy, robust, placement_counts,
+                             cancelled)
     stats['search_lift_m'] = float(lift_m)
     if len(kept):
         result = query_in_blocks(arm_reach, kept, discs, lift_m, occupancy, cancelled)
@@ -308,7 +311,8 @@ def favoured_placements(arm_reach, discs, fixture_points: np.ndarray,
 
 def search_problem(arm_reach, discs, fixture_points: np.ndarray,
                    options: PlacementOptions, keep_out, lift_m: float | None, occupancy,
-                   fixture: FloorFootprint, robust: RobustOptions | None, cancelled=None):
+                   fixture: FloorFootprint, robust: RobustOptions | None, cancelled=None,
+                   placement_counts=(2, 3, 4)):
     """
     Screen the favoured placements and make the matrix the search runs on.
 
@@ -320,7 +324,8 @@ def search_problem(arm_reach, discs, fixture_points: np.ndarray,
     """
     favoured, answer = favoured_placements(arm_reach, discs, fixture_points, options, keep_out,
                                            lift_m=lift_m, occupancy=occupancy, fixture=fixture,
-                                           robust=robust, cancelled=cancelled)
+                                           robust=robust, cancelled=cancelled,
+                                           placement_counts=placement_counts)
     robot = arm_reach.robot
     problem = PlacementProblem(
         poses=favoured.poses,

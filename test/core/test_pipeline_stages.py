@@ -373,10 +373,11 @@ def test_whole_plan_cancel_stops_before_the_next_stage(
 
     def cancelled():
         return 'favoured_placements' in stages     # once favoured placements has started
-    # Answered inside favoured_placements (its map query checks between blocks), at the
-    # latest before optimization starts.
+    # Answered inside favoured_placements (the lift choice's robust check and the map
+    # query check between blocks), at the latest before optimization starts.
     with pytest.raises(PlanningCancelled,
-                       match='during the reachability query|before stage optimization'):
+                       match='during the (robust )?reachability (query|check)|before stage '
+                             'optimization'):
         plan(small_table, coarse_reach, QUICK, seed=2,
              progress=lambda stage, info: stages.append(stage), cancelled=cancelled)
     assert stages == ['surface_discs', 'favoured_placements']

@@ -138,13 +138,68 @@ def test_the_robust_check_is_the_whole_queries_of_the_perturbed_poses(
     assert np.array_equal(got, expected)
 
 
-def test_the_busiest_lift_counts_each_level_as_its_own_query(reference_robot, coarse_reach,
-                                                             case):
+def sample_coverage(rows, areas, counts):
+    """Score one level's sample rows as the product does (greedy, 1-swap), computed alone."""
+    from bpo_ros.core.objectives import PlacementProblem
+    from bpo_ros.core.optimization import greedy_cover
+    problem = PlacementProblem(np.zeros((len(rows), 3)), rows, np.zeros(rows.shape),
+                               np.zeros((len(areas), 3)), areas, 0.05, 0.1, 0.2)
+    return sum(areas[rows[greedy_cover(problem, m, np.ones(len(rows), bool), 0.0)].any(
+        axis=0)].sum() for m in counts)
+
+
+def test_the_search_lift_covers_most_of_the_sample_robustly(reference_robot, coarse_reach,
+                                                            case):
     discs, poses, _, slab = case
+    options = RobustOptions(position_error_m=0.05, yaw_error_deg=5.0, perturbed_poses=4)
     levels = np.linspace(*reference_robot.lift_limits_m, 6)
     sample = poses[np.linspace(0, len(poses) - 1, min(150, len(poses))).astype(int)]
-    counts = [coarse_reach.query(sample, discs.centres, discs.normals, level,
-                                 occupancy=slab).reachable.sum() for level in levels]
-    assert len(set(counts)) > 1
-    assert placement_query.busiest_lift(coarse_reach, discs, poses, slab) == \
-        levels[int(np.argmax(counts))]
+    scores = []
+    for level in levels:
+        nominal = coarse_reach.query(sample, discs.centres, discs.normals, level,
+                                     occupancy=slab).reachable
+        robust = robust_by_hand(coarse_reach, sample, np.full(len(sample), level), discs,
+                                nominal, options, slab)
+        scores.append(sample_coverage(robust, discs.areas, (2, 3)))
+    assert len(set(np.round(scores, 12))) > 1
+    chosen = placement_query.search_lift(coarse_reach, discs, poses, slab, options, (2, 3))
+    assert chosen in levels
+    assert scores[int(np.argmin(np.abs(levels - chosen)))] >= max(scores) - 1e-12
+
+
+class LevelMap:
+    """A map asker whose reach depends on the lift and the pose's x (a candidate's number)."""
+
+    def __init__(self, robot, reached):
+        self.robot = robot
+        self.reached = reached          # (level index, candidate) -> reached discs
+
+    def query(self, base_poses, disc_centres, disc_normals, lift_heights_m=None,
+              occupancy=None, asked=None):
+        low, high = self.robot.lift_limits_m
+        levels = np.rint((np.asarray(lift_heights_m) - low) / (high - low) * 5).astype(int)
+        reachable = np.zeros((len(base_poses), len(disc_centres)), dtype=bool)
+        for row, (level, pose) in enumerate(zip(levels, base_poses)):
+            reachable[row, self.reached(level, int(round(pose[0])))] = True
+        return type('Answer', (), {'reachable': reachable})()
+
+
+def test_the_search_lift_is_the_covering_level_not_the_busiest(reference_robot):
+    # Level 2: every candidate reaches the same 10 of 20 discs (the most pairs, half the
+    # surface); level 4: candidate i reaches 6 discs from 6 i on (fewer pairs, more
+    # surface for 2 or 3 placements). The level reaching most pairs covers less.
+    count = 20
+    discs = type('Discs', (), {'centres': np.zeros((count, 3)), 'normals': np.tile(
+        [0.0, 0.0, 1.0], (count, 1)), 'areas': np.full(count, 1e-3), 'pitch_m': 0.05})()
+
+    def reached(level, candidate):
+        if level == 2:
+            return np.arange(10)
+        if level == 4:
+            return (6 * candidate + np.arange(6)) % count
+        return np.zeros(0, dtype=int)
+    candidates = np.column_stack([np.arange(30.0), np.zeros(30), np.zeros(30)])
+    levels = np.linspace(*reference_robot.lift_limits_m, 6)
+    chosen = placement_query.search_lift(LevelMap(reference_robot, reached), discs,
+                                         candidates, None, None, (2, 3))
+    assert chosen == levels[4]
