@@ -37,8 +37,11 @@ def washbasin(reference_robot):
                          ReachabilityMap.load(default_map_path(reference_robot),
                                               reference_robot))
     scene = SCENES['washbasin']()
-    options = scene_options(scene)
+    # The search lift the offsets were found at (before search_lift chose 0.5 m): the plan
+    # they were drawn around.
+    options = scene_options(scene, search_lift_m=0.4)
     result = plan(scene.points, arm_reach, options, seed=0)
+    assert [round(p.cleaning_time_s, 1) for p in result.plan.placements][2:] == [97.6, 40.5]
     execution = execution_options(EXECUTION_PARAMETERS.load_file(CONFIG / 'execution.yaml'),
                                   reference_robot)
     return arm_reach, result, options, execution
