@@ -44,10 +44,11 @@ def table_plan():
     from bpo_ros.core.placements import RobustOptions
     reference = load_robot()
     reachability_map = ReachabilityMap.load(reachability_map_path('', reference), reference)
-    # The 4-pose robust check's plan of this table: its two placements stand 0.19 m apart,
-    # room for the kill mid-drive below (the 12-pose default's stand 0.07 m apart).
+    # The 4-pose robust check's plan of this table at a 0.4 m search lift: its two
+    # placements stand 0.38 m apart, room for the kill mid-drive below (the 12-pose
+    # default's stand 0.07 m apart; at the 0.5 m search_lift chooses, 0.06 m).
     options = replace(QUICK, robust=RobustOptions(position_error_m=0.02, yaw_error_deg=2.0,
-                                                  perturbed_poses=4))
+                                                  perturbed_poses=4), search_lift_m=0.4)
     result = plan(small_table(), ArmReach(reference, reachability_map), options, seed=1)
     message = plan_to_message(result.plan, result.discs, Header(frame_id='map'),
                               result.provenance)
@@ -210,7 +211,7 @@ def test_a_killed_execution_node_stops_the_base_and_resumes(robot_nodes, robot,
     plan = trimmed(table_plan)
     poses = [np.array(pose_yaw(p.pose)) for p in plan.placements]
     gap = float(np.hypot(*(poses[1] - poses[0])[:2]))
-    assert gap > 0.15                     # the table plan's are 0.19 m apart
+    assert gap > 0.15                     # the table plan's are 0.38 m apart
     feedback = []
     handle = robot.wait(robot.action.send_goal_async(
         Goal(plan=plan), feedback_callback=lambda f: feedback.append(f.feedback)), 20, 'goal')
