@@ -11,6 +11,7 @@ import math
 
 from bpo_ros.core.errors import check_cancelled, check_number
 from bpo_ros.core.floor_polygons import transform_polygon
+from bpo_ros.core.objectives import PlacementProblem
 import numpy as np
 
 
@@ -163,9 +164,8 @@ def search_lift(arm_reach, discs, candidates: np.ndarray, occupancy=None,
     if robust is not None:
         reachable = robust_reachable(arm_reach, discs, poses, lifts, reachable, robust,
                                      occupancy, cancelled)
-    # Imported here: the optimiser's module loads DEAP and open3d, which a map query
-    # alone does not need.
-    from bpo_ros.core.objectives import PlacementProblem
+    # Imported here: the optimiser's module loads DEAP and open3d, which the execution
+    # node (it imports this module for the robust check) does not need.
     from bpo_ros.core.optimization import greedy_cover
     robot = arm_reach.robot
     scores = []
