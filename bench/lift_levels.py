@@ -37,6 +37,7 @@ import time
 from bpo_ros.core.arm_reach import ArmReach
 from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.errors import NoFavouredPlacementError
+from bpo_ros.core.optimization import greedy_covered_area
 from bpo_ros.core.placements import FloorFootprint, search_problem
 from bpo_ros.core.reachability import ReachabilityMap
 from bpo_ros.core.reachability_format import default_map_path
@@ -50,32 +51,6 @@ from plan_quality import exact_max_coverage, undominated  # noqa: E402, I100
 
 #: Lift levels of the screening (``search_lift``'s: six over the lift's travel).
 LEVELS = 6
-
-
-def local_search_area(reachable: np.ndarray, areas: np.ndarray, m: int) -> float:
-    """
-    Return the area of m rows picked greedily, then improved by best single swaps.
-
-    A feasible set, handed to ``exact_max_coverage`` as the best known: HiGHS may stop at
-    its time limit (on the stacked matrices, within its presolve) with no set of its own.
-    """
-    weights = reachable.astype(float)
-    chosen = []
-    for _ in range(min(m, len(reachable))):
-        covered = reachable[chosen].any(axis=0)
-        chosen.append(int(np.argmax(weights @ np.where(covered, 0.0, areas))))
-    best = float(areas[reachable[chosen].any(axis=0)].sum())
-    improved = True
-    while improved:
-        improved = False
-        for slot in range(len(chosen)):
-            others = reachable[chosen[:slot] + chosen[slot + 1:]].any(axis=0)
-            gain = weights @ np.where(others, 0.0, areas)
-            row = int(np.argmax(gain))
-            area = float(areas[others].sum() + gain[row])
-            if area > best + 1e-12:
-                chosen[slot], best, improved = row, area, True
-    return best
 
 
 def best_pair_area(reachable: np.ndarray, areas: np.ndarray) -> float:
@@ -121,7 +96,7 @@ def optimum(reachable, areas, m, time_limit_s, known_area=0.0) -> dict:
         return {'coverage': 0.0, 'bound': 0.0, 'highs_bound': 0.0, 'solve_s': 0.0,
                 'hit_limit': False, 'unproved': False, 'local_search': 0.0, 'pairs': None}
     total = float(areas.sum())
-    local = local_search_area(reachable, areas, m)
+    local = greedy_covered_area(reachable, areas, m)
     pairs = best_pair_area(reachable, areas) if m == 2 else None
     known_area = max(known_area, local, pairs or 0.0)
     best, bound, seconds = exact_max_coverage(reachable, areas, m, time_limit_s, known_area)

@@ -147,6 +147,15 @@ def greedy_cover(problem: PlacementProblem, m: int, allowed: np.ndarray,
     return chosen
 
 
+def greedy_covered_area(reachable: np.ndarray, areas: np.ndarray, m: int) -> float:
+    """Return the area :func:`greedy_cover` covers with m of the rows, no spacing asked."""
+    problem = PlacementProblem(np.zeros((len(reachable), 3)), reachable,
+                               np.zeros(reachable.shape), np.zeros((len(areas), 3)), areas,
+                               0.0, 1.0, 1.0)
+    chosen = greedy_cover(problem, m, np.ones(len(reachable), dtype=bool), 0.0)
+    return float(areas[reachable[chosen].any(axis=0)].sum())
+
+
 def _stats(generation: int, population, front_size: int) -> GenerationStats:
     values = np.array([ind.fitness.values for ind in population])
 

@@ -11,7 +11,6 @@ import math
 
 from bpo_ros.core.errors import check_cancelled, check_number
 from bpo_ros.core.floor_polygons import transform_polygon
-from bpo_ros.core.objectives import PlacementProblem
 import numpy as np
 
 
@@ -166,16 +165,10 @@ def search_lift(arm_reach, discs, candidates: np.ndarray, occupancy=None,
                                      occupancy, cancelled)
     # Imported here: the optimiser's module loads DEAP and open3d, which the execution
     # node (it imports this module for the robust check) does not need.
-    from bpo_ros.core.optimization import greedy_cover
-    robot = arm_reach.robot
+    from bpo_ros.core.optimization import greedy_covered_area
     scores = []
     for rows in reachable.reshape(len(levels), len(sample), -1):
-        problem = PlacementProblem(sample, rows, np.zeros(rows.shape), discs.centres,
-                                   discs.areas, discs.pitch_m, robot.arm_cartesian_speed_mps,
-                                   robot.base_speed_mps)
-        covered = sum(float(discs.areas[rows[greedy_cover(problem, m, np.ones(len(rows), bool),
-                                                          0.0)].any(axis=0)].sum())
-                      for m in placement_counts)
+        covered = sum(greedy_covered_area(rows, discs.areas, m) for m in placement_counts)
         scores.append((round(covered / float(discs.areas.sum()), 9), int(rows.sum())))
     return float(levels[max(range(len(levels)), key=lambda k: scores[k])])
 

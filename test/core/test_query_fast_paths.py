@@ -140,12 +140,8 @@ def test_the_robust_check_is_the_whole_queries_of_the_perturbed_poses(
 
 def sample_coverage(rows, areas, counts):
     """Score one level's sample rows as the product does (greedy, 1-swap), computed alone."""
-    from bpo_ros.core.objectives import PlacementProblem
-    from bpo_ros.core.optimization import greedy_cover
-    problem = PlacementProblem(np.zeros((len(rows), 3)), rows, np.zeros(rows.shape),
-                               np.zeros((len(areas), 3)), areas, 0.05, 0.1, 0.2)
-    return sum(areas[rows[greedy_cover(problem, m, np.ones(len(rows), bool), 0.0)].any(
-        axis=0)].sum() for m in counts)
+    from bpo_ros.core.optimization import greedy_covered_area
+    return sum(greedy_covered_area(rows, areas, m) for m in counts)
 
 
 def test_the_search_lift_covers_most_of_the_sample_robustly(reference_robot, coarse_reach,
