@@ -25,6 +25,8 @@
   <exec_depend>coal</exec_depend>
   <exec_depend>python3-open3d-pip</exec_depend>
   <exec_depend>python3-deap</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

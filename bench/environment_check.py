@@ -7,15 +7,19 @@ by side in one run:
 
 - old: forward kinematics per pair, every segment sample looked up in a grid dilated by
   the widest link radius (the check before the distance field; kept here as reference);
-- previous: one skeleton per stored configuration turned about joint 1 (rotations as
+- every sample: one skeleton per stored configuration turned about joint 1 (rotations as
   broadcast sums), every sample looked up in the distance field's blocked voxels (kept
   here as reference);
-- now: :class:`~bpo_ros.core.environment.Occupancy`, which looks up only the samples of
-  segment parts inside the grid's box that the distance field cannot prove clear.
+- numpy passes: the same skeletons, and only the samples of segment parts inside the
+  grid's box that the distance field cannot prove clear, segment by segment over all
+  pairs in numpy (the check before it was compiled; kept here as reference);
+- now: :meth:`~bpo_ros.core.arm_reach.ArmReach.environment_collides`, compiled: each
+  pair's skeleton placed and its segments looked at until the first blocked sample,
+  halving runs of samples the distance field proves clear.
 
 Medians of ``--repeats`` runs of CPU time (query, and the check: skeletons + voxel test),
-the speed-up of now over old and over previous (median of per-run ratios), and how many
-pairs each answers differently from now.
+the speed-up of now over each reference (median of per-run ratios), and how many pairs
+each answers differently from now.
 
     python bench/environment_check.py
     python bench/environment_check.py --scene washbasin --repeats 3
@@ -41,10 +45,6 @@ import numpy as np
 
 class DilatedOccupancy(Occupancy):
     """The check as it was: every segment sampled, looked up in a dilated voxel grid."""
-
-    def collides_points(self, points: np.ndarray, radii: np.ndarray) -> np.ndarray:
-        """(P,) bool: :meth:`collides` of skeletons given point by point (n + 1, 3, P)."""
-        return self.collides(np.moveaxis(points, -1, 0), radii)
 
     def collides(self, skeletons: np.ndarray, radii: np.ndarray) -> np.ndarray:
         """(P,) bool: which skeletons (P, n + 1, 3) have a checked segment in the grid."""
@@ -83,10 +83,6 @@ class DilatedOccupancy(Occupancy):
 class EverySample(Occupancy):
     """The distance-field check as it was: every sample of every segment looked up."""
 
-    def collides_points(self, points: np.ndarray, radii: np.ndarray) -> np.ndarray:
-        """(P,) bool: :meth:`collides` of skeletons given point by point (n + 1, 3, P)."""
-        return self.collides(np.moveaxis(points, -1, 0), radii)
-
     def collides(self, skeletons: np.ndarray, radii: np.ndarray) -> np.ndarray:
         """(P,) bool: which skeletons (P, n + 1, 3) have a checked segment in the grid."""
         collides = np.zeros(len(skeletons), dtype=bool)
@@ -115,6 +111,129 @@ class EverySample(Occupancy):
                     index = index + value.astype(np.int32) * np.int32(strides[axis])
                 collides[rows[part]] |= blocked.take(index).any(axis=1)
         return collides
+
+
+#: Segments the numpy passes checked at once.
+_NUMPY_SEGMENTS_PER_BLOCK = 1 << 16
+
+
+class NumpyPasses(Occupancy):
+    """
+    The distance-field check in numpy passes, as it was before the compiled one (d35405c).
+
+    Segment by segment over all skeletons: the parts the middle voxel cannot prove clear
+    sampled as many times as the longest segment needs, every sample looked up.
+    """
+
+    def collides(self, skeletons: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """(P,) bool: which skeletons (P, n + 1, 3) have a checked segment in the grid."""
+        points = np.moveaxis(np.asarray(skeletons, dtype=np.float32), 0, -1)
+        collides = np.zeros(points.shape[-1], dtype=bool)
+        checked = np.flatnonzero(radii > 0)
+        if not len(checked) or not len(self._cells) or not len(collides):
+            return collides
+        field = self._field(float(radii.max()))
+        origin = field[0].astype(np.float32)
+        scale = np.float32(self.resolution_m)
+        # Voxel coordinates relative to the grid, in float32 (a 20 m fixture at 5 mm is
+        # 4000 voxels across, where float32 still resolves 1e-3 of a voxel); one
+        # contiguous (3, P) array per skeleton point.
+        voxels = {}
+        for point in sorted(set(checked) | set(checked + 1)):
+            voxels[point] = np.stack([(points[point, axis] / scale - origin[axis]).astype(
+                np.float32) for axis in range(3)])
+        for k in checked:
+            rows = np.flatnonzero(~collides)
+            if not len(rows):
+                break
+            everyone = len(rows) == len(collides)
+            start = voxels[k] if everyone else voxels[k][:, rows]
+            end = voxels[k + 1] if everyone else voxels[k + 1][:, rows]
+            step = end - start
+            # Samples one voxel apart at most along the longest segment, as many for all.
+            longest = float(np.sqrt(np.max(step[0] ** 2 + step[1] ** 2 + step[2] ** 2)))
+            count = max(2, int(math.ceil(longest)) + 1)
+            fractions = np.linspace(0.0, 1.0, count, dtype=np.float32)
+            for first in range(0, len(rows), _NUMPY_SEGMENTS_PER_BLOCK):
+                part = slice(first, first + _NUMPY_SEGMENTS_PER_BLOCK)
+                collides[rows[part]] = _numpy_segments_hit(start[:, part], step[:, part],
+                                                           fractions, field)
+        return collides
+
+
+def _numpy_voxel_index(start: np.ndarray, step: np.ndarray, fraction: np.ndarray,
+                       shape: np.ndarray) -> np.ndarray:
+    """Flat voxel index of the points ``start + fraction * step`` (float32, (3, ...)), clamped."""
+    index = 0
+    strides = (int(shape[1] * shape[2]), int(shape[2]), 1)
+    # One axis at a time: clamped to the grid, truncation is the floor.
+    for axis in range(3):
+        value = fraction * step[axis]
+        value += start[axis]
+        np.clip(value, 0.0, float(shape[axis] - 1), out=value)
+        index = index + value.astype(np.int32) * np.int32(strides[axis])
+    return index
+
+
+def _numpy_inside(start: np.ndarray, step: np.ndarray, shape: np.ndarray) -> tuple:
+    """
+    Return the parameters (t0, t1) of ``start + t * step`` inside the grid's box, in [0, 1].
+
+    t0 > t1: none. float32 and one axis at a time (the caller looks up a sample more at
+    each end); a point on the box's faces may count as outside, being in a border voxel.
+    """
+    t0 = np.zeros(start.shape[1], dtype=np.float32)
+    t1 = np.ones(start.shape[1], dtype=np.float32)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        for axis in range(3):
+            inverse = np.float32(1.0) / step[axis]
+            to_low = -start[axis] * inverse
+            to_high = (np.float32(shape[axis] - 1) - start[axis]) * inverse
+            # fmin/fmax skip the NaN of a segment parallel to a face and on it.
+            np.fmax(t0, np.fmin(to_low, to_high), out=t0)
+            np.fmin(t1, np.fmax(to_low, to_high), out=t1)
+    return t0, t1
+
+
+def _numpy_segments_hit(start: np.ndarray, step: np.ndarray, fractions: np.ndarray,
+                        field: tuple) -> np.ndarray:
+    """
+    Return which segments (R,) have a sample in a blocked voxel.
+
+    Sample i of a segment is ``start + fractions[i] * step`` (each (3, R), in voxels of the
+    grid), as the check has always taken them; only those that could be blocked are
+    looked up (see :class:`Occupancy`).
+    """
+    _, shape, bound, blocked, clearance = field
+    last = len(fractions) - 1
+    t0, t1 = _numpy_inside(start, step, shape)
+    length = np.sqrt(step[0] ** 2 + step[1] ** 2 + step[2] ** 2)
+    # The middle of the inside part is at most half its length from each of its samples,
+    # and each point at most half a voxel diagonal from its voxel's centre.
+    inside = t0 <= t1
+    with np.errstate(invalid='ignore'):     # inf - inf where no part is inside
+        middle = np.where(inside, np.float32(0.5) * (t0 + t1), np.float32(0.0))
+        half = np.where(inside, np.float32(0.5) * (t1 - t0) * length, np.float32(0.0))
+    index = _numpy_voxel_index(start, step, middle, shape)
+    near = inside & (clearance.take(index) <= np.float32(bound + math.sqrt(3.0) + 1e-3) + half)
+    rows = np.flatnonzero(near)
+    hit = np.zeros(start.shape[1], dtype=bool)
+    if not len(rows):
+        return hit
+    # The samples of the inside part, and one more at each end (outside the box: clear)
+    # against rounding; parts of similar length together, as wide as the widest.
+    first = np.clip(np.floor(t0[rows] * last).astype(np.int64) - 1, 0, last)
+    final = np.clip(np.ceil(t1[rows] * last).astype(np.int64) + 1, 0, last)
+    width = np.ceil(np.log2(final - first + 1)).astype(np.int64)
+    for group in np.unique(width):
+        chosen = np.flatnonzero(width == group)
+        sample = np.minimum(first[chosen, None] + np.arange(min(2 ** int(group), last + 1)),
+                            final[chosen, None])
+        row = rows[chosen]
+        index = _numpy_voxel_index(start[:, row, None], step[:, row, None], fractions[sample],
+                                   shape)
+        hit[row[blocked.take(index).any(axis=1)]] = True
+    return hit
 
 
 def _turned_skeletons(reachability_map, robot, config, q1, world_T_mount):
@@ -173,8 +292,12 @@ def main(argv=None):
     poses = candidates[collision_free(candidates, robot.footprint, fixture, [])]
     print(f'{arguments.scene}: {len(poses)} placements x {len(discs)} discs = '
           f'{len(poses) * len(discs)} pairs, lift {arguments.lift} m')
-    old, previous, now = 'old (per pair, dilated)', 'previous (every sample)', 'now'
-    checks = {'none': None, old: DilatedOccupancy, previous: EverySample, now: Occupancy}
+    old, every, passes, now = ('old (per pair, dilated)', 'every sample', 'numpy passes',
+                               'now (compiled)')
+    # Each check's skeletons (world, (P, n + 1, 3)) and voxel test; None: the product's.
+    checks = {'none': None, old: (_chain_per_pair, DilatedOccupancy),
+              every: (_turned_skeletons, EverySample), passes: (_turned_skeletons, NumpyPasses),
+              now: None}
     times = {name: [] for name in checks}
     # The check's own CPU time (skeletons + voxel test), timed where it runs: wall times
     # swing too much on a shared machine (other processes) for a ratio to mean much.
@@ -182,40 +305,39 @@ def main(argv=None):
     answers = {}
     arm_reach = ArmReach(robot, reachability_map)
     for _ in range(arguments.repeats):
-        for name, kind in checks.items():
+        for name, check in checks.items():
             spent, occupancy = [0.0], None
-            if kind is not None:
+            if name != 'none':
+                kind = Occupancy if check is None else check[1]
                 occupancy = kind(obstacles)                 # nothing cached between runs
-                occupancy.collides_points = _timed(occupancy.collides_points, spent)
-                if name == now:
-                    skeletons = _timed(arm_reach.world_skeleton_points, spent)
-                else:
-                    skeletons = partial(_point_by_point, _timed(partial(
-                        _chain_per_pair if name == old else _turned_skeletons,
-                        reachability_map, robot), spent))
-                arm_reach.world_skeleton_points = skeletons
+                occupancy.grid(arm_reach.chain.segment_radii)   # its field: not the check's
+                collides = arm_reach.environment_collides if check is None else \
+                    partial(_reference_check, check[0], reachability_map, robot,
+                            arm_reach.chain.segment_radii)
+                arm_reach.environment_collides = _timed(collides, spent)
             started = time.thread_time()
             answers[name] = arm_reach.query(poses, discs.centres, discs.normals, arguments.lift,
                                             occupancy=occupancy).reachable
             times[name].append(time.thread_time() - started)
             own[name].append(spent[0])
-            arm_reach.__dict__.pop('world_skeleton_points', None)
+            arm_reach.__dict__.pop('environment_collides', None)
     for name, values in times.items():
         differ = int((answers[name] != answers[now]).sum())
         print(f'  {name:24s} query median {statistics.median(values):6.2f} s, the check '
               f'{statistics.median(own[name]):6.2f} s (CPU)  reachable pairs '
               f'{int(answers[name].sum())} ({differ} answered otherwise than now)  '
               f'query runs {[round(v, 2) for v in values]}')
-    for name in (old, previous):
+    for name in (old, every, passes):
         ratios = np.divide(own[name], own[now])
         print(f'  the check now: {statistics.median(ratios):.1f}x faster than {name} (median '
               f'of per-run ratios {[round(float(r), 1) for r in ratios]})')
 
 
-def _point_by_point(skeletons, config, q1, world_T_mount, base_index=None):
-    """Call ``skeletons`` with a pose per pair (gathered untimed); answer point by point."""
-    per_pair = world_T_mount if base_index is None else world_T_mount[base_index]
-    return np.moveaxis(skeletons(config, q1, per_pair), 0, -1)
+def _reference_check(skeletons, reachability_map, robot, radii, config, q1, world_T_mount,
+                     base_index, occupancy):
+    """Check as a reference does: ``skeletons`` of the pairs, then ``occupancy.collides``."""
+    return occupancy.collides(skeletons(reachability_map, robot, config, q1,
+                                        world_T_mount[base_index]), radii)
 
 
 def _timed(function, spent: list):

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import math
 
 from bpo_ros.core.collision_split import QueryCollisions
-from bpo_ros.core.environment import Occupancy
+from bpo_ros.core.environment import Occupancy, place_skeletons, placed_skeletons_collide
 from bpo_ros.core.errors import finite_array, InputError, ReachabilityMapError
 from bpo_ros.core.kinematics import arm_chain, forward_kinematics
 from bpo_ros.core.reachability_format import direction_bin
@@ -32,7 +32,7 @@ import numpy as np
 
 #: Collision checks left in a query below which all remaining ranks are checked at once.
 _CHECKS_AT_ONCE = 4096
-#: Pairs below which :meth:`ArmReach.world_skeleton_points` sorts to find the distinct
+#: Pairs below which :meth:`ArmReach._placing` sorts to find the distinct
 #: configurations (faster than its table over all stored ones there).
 _SORT_BELOW = 20_000
 
@@ -262,33 +262,51 @@ class ArmReach:
                 robot, self.joint_configurations(config[low], q1[low]), lifts[base_index[low]])
         if occupancy is not None and np.any(free):
             check = np.flatnonzero(free)
-            points = self.world_skeleton_points(config[check], q1[check], world_T_mount,
-                                                base_index[check])
-            free[check] = ~occupancy.collides_points(points, self.chain.segment_radii)
+            free[check] = ~self.environment_collides(config[check], q1[check], world_T_mount,
+                                                     base_index[check], occupancy)
         return free
 
-    def world_skeletons(self, config: np.ndarray, q1: np.ndarray,
-                        world_T_mount: np.ndarray) -> np.ndarray:
-        """Arm skeletons (P, n + 1, 3) in the world of stored configurations at joint 1."""
-        return np.moveaxis(self.world_skeleton_points(config, q1, world_T_mount), -1, 0)
-
-    def world_skeleton_points(self, config: np.ndarray, q1: np.ndarray,
-                              world_T_mount: np.ndarray,
-                              base_index: np.ndarray | None = None) -> np.ndarray:
+    def environment_collides(self, config: np.ndarray, q1: np.ndarray,
+                             world_T_mount: np.ndarray, base_index: np.ndarray,
+                             occupancy: Occupancy) -> np.ndarray:
         """
-        Arm skeletons, point by point (n + 1, 3, P) in the world, float32.
+        (P,) bool: which stored configurations at joint 1 collide with ``occupancy``.
 
         :param config: stored configuration of each pair (P,); ``q1`` its joint 1 [rad].
+        :param world_T_mount: the arm mount's pose per base pose (N, 4, 4), ``base_index``
+            (P,) naming each pair's.
+        """
+        collides = np.zeros(len(config), dtype=bool)
+        grid = occupancy.grid(self.chain.segment_radii)
+        if grid is not None and len(config):
+            placed_skeletons_collide(*self._placing(config, q1, world_T_mount, base_index),
+                                     *grid, collides)
+        return collides
+
+    def world_skeletons(self, config: np.ndarray, q1: np.ndarray, world_T_mount: np.ndarray,
+                        base_index: np.ndarray | None = None) -> np.ndarray:
+        """
+        Arm skeletons (P, n + 1, 3) in the world of stored configurations at joint 1.
+
         :param world_T_mount: the arm mount's pose per pair (P, 4, 4), or per base pose
             (N, 4, 4) with ``base_index`` (P,) naming each pair's.
-
-        Forward kinematics runs once per distinct stored configuration (pairs share few), at
-        the held joint 1; turning joint 1 about its axis (the map's symmetry) and placing
-        the mount then make one rigid motion per pair, exact and far cheaper than a chain
-        per pair. Point by point, each coordinate is one contiguous (P,) array. float32:
-        its error (~1e-7 m) is far below a voxel.
         """
-        chain = self.chain
+        placing = self._placing(config, q1, world_T_mount,
+                                np.arange(len(config)) if base_index is None else base_index)
+        skeletons = np.empty((len(config), self.chain.dof + 1, 3))
+        place_skeletons(*placing, skeletons)
+        return skeletons
+
+    def _placing(self, config: np.ndarray, q1: np.ndarray, world_T_mount: np.ndarray,
+                 base_index: np.ndarray) -> tuple:
+        """
+        Return what the compiled placing of skeletons takes, for pairs (P,).
+
+        Forward kinematics runs once per distinct stored configuration (pairs share few),
+        at the held joint 1; turning joint 1 about its axis (the map's symmetry) and placing
+        the mount then make one rigid motion per pair, exact and far cheaper than a chain
+        per pair.
+        """
         config = np.asarray(config, dtype=np.int64)
         # The distinct configurations in order, and each pair's among them: np.unique's
         # sort for a few pairs, else a table over the stored configurations (a bool table
@@ -306,39 +324,14 @@ class ArmReach:
             inverse = slot[config]
         held = self.reachability_map.first_joint_held_rad
         reference = forward_kinematics(
-            chain, self.joint_configurations(unique, np.full(len(unique), held))).skeleton
-        axis = chain.placements[0][:3, :3] @ chain.axes[0]
-        axis = axis / np.linalg.norm(axis)
-        origin = chain.placements[0][:3, 3]
-        # Rodrigues: mount_R(turn) = I + sin K + (1 - cos) K^2 about joint 1's axis.
-        cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
-                          [-axis[1], axis[0], 0.0]])
+            self.chain, self.joint_configurations(unique, np.full(len(unique), held))).skeleton
         turn = np.asarray(q1, dtype=float) - held
-        sine, versine = np.sin(turn), 1.0 - np.cos(turn)
-        square = cross @ cross
-        turned = [[(float(i == j) + sine * cross[i, j]) + versine * square[i, j]
-                   for j in range(3)] for i in range(3)]
-        mount = world_T_mount if base_index is None else world_T_mount[:, :3, :4]
-        pick = slice(None) if base_index is None else base_index
-        world_R = [[mount[:, i, j][pick] for j in range(3)] for i in range(3)]
-        # world_R @ turned, entry by entry over (P,) arrays (sums of a broadcast
-        # (P, 3, 3, 3) product cost three times as much, to the same bits).
-        rotation = [[world_R[i][0] * turned[0][j] + world_R[i][1] * turned[1][j] +
-                     world_R[i][2] * turned[2][j] for j in range(3)] for i in range(3)]
-        offset = [mount[:, i, 3][pick] for i in range(3)]
-        if np.any(origin):      # joint 1 off the mount's origin: turning it moves the mount
-            offset = [offset[i] + sum(world_R[i][j] * origin[j] for j in range(3)) -
-                      sum(rotation[i][j] * origin[j] for j in range(3)) for i in range(3)]
-        rotation = [[entry.astype(np.float32) for entry in line] for line in rotation]
-        offset = [entry.astype(np.float32) for entry in offset]
-        reference = reference.astype(np.float32)
-        world = np.empty((chain.dof + 1, 3, len(config)), dtype=np.float32)
-        for k in range(chain.dof + 1):
-            p = [reference[:, k, j][inverse] for j in range(3)]
-            for i in range(3):
-                world[k, i] = p[0] * rotation[i][0] + p[1] * rotation[i][1] + \
-                    p[2] * rotation[i][2] + offset[i]
-        return world
+        joint1 = self.chain.placements[0]
+        axis = joint1[:3, :3] @ self.chain.axes[0]
+        return (np.ascontiguousarray(reference), inverse.astype(np.int64), turn,
+                np.asarray(base_index, dtype=np.int64),
+                np.ascontiguousarray(world_T_mount[:, :3, :4], dtype=float),
+                axis / np.linalg.norm(axis), np.array(joint1[:3, 3], dtype=float))
 
 
 @dataclass(frozen=True)

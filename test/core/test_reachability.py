@@ -1,10 +1,11 @@
 """The reachability map: closed-form and brute-force oracles, the file, bad input."""
 
+from dataclasses import replace
 import json
 import math
 import threading
 
-from bpo_ros.core.arm_reach import ArmReach
+from bpo_ros.core.arm_reach import ArmReach, world_T_base
 from bpo_ros.core.collision_split import split_collisions
 from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.errors import ConfigurationError, InputError, ReachabilityMapError
@@ -530,17 +531,17 @@ def test_occupancy_looks_up_what_sampling_every_point_would():
         pad = int(math.ceil(bound)) + 1
         low, high = cells.min(axis=0) - pad, cells.max(axis=0) + pad
         expected = np.zeros(len(skeletons), dtype=bool)
+        voxels = (skeletons.astype(float) - low * 0.02) / 0.02
         for k in np.flatnonzero(radii > 0):
-            voxels = skeletons / np.float32(0.02) - low.astype(np.float32)
-            rows = np.flatnonzero(~expected)
-            start, end = voxels[rows, k], voxels[rows, k + 1]
-            # Samples a voxel apart at most along the longest segment left, as many for all.
-            count = max(2, int(math.ceil(float(np.max(np.linalg.norm(end - start, axis=-1))))) + 1)
-            fractions = np.linspace(0, 1, count, dtype=np.float32)[None, :, None]
-            samples = start[:, None] + fractions * (end - start)[:, None]
-            index = np.clip(samples, 0.0, (high - low).astype(np.float32)).astype(np.int64)
-            distance, _ = tree.query((index + low + 0.5).reshape(-1, 3))
-            expected[rows] = (distance.reshape(len(rows), count) <= bound).any(axis=1)
+            for p in np.flatnonzero(~expected):
+                start, end = voxels[p, k], voxels[p, k + 1]
+                # Each segment's own samples: ceil(length) + 1 of them (2 at least),
+                # evenly spaced.
+                last = max(1, math.ceil(float(np.linalg.norm(end - start))))
+                samples = start + np.linspace(0, 1, last + 1)[:, None] * (end - start)
+                index = np.clip(samples, 0.0, high - low).astype(np.int64)
+                distance, _ = tree.query(index + low + 0.5)
+                expected[p] = bool(np.any(distance <= bound))
         assert 200 < expected.sum() < 1800
         assert np.array_equal(got, expected)
 
@@ -609,6 +610,27 @@ def test_query_skeletons_are_the_chain_of_each_pair(reference_robot, small_map):
     base_index = rng.integers(0, 50, 80)
     config, q1 = config[base_index % 50], rng.uniform(-math.pi, math.pi, 80)
     reach = ArmReach(reference_robot, small_map)
-    per_base = reach.world_skeleton_points(config, q1, world_T_mount, base_index)
-    per_pair = reach.world_skeleton_points(config, q1, world_T_mount[base_index])
-    assert per_base.shape == (7, 3, 80) and np.array_equal(per_base, per_pair)
+    per_base = reach.world_skeletons(config, q1, world_T_mount, base_index)
+    per_pair = reach.world_skeletons(config, q1, world_T_mount[base_index])
+    assert per_base.shape == (80, 7, 3) and np.array_equal(per_base, per_pair)
+
+
+def test_skeletons_turn_about_a_first_joint_off_the_mount_origin(reference_robot, small_map):
+    # The reference arm's joint 1 sits at the mount's origin, where the turn's offset
+    # term vanishes: here it is moved and tilted, and each pair's own chain is the oracle.
+    rng = np.random.default_rng(8)
+    reach = ArmReach(reference_robot, small_map)
+    moved = reach.chain.placements.copy()
+    tilt = pin.rpy.rpyToMatrix(0.2, -0.1, 0.3)
+    moved[0] = moved[0] @ np.block([[tilt, np.array([[0.05], [-0.03], [0.1]])],
+                                    [np.zeros((1, 3)), np.ones((1, 1))]])
+    reach.chain = replace(reach.chain, placements=moved)
+    config = rng.integers(0, small_map.metadata['stored_configurations'], 40)
+    q1 = rng.uniform(-math.pi, math.pi, 40)
+    world_T_mount = world_T_base(rng.uniform(-1.0, 1.0, (40, 3)))
+    world_T_mount[:, 2, 3] = 0.4
+    skeleton = forward_kinematics(reach.chain,
+                                  small_map.joint_configurations(config, q1)).skeleton
+    expected = np.einsum('pij,psj->psi', world_T_mount[:, :3, :3], skeleton) + \
+        world_T_mount[:, None, :3, 3]
+    assert np.allclose(reach.world_skeletons(config, q1, world_T_mount), expected, atol=1e-9)
