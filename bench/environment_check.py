@@ -2,8 +2,9 @@
 The environment check (arm against the fixture's voxels) in the map query, timed.
 
 On the L-shaped counter: every candidate placement within reach (footprint free) x every
-disc, at the search lift, queried without the check and with three versions of it, side
-by side in one run:
+disc, at the search lift, queried without the check and with it. Then the check alone, in
+four versions side by side in one run, on the configurations the query without the check
+chose:
 
 - old: forward kinematics per pair, every segment sample looked up in a grid dilated by
   the widest link radius (the check before the distance field; kept here as reference);
@@ -17,16 +18,15 @@ by side in one run:
   pair's skeleton placed and its segments looked at until the first blocked sample,
   halving runs of samples the distance field proves clear.
 
-Medians of ``--repeats`` runs of CPU time (query, and the check: skeletons + voxel test),
-the speed-up of now over each reference (median of per-run ratios), and how many pairs
-each answers differently from now.
+Medians of ``--repeats`` runs of CPU time (the queries, and the check: skeletons + voxel
+test), the speed-up of now over each reference (median of per-run ratios), and how many
+pairs each answers differently from now.
 
     python bench/environment_check.py
     python bench/environment_check.py --scene washbasin --repeats 3
 """
 
 import argparse
-from functools import partial
 import math
 import statistics
 import time
@@ -35,7 +35,7 @@ from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.kinematics import arm_chain, forward_kinematics
 from bpo_ros.core.placements import candidate_placements, collision_free, default_region
 from bpo_ros.core.placements import FloorFootprint, PlacementOptions
-from bpo_ros.core.reachability import ArmReach, ReachabilityMap
+from bpo_ros.core.reachability import ArmReach, ReachabilityMap, world_T_base
 from bpo_ros.core.reachability_format import default_map_path
 from bpo_ros.core.robot import load_robot
 from bpo_ros.core.scenes import SCENES
@@ -292,41 +292,63 @@ def main(argv=None):
     poses = candidates[collision_free(candidates, robot.footprint, fixture, [])]
     print(f'{arguments.scene}: {len(poses)} placements x {len(discs)} discs = '
           f'{len(poses) * len(discs)} pairs, lift {arguments.lift} m')
+    arm_reach = ArmReach(robot, reachability_map)
+    # The whole query, without the check and with it (the compiled query checks each
+    # pair's candidates in turn, best first, until one is free).
+    query_s = {'without the check': [], 'with the check': []}
+    started = time.thread_time()
+    arm_reach.query(poses[:1], discs.centres, discs.normals, arguments.lift,
+                    occupancy=Occupancy(obstacles))
+    print(f'  the compiled kernels loaded (or compiled, on a first run) in '
+          f'{time.thread_time() - started:.2f} s (CPU)')
+    for _ in range(arguments.repeats):
+        for name in query_s:
+            occupancy = None
+            if name == 'with the check':
+                occupancy = Occupancy(obstacles)
+                occupancy.grid(arm_reach.chain.segment_radii)   # its field: not the query's
+            started = time.thread_time()
+            arm_reach.query(poses, discs.centres, discs.normals, arguments.lift,
+                            occupancy=occupancy)
+            query_s[name].append(time.thread_time() - started)
+    for name, values in query_s.items():
+        print(f'  query {name:18s} median {statistics.median(values):6.2f} s (CPU)  runs '
+              f'{[round(v, 2) for v in values]}')
+    # The check alone, on the configurations the query without it chose: each version
+    # places the same skeletons and tests them against the same field.
+    plain = arm_reach.query(poses, discs.centres, discs.normals, arguments.lift)
+    base, disc = np.nonzero(plain.reachable)
+    config, q1 = plain.config_index[base, disc], plain.first_joint_rad[base, disc]
+    world_T_mount = world_T_base(poses) @ robot.base_T_mount(np.full(len(poses), arguments.lift))
+    print(f'  the check alone on the {len(config)} pairs reached without it:')
     old, every, passes, now = ('old (per pair, dilated)', 'every sample', 'numpy passes',
                                'now (compiled)')
-    # Each check's skeletons (world, (P, n + 1, 3)) and voxel test; None: the product's.
-    checks = {'none': None, old: (_chain_per_pair, DilatedOccupancy),
+    checks = {old: (_chain_per_pair, DilatedOccupancy),
               every: (_turned_skeletons, EverySample), passes: (_turned_skeletons, NumpyPasses),
               now: None}
-    times = {name: [] for name in checks}
-    # The check's own CPU time (skeletons + voxel test), timed where it runs: wall times
-    # swing too much on a shared machine (other processes) for a ratio to mean much.
+    # CPU time of this thread: wall times swing too much on a shared machine (other
+    # processes) for a ratio to mean much.
     own = {name: [] for name in checks}
     answers = {}
-    arm_reach = ArmReach(robot, reachability_map)
     for _ in range(arguments.repeats):
         for name, check in checks.items():
-            spent, occupancy = [0.0], None
-            if name != 'none':
-                kind = Occupancy if check is None else check[1]
-                occupancy = kind(obstacles)                 # nothing cached between runs
-                occupancy.grid(arm_reach.chain.segment_radii)   # its field: not the check's
-                collides = arm_reach.environment_collides if check is None else \
-                    partial(_reference_check, check[0], reachability_map, robot,
-                            arm_reach.chain.segment_radii)
-                arm_reach.environment_collides = _timed(collides, spent)
+            occupancy = (Occupancy if check is None else check[1])(obstacles)
+            occupancy.grid(arm_reach.chain.segment_radii)   # its field: not the check's
             started = time.thread_time()
-            answers[name] = arm_reach.query(poses, discs.centres, discs.normals, arguments.lift,
-                                            occupancy=occupancy).reachable
-            times[name].append(time.thread_time() - started)
-            own[name].append(spent[0])
-            arm_reach.__dict__.pop('environment_collides', None)
-    for name, values in times.items():
+            if check is None:
+                answers[name] = arm_reach.environment_collides(config, q1, world_T_mount, base,
+                                                               occupancy)
+            else:
+                answers[name] = _reference_check(check[0], reachability_map, robot,
+                                                 arm_reach.chain.segment_radii, config, q1,
+                                                 world_T_mount, base, occupancy)
+            own[name].append(time.thread_time() - started)
+    for name, values in own.items():
         differ = int((answers[name] != answers[now]).sum())
-        print(f'  {name:24s} query median {statistics.median(values):6.2f} s, the check '
-              f'{statistics.median(own[name]):6.2f} s (CPU)  reachable pairs '
-              f'{int(answers[name].sum())} ({differ} answered otherwise than now)  '
-              f'query runs {[round(v, 2) for v in values]}')
+        print(f'  {name:24s} median {statistics.median(values):6.3f} s (CPU), '
+              f'{1e9 * statistics.median(values) / max(1, len(config)):5.0f} ns a pair; '
+              f'{int(answers[name].sum())} collide ({differ} answered otherwise than now)  '
+              f'runs {[round(v, 3) for v in values]}')
     for name in (old, every, passes):
         ratios = np.divide(own[name], own[now])
         print(f'  the check now: {statistics.median(ratios):.1f}x faster than {name} (median '
@@ -338,17 +360,6 @@ def _reference_check(skeletons, reachability_map, robot, radii, config, q1, worl
     """Check as a reference does: ``skeletons`` of the pairs, then ``occupancy.collides``."""
     return occupancy.collides(skeletons(reachability_map, robot, config, q1,
                                         world_T_mount[base_index]), radii)
-
-
-def _timed(function, spent: list):
-    """Wrap ``function`` to add its CPU time (this thread's) to ``spent[0]``."""
-    def timed(*args, **kwargs):
-        started = time.thread_time()
-        try:
-            return function(*args, **kwargs)
-        finally:
-            spent[0] += time.thread_time() - started
-    return timed
 
 
 if __name__ == '__main__':

@@ -22,17 +22,17 @@ from dataclasses import dataclass
 import math
 
 from bpo_ros.core.collision_split import QueryCollisions
-from bpo_ros.core.environment import Occupancy, place_skeletons, placed_skeletons_collide
+from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.errors import finite_array, InputError, ReachabilityMapError
 from bpo_ros.core.kinematics import arm_chain, forward_kinematics
-from bpo_ros.core.reachability_format import direction_bin
+from bpo_ros.core.query_kernels import BASE_COLLIDES, BASE_FREE, BASE_UNCHECKED
+from bpo_ros.core.query_kernels import first_free_candidates, map_rows, place_skeletons
+from bpo_ros.core.query_kernels import placed_skeletons_collide, ranked_candidates
 from bpo_ros.core.robot import Robot
 import numpy as np
 
 
-#: Collision checks left in a query below which all remaining ranks are checked at once.
-_CHECKS_AT_ONCE = 4096
-#: Pairs below which :meth:`ArmReach._placing` sorts to find the distinct
+#: Pairs below which :meth:`ArmReach._distinct_skeletons` sorts to find the distinct
 #: configurations (faster than its table over all stored ones there).
 _SORT_BELOW = 20_000
 
@@ -60,10 +60,18 @@ class ArmReach:
         self.chain = arm_chain(robot)
         self.collisions = QueryCollisions(robot, reachability_map.collision_margin_m)
         arrays = reachability_map.arrays
-        self._approach = arrays['config_approach']
+        # What the compiled query loops read (float16 arrays widened once: 14 MB).
+        self._approach = arrays['config_approach'].astype(np.float32)
         self._azimuth = arrays['config_azimuth']
         self._manipulability = arrays['config_manipulability']
-        self._lowest_m = arrays['config_lowest_m']
+        self._lowest_m = arrays['config_lowest_m'].astype(np.float32)
+        store = reachability_map
+        self._layout = (float(store.resolution_m), int(store.lowest_height_cell),
+                        int(store.radial_cells),
+                        len(store.row_of_key) // (store.bins * store.radial_cells),
+                        int(store.bins), int(store.per_face))
+        low, high = store.first_joint_limits_rad
+        self._first_joint = (float(store.first_joint_held_rad), float(low), float(high))
 
     @property
     def content_hash(self) -> str:
@@ -119,115 +127,108 @@ class ArmReach:
             raise InputError(
                 f'approach_cone_deg = {approach_cone_deg}; expected in (0, {self.cone_deg}] '
                 '(the cone the map was built for)')
-        world_T_mount = world_T_base(bases) @ robot.base_T_mount(lifts)
-        row, point, inside, desired = self._rows(world_T_mount, centres, normals)
-        if asked is None:
-            pairs = np.flatnonzero(row >= 0)
-        else:
+        mounts = np.ascontiguousarray(
+            (world_T_base(bases) @ robot.base_T_mount(lifts))[:, :3, :4])
+        shape = (len(bases), len(centres))
+        if asked is not None:
             asked = np.asarray(asked)
-            if asked.shape != row.shape or asked.dtype != bool:
+            if asked.shape != shape or asked.dtype != bool:
                 raise InputError(f'asked has shape {asked.shape} and dtype {asked.dtype}; '
-                                 f'expected bool {row.shape} (base poses x discs)')
-            pairs = np.flatnonzero((row >= 0) & asked)
-        # Every kept candidate of each pair: exact cone and joint 1's limits first (cheap),
-        # then collisions, best manipulability first.
-        config = self.reachability_map.candidates[row.ravel()[pairs]].astype(np.int64)  # (P, K)
-        present = config >= 0
-        config_safe = np.where(present, config, 0)
-        cosine = np.einsum('pkj,pj->pk', self._approach[config_safe].astype(
-            float), desired[np.searchsorted(inside, pairs)])
-        point = point.reshape(-1, 3)
-        azimuth = np.arctan2(point[pairs, 1], point[pairs, 0]).astype(float)
-        low, high = self.reachability_map.first_joint_limits_rad
-        q1 = self.reachability_map.first_joint_held_rad + azimuth[:, None] - \
-            self._azimuth[config_safe]
-        q1 = low + np.mod(q1 - low, 2.0 * math.pi)
-        valid = present & (cosine >= math.cos(math.radians(cone))) & (q1 <= high + 1e-9)
-        slot = self._accept(config, q1, valid, pairs // row.shape[1], world_T_mount, lifts,
-                            occupancy)
-        done = np.flatnonzero(slot >= 0)
-        slot, flat = slot[done], pairs[done]
-        reachable = np.zeros(row.shape, dtype=bool)
-        chosen = np.full(row.shape, -1, dtype=np.int64)
-        first_joint = np.zeros(row.shape)
-        angle = np.full(row.shape, np.nan)
+                                 f'expected bool {shape} (base poses x discs)')
+        store = self.reachability_map
+        rows = np.empty(shape, dtype=np.int32)
+        map_rows(mounts, centres, normals, np.zeros((1, 1), dtype=bool) if asked is None
+                 else np.ascontiguousarray(asked), asked is None, self._layout, store.row_of_key,
+                 rows)
+        pairs = np.flatnonzero(rows >= 0)
+        # Each pair's candidates within the exact cone and joint 1's limits, best
+        # manipulability first; then the first collision-free one.
+        width = store.candidates.shape[1]
+        config = np.empty((len(pairs), width), dtype=np.int64)
+        q1, cosine = np.empty((len(pairs), width)), np.empty((len(pairs), width))
+        count = np.empty(len(pairs), dtype=np.int64)
+        ranked_candidates(pairs, len(centres), rows, mounts, centres, normals, self._layout,
+                          store.candidates, self._approach, self._azimuth, self._manipulability,
+                          self._first_joint, math.cos(math.radians(cone)), config, q1, cosine,
+                          count)
+        rank = self._first_free(config, q1, count, pairs // len(centres), mounts, lifts,
+                                occupancy)
+        done = np.flatnonzero(rank >= 0)
+        rank, flat = rank[done], pairs[done]
+        reachable = np.zeros(shape, dtype=bool)
+        chosen = np.full(shape, -1, dtype=np.int64)
+        first_joint = np.zeros(shape)
+        angle = np.full(shape, np.nan)
         reachable.ravel()[flat] = True
-        chosen.ravel()[flat] = config[done, slot]
-        first_joint.ravel()[flat] = q1[done, slot]
-        angle.ravel()[flat] = np.degrees(np.arccos(np.clip(cosine[done, slot], -1.0, 1.0)))
-        manip = np.zeros(row.shape)
+        chosen.ravel()[flat] = config[done, rank]
+        first_joint.ravel()[flat] = q1[done, rank]
+        angle.ravel()[flat] = np.degrees(np.arccos(np.clip(cosine[done, rank], -1.0, 1.0)))
+        manip = np.zeros(shape)
         manip[reachable] = self._manipulability[chosen[reachable]]
         return QueryResult(self.reachability_map, reachable, manip, chosen, first_joint, angle)
 
-    def _rows(self, world_T_mount: np.ndarray, centres: np.ndarray,
-              normals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _first_free(self, config: np.ndarray, q1: np.ndarray, count: np.ndarray,
+                    base_of: np.ndarray, mounts: np.ndarray, lifts: np.ndarray,
+                    occupancy: Occupancy | None) -> np.ndarray:
         """
-        Return each pair's map row (N, M) (-1: no key), disc in the mount frame and approach.
+        Return each pair's first collision-free ranked candidate (P,); -1: none.
 
-        The approach, of the pairs inside the map's cells only (flat indices ``inside``,
-        ascending; (I, 3)), is the disc's inward normal in the mount frame turned by minus
-        the disc's azimuth (the frame the map's approaches are stored in).
+        The compiled loop checks the arm against the fixture and stops a pair at a
+        candidate that must be checked against the robot's base (coal, here, all such
+        pairs at once), then goes on from there.
         """
-        store = self.reachability_map
-        # float32 from here: the pair arrays are the query's whole cost, and their error
-        # (~1e-7 m) is far below a cell.
-        rotation = world_T_mount[:, :3, :3].astype(np.float32)             # world_R_mount
-        offset = (centres[None, :, :] - world_T_mount[:, None, :3, 3]).astype(np.float32)
-        point = offset @ rotation                          # (N, M, 3): mount_R_world @ offset
-        inward = -(normals.astype(np.float32) @ rotation)
-        px, py = point[..., 0], point[..., 1]
-        radius = np.hypot(px, py)
-        radial_cell = np.floor(radius / store.resolution_m)
-        height_cell = np.floor(point[..., 2] / store.resolution_m) - store.lowest_height_cell
-        # The approach and its bin only for the pairs inside the map's cells (of the
-        # collision-free candidates x discs: 20 % on the washbasin, 13 % on the L-counter).
-        inside = np.flatnonzero((radial_cell < store.radial_cells) & (height_cell >= 0))
-        px, py, radius = px.ravel()[inside], py.ravel()[inside], radius.ravel()[inside]
-        inward = inward.reshape(-1, 3)[inside]
-        # Turn each pair by minus the disc's azimuth (cos, sin without trigonometry).
-        on_axis = radius < 1e-9
-        cos_a = np.where(on_axis, 1.0, px / np.where(on_axis, 1.0, radius)).astype(np.float32)
-        sin_a = np.where(on_axis, 0.0, py / np.where(on_axis, 1.0, radius)).astype(np.float32)
-        desired = np.stack([cos_a * inward[:, 0] + sin_a * inward[:, 1],
-                            -sin_a * inward[:, 0] + cos_a * inward[:, 1],
-                            inward[:, 2]], axis=-1)
-        cell = (height_cell * store.radial_cells + radial_cell).ravel()[inside]
-        flat_key = cell.astype(np.int64) * store.bins + direction_bin(desired, store.per_face)
-        row = np.full(point.shape[:2], -1, dtype=np.int32)
-        row.ravel()[inside] = store.row_of_key[np.minimum(flat_key, len(store.row_of_key) - 1)]
-        return row, point, inside, desired
+        robot = self.robot
+        # The base: only configurations reaching below its top can touch it. Raising the
+        # lift lowers the base in the mount frame; lift-carried parts stay put.
+        lift_rise = (lifts - robot.lift_limits_m[0]) * \
+            float(robot.lift_axis_in_base @ robot.base_T_mount_at_zero_lift[:3, 2])
+        stationary, carried = self.reachability_map.base_tops_m
+        base_top = np.maximum(-np.inf if stationary is None else stationary - lift_rise,
+                              -np.inf if carried is None else carried) + \
+            self.reachability_map.collision_margin_m + 0.002
+        base_top = np.broadcast_to(base_top, lifts.shape).astype(float)
+        grid = None if occupancy is None else occupancy.grid(self.chain.segment_radii)
+        if grid is None:
+            reference, inverse = np.zeros((1, self.chain.dof + 1, 3)), np.zeros(
+                config.shape, dtype=np.int64)
+            turning = (np.zeros(3), np.zeros(3))
+            grid = (np.zeros(0, dtype=np.int64), 1.0, np.zeros(3), np.ones(3, dtype=np.int64),
+                    0.0, np.zeros(1, dtype=bool), np.zeros(1, dtype=np.uint8))
+        else:
+            ranked = np.arange(config.shape[1]) < count[:, None]
+            inverse = np.zeros(config.shape, dtype=np.int64)
+            reference, inverse[ranked], *turning = self._distinct_skeletons(config[ranked])
+        accepted = np.full(len(config), -1, dtype=np.int64)
+        pending = np.full(len(config), -1, dtype=np.int64)
+        start = np.zeros(len(config), dtype=np.int64)
+        base_state = np.full(config.shape, BASE_UNCHECKED, dtype=np.int8)
+        todo = np.arange(len(config))
+        while True:     # called once at least, even for no pair (see warm_up)
+            first_free_candidates(todo, start, config, q1, count, base_of, base_state,
+                                  base_top, self._lowest_m, occupancy is not None and
+                                  len(grid[0]) > 0, reference, inverse, mounts, *turning,
+                                  self.reachability_map.first_joint_held_rad, *grid,
+                                  accepted, pending)
+            todo = todo[pending[todo] >= 0]
+            if not len(todo):
+                return accepted
+            rank = pending[todo]
+            free = self.collisions.free(
+                robot, self.joint_configurations(config[todo, rank], q1[todo, rank]),
+                lifts[base_of[todo]])
+            base_state[todo, rank] = np.where(free, BASE_FREE, BASE_COLLIDES)
+            start[todo] = rank
 
-    def _accept(self, config: np.ndarray, q1: np.ndarray, valid: np.ndarray,
-                base_index: np.ndarray, world_T_mount: np.ndarray, lifts: np.ndarray,
-                occupancy: Occupancy | None) -> np.ndarray:
-        """Return each pair's first valid, collision-free slot (P,), best first; -1: none."""
-        score = np.where(valid, self._manipulability[np.maximum(config, 0)],
-                         -np.inf)
-        order = np.argsort(-score, axis=1, kind='stable')
-        accepted_slot = np.full(len(config), -1)
-        for rank in range(config.shape[1]):
-            open_pairs = np.flatnonzero(accepted_slot < 0)
-            ranked = order[open_pairs, rank:]
-            ranked_valid = valid[open_pairs[:, None], ranked]
-            if ranked_valid.sum() <= _CHECKS_AT_ONCE:
-                # Few checks left: all remaining ranks in one call (each check's answer
-                # is its own; the per-call cost of the checks is most of a small query's).
-                pair, column = np.nonzero(ranked_valid)
-                trying, slot = open_pairs[pair], ranked[pair, column]
-                ok = np.zeros(ranked_valid.shape, dtype=bool)
-                ok[pair, column] = self._collision_free(
-                    config[trying, slot], q1[trying, slot], base_index[trying],
-                    world_T_mount, lifts, occupancy)
-                found = ok.any(axis=1)
-                accepted_slot[open_pairs[found]] = ranked[found, np.argmax(ok[found], axis=1)]
-                break
-            slot = ranked[:, 0]
-            keep = ranked_valid[:, 0]
-            trying, slot = open_pairs[keep], slot[keep]
-            ok = self._collision_free(config[trying, slot], q1[trying, slot],
-                                      base_index[trying], world_T_mount, lifts, occupancy)
-            accepted_slot[trying[ok]] = slot[ok]
-        return accepted_slot
+    def warm_up(self) -> None:
+        """
+        Load the query's compiled kernels (compile them, on a first run: 3-4 s of CPU).
+
+        Done where a node starts, so that its first request does not pay it: a query of
+        one pair beside one voxel of fixture runs every kernel a query runs.
+        """
+        self.query(np.zeros((1, 3)), np.array([[0.5, 0.0, 0.8]]), np.array([[0.0, 0.0, 1.0]]),
+                   occupancy=Occupancy(np.array([[0.6, 0.0, 0.8]])),
+                   asked=np.ones((1, 1), dtype=bool))
 
     def _lift_heights(self, lift, count: int) -> np.ndarray:
         low, high = self.robot.lift_limits_m
@@ -239,32 +240,6 @@ class ArmReach:
                 np.any(lifts > high + 1e-9):
             raise InputError(f'lift_heights_m {lift!r} outside the lift range [{low}, {high}] m')
         return lifts
-
-    def _collision_free(self, config: np.ndarray, q1: np.ndarray,
-                        base_index: np.ndarray, world_T_mount: np.ndarray, lifts: np.ndarray,
-                        occupancy: Occupancy | None) -> np.ndarray:
-        """Check candidate configurations against the robot's base and the environment."""
-        robot = self.robot
-        free = np.ones(len(config), dtype=bool)
-        if not len(config):
-            return free
-        # The base: only configurations reaching below its top can touch it. Raising the
-        # lift lowers the base in the mount frame; lift-carried parts stay put.
-        lift_rise = (lifts[base_index] - robot.lift_limits_m[0]) * \
-            float(robot.lift_axis_in_base @ robot.base_T_mount_at_zero_lift[:3, 2])
-        stationary, carried = self.reachability_map.base_tops_m
-        top = np.maximum(-np.inf if stationary is None else stationary - lift_rise,
-                         -np.inf if carried is None else carried)
-        low = self._lowest_m[config].astype(float) <= \
-            top + self.reachability_map.collision_margin_m + 0.002
-        if np.any(low):
-            free[low] = self.collisions.free(
-                robot, self.joint_configurations(config[low], q1[low]), lifts[base_index[low]])
-        if occupancy is not None and np.any(free):
-            check = np.flatnonzero(free)
-            free[check] = ~self.environment_collides(config[check], q1[check], world_T_mount,
-                                                     base_index[check], occupancy)
-        return free
 
     def environment_collides(self, config: np.ndarray, q1: np.ndarray,
                              world_T_mount: np.ndarray, base_index: np.ndarray,
@@ -299,13 +274,23 @@ class ArmReach:
 
     def _placing(self, config: np.ndarray, q1: np.ndarray, world_T_mount: np.ndarray,
                  base_index: np.ndarray) -> tuple:
-        """
-        Return what the compiled placing of skeletons takes, for pairs (P,).
+        """Return what the compiled placing of skeletons takes, for pairs (P,)."""
+        reference, inverse, axis, origin = self._distinct_skeletons(config)
+        return (reference, inverse,
+                np.asarray(q1, dtype=float) - self.reachability_map.first_joint_held_rad,
+                np.asarray(base_index, dtype=np.int64),
+                np.ascontiguousarray(world_T_mount[:, :3, :4], dtype=float), axis, origin)
 
-        Forward kinematics runs once per distinct stored configuration (pairs share few),
-        at the held joint 1; turning joint 1 about its axis (the map's symmetry) and placing
-        the mount then make one rigid motion per pair, exact and far cheaper than a chain
-        per pair.
+    def _distinct_skeletons(self, config: np.ndarray) -> tuple:
+        """
+        Return the skeletons of the distinct stored configurations among ``config`` (P,).
+
+        ``(reference, inverse, axis, origin)``: skeletons (U, n + 1, 3) in the mount frame
+        at joint 1's held value, each pair's among them (P,), and joint 1's unit axis and
+        origin in the mount frame (what turns them). Forward kinematics runs once per
+        distinct stored configuration (pairs share few); turning joint 1 about its axis (the
+        map's symmetry) and placing the mount then make one rigid motion per pair, exact and
+        far cheaper than a chain per pair.
         """
         config = np.asarray(config, dtype=np.int64)
         # The distinct configurations in order, and each pair's among them: np.unique's
@@ -325,12 +310,9 @@ class ArmReach:
         held = self.reachability_map.first_joint_held_rad
         reference = forward_kinematics(
             self.chain, self.joint_configurations(unique, np.full(len(unique), held))).skeleton
-        turn = np.asarray(q1, dtype=float) - held
         joint1 = self.chain.placements[0]
         axis = joint1[:3, :3] @ self.chain.axes[0]
-        return (np.ascontiguousarray(reference), inverse.astype(np.int64), turn,
-                np.asarray(base_index, dtype=np.int64),
-                np.ascontiguousarray(world_T_mount[:, :3, :4], dtype=float),
+        return (np.ascontiguousarray(reference), inverse.astype(np.int64),
                 axis / np.linalg.norm(axis), np.array(joint1[:3, 3], dtype=float))
 
 

@@ -24,6 +24,7 @@ import zipfile
 
 from bpo_ros.core.errors import check_number, ConfigurationError, ReachabilityMapError
 from bpo_ros.core.parameters import cache_root, resolve_path, shipped_config_file
+from bpo_ros.core.query_kernels import direction_bins
 from bpo_ros.core.robot import Robot
 import numpy as np
 import yaml
@@ -79,20 +80,10 @@ class MapOptions:
 def direction_bin(directions: np.ndarray, per_face: int) -> np.ndarray:
     """Index of the cube-map bin of each unit direction, (...,) int64."""
     d = np.asarray(directions, dtype=float)
-    x, y, z = d[..., 0], d[..., 1], d[..., 2]
-    ax, ay, az = np.abs(x), np.abs(y), np.abs(z)
-    on_x = (ax >= ay) & (ax >= az)
-    on_y = ~on_x & (ay >= az)
-    # Face axis k, then the two other coordinates in cyclic order (k+1, k+2).
-    major = np.where(on_x, x, np.where(on_y, y, z))
-    u = np.where(on_x, y, np.where(on_y, z, x))
-    v = np.where(on_x, z, np.where(on_y, x, y))
-    axis = np.where(on_x, 0, np.where(on_y, 1, 2))
-    face = 2 * axis + (major < 0)
-    scale = 0.5 * per_face / np.abs(major)
-    iu = np.clip(np.floor((u + np.abs(major)) * scale), 0, per_face - 1).astype(np.int64)
-    iv = np.clip(np.floor((v + np.abs(major)) * scale), 0, per_face - 1).astype(np.int64)
-    return (face * per_face + iu) * per_face + iv
+    flat = np.ascontiguousarray(d.reshape(-1, 3))
+    bins = np.empty(len(flat), dtype=np.int64)
+    direction_bins(flat, int(per_face), bins)
+    return bins.reshape(d.shape[:-1])
 
 
 def direction_bin_geometry(per_face: int) -> tuple[np.ndarray, np.ndarray]:

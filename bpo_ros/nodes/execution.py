@@ -51,7 +51,7 @@ from bpo_ros.core.execution import Execution
 from bpo_ros.core.execution_config import execution_options, EXECUTION_PARAMETERS
 from bpo_ros.core.execution_progress import default_progress_directory, ProgressStore
 from bpo_ros.core.parameters import resolve_path
-from bpo_ros.core.reachability import ReachabilityMap
+from bpo_ros.core.reachability import ArmReach, ReachabilityMap
 from bpo_ros.core.reachability_format import reachability_map_path
 from bpo_ros.core.robot import load_robot, robot_description_path
 from bpo_ros.core.robot_interfaces import RobotInterfaces
@@ -109,6 +109,9 @@ class ExecutionNode(Node):
         self._robot = load_robot(robot_description_path(values['robot_description']))
         map_path = reachability_map_path(values['reachability_map'], self._robot)
         self._map = ReachabilityMap.load(map_path, self._robot)
+        # The robust check of a reached pose queries the map: its kernels loaded now, not
+        # in a goal's first replanning (where a cancel waits for them).
+        ArmReach(self._robot, self._map).warm_up()
         self._options = execution_options(values, self._robot)
         self._progress = ProgressStore(resolve_path(values['data_directory'])
                                        if values['data_directory']

@@ -86,13 +86,19 @@ def portable(error: BaseException) -> BaseException:
 
 
 def load_arm_reach(robot_description: str, reachability_map: str):
-    """Load the robot and its reachability map as the node's parameters name them."""
+    """
+    Load the robot and its reachability map as the node's parameters name them.
+
+    The query's compiled kernels are loaded too, so that the first request does not wait.
+    """
     from bpo_ros.core.config import reachability_map_path
     from bpo_ros.core.reachability import ArmReach, ReachabilityMap
     from bpo_ros.core.robot import load_robot, robot_description_path
     robot = load_robot(robot_description_path(robot_description))
     map_path = reachability_map_path(reachability_map, robot)
-    return ArmReach(robot, ReachabilityMap.load(map_path, robot)), map_path
+    arm_reach = ArmReach(robot, ReachabilityMap.load(map_path, robot))
+    arm_reach.warm_up()
+    return arm_reach, map_path
 
 
 def serve(connection, stop, robot_description: str, reachability_map: str, parent: int):

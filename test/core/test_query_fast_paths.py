@@ -54,15 +54,13 @@ def test_a_batched_query_answers_each_pair_as_alone(reference_robot, coarse_reac
         assert np.array_equal(getattr(batch, name), alone[name]), name
 
 
-@pytest.mark.parametrize('at_once, sort_below', [(0, 0), (0, 10 ** 9), (10 ** 9, 0),
-                                                 (10 ** 9, 10 ** 9)])
-def test_merged_checks_and_sorted_configurations_change_no_answer(
-        reference_robot, coarse_reach, case, monkeypatch, at_once, sort_below):
-    # Rank by rank or all ranks in one call; distinct configurations by sort or by table.
+@pytest.mark.parametrize('sort_below', [0, 10 ** 9])
+def test_sorted_or_tabled_configurations_change_no_answer(
+        reference_robot, coarse_reach, case, monkeypatch, sort_below):
+    # The distinct configurations by sort or by table.
     discs, poses, lifts, slab = case
     expected = coarse_reach.query(poses, discs.centres, discs.normals, lifts,
                                   occupancy=slab)
-    monkeypatch.setattr(arm_reach, '_CHECKS_AT_ONCE', at_once)
     monkeypatch.setattr(arm_reach, '_SORT_BELOW', sort_below)
     answer = coarse_reach.query(poses, discs.centres, discs.normals, lifts,
                                 occupancy=slab)

@@ -196,6 +196,44 @@ def test_self_colliding_configurations_are_removed(reference_robot):
     assert built.metadata['collision_free_configurations'] == 4 ** 4 - colliding
 
 
+def test_every_answered_configuration_is_free_of_the_whole_robot(reference_robot, small_map):
+    # Oracle: pinocchio's check of every self-collision pair of the robot (the base, the
+    # lift and the arm), which shares nothing with the query's split of the pairs between
+    # the map's build and its queries. Discs low around the mount, where the arm reaches
+    # down past the base.
+    centres, normals = _low_discs(300, 21)
+    reach = ArmReach(reference_robot, small_map)
+    data = reference_robot.model.createData()
+    geometry_data = pin.GeometryData(reference_robot.collision_model)
+    answered = 0
+    for lift in (0.0, 0.3):
+        result = reach.query(np.zeros((1, 3)), centres, normals, lift)
+        for disc in np.flatnonzero(result.reachable[0]):
+            q = reference_robot.configuration(result.joint_configuration(0, disc), lift)
+            assert not pin.computeCollisions(reference_robot.model, data,
+                                             reference_robot.collision_model, geometry_data,
+                                             q, True), (lift, disc)
+            answered += 1
+    assert answered > 40
+
+
+def test_joint_1_is_turned_within_its_limits(reference_robot, small_map):
+    # The reference arm's joint 1 turns all the way round: narrowed here to 1 rad, so the
+    # azimuth of some discs leaves no configuration within it.
+    centres, normals = _low_discs(300, 22)
+    metadata = dict(small_map.metadata)
+    limits = [list(limit) for limit in metadata['joint_limits']]
+    limits[0][:2] = [-0.5, 0.5]
+    narrowed = ReachabilityMap(dict(small_map.arrays), dict(metadata, joint_limits=limits))
+    bases = np.array([[0.0, 0.0, 0.0], [0.1, 0.2, 2.0]])
+    full = ArmReach(reference_robot, small_map).query(bases, centres, normals, 0.2)
+    part = ArmReach(reference_robot, narrowed).query(bases, centres, normals, 0.2)
+    assert part.reachable.sum() > 10 and part.reachable.sum() < 0.6 * full.reachable.sum()
+    assert not np.any(part.reachable & ~full.reachable)
+    turned = part.first_joint_rad[part.reachable]
+    assert turned.min() >= -0.5 - 1e-9 and turned.max() <= 0.5 + 1e-9
+
+
 def test_save_and_load_round_trip(tmp_path, reference_robot, small_map):
     path = small_map.save(tmp_path / 'map.npz')
     loaded = ReachabilityMap.load(path, reference_robot)
