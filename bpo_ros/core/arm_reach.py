@@ -221,14 +221,19 @@ class ArmReach:
 
     def warm_up(self) -> None:
         """
-        Load the query's compiled kernels (compile them, on a first run: 3-4 s of CPU).
+        Load the compiled kernels of a plan: the query's and the disc IK's.
 
-        Done where a node starts, so that its first request does not pay it: a query of
-        one pair beside one voxel of fixture runs every kernel a query runs.
+        Compiling them, on a first run, costs 8-10 s of CPU; loading them 0.2-0.3 s. Done
+        where a node starts, so that its first request (or a goal's first replanning,
+        where a cancel waits) does not pay it: a query of one pair beside one voxel of
+        fixture runs every kernel a query runs, and one IK solve the iteration's.
         """
+        from bpo_ros.core.inverse_kinematics import DiscIk    # it needs no ArmReach
         self.query(np.zeros((1, 3)), np.array([[0.5, 0.0, 0.8]]), np.array([[0.0, 0.0, 1.0]]),
                    occupancy=Occupancy(np.array([[0.6, 0.0, 0.8]])),
                    asked=np.ones((1, 1), dtype=bool))
+        DiscIk(self.robot).solve(np.array([0.5, 0.0, 0.8]), np.array([0.0, 0.0, -1.0]),
+                                 np.zeros((1, len(self.robot.arm_joints))))
 
     def _lift_heights(self, lift, count: int) -> np.ndarray:
         low, high = self.robot.lift_limits_m

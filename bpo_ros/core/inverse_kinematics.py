@@ -2,15 +2,20 @@
 Inverse kinematics for a tool pressed onto a disc: position plus approach within a cone.
 
 The reachability map answers from samples; this is the check it is measured against (and
-the plan's verification): pinocchio's frame Jacobian in a damped least-squares iteration
-on the tool point and the approach axis only (the roll about the approach axis is free),
-joint limits kept, the result checked for self-collision with coal.
+the plan's verification): the tool's frame Jacobian (the arm's serial chain, the same
+numbers as pinocchio's, tested) in a damped least-squares iteration on the tool point and
+the approach axis only (the roll about the approach axis is free), joint limits kept, the
+result checked for self-collision with coal (pinocchio). The iteration is compiled
+(numba): pinocchio's Jacobian called from Python cost 100-200 us an iteration, most of
+the plan's sweep timing.
 """
 
 from dataclasses import dataclass
 import math
 
+from bpo_ros.core.kinematics import arm_chain
 from bpo_ros.core.robot import Robot
+import numba
 import numpy as np
 import pinocchio as pin
 
@@ -53,8 +58,6 @@ class DiscIk:
         self._data = robot.model.createData()
         self._geometry_data = pin.GeometryData(robot.collision_model)
         self._tool = robot.model.getFrameId(robot.tool_link)
-        self._arm_v = np.array([robot.model.idx_vs[robot.model.getJointId(j)]
-                                for j in robot.arm_joints])
         self._low, self._high = robot.arm_joint_limits[:, 0], robot.arm_joint_limits[:, 1]
         # Revolute joints with a turn or more of travel wrap instead of stopping at a limit.
         revolute = np.array([robot.model.joints[robot.model.getJointId(j)].shortname()
@@ -68,15 +71,10 @@ class DiscIk:
         self._template = robot.configuration(np.zeros(len(robot.arm_joints)), self.lift_m)
         self._arm_q = robot.arm_q_indices
         self._approach_axis = np.asarray(robot.approach_axis, dtype=float)
-        self._identity = (np.eye(3), options.damping * np.eye(6))
-
-    def _limit(self, q: np.ndarray) -> np.ndarray:
-        # Inside the limits clipping and wrapping change nothing: the common case, cheaply.
-        if not ((q < self._low).any() or (q > self._high).any()):
-            return q
-        wrapped = self._low + np.mod(q - self._low, 2.0 * math.pi)
-        return np.clip(np.where(self._wraps & ((q < self._low) | (q > self._high)), wrapped, q),
-                       self._low, self._high)
+        # The arm as a serial chain on its mount at this lift: what the compiled iteration
+        # evaluates (pinocchio's frame Jacobian from Python cost 100-200 us an iteration).
+        self._chain = arm_chain(robot)
+        self._base_T_mount = np.ascontiguousarray(robot.base_T_mount(self.lift_m))
 
     def solve(self, target_m: np.ndarray, direction: np.ndarray,
               seeds: np.ndarray) -> IkSolution:
@@ -126,68 +124,23 @@ class DiscIk:
         The run goes on until the first (tightest) tolerance's criterion holds or the
         iterations are spent; for each tolerance the state (q, tool position, approach) of
         the first iterate that met its criterion, or the last one (position None: not yet
-        computed).
-
-        (One loop on purpose, longer than most functions: it is the inner loop of every IK
-        solve, its state lives in local variables, and the comments say where a numpy call
-        was written out because its Python overhead cost more than the arithmetic.)
+        computed). The iteration is compiled (:func:`_damped_least_squares`).
         """
         options = self.options
-        dx, dy, dz = (float(c) for c in direction)
-        model, data, tool = self.robot.model, self._data, self._tool
-        arm_q, arm_v, axis_in_tool = self._arm_q, self._arm_v, self._approach_axis
-        eye3, damping = self._identity
-        target_m = np.asarray(target_m, dtype=float)
-        levels, aim = [0.5 * t for t in tolerances_m], self._aim_rad
-        stops = [None] * len(levels)
-        task, error = np.empty((6, len(arm_v))), np.empty(6)
-        q = self._limit(np.array(seed, dtype=float))
-        full = self._template.copy()
-        for _ in range(options.max_iterations):
-            full[arm_q] = q
-            # One call gives the Jacobian and the tool's placement (the same numbers as
-            # framesForwardKinematics first; the Python around it is what costs).
-            jacobian = pin.computeFrameJacobian(model, data, full, tool,
-                                                pin.LOCAL_WORLD_ALIGNED)
-            pose = data.oMf[tool]
-            position = pose.translation.copy()
-            approach = pose.rotation @ axis_in_tool
-            position_error = target_m - position
-            ax, ay, az = float(approach[0]), float(approach[1]), float(approach[2])
-            cosine = min(max(float(approach @ direction), -1.0), 1.0)
-            angle = math.acos(cosine)
-            if angle <= aim + 1e-9:
-                distance = math.sqrt(position_error @ position_error)
-                for k, level in enumerate(levels):
-                    if stops[k] is None and distance <= level:
-                        stops[k] = (q, position, approach)
-                if stops[0] is not None:
-                    break
-            # approach x direction, written out (np.cross costs more than this whole
-            # line on 3-vectors)
-            axis = np.array([ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx])
-            norm = math.sqrt(axis @ axis)
-            if angle > aim and norm > 1e-9:
-                rotation_error = axis / norm * (angle - aim)
-            elif angle > aim:     # opposite: any axis across the approach
-                rotation_error = np.cross(approach, [1.0, 0.0, 0.0])
-                if np.linalg.norm(rotation_error) < 1e-6:
-                    rotation_error = np.cross(approach, [0.0, 1.0, 0.0])
-                rotation_error *= angle / np.linalg.norm(rotation_error)
-            else:
-                rotation_error = np.zeros(3)
-            jacobian = jacobian[:, arm_v]
-            # The roll about the approach axis is free: drop it from the angular rows.
-            free_roll = eye3 - approach[:, None] * approach[None, :]
-            task[:3] = jacobian[:3]
-            task[3:] = free_roll @ jacobian[3:]
-            error[:3], error[3:] = position_error, rotation_error
-            step = task.T @ np.linalg.solve(task @ task.T + damping, error)
-            largest = abs(step).max()
-            if largest > options.max_step_rad:
-                step *= options.max_step_rad / largest
-            q = self._limit(q + step)
-        return [stop if stop is not None else (q, None, None) for stop in stops]
+        levels = np.array([0.5 * t for t in tolerances_m], dtype=float)
+        stopped_q = np.empty((len(levels), len(self._low)))
+        stopped_tool = np.empty((len(levels), 2, 3))
+        stopped = np.zeros(len(levels), dtype=bool)
+        last_q = np.empty(len(self._low))
+        chain = self._chain
+        _damped_least_squares(
+            chain.placements, chain.axes, chain.revolute, chain.last_T_tool,
+            self._approach_axis, self._base_T_mount, np.asarray(target_m, dtype=float),
+            np.asarray(direction, dtype=float), np.asarray(seed, dtype=float), self._low,
+            self._high, self._wraps, levels, self._aim_rad, options.max_iterations,
+            options.damping, options.max_step_rad, stopped_q, stopped_tool, stopped, last_q)
+        return [(stopped_q[k], stopped_tool[k, 0], stopped_tool[k, 1]) if stopped[k]
+                else (last_q, None, None) for k in range(len(levels))]
 
     def _finish(self, target_m, direction, state, tolerance_m: float) -> IkSolution:
         """Check a stopped run: position and cone within the tolerance, no self-collision."""
@@ -205,3 +158,125 @@ class DiscIk:
             self.robot.model, self._data, self.robot.collision_model,
             self._geometry_data, full, True))
         return IkSolution(reached and not collision, q, error_m, angle_deg, collision)
+
+
+# --- the compiled iteration ---------------------------------------------------------------
+
+@numba.njit(nogil=True, cache=True)
+def _limited(q, low, high, wraps):
+    """Joint values ``q`` within their limits: turned by whole turns where they wrap, clipped."""
+    for k in range(len(q)):
+        if q[k] < low[k] or q[k] > high[k]:
+            if wraps[k]:
+                q[k] = low[k] + (q[k] - low[k]) % (2.0 * math.pi)
+            q[k] = min(max(q[k], low[k]), high[k])
+
+
+@numba.njit(nogil=True, cache=True)
+def _tool_and_jacobian(placements, axes, revolute, last_T_tool, approach_axis, base_T_mount,
+                       q, jacobian):
+    """
+    Return the tool point and approach in base_link; set ``jacobian`` (6, n) there.
+
+    The tool point's frame Jacobian with world-aligned axes (pinocchio's
+    LOCAL_WORLD_ALIGNED): linear rows the tool point's velocity, angular rows the frame's.
+    """
+    count = len(q)
+    pose = base_T_mount.copy()
+    origins, turned = np.empty((count, 3)), np.empty((count, 3))
+    motion = np.empty((4, 4))
+    for k in range(count):
+        pose = pose @ placements[k]
+        x, y, z = axes[k, 0], axes[k, 1], axes[k, 2]
+        for i in range(3):
+            origins[k, i] = pose[i, 3]
+            turned[k, i] = pose[i, 0] * x + pose[i, 1] * y + pose[i, 2] * z
+        motion[:] = np.eye(4)
+        if revolute[k]:
+            # Rodrigues: I + sin K + (1 - cos) K^2, K the axis' cross-product matrix.
+            sine, versine = math.sin(q[k]), 1.0 - math.cos(q[k])
+            cross = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+            motion[:3, :3] += sine * cross + versine * (cross @ cross)
+        else:
+            motion[0, 3], motion[1, 3], motion[2, 3] = q[k] * x, q[k] * y, q[k] * z
+        pose = pose @ motion
+    tool = pose @ last_T_tool
+    point = np.array([tool[0, 3], tool[1, 3], tool[2, 3]])
+    approach = np.empty(3)
+    for i in range(3):
+        approach[i] = tool[i, 0] * approach_axis[0] + tool[i, 1] * approach_axis[1] + \
+            tool[i, 2] * approach_axis[2]
+    for k in range(count):
+        a = turned[k]
+        lever = point - origins[k]
+        if revolute[k]:
+            jacobian[0, k] = a[1] * lever[2] - a[2] * lever[1]
+            jacobian[1, k] = a[2] * lever[0] - a[0] * lever[2]
+            jacobian[2, k] = a[0] * lever[1] - a[1] * lever[0]
+            jacobian[3:, k] = a
+        else:
+            jacobian[:3, k] = a
+            jacobian[3:, k] = 0.0
+    return point, approach
+
+
+@numba.njit(nogil=True, cache=True)
+def _damped_least_squares(placements, axes, revolute, last_T_tool, approach_axis,
+                          base_T_mount, target, direction, seed, low, high, wraps, levels,
+                          aim, max_iterations, damping, max_step, stopped_q, stopped_tool,
+                          stopped, last_q):
+    """
+    Iterate damped least squares on the tool point and the approach axis from ``seed``.
+
+    The roll about the approach axis is free (dropped from the angular rows); the approach
+    is pulled only to ``aim`` [rad] inside the cone. Where the approach is within ``aim``
+    and the tool within ``levels[k]`` [m] of the target, iterate k's state is kept in
+    ``stopped_q[k]``, ``stopped_tool[k]`` (position, approach), ``stopped[k]``; the run
+    stops once ``levels[0]`` (the tightest) is met. ``last_q``: the last iterate.
+    """
+    count = len(seed)
+    q = seed.copy()
+    _limited(q, low, high, wraps)
+    jacobian, task = np.empty((6, count)), np.empty((6, count))
+    error = np.empty(6)
+    for _ in range(max_iterations):
+        position, approach = _tool_and_jacobian(placements, axes, revolute, last_T_tool,
+                                                approach_axis, base_T_mount, q, jacobian)
+        position_error = target - position
+        cosine = min(max(approach @ direction, -1.0), 1.0)
+        angle = math.acos(cosine)
+        if angle <= aim + 1e-9:
+            distance = math.sqrt(position_error @ position_error)
+            for k in range(len(levels)):
+                if not stopped[k] and distance <= levels[k]:
+                    stopped[k] = True
+                    stopped_q[k] = q
+                    stopped_tool[k, 0] = position
+                    stopped_tool[k, 1] = approach
+            if stopped[0]:
+                break
+        ax, ay, az = approach[0], approach[1], approach[2]
+        dx, dy, dz = direction[0], direction[1], direction[2]
+        axis = np.array([ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx])
+        norm = math.sqrt(axis @ axis)
+        if angle > aim and norm > 1e-9:
+            rotation_error = axis / norm * (angle - aim)
+        elif angle > aim:     # opposite: any axis across the approach
+            rotation_error = np.array([0.0, az, -ay])               # approach x (1, 0, 0)
+            if math.sqrt(rotation_error @ rotation_error) < 1e-6:
+                rotation_error = np.array([-az, 0.0, ax])           # approach x (0, 1, 0)
+            rotation_error *= angle / math.sqrt(rotation_error @ rotation_error)
+        else:
+            rotation_error = np.zeros(3)
+        # The roll about the approach axis is free: drop it from the angular rows.
+        free_roll = np.eye(3) - np.outer(approach, approach)
+        task[:3] = jacobian[:3]
+        task[3:] = free_roll @ jacobian[3:]
+        error[:3], error[3:] = position_error, rotation_error
+        step = task.T @ np.linalg.solve(task @ task.T + damping * np.eye(6), error)
+        largest = np.abs(step).max()
+        if largest > max_step:
+            step *= max_step / largest
+        q = q + step
+        _limited(q, low, high, wraps)
+    last_q[:] = q

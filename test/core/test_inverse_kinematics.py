@@ -374,3 +374,28 @@ def test_a_three_joint_arm_finds_its_own_poses_with_the_roll_free():
         reached, reached_approach = forward(solution.arm_q)
         assert np.linalg.norm(reached - target) <= 0.005
         assert angle_deg(reached_approach, approach) <= 5.0
+
+
+def test_the_compiled_jacobian_is_pinocchios(reference_robot):
+    # The iteration's kinematics against pinocchio's frame Jacobian of the tool
+    # (LOCAL_WORLD_ALIGNED) and placement, at random joints and two lift heights.
+    from bpo_ros.core.inverse_kinematics import _tool_and_jacobian
+    from bpo_ros.core.kinematics import arm_chain
+    robot, chain = reference_robot, arm_chain(reference_robot)
+    model, data = robot.model, robot.model.createData()
+    tool = model.getFrameId(robot.tool_link)
+    columns = [model.idx_vs[model.getJointId(j)] for j in robot.arm_joints]
+    rng = np.random.default_rng(4)
+    for lift in (0.0, 0.35):
+        for q in rng.uniform(-math.pi, math.pi, (20, chain.dof)):
+            expected = pin.computeFrameJacobian(model, data, robot.configuration(q, lift), tool,
+                                                pin.LOCAL_WORLD_ALIGNED)[:, columns]
+            jacobian = np.empty((6, chain.dof))
+            point, approach = _tool_and_jacobian(
+                chain.placements, chain.axes, chain.revolute, chain.last_T_tool,
+                np.asarray(robot.approach_axis, dtype=float), robot.base_T_mount(lift), q,
+                jacobian)
+            assert np.allclose(jacobian, expected, atol=1e-12)
+            assert np.allclose(point, data.oMf[tool].translation, atol=1e-12)
+            assert np.allclose(approach, data.oMf[tool].rotation @ robot.approach_axis,
+                               atol=1e-12)
