@@ -166,11 +166,14 @@ def _placed_blocked(reference, u, turn, mounts, base, axis, origin, checked, vox
     """
     Whether reference skeleton ``u`` turned by ``turn`` on mount ``base`` is blocked.
 
-    ``rotation``, ``offset``, ``points`` (n + 1, 3) and ``runs`` are scratch space.
+    ``checked``: the segments checked, ascending, at least one. ``rotation``, ``offset``,
+    ``points`` (n + 1, 3) and ``runs`` are scratch space.
     """
     _turned_mount(turn, mounts, base, axis, origin, rotation, offset)
-    _place(reference, u, rotation, offset, points, checked.min(), checked.max() + 1,
-           origin_m, voxel_m)
+    # ``checked`` ascends (np.flatnonzero): its ends, not min() and max(), which cost a
+    # quarter of a pair's check here.
+    _place(reference, u, rotation, offset, points, checked[0], checked[-1] + 1, origin_m,
+           voxel_m)
     for k in checked:
         if segment_blocked(points[k, 0], points[k, 1], points[k, 2], points[k + 1, 0],
                            points[k + 1, 1], points[k + 1, 2], grid, certified, blocked,
