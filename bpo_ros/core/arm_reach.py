@@ -13,13 +13,16 @@ manipulability first: the pairs of arm links with the robot's base (those the bu
 not check, see :mod:`~bpo_ros.core.collision_split`) and, if given, the arm's skeleton
 against the environment (:class:`~bpo_ros.core.environment.Occupancy`).
 
-Queries may run from several threads at once: nothing here is written after
-construction, and the collision scratch data (pinocchio ``Data`` and ``GeometryData``)
-is per thread (:class:`~bpo_ros.core.collision_split.QueryCollisions`).
+Queries may run from several threads at once: the one thing written after construction,
+the cache of configurations' skeletons, is written under a lock into rows no query reads
+yet, and the collision scratch data (pinocchio ``Data`` and ``GeometryData``) is per
+thread (:class:`~bpo_ros.core.collision_split.QueryCollisions`). The loops are compiled
+(:mod:`~bpo_ros.core.query_kernels`).
 """
 
 from dataclasses import dataclass
 import math
+import threading
 
 from bpo_ros.core.collision_split import QueryCollisions
 from bpo_ros.core.environment import Occupancy
@@ -32,9 +35,9 @@ from bpo_ros.core.robot import Robot
 import numpy as np
 
 
-#: Pairs below which :meth:`ArmReach._distinct_skeletons` sorts to find the distinct
-#: configurations (faster than its table over all stored ones there).
-_SORT_BELOW = 20_000
+#: Skeletons of stored configurations an :class:`ArmReach` keeps at most (168 bytes each
+#: for a 6-joint arm: 17 MB); a plan asks a few thousand distinct ones.
+MAX_CACHED_SKELETONS = 100_000
 
 
 class ArmReach:
@@ -72,6 +75,12 @@ class ArmReach:
                         int(store.bins), int(store.per_face))
         low, high = store.first_joint_limits_rad
         self._first_joint = (float(store.first_joint_held_rad), float(low), float(high))
+        # The skeleton cache (_distinct_skeletons): each stored configuration's row in
+        # _skeletons, -1 if none.
+        self._skeleton_lock = threading.Lock()
+        self._skeleton_slot = np.full(store.stored_configurations + 1, -1, dtype=np.int32)
+        self._skeletons = np.empty((0, self.chain.dof + 1, 3))
+        self._skeleton_count = 0
 
     @property
     def content_hash(self) -> str:
@@ -288,37 +297,48 @@ class ArmReach:
 
     def _distinct_skeletons(self, config: np.ndarray) -> tuple:
         """
-        Return the skeletons of the distinct stored configurations among ``config`` (P,).
+        Return the skeletons of the stored configurations ``config`` (P,), cached.
 
         ``(reference, inverse, axis, origin)``: skeletons (U, n + 1, 3) in the mount frame
         at joint 1's held value, each pair's among them (P,), and joint 1's unit axis and
-        origin in the mount frame (what turns them). Forward kinematics runs once per
-        distinct stored configuration (pairs share few); turning joint 1 about its axis (the
-        map's symmetry) and placing the mount then make one rigid motion per pair, exact and
-        far cheaper than a chain per pair.
+        origin in the mount frame (what turns them). Forward kinematics runs once per stored
+        configuration while it stays cached (a plan's queries ask the same few thousand
+        again and again: 5836 distinct of 76 613 asked on the washbasin); turning joint 1
+        about its axis (the map's symmetry) and placing the mount then make one rigid
+        motion per pair, exact and far cheaper than a chain per pair.
         """
         config = np.asarray(config, dtype=np.int64)
-        # The distinct configurations in order, and each pair's among them: np.unique's
-        # sort for a few pairs, else a table over the stored configurations (a bool table
-        # and an uninitialised slot table, read only where written: 0.2-1.5 ms a call
-        # against 7-9 ms for a cumulative sum over all 883 150 configurations).
-        if len(config) < _SORT_BELOW:
-            unique, inverse = np.unique(config, return_inverse=True)
-            inverse = inverse.reshape(-1)
-        else:
-            present = np.zeros(self.reachability_map.stored_configurations + 1, dtype=bool)
-            present[config] = True
-            unique = np.flatnonzero(present)
-            slot = np.empty(len(present), dtype=np.int64)
-            slot[unique] = np.arange(len(unique))
-            inverse = slot[config]
-        held = self.reachability_map.first_joint_held_rad
-        reference = forward_kinematics(
-            self.chain, self.joint_configurations(unique, np.full(len(unique), held))).skeleton
+        with self._skeleton_lock:
+            slot = self._skeleton_slot[config]
+            missing = slot < 0
+            if missing.any():
+                new = np.unique(config[missing])
+                if self._skeleton_count + len(new) > len(self._skeletons):
+                    if self._skeleton_count + len(new) > MAX_CACHED_SKELETONS:
+                        # Start over, in a new table: a query running on another thread
+                        # still reads the old one.
+                        self._skeleton_slot[:] = -1
+                        self._skeleton_count = 0
+                        new = np.unique(config)
+                        grown = np.empty((max(len(new), 1024), self.chain.dof + 1, 3))
+                    else:
+                        grown = np.empty((min(MAX_CACHED_SKELETONS, max(
+                            2 * len(self._skeletons), self._skeleton_count + len(new))),
+                            self.chain.dof + 1, 3))
+                        grown[:self._skeleton_count] = self._skeletons[:self._skeleton_count]
+                    self._skeletons = grown
+                held = self.reachability_map.first_joint_held_rad
+                start = self._skeleton_count
+                self._skeletons[start:start + len(new)] = forward_kinematics(
+                    self.chain, self.joint_configurations(new, np.full(len(new), held))).skeleton
+                self._skeleton_slot[new] = np.arange(start, start + len(new))
+                self._skeleton_count = start + len(new)
+                slot = self._skeleton_slot[config]
+            reference = self._skeletons[:self._skeleton_count]
         joint1 = self.chain.placements[0]
         axis = joint1[:3, :3] @ self.chain.axes[0]
-        return (np.ascontiguousarray(reference), inverse.astype(np.int64),
-                axis / np.linalg.norm(axis), np.array(joint1[:3, 3], dtype=float))
+        return (reference, slot.astype(np.int64), axis / np.linalg.norm(axis),
+                np.array(joint1[:3, 3], dtype=float))
 
 
 @dataclass(frozen=True)

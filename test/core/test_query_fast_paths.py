@@ -7,7 +7,7 @@ from bpo_ros.core.environment import Occupancy
 from bpo_ros.core.kinematics import forward_kinematics
 from bpo_ros.core.placement_query import robust_reachable, RobustOptions
 from bpo_ros.core.placements import candidate_placements, PlacementOptions
-from bpo_ros.core.reachability import world_T_base
+from bpo_ros.core.reachability import ArmReach, world_T_base
 from bpo_ros.core.surface import fit_slds
 import numpy as np
 import pytest
@@ -54,18 +54,45 @@ def test_a_batched_query_answers_each_pair_as_alone(reference_robot, coarse_reac
         assert np.array_equal(getattr(batch, name), alone[name]), name
 
 
-@pytest.mark.parametrize('sort_below', [0, 10 ** 9])
-def test_sorted_or_tabled_configurations_change_no_answer(
-        reference_robot, coarse_reach, case, monkeypatch, sort_below):
-    # The distinct configurations by sort or by table.
+@pytest.mark.parametrize('cached', [10 ** 6, 1])
+def test_the_skeleton_cache_changes_no_answer(reference_robot, coarse_map, case, monkeypatch,
+                                              cached):
+    # A fresh ArmReach (nothing cached), the same one asked again (all cached), and one
+    # whose cache starts over at every query (at most one skeleton kept).
     discs, poses, lifts, slab = case
-    expected = coarse_reach.query(poses, discs.centres, discs.normals, lifts,
-                                  occupancy=slab)
-    monkeypatch.setattr(arm_reach, '_SORT_BELOW', sort_below)
-    answer = coarse_reach.query(poses, discs.centres, discs.normals, lifts,
-                                occupancy=slab)
+    monkeypatch.setattr(arm_reach, 'MAX_CACHED_SKELETONS', cached)
+    reach = ArmReach(reference_robot, coarse_map)
+    expected = ArmReach(reference_robot, coarse_map).query(
+        poses, discs.centres, discs.normals, lifts, occupancy=slab)
+    for _ in range(2):
+        answer = reach.query(poses, discs.centres, discs.normals, lifts, occupancy=slab)
+        for name in ANSWERS:
+            assert np.array_equal(getattr(answer, name), getattr(expected, name)), name
+    # Half the poses first: the second query finds some skeletons cached, some not.
+    half = ArmReach(reference_robot, coarse_map)
+    half.query(poses[::2], discs.centres, discs.normals, lifts[::2], occupancy=slab)
+    answer = half.query(poses, discs.centres, discs.normals, lifts, occupancy=slab)
     for name in ANSWERS:
         assert np.array_equal(getattr(answer, name), getattr(expected, name)), name
+
+
+def test_a_full_skeleton_cache_starts_over_without_stale_rows(reference_robot, coarse_map, case,
+                                                              monkeypatch):
+    # The cache holds exactly the first pose set's skeletons; the second set's start it
+    # over; the first set asked again must not read rows the second set's now fill.
+    discs, poses, lifts, slab = case
+    first, second = slice(0, len(poses) // 2), slice(len(poses) // 2, None)
+    reach = ArmReach(reference_robot, coarse_map)
+    expected = reach.query(poses[first], discs.centres, discs.normals, lifts[first],
+                           occupancy=slab)
+    monkeypatch.setattr(arm_reach, 'MAX_CACHED_SKELETONS', reach._skeleton_count)
+    reach = ArmReach(reference_robot, coarse_map)
+    reach.query(poses[first], discs.centres, discs.normals, lifts[first], occupancy=slab)
+    reach.query(poses[second], discs.centres, discs.normals, lifts[second], occupancy=slab)
+    again = reach.query(poses[first], discs.centres, discs.normals, lifts[first],
+                        occupancy=slab)
+    for name in ANSWERS:
+        assert np.array_equal(getattr(again, name), getattr(expected, name)), name
 
 
 def test_world_skeletons_are_the_chains_at_the_pose(reference_robot, coarse_map, coarse_reach,
@@ -80,8 +107,8 @@ def test_world_skeletons_are_the_chains_at_the_pose(reference_robot, coarse_map,
     local = forward_kinematics(chain, coarse_map.joint_configurations(config, q1)).skeleton
     expected = np.einsum('pij,pkj->pki', world_T_mount[:, :3, :3], local) + \
         world_T_mount[:, None, :3, 3]
-    for sort_below in (0, 10 ** 9):
-        monkeypatch.setattr(arm_reach, '_SORT_BELOW', sort_below)
+    for cached in (10 ** 6, 1):
+        monkeypatch.setattr(arm_reach, 'MAX_CACHED_SKELETONS', cached)
         got = coarse_reach.world_skeletons(config, q1, world_T_mount)
         assert np.allclose(got, expected, atol=2e-6)
 
