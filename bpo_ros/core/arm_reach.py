@@ -232,7 +232,7 @@ class ArmReach:
         """
         Load the compiled kernels of a plan: the query's and the disc IK's.
 
-        Compiling them, on a first run, costs 8-10 s of CPU; loading them 0.2-0.3 s. Done
+        Compiling them, on a first run, costs 10-25 s of CPU; loading them 0.2-0.3 s. Done
         where a node starts, so that its first request (or a goal's first replanning,
         where a cancel waits) does not pay it: a query of one pair beside one voxel of
         fixture runs every kernel a query runs, and one IK solve the iteration's.
