@@ -38,6 +38,10 @@ import numpy as np
 #: Skeletons of stored configurations an :class:`ArmReach` keeps at most (168 bytes each
 #: for a 6-joint arm: 17 MB); a plan asks a few thousand distinct ones.
 MAX_CACHED_SKELETONS = 100_000
+#: What :meth:`~bpo_ros.core.environment.Occupancy.grid` gives, of the same types, for a
+#: query without the environment check (the compiled loop then reads none of it).
+_NO_GRID = (np.zeros(0, dtype=np.int64), 1.0, np.zeros(3), np.ones(3, dtype=np.int64), 0.0,
+            np.zeros(1, dtype=bool), np.zeros(1, dtype=np.uint8))
 
 
 class ArmReach:
@@ -197,12 +201,12 @@ class ArmReach:
             self.reachability_map.collision_margin_m + 0.002
         base_top = np.broadcast_to(base_top, lifts.shape).astype(float)
         grid = None if occupancy is None else occupancy.grid(self.chain.segment_radii)
-        if grid is None:
+        check_environment = grid is not None
+        if not check_environment:
+            # Placeholders of the compiled loop's types: it reads none of them.
             reference, inverse = np.zeros((1, self.chain.dof + 1, 3)), np.zeros(
                 config.shape, dtype=np.int64)
-            turning = (np.zeros(3), np.zeros(3))
-            grid = (np.zeros(0, dtype=np.int64), 1.0, np.zeros(3), np.ones(3, dtype=np.int64),
-                    0.0, np.zeros(1, dtype=bool), np.zeros(1, dtype=np.uint8))
+            turning, grid = (np.zeros(3), np.zeros(3)), _NO_GRID
         else:
             ranked = np.arange(config.shape[1]) < count[:, None]
             inverse = np.zeros(config.shape, dtype=np.int64)
@@ -214,8 +218,8 @@ class ArmReach:
         todo = np.arange(len(config))
         while True:     # called once at least, even for no pair (see warm_up)
             first_free_candidates(todo, start, config, q1, count, base_of, base_state,
-                                  base_top, self._lowest_m, occupancy is not None and
-                                  len(grid[0]) > 0, reference, inverse, mounts, *turning,
+                                  base_top, self._lowest_m, check_environment, reference,
+                                  inverse, mounts, *turning,
                                   self.reachability_map.first_joint_held_rad, *grid,
                                   accepted, pending)
             todo = todo[pending[todo] >= 0]

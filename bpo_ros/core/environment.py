@@ -17,7 +17,7 @@ from scipy.ndimage import distance_transform_edt
 #: the distance field costs about 20 bytes a cell while it is built, so 2 x 10^7 cells
 #: (an 8 m x 5 m x 2 m fixture at 2 cm) stay under half a gigabyte.
 MAX_OCCUPANCY_CELLS = 20_000_000
-#: Slack for float32 rounding of sample coordinates in the certification [voxels].
+#: Slack for the rounding of sample coordinates in the certification [voxels].
 _SLACK = 1e-3
 
 

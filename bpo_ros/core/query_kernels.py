@@ -100,12 +100,19 @@ def skeletons_collide(skeletons, checked, voxel_m, origin_m, shape, certified, b
         for point in range(skeletons.shape[1]):
             for i in range(3):
                 points[point, i] = (skeletons[p, point, i] - origin_m[i]) / voxel_m
-        for k in checked:
-            if segment_blocked(points[k, 0], points[k, 1], points[k, 2], points[k + 1, 0],
-                               points[k + 1, 1], points[k + 1, 2], grid, certified, blocked,
-                               clearance, runs):
-                collides[p] = True
-                break
+        collides[p] = _points_blocked(points, checked, grid, certified, blocked, clearance,
+                                      runs)
+
+
+@numba.njit(inline='always', **_JIT)
+def _points_blocked(points, checked, grid, certified, blocked, clearance, runs):
+    """Whether a checked segment k (``points[k]`` -> ``points[k + 1]``, [voxels]) is blocked."""
+    for k in checked:
+        if segment_blocked(points[k, 0], points[k, 1], points[k, 2], points[k + 1, 0],
+                           points[k + 1, 1], points[k + 1, 2], grid, certified, blocked,
+                           clearance, runs):
+            return True
+    return False
 
 
 @numba.njit(inline='always', **_JIT)
@@ -174,12 +181,7 @@ def _placed_blocked(reference, u, turn, mounts, base, axis, origin, checked, vox
     # quarter of a pair's check here.
     _place(reference, u, rotation, offset, points, checked[0], checked[-1] + 1, origin_m,
            voxel_m)
-    for k in checked:
-        if segment_blocked(points[k, 0], points[k, 1], points[k, 2], points[k + 1, 0],
-                           points[k + 1, 1], points[k + 1, 2], grid, certified, blocked,
-                           clearance, runs):
-            return True
-    return False
+    return _points_blocked(points, checked, grid, certified, blocked, clearance, runs)
 
 
 @numba.njit(**_JIT)
