@@ -28,7 +28,9 @@ BIAS = (0.03, -0.02, 0.01)
 SIGMA_XY_M, SIGMA_YAW_RAD = 0.02, 0.035
 #: Longer than the default 0.5 s: this client is no real-time process, and on a busy machine
 #: a pause of 0.1 s wall (0.5 s simulated) between two of its commands would stop the base.
-TIMEOUT_S = 2.0
+#: 5 s simulated (1 s wall), not 2: in ci45 a whole 2 s drive left the base at rest, as if
+#: every command had reached the sim more than 0.4 s of wall time after its stamp.
+TIMEOUT_S = 5.0
 START = (1.0, -0.5, 0.3)
 TEST_PARAMETERS = f"""
 sim_robot:
@@ -290,7 +292,8 @@ def test_twist_commands_move_ground_truth_and_odometry_as_integrated(observer):
     truth_b, odometry_b = stamped_pair(observer, brake_s - 0.2, brake_s - 0.05)
     elapsed_s = seconds(truth_b.header.stamp) - seconds(truth_a.header.stamp)
     (xa, ya, _), (xb, yb, yaw_b) = planar(truth_a.pose), planar(truth_b.pose)
-    assert math.hypot(xb - xa, yb - ya) == pytest.approx(0.2 * elapsed_s, abs=1e-6)
+    assert math.hypot(xb - xa, yb - ya) == pytest.approx(0.2 * elapsed_s, abs=1e-6), \
+        observer.sim.output()[-3000:]
     assert yaw_b == pytest.approx(yaw0, abs=1e-9)
     assert math.atan2(yb - ya, xb - xa) == pytest.approx(yaw0, abs=1e-6)
     odometry_moved = math.dist(planar(odometry_b.pose.pose)[:2],
@@ -311,15 +314,16 @@ def test_twist_commands_move_ground_truth_and_odometry_as_integrated(observer):
     fixes = [seconds(m.header.stamp) for m in observer.since('fixes', t0_s)]
     assert len(fixes) >= 2 and np.all(np.diff(fixes) >= 1.0 - 1e-6)
 
-    # A turn on the spot: at the commanded rate; odometry turns 2 % more.
+    # A turn on the spot: at the commanded rate; odometry turns 2 % more (the rate is low
+    # enough for the whole turn, held TIMEOUT_S after the last command, to stay below pi).
     truth_0, odometry_0 = stamped_pair(observer, observer.now())
-    brake_s = observer.drive(0.0, 0.5, 1.5) + TIMEOUT_S
+    brake_s = observer.drive(0.0, 0.25, 1.5) + TIMEOUT_S
     observer.wait_at_rest()
     truth_a, _ = stamped_pair(observer, brake_s - 1.2, brake_s - 0.7)
     truth_b, _ = stamped_pair(observer, brake_s - 0.2, brake_s - 0.05)
     turning_s = seconds(truth_b.header.stamp) - seconds(truth_a.header.stamp)
     assert angle_difference(planar(truth_b.pose)[2], planar(truth_a.pose)[2]) == \
-        pytest.approx(0.5 * turning_s, abs=1e-9)
+        pytest.approx(0.25 * turning_s, abs=1e-9)
     truth_1, odometry_1 = stamped_pair(observer, observer.now())
     turned = angle_difference(planar(truth_1.pose)[2], planar(truth_0.pose)[2])
     odometry_turned = angle_difference(planar(odometry_1.pose.pose)[2],
