@@ -16,6 +16,7 @@ thread made a (3809 x 239) matrix-vector product 20 to 30 times slower (12-17 ms
 
     python bench/planning_speed.py                         # both scenes, 8 runs each
     python bench/planning_speed.py --scenes washbasin --runs 4 --workers 2
+    python bench/planning_speed.py --query-threads 2 --workers 2   # both cores
 """
 
 import argparse
@@ -57,7 +58,7 @@ TARGETS_S = {'washbasin': 1.0, 'l_counter': 3.0}
 
 
 def time_scene(name: str, robot, reachability_map, runs: int, workers: int, seed: int,
-               milp_time_limit_s: float = 120.0) -> dict:
+               milp_time_limit_s: float = 120.0, query_threads: int = 1) -> dict:
     """Plan one scene ``runs`` times; medians of the runs after the first, the MILP beside."""
     scene = SCENES[name]()
     options = scene_options(scene)
@@ -76,8 +77,8 @@ def time_scene(name: str, robot, reachability_map, runs: int, workers: int, seed
                     cpu_of[current['name']] = now - current['since']
                 current.update(name=stage, since=now)
         wall, cpu = time.perf_counter(), time.process_time()
-        result = plan(scene.points, ArmReach(robot, reachability_map), options, seed=seed,
-                      progress=progress)
+        result = plan(scene.points, ArmReach(robot, reachability_map, query_threads), options,
+                      seed=seed, progress=progress)
         walls.append(time.perf_counter() - wall)
         cpus.append(time.process_time() - cpu)
         cpu_of[current['name']] = time.process_time() - current['since']
@@ -101,7 +102,8 @@ def time_scene(name: str, robot, reachability_map, runs: int, workers: int, seed
         milp[m] = {'exact_optimum': round(float(optimum), 4), 'bound': round(float(bound), 4),
                    'solve_s': round(seconds, 3)}
     return {
-        'scene': name, 'runs_timed': len(walls[timed]), 'workers': workers, 'seed': seed,
+        'scene': name, 'runs_timed': len(walls[timed]), 'workers': workers,
+        'query_threads': query_threads, 'seed': seed,
         'warm_up_s': round(walls[0], 3),
         'wall_s_median': round(statistics.median(walls[timed]), 3),
         'wall_s_all': [round(w, 3) for w in walls],
@@ -151,6 +153,8 @@ def main(argv=None):
                         help='plans per scene; the first is the warm-up (default 8: 7 timed)')
     parser.add_argument('--workers', type=int, default=1,
                         help='processes for the NSGA-II runs (optimization.workers)')
+    parser.add_argument('--query-threads', type=int, default=1,
+                        help='threads each map query shares (query_threads)')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--milp-time-limit', type=float, default=120.0,
                         help="HiGHS's time limit per m [s]; its bound is printed when hit")
@@ -164,9 +168,11 @@ def main(argv=None):
     robot = load_robot()
     reachability_map = ReachabilityMap.load(default_map_path(robot), robot)
     rows = [time_scene(name, robot, reachability_map, arguments.runs, arguments.workers,
-                       arguments.seed, arguments.milp_time_limit) for name in arguments.scenes]
+                       arguments.seed, arguments.milp_time_limit, arguments.query_threads)
+            for name in arguments.scenes]
     print(f'\nmedians of {max(arguments.runs - 1, 1)} runs after a warm-up [s]; '
-          f'{arguments.workers} NSGA-II worker(s), BLAS threads '
+          f'{arguments.workers} NSGA-II worker(s), {arguments.query_threads} query thread(s), '
+          'BLAS threads '
           f'{os.environ.get("OPENBLAS_NUM_THREADS", "library default")}; load average '
           f'{os.getloadavg()[0]:.1f} at the end')
     print_table(rows)

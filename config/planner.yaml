@@ -19,6 +19,8 @@ planner_node:
     data_directory: ''
     # where the planning runs: a process of its own (the callbacks keep the interpreter lock; a cancel not honoured in 0.25 s ends it and starts a fresh one) or a thread of the node (process | thread) (read at start)
     planning_worker: 'process'
+    # threads each reachability map query shares (its compiled loops split the pairs); the same plans whatever the number [1 .. 64] (read at start)
+    query_threads: 1
     surface:
       # disc (SLD) radius [m] [0.005 .. 0.5]
       disc_radius_m: 0.04

@@ -166,7 +166,8 @@ def main(argv=None) -> int:
         if not cloud_name:
             raise BpoError('no cloud: pass --cloud FILE or set default_cloud')
         cloud = load_cloud(resolve_path(cloud_name))
-        result = plan(cloud, ArmReach(robot, reachability_map), options, seed=arguments.seed)
+        arm_reach = ArmReach(robot, reachability_map, values.get('query_threads', 1))
+        result = plan(cloud, arm_reach, options, seed=arguments.seed)
     except BpoError as error:
         print(f'plan: error: {error}', file=sys.stderr)
         return 2

@@ -20,6 +20,7 @@ thread (:class:`~bpo_ros.core.collision_split.QueryCollisions`). The loops are c
 (:mod:`~bpo_ros.core.query_kernels`).
 """
 
+import concurrent.futures
 from dataclasses import dataclass
 import math
 import threading
@@ -38,6 +39,11 @@ import numpy as np
 #: Skeletons of stored configurations an :class:`ArmReach` keeps at most (168 bytes each
 #: for a 6-joint arm: 17 MB); a plan asks a few thousand distinct ones.
 MAX_CACHED_SKELETONS = 100_000
+#: Most threads a query's compiled loops share (:attr:`ArmReach.threads`).
+MAX_QUERY_THREADS = 64
+#: Fewest (pose, disc) pairs per thread: below, a split costs more than it saves (a thread's
+#: hand-over is some 50 us; a pair 100-500 ns).
+PAIRS_PER_THREAD = 20_000
 #: What :meth:`~bpo_ros.core.environment.Occupancy.grid` gives, of the same types, for a
 #: query without the environment check (the compiled loop then reads none of it).
 _NO_GRID = (np.zeros(0, dtype=np.int64), 1.0, np.zeros(3), np.ones(3, dtype=np.int64), 0.0,
@@ -52,16 +58,18 @@ class ArmReach:
     map's stored configurations through :meth:`joint_configurations`.
     """
 
-    def __init__(self, robot: Robot, reachability_map):
+    def __init__(self, robot: Robot, reachability_map, threads: int = 1):
         """
         Pair ``robot`` with the map built for it.
 
+        :param threads: threads each query's compiled loops share (:attr:`threads`).
         :raises ReachabilityMapError: the map was built for another robot description.
         """
         if robot.description_hash != reachability_map.robot_hash:
             raise ReachabilityMapError(
                 f'this map was built for robot hash {reachability_map.robot_hash}; '
                 f'{robot.description_path} has hash {robot.description_hash}')
+        self.threads = threads
         self.robot = robot
         self.reachability_map = reachability_map
         self.chain = arm_chain(robot)
@@ -85,6 +93,24 @@ class ArmReach:
         self._skeleton_slot = np.full(store.stored_configurations + 1, -1, dtype=np.int32)
         self._skeletons = np.empty((0, self.chain.dof + 1, 3))
         self._skeleton_count = 0
+
+    @property
+    def threads(self) -> int:
+        """
+        Threads a query's compiled loops share: the pairs split between them.
+
+        Each pair's answer is its own, so the answers are the same whatever the number;
+        queries of fewer than :data:`PAIRS_PER_THREAD` pairs per thread use fewer.
+        """
+        return self._threads
+
+    @threads.setter
+    def threads(self, threads: int) -> None:
+        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or \
+                not 1 <= threads <= MAX_QUERY_THREADS:
+            raise InputError(f'threads = {threads!r}; expected a whole number in '
+                             f'[1, {MAX_QUERY_THREADS}]')
+        self._threads = int(threads)
 
     @property
     def content_hash(self) -> str:
@@ -150,9 +176,14 @@ class ArmReach:
                                  f'expected bool {shape} (base poses x discs)')
         store = self.reachability_map
         rows = np.empty(shape, dtype=np.int32)
-        map_rows(mounts, centres, normals, np.zeros((1, 1), dtype=bool) if asked is None
-                 else np.ascontiguousarray(asked), asked is None, self._layout, store.row_of_key,
-                 rows)
+        asked_pairs = np.zeros((1, 1), dtype=bool) if asked is None \
+            else np.ascontiguousarray(asked)
+
+        def key_rows(low, high):
+            map_rows(mounts[low:high], centres, normals,
+                     asked_pairs if asked is None else asked_pairs[low:high], asked is None,
+                     self._layout, store.row_of_key, rows[low:high])
+        self._split(len(bases), key_rows, per_item=len(centres))
         pairs = np.flatnonzero(rows >= 0)
         # Each pair's candidates within the exact cone and joint 1's limits, best
         # manipulability first; then the first collision-free one.
@@ -160,10 +191,15 @@ class ArmReach:
         config = np.empty((len(pairs), width), dtype=np.int64)
         q1, cosine = np.empty((len(pairs), width)), np.empty((len(pairs), width))
         count = np.empty(len(pairs), dtype=np.int64)
-        ranked_candidates(pairs, len(centres), rows, mounts, centres, normals, self._layout,
-                          store.candidates, self._approach, self._azimuth, self._manipulability,
-                          self._first_joint, math.cos(math.radians(cone)), config, q1, cosine,
-                          count)
+        cos_cone = math.cos(math.radians(cone))
+
+        def rank(low, high):
+            ranked_candidates(pairs[low:high], len(centres), rows, mounts, centres, normals,
+                              self._layout, store.candidates, self._approach, self._azimuth,
+                              self._manipulability, self._first_joint, cos_cone,
+                              config[low:high], q1[low:high], cosine[low:high],
+                              count[low:high])
+        self._split(len(pairs), rank)
         rank = self._first_free(config, q1, count, pairs // len(centres), mounts, lifts,
                                 occupancy)
         done = np.flatnonzero(rank >= 0)
@@ -216,12 +252,15 @@ class ArmReach:
         start = np.zeros(len(config), dtype=np.int64)
         base_state = np.full(config.shape, BASE_UNCHECKED, dtype=np.int8)
         todo = np.arange(len(config))
+        held = self.reachability_map.first_joint_held_rad
+
+        def first_free(low, high):
+            first_free_candidates(todo[low:high], start, config, q1, count, base_of,
+                                  base_state, base_top, self._lowest_m, check_environment,
+                                  reference, inverse, mounts, *turning, held, *grid, accepted,
+                                  pending)
         while True:     # called once at least, even for no pair (see warm_up)
-            first_free_candidates(todo, start, config, q1, count, base_of, base_state,
-                                  base_top, self._lowest_m, check_environment, reference,
-                                  inverse, mounts, *turning,
-                                  self.reachability_map.first_joint_held_rad, *grid,
-                                  accepted, pending)
+            self._split(len(todo), first_free)
             todo = todo[pending[todo] >= 0]
             if not len(todo):
                 return accepted
@@ -231,6 +270,27 @@ class ArmReach:
                 lifts[base_of[todo]])
             base_state[todo, rank] = np.where(free, BASE_FREE, BASE_COLLIDES)
             start[todo] = rank
+
+    def _split(self, count: int, run, per_item: int = 1) -> None:
+        """
+        Call ``run(low, high)`` over [0, ``count``) in slices, on up to :attr:`threads` at once.
+
+        The calling thread runs the first slice. ``per_item``: pairs per item (a base pose
+        is a row of discs). ``run`` must write only its own slice's items (the kernels write
+        pair p's outputs alone, and release the interpreter lock).
+        """
+        slices = int(min(self._threads, count * per_item // PAIRS_PER_THREAD, count))
+        if slices <= 1:
+            run(0, count)
+            return
+        bounds = np.linspace(0, count, slices + 1).astype(int)
+        others = [_thread_pool().submit(run, low, high)
+                  for low, high in zip(bounds[1:-1], bounds[2:])]
+        try:
+            run(bounds[0], bounds[1])
+        finally:
+            for other in others:
+                other.result()
 
     def warm_up(self) -> None:
         """
@@ -368,6 +428,19 @@ class QueryResult:
             raise InputError(f'disc {disc} is not reachable from base pose {base}')
         return self.reachability_map.joint_configuration(
             int(self.config_index[base, disc]), float(self.first_joint_rad[base, disc]))
+
+
+_THREAD_POOL: list = []
+_THREAD_POOL_LOCK = threading.Lock()
+
+
+def _thread_pool() -> concurrent.futures.ThreadPoolExecutor:
+    """Return the threads queries split their loops over (each started on first need)."""
+    with _THREAD_POOL_LOCK:
+        if not _THREAD_POOL:
+            _THREAD_POOL.append(concurrent.futures.ThreadPoolExecutor(
+                max_workers=MAX_QUERY_THREADS - 1, thread_name_prefix='map_query'))
+        return _THREAD_POOL[0]
 
 
 def world_T_base(bases: np.ndarray) -> np.ndarray:

@@ -10,6 +10,7 @@ and :func:`planner_options` turns the flat values into a validated
 
 from pathlib import Path
 
+from bpo_ros.core.arm_reach import MAX_QUERY_THREADS
 from bpo_ros.core.coverage_path import CoveragePathOptions
 from bpo_ros.core.optimization import NsgaOptions
 from bpo_ros.core.parameters import Parameter, ParameterTable, resolve_path  # noqa: F401
@@ -42,6 +43,9 @@ PLANNER_PARAMETERS = ParameterTable('planner_node', (
               '(the callbacks keep the interpreter lock; a cancel not honoured in 0.25 s '
               'ends it and starts a fresh one) or a thread of the node',
               choices=('process', 'thread'), read_only=True),
+    Parameter('query_threads', 1, 'threads each reachability map query shares (its '
+              'compiled loops split the pairs); the same plans whatever the number',
+              1, MAX_QUERY_THREADS, read_only=True),
     # Surface discs.
     Parameter('surface.disc_radius_m', _SURFACE.disc_radius_m,
               'disc (SLD) radius [m]', 0.005, 0.5),

@@ -87,7 +87,8 @@ class PlannerNode(Node):
         super().__init__('planner_node', **kwargs)
         self._values = self._declare_parameters()
         self._mode = self._values['planning_worker']
-        sources = (self._values['robot_description'], self._values['reachability_map'])
+        sources = (self._values['robot_description'], self._values['reachability_map'],
+                   self._values['query_threads'])
         if self._mode == 'process':
             # The process loads robot and map itself; the node keeps the robot only (its
             # footprint and hash), not a second copy of the map.
@@ -102,7 +103,8 @@ class PlannerNode(Node):
                      'configurations': arm_reach.reachability_map.stored_configurations}
         self.get_logger().info(
             f'robot {self._robot.name}, reachability map {facts["map_path"]} '
-            f'({facts["configurations"]} configurations), planning in a {self._mode}')
+            f'({facts["configurations"]} configurations), planning in a {self._mode}, '
+            f'{self._values["query_threads"]} thread(s) per map query')
         self._last_plan = LastPlanStore(
             (resolve_path(self._values['data_directory']) if self._values['data_directory']
              else default_data_directory()).resolve(),

@@ -85,9 +85,12 @@ def portable(error: BaseException) -> BaseException:
         return RuntimeError(f'{type(error).__name__}: {error}')
 
 
-def load_arm_reach(robot_description: str, reachability_map: str):
+def load_arm_reach(robot_description: str, reachability_map: str, query_threads: int = 1):
     """
     Load the robot and its reachability map as the node's parameters name them.
+
+    ``query_threads``: the threads each map query shares (:attr:`ArmReach.threads
+    <bpo_ros.core.arm_reach.ArmReach.threads>`).
 
     The query's compiled kernels are loaded too, so that the first request does not wait.
     """
@@ -96,12 +99,13 @@ def load_arm_reach(robot_description: str, reachability_map: str):
     from bpo_ros.core.robot import load_robot, robot_description_path
     robot = load_robot(robot_description_path(robot_description))
     map_path = reachability_map_path(reachability_map, robot)
-    arm_reach = ArmReach(robot, ReachabilityMap.load(map_path, robot))
+    arm_reach = ArmReach(robot, ReachabilityMap.load(map_path, robot), query_threads)
     arm_reach.warm_up()
     return arm_reach, map_path
 
 
-def serve(connection, stop, robot_description: str, reachability_map: str, parent: int):
+def serve(connection, stop, robot_description: str, reachability_map: str,
+          query_threads: int, parent: int):
     """
     Run the planning process: load robot and map, then plan each job sent, one at a time.
 
@@ -114,7 +118,8 @@ def serve(connection, stop, robot_description: str, reachability_map: str, paren
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_leave_with, args=(parent,), daemon=True).start()
     try:
-        arm_reach, map_path = load_arm_reach(robot_description, reachability_map)
+        arm_reach, map_path = load_arm_reach(robot_description, reachability_map,
+                                             query_threads)
     except BaseException as error:
         connection.send(('failed', portable(error)))
         return

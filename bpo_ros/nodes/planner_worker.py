@@ -151,16 +151,19 @@ class ProcessPlanningWorker(PlanningWorker):
     itself; :attr:`facts` holds what it reported (map path, content hash, configurations).
     """
 
-    def __init__(self, logger, robot_description: str, reachability_map: str):
+    def __init__(self, logger, robot_description: str, reachability_map: str,
+                 query_threads: int = 1):
         """
         Start the planning process and wait until it has loaded robot and map.
+
+        :param query_threads: threads each map query shares (:func:`load_arm_reach`).
 
         :raises BpoError: the process could not load them (the node cannot start).
         """
         super().__init__(logger)
         self._context = multiprocessing.get_context('spawn')   # never fork after rclpy init
         self._stop = self._context.Event()
-        self._sources = (robot_description, reachability_map)
+        self._sources = (robot_description, reachability_map, query_threads)
         self._process = self._connection = None
         self._ready = False
         self._jobs = 0

@@ -224,3 +224,43 @@ def test_the_search_lift_is_the_covering_level_not_the_busiest(reference_robot):
     chosen = placement_query.search_lift(LevelMap(reference_robot, reached), discs,
                                          candidates, None, None, (2, 3))
     assert chosen == levels[4]
+
+
+@pytest.mark.parametrize('asked_every', [None, 3])
+def test_a_query_split_over_threads_answers_as_on_one(reference_robot, coarse_map, case,
+                                                      monkeypatch, asked_every):
+    # Slices of a few pairs each (the bound lowered), so that every loop of the query runs
+    # on several threads at once; the answers must be one thread's, bit for bit.
+    import threading
+    discs, poses, lifts, slab = case
+    asked = None if asked_every is None else \
+        np.arange(len(poses) * len(discs)).reshape(len(poses), -1) % asked_every == 0
+    expected = ArmReach(reference_robot, coarse_map).query(
+        poses, discs.centres, discs.normals, lifts, occupancy=slab, asked=asked)
+    monkeypatch.setattr(arm_reach, 'PAIRS_PER_THREAD', 7)
+    ran_on, calls = {}, {}
+    for kernel in ('map_rows', 'ranked_candidates', 'first_free_candidates'):
+        def recorded(*arguments, kernel=kernel, compiled=getattr(arm_reach, kernel)):
+            ran_on.setdefault(kernel, set()).add(threading.current_thread().name)
+            calls[kernel] = calls.get(kernel, 0) + 1
+            return compiled(*arguments)
+        monkeypatch.setattr(arm_reach, kernel, recorded)
+    answer = ArmReach(reference_robot, coarse_map, threads=3).query(
+        poses, discs.centres, discs.normals, lifts, occupancy=slab, asked=asked)
+    assert answer.reachable.sum() > 100
+    for name in ANSWERS + ('approach_angle_deg',):
+        assert np.array_equal(getattr(answer, name), getattr(expected, name),
+                              equal_nan=True), name
+    # Three slices each, the first on the calling thread (the pool may run the other two
+    # on one of its threads).
+    assert calls['map_rows'] == calls['ranked_candidates'] == 3
+    assert calls['first_free_candidates'] % 3 == 0
+    assert all(len(names) >= 2 and threading.current_thread().name in names
+               for names in ran_on.values()), ran_on
+
+
+@pytest.mark.parametrize('threads', [0, 65, 1.5, True, '2'])
+def test_query_threads_outside_1_to_64_are_refused(reference_robot, coarse_map, threads):
+    with pytest.raises(arm_reach.InputError, match=r'threads = .*expected a whole number in '
+                                                   r'\[1, 64\]'):
+        ArmReach(reference_robot, coarse_map, threads=threads)
