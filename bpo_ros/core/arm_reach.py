@@ -135,7 +135,7 @@ class ArmReach:
     def query(self, base_poses: np.ndarray, disc_centres: np.ndarray,
               disc_normals: np.ndarray, lift_heights_m: np.ndarray | float | None = None,
               occupancy: Occupancy | None = None, approach_cone_deg: float | None = None,
-              asked: np.ndarray | None = None) -> 'QueryResult':
+              asked: np.ndarray | None = None, threads: int | None = None) -> 'QueryResult':
         """
         Answer, for every (base pose, disc) pair, whether and how the tool reaches the disc.
 
@@ -151,6 +151,8 @@ class ArmReach:
         :param asked: (N, M) bool, or None for all: the pairs to answer; the others are
             answered unreachable without being checked (each pair's answer is its own, so
             an asked pair's is the same as in a query of all).
+        :param threads: threads this query's loops share; None: :attr:`threads` (a caller
+            running queries on several threads itself asks each on one).
         """
         robot = self.robot
         bases = finite_array('base_poses', base_poses, (None, 3))
@@ -183,7 +185,8 @@ class ArmReach:
             map_rows(mounts[low:high], centres, normals,
                      asked_pairs if asked is None else asked_pairs[low:high], asked is None,
                      self._layout, store.row_of_key, rows[low:high])
-        self._split(len(bases), key_rows, per_item=len(centres))
+        threads = self._threads if threads is None else threads
+        self._split(threads, len(bases), key_rows, per_item=len(centres))
         pairs = np.flatnonzero(rows >= 0)
         # Each pair's candidates within the exact cone and joint 1's limits, best
         # manipulability first; then the first collision-free one.
@@ -199,9 +202,9 @@ class ArmReach:
                               self._manipulability, self._first_joint, cos_cone,
                               config[low:high], q1[low:high], cosine[low:high],
                               count[low:high])
-        self._split(len(pairs), rank)
+        self._split(threads, len(pairs), rank)
         rank = self._first_free(config, q1, count, pairs // len(centres), mounts, lifts,
-                                occupancy)
+                                occupancy, threads)
         done = np.flatnonzero(rank >= 0)
         rank, flat = rank[done], pairs[done]
         reachable = np.zeros(shape, dtype=bool)
@@ -218,7 +221,7 @@ class ArmReach:
 
     def _first_free(self, config: np.ndarray, q1: np.ndarray, count: np.ndarray,
                     base_of: np.ndarray, mounts: np.ndarray, lifts: np.ndarray,
-                    occupancy: Occupancy | None) -> np.ndarray:
+                    occupancy: Occupancy | None, threads: int) -> np.ndarray:
         """
         Return each pair's first collision-free ranked candidate (P,); -1: none.
 
@@ -260,7 +263,7 @@ class ArmReach:
                                   reference, inverse, mounts, *turning, held, *grid, accepted,
                                   pending)
         while True:     # called once at least, even for no pair (see warm_up)
-            self._split(len(todo), first_free)
+            self._split(threads, len(todo), first_free)
             todo = todo[pending[todo] >= 0]
             if not len(todo):
                 return accepted
@@ -271,20 +274,21 @@ class ArmReach:
             base_state[todo, rank] = np.where(free, BASE_FREE, BASE_COLLIDES)
             start[todo] = rank
 
-    def _split(self, count: int, run, per_item: int = 1) -> None:
+    @staticmethod
+    def _split(threads: int, count: int, run, per_item: int = 1) -> None:
         """
-        Call ``run(low, high)`` over [0, ``count``) in slices, on up to :attr:`threads` at once.
+        Call ``run(low, high)`` over [0, ``count``) in slices, on up to ``threads`` at once.
 
         The calling thread runs the first slice. ``per_item``: pairs per item (a base pose
         is a row of discs). ``run`` must write only its own slice's items (the kernels write
         pair p's outputs alone, and release the interpreter lock).
         """
-        slices = int(min(self._threads, count * per_item // PAIRS_PER_THREAD, count))
+        slices = int(min(threads, count * per_item // PAIRS_PER_THREAD, count))
         if slices <= 1:
             run(0, count)
             return
         bounds = np.linspace(0, count, slices + 1).astype(int)
-        others = [_thread_pool().submit(run, low, high)
+        others = [thread_pool().submit(run, low, high)
                   for low, high in zip(bounds[1:-1], bounds[2:])]
         try:
             run(bounds[0], bounds[1])
@@ -434,13 +438,49 @@ _THREAD_POOL: list = []
 _THREAD_POOL_LOCK = threading.Lock()
 
 
-def _thread_pool() -> concurrent.futures.ThreadPoolExecutor:
+def thread_pool() -> concurrent.futures.ThreadPoolExecutor:
     """Return the threads queries split their loops over (each started on first need)."""
     with _THREAD_POOL_LOCK:
         if not _THREAD_POOL:
             _THREAD_POOL.append(concurrent.futures.ThreadPoolExecutor(
                 max_workers=MAX_QUERY_THREADS - 1, thread_name_prefix='map_query'))
         return _THREAD_POOL[0]
+
+
+def for_each_on_threads(items, function, threads: int) -> None:
+    """
+    Call ``function(item)`` for each of ``items``, on up to ``threads`` threads at once.
+
+    Each thread takes the next item not yet taken (blocks of unequal work even out). The
+    first exception raised stops the others taking more and is raised here, once every
+    thread has stopped. ``function`` must write only its own item's outputs.
+    """
+    items = list(items)
+    workers = max(1, min(int(threads), len(items)))
+    if workers == 1:
+        for item in items:
+            function(item)
+        return
+    taken, lock, failures = iter(items), threading.Lock(), []
+
+    def work():
+        while True:
+            with lock:
+                item = next(taken, None) if not failures else None
+            if item is None:
+                return
+            try:
+                function(item)
+            except BaseException as error:      # re-raised below, in the caller's thread
+                with lock:
+                    failures.append(error)
+                return
+    others = [thread_pool().submit(work) for _ in range(workers - 1)]
+    work()
+    for other in others:
+        other.result()
+    if failures:
+        raise failures[0]
 
 
 def world_T_base(bases: np.ndarray) -> np.ndarray:
@@ -461,4 +501,4 @@ def world_T_base(bases: np.ndarray) -> np.ndarray:
     return poses
 
 
-__all__ = ['ArmReach', 'QueryResult', 'world_T_base']
+__all__ = ['ArmReach', 'for_each_on_threads', 'QueryResult', 'world_T_base']

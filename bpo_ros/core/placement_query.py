@@ -9,6 +9,7 @@ expected localisation error (:class:`RobustOptions`, :func:`robust_reachable`).
 from dataclasses import dataclass, replace
 import math
 
+from bpo_ros.core.arm_reach import for_each_on_threads
 from bpo_ros.core.errors import check_cancelled, check_number
 from bpo_ros.core.floor_polygons import transform_polygon
 import numpy as np
@@ -97,8 +98,12 @@ def robust_reachable(arm_reach, discs, poses: np.ndarray, lifts_m,
     rows = rows[np.lexsort((centre[:, 1], np.round(centre[:, 0], 1),
                             np.round(poses[rows, 2], 3)))]
     size = int(max(1, min(_ROBUST_BLOCK, _ROBUST_PAIRS // (len(offsets) * robust.shape[1]))))
-    for start in range(0, len(rows), size):
-        block = rows[start:start + size]
+    blocks = [rows[start:start + size] for start in range(0, len(rows), size)]
+    # On several threads, each takes whole blocks and asks its queries on one (the query's
+    # own split leaves the numpy work between its loops on one thread).
+    threads = min(arm_reach.threads, len(blocks))
+
+    def check(block):
         # Many pairs: one perturbed pose at a time, each asked only what the ones before
         # kept; few: all at once (a query's fixed cost outweighs the pairs saved).
         one_by_one = robust[block].sum() > _ONE_BY_ONE_ABOVE
@@ -112,9 +117,11 @@ def robust_reachable(arm_reach, discs, poses: np.ndarray, lifts_m,
                 perturbed_poses(poses[block], offsets[group]).reshape(-1, 3),
                 discs.centres[columns], discs.normals[columns],
                 lift_heights_m=np.repeat(lifts[block], len(group)), occupancy=occupancy,
-                asked=np.repeat(standing, len(group), axis=0))
+                asked=np.repeat(standing, len(group), axis=0),
+                threads=1 if threads > 1 else None)
             kept = answer.reachable.reshape(len(block), len(group), -1).all(axis=1)
             robust[np.ix_(block, columns)] = standing & kept
+    for_each_on_threads(blocks, check, threads)
     return robust
 
 

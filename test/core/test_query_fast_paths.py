@@ -4,6 +4,7 @@ import math
 
 from bpo_ros.core import arm_reach, placement_query
 from bpo_ros.core.environment import Occupancy
+from bpo_ros.core.errors import PlanningCancelled
 from bpo_ros.core.kinematics import forward_kinematics
 from bpo_ros.core.placement_query import robust_reachable, RobustOptions
 from bpo_ros.core.placements import candidate_placements, PlacementOptions
@@ -161,6 +162,35 @@ def test_the_robust_check_is_the_whole_queries_of_the_perturbed_poses(
     got = robust_reachable(coarse_reach, discs, poses, lifts, nominal, options,
                            slab)
     assert np.array_equal(got, expected)
+    # Blocks shared out to three threads, each asking its queries on one.
+    on_threads = ArmReach(reference_robot, coarse_reach.reachability_map, threads=3)
+    asked_on = []
+    monkeypatch.setattr(on_threads, 'query', lambda *a, query=on_threads.query, **k: (
+        asked_on.append(k['threads']), query(*a, **k))[1])
+    assert np.array_equal(robust_reachable(on_threads, discs, poses, lifts, nominal, options,
+                                           slab), expected)
+    assert set(asked_on) == {1} and len(asked_on) >= 2
+
+
+def test_each_on_threads_runs_every_item_once_and_raises_the_first_failure():
+    import threading
+    seen, lock = [], threading.Lock()
+
+    def record(item):
+        with lock:
+            seen.append((item, threading.current_thread().name))
+    arm_reach.for_each_on_threads(range(40), record, 3)
+    assert sorted(item for item, _ in seen) == list(range(40))
+    assert threading.current_thread().name in {name for _, name in seen}
+    done = []
+
+    def fail_at_5(item):
+        if item == 5:
+            raise PlanningCancelled('stop')
+        done.append(item)
+    with pytest.raises(PlanningCancelled, match='stop'):
+        arm_reach.for_each_on_threads(range(1000), fail_at_5, 2)
+    assert len(done) < 100           # the others stopped taking items
 
 
 def sample_coverage(rows, areas, counts):
@@ -191,12 +221,14 @@ def test_the_search_lift_covers_most_of_the_sample_robustly(reference_robot, coa
 class LevelMap:
     """A map asker whose reach depends on the lift and the pose's x (a candidate's number)."""
 
+    threads = 1
+
     def __init__(self, robot, reached):
         self.robot = robot
         self.reached = reached          # (level index, candidate) -> reached discs
 
     def query(self, base_poses, disc_centres, disc_normals, lift_heights_m=None,
-              occupancy=None, asked=None):
+              occupancy=None, asked=None, threads=None):
         low, high = self.robot.lift_limits_m
         levels = np.rint((np.asarray(lift_heights_m) - low) / (high - low) * 5).astype(int)
         reachable = np.zeros((len(base_poses), len(disc_centres)), dtype=bool)
