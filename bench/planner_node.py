@@ -6,6 +6,7 @@ Starts planner_node in its own process (config/planner.yaml + config/washbasin.y
 node's resident memory after request 10 and after the last one.
 
     python bench/planner_node.py                     # 20 requests
+    python bench/planner_node.py --query-threads 2 --workers 2   # both cores
 """
 
 import argparse
@@ -15,6 +16,7 @@ import signal
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 from bpo_interfaces.srv import ComputeBasePlacements
@@ -37,14 +39,24 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--requests', type=int, default=20)
     parser.add_argument('--spacing', type=float, default=0.004, help='cloud spacing [m]')
+    parser.add_argument('--query-threads', type=int, default=1,
+                        help="the node's query_threads parameter")
+    parser.add_argument('--workers', type=int, default=1,
+                        help="the node's optimization.workers parameter")
     parser.add_argument('--json', type=Path,
                         default=Path(__file__).parent / 'results' / 'planner_node.json')
     arguments = parser.parse_args(argv)
     claim_domain(50, 101)           # loopback only, a domain of this run's own
+    settings = tempfile.NamedTemporaryFile('w', suffix='.yaml', prefix='planner_bench_')
+    settings.write(f'planner_node:\n  ros__parameters:\n    query_threads: '
+                   f'{arguments.query_threads}\n    optimization:\n      workers: '
+                   f'{arguments.workers}\n')
+    settings.flush()
     node = subprocess.Popen(
         [sys.executable, '-m', 'bpo_ros.nodes.planner', '--ros-args',
          '--params-file', str(ROOT / 'config' / 'planner.yaml'),
-         '--params-file', str(ROOT / 'config' / 'washbasin.yaml')],
+         '--params-file', str(ROOT / 'config' / 'washbasin.yaml'),
+         '--params-file', settings.name],
         stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     # The benchmarks' and tests' client: a context of its own, spun in its own thread.
     spinning = SpinningClient('planner_bench')
@@ -74,6 +86,7 @@ def main(argv=None):
         middle = min(10, arguments.requests)
         growth = (memory[arguments.requests] - memory[middle]) / memory[middle]
         report = {'points': int(len(points)), 'requests': arguments.requests,
+                  'query_threads': arguments.query_threads, 'workers': arguments.workers,
                   'round_trip_s_median': round(statistics.median(trips), 3),
                   'round_trip_s_all': [round(t, 3) for t in trips],
                   'rss_mb_after_request_10': round(memory[middle], 1),
@@ -89,6 +102,7 @@ def main(argv=None):
         spinning.close()
         node.send_signal(signal.SIGINT)
         node.wait(timeout=20)
+        settings.close()
 
 
 if __name__ == '__main__':

@@ -22,8 +22,10 @@ from dataclasses import dataclass, field
 import functools
 import math
 import multiprocessing
+import os
 import random
 import threading
+import time
 
 from bpo_ros.core.errors import check_number, InfeasibleRequestError, InputError
 from bpo_ros.core.errors import PlanningCancelled
@@ -262,6 +264,41 @@ _POOL: dict = {}
 _POOL_LOCK = threading.Lock()
 
 
+#: How often a pool process looks whether the process owning the pool still runs [s].
+OWNER_CHECK_S = 0.5
+
+
+def _owner_alive(owner: int) -> bool:
+    """Tell whether process ``owner`` runs (a zombie, killed but not reaped, does not)."""
+    try:
+        stat = open(f'/proc/{owner}/stat').read()
+    except OSError:
+        try:                    # no /proc: only whether the pid exists
+            os.kill(owner, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            pass
+        return True
+    return stat.rsplit(')', 1)[-1].split()[0] not in ('Z', 'X')
+
+
+def _end_with(owner: int) -> None:
+    """
+    Make this pool process end once ``owner`` (the process that made the pool) is gone.
+
+    A pool's processes are the fork server's children and hold both ends of their job
+    queue, so they outlived an owner ended by SIGKILL (planner_node kills its planning
+    process on a cancel not honoured in time, and on close): three processes left behind
+    per planning process.
+    """
+    def watch():
+        while _owner_alive(owner):
+            time.sleep(OWNER_CHECK_S)
+        os._exit(0)
+    threading.Thread(target=watch, name='end_with_owner', daemon=True).start()
+
+
 def _pool(workers: int) -> concurrent.futures.ProcessPoolExecutor:
     """
     Return the process pool of ``workers`` processes, made on first use and kept.
@@ -277,8 +314,9 @@ def _pool(workers: int) -> concurrent.futures.ProcessPoolExecutor:
                 pool.shutdown(wait=False, cancel_futures=True)
             context = multiprocessing.get_context('forkserver')
             context.set_forkserver_preload([__name__])
-            pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers,
-                                                          mp_context=context)
+            pool = concurrent.futures.ProcessPoolExecutor(
+                max_workers=workers, mp_context=context, initializer=_end_with,
+                initargs=(os.getpid(),))
             _POOL['pool'] = (workers, pool)
         return pool
 

@@ -19,9 +19,11 @@ it is what the planning process imports.
 import ctypes
 import ctypes.util
 from dataclasses import dataclass
+import multiprocessing
 import os
 import pickle
 import signal
+import sys
 import threading
 import time
 import traceback
@@ -111,12 +113,29 @@ def serve(connection, stop, robot_description: str, reachability_map: str,
 
     Messages sent: ``('ready', facts)`` or ``('failed', error)`` once, then per job
     ``('progress', job, stage, info)`` ... and ``('result', job, result)`` or
-    ``('error', job, error, trace)``.
+    ``('error', job, error, trace)``. The process ends when the node closes its end or
+    sends anything else (without the interpreter's exit: see below).
     """
     # Ctrl-C in a terminal reaches the whole process group: the node answers its callers
     # and ends this process; a KeyboardInterrupt here would fail the planning instead.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_leave_with, args=(parent,), daemon=True).start()
+    # The node starts this process as a daemon (it must not outlive the node), and a
+    # daemon may start no process: optimization.workers > 1 (the NSGA-II pool) failed
+    # every request with AssertionError. This process ends with the node all the same
+    # (_leave_with; the node kills it on close), and it leaves by os._exit, so that no
+    # exit handler waits for the pool's processes.
+    multiprocessing.current_process().daemon = False
+    try:
+        _serve(connection, stop, robot_description, reachability_map, query_threads)
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
+
+
+def _serve(connection, stop, robot_description: str, reachability_map: str,
+           query_threads: int):
     try:
         arm_reach, map_path = load_arm_reach(robot_description, reachability_map,
                                              query_threads)

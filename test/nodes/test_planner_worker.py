@@ -1,6 +1,6 @@
 """planner_node's planning in a process and in a thread: the same plans, cancels in time."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import logging
 from pathlib import Path
 import time
@@ -80,6 +80,63 @@ def test_a_seed_plans_the_same_in_a_process_and_in_a_thread(tmp_path, process_wo
     assert key(results['process']) == key(results['thread'])
     assert results['process'].plan.placements
     assert stages['process'] == stages['thread'] and 'optimization' in stages['process']
+
+
+def test_the_process_plans_with_worker_processes_and_query_threads(tmp_path):
+    # The planning process is the node's daemon, and a daemon may start no process: with
+    # optimization.workers > 1 every request used to fail (AssertionError). The same plan
+    # and front as with one worker and one query thread.
+    options = quick_options(tmp_path)
+    job = PlanningJob(table_points(), options, 4, [])
+    parallel = PlanningJob(table_points(), replace(
+        options, optimization=replace(options.optimization, workers=2)), 4, [])
+    results, left = {}, set()
+    for name, threads, made in (('one', 1, job), ('parallel', 2, parallel)):
+        worker = ProcessPlanningWorker(logging.getLogger('planner_worker_test'), '', '',
+                                       threads)
+        try:
+            results[name], error = held(worker).plan(lambda made=made: made)
+            worker.release()
+            left |= descendants(worker._process.pid)
+        finally:
+            worker.close()          # kills the planning process
+        assert error is None, error
+    assert key(results['parallel']) == key(results['one'])
+    assert results['one'].plan.placements
+    # Nothing of the NSGA-II pool (the fork server, two workers) outlives its owner.
+    assert len(left) >= 3, left
+    deadline = time.monotonic() + 10.0
+    while any(running(pid) for pid in left):
+        assert time.monotonic() < deadline, [pid for pid in left if running(pid)]
+        time.sleep(0.1)
+
+
+def descendants(pid: int) -> set:
+    """Return the pids of every process below ``pid`` (from /proc)."""
+    parent_of = {}
+    for entry in Path('/proc').iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / 'stat').read_text()
+            except OSError:
+                continue
+            parent_of[int(entry.name)] = int(stat.rsplit(')', 1)[1].split()[1])
+    below, found = {pid}, set()
+    while True:
+        more = {child for child, parent in parent_of.items() if parent in below} - found
+        if not more:
+            return found
+        found |= more
+        below = more
+
+
+def running(pid: int) -> bool:
+    """Tell whether ``pid`` runs (a zombie does not)."""
+    try:
+        return (Path('/proc') / str(pid) / 'stat').read_text().rsplit(')', 1)[1].split()[0] \
+            not in ('Z', 'X')
+    except OSError:
+        return False
 
 
 def test_a_cancel_is_answered_within_the_grace_even_without_a_check(tmp_path,
