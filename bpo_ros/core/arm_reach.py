@@ -298,14 +298,18 @@ class ArmReach:
 
     def warm_up(self) -> None:
         """
-        Load the compiled kernels of a plan: the query's and the disc IK's.
+        Load the compiled kernels of a plan: the query's, the disc IK's and the tours'.
 
         Compiling them, on a first run, costs 10-25 s of CPU; loading them 0.2-0.3 s. Done
         where a node starts, so that its first request (or a goal's first replanning,
         where a cancel waits) does not pay it: a query of one pair beside one voxel of
-        fixture runs every kernel a query runs, and one IK solve the iteration's.
+        fixture runs every kernel a query runs, one IK solve the iteration's, and a
+        nearest-neighbour path and a 2-opt reversal along a line the tours'.
         """
         from bpo_ros.core.inverse_kinematics import DiscIk    # it needs no ArmReach
+        from bpo_ros.core.tour import distance_matrix, nearest_neighbour, two_opt
+        line = distance_matrix(np.arange(4.0)[:, None])
+        two_opt(line, nearest_neighbour(line)[:1] + [2, 1, 3])
         self.query(np.zeros((1, 3)), np.array([[0.5, 0.0, 0.8]]), np.array([[0.0, 0.0, 1.0]]),
                    occupancy=Occupancy(np.array([[0.6, 0.0, 0.8]])),
                    asked=np.ones((1, 1), dtype=bool))

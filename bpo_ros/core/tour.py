@@ -8,6 +8,7 @@ neighbour + 2-opt + Or-opt above. The path is open: the tool may start and end a
 
 from itertools import combinations
 
+import numba
 import numpy as np
 
 #: Largest set solved exactly (Held-Karp: n^2 2^n work; 13 points take ~0.1 s).
@@ -71,16 +72,64 @@ def held_karp(distances: np.ndarray) -> tuple[float, list[int]]:
 
 
 def nearest_neighbour(distances: np.ndarray, start: int = 0) -> list[int]:
-    """Greedy open path from ``start``."""
+    """Greedy open path from ``start`` (ties: the lowest index)."""
+    order = np.empty(len(distances), dtype=np.int64)
+    _nearest_neighbour(np.ascontiguousarray(distances, dtype=float), int(start), order)
+    return order.tolist()
+
+
+@numba.njit(cache=True, nogil=True)
+def _nearest_neighbour(distances, start, order):
     n = len(distances)
-    visited = np.zeros(n, dtype=bool)
-    order = [start]
-    visited[start] = True
-    for _ in range(n - 1):
-        row = np.where(visited, np.inf, distances[order[-1]])
-        order.append(int(np.argmin(row)))
-        visited[order[-1]] = True
-    return order
+    visited = np.zeros(n, dtype=np.bool_)
+    order[0], visited[start] = start, True
+    for step in range(1, n):
+        last, best, nearest = order[step - 1], np.inf, -1
+        for j in range(n):
+            if not visited[j] and (nearest < 0 or distances[last, j] < best):
+                best, nearest = distances[last, j], j
+        order[step], visited[nearest] = nearest, True
+
+
+@numba.njit(cache=True, nogil=True)
+def _improving_moves(distances, order, moves, gains):
+    """
+    Set the improving moves (i, j) of ``order`` and their gains; return how many there are.
+
+    In the order of the upper triangle's rows, i < j. A move's gain is the removed edge
+    (i-1, i) less the new (i-1, j), plus the removed (j, j+1) less the new (i, j+1), each
+    0 at an open end: the same operations, so the same bits, as the whole-matrix numpy
+    passes this replaced (their tie order, under the argsort that ranks the moves, is
+    what keeps the plans).
+    """
+    n = len(order)
+    count = 0
+    for i in range(n - 1):
+        for j in range(i + 1, n):
+            before = 0.0 if i == 0 else \
+                distances[order[i - 1], order[i]] - distances[order[i - 1], order[j]]
+            after = 0.0 if j == n - 1 else \
+                distances[order[j], order[j + 1]] - distances[order[i], order[j + 1]]
+            gain = before + after
+            if gain > 1e-12:
+                moves[count, 0], moves[count, 1] = i, j
+                gains[count] = gain
+                count += 1
+    return count
+
+
+@numba.njit(cache=True, nogil=True)
+def _reverse_apart(order, moves, ranked, taken):
+    """Reverse the ranked moves' segments, skipping those touching one already reversed."""
+    n = len(order)
+    taken[:] = False
+    for move in ranked:
+        i, j = moves[move, 0], moves[move, 1]
+        low, high = max(i - 1, 0), min(j + 1, n - 1)
+        if taken[low:high + 1].any():
+            continue
+        taken[low:high + 1] = True
+        order[i:j + 1] = order[i:j + 1][::-1].copy()
 
 
 def two_opt(distances: np.ndarray, order: list[int], max_rounds: int = 1000) -> list[int]:
@@ -89,38 +138,25 @@ def two_opt(distances: np.ndarray, order: list[int], max_rounds: int = 1000) -> 
 
     A move reverses ``order[i:j + 1]``, replacing edges (i-1, i) and (j, j+1) by (i-1, j)
     and (i, j+1); at the path's open ends there is no edge to replace. Each round computes
-    every move's gain at once and applies the best ones whose segments (with their
-    neighbours) do not overlap: such reversals do not interact.
+    every move's gain (compiled: numpy passes over the (n, n) matrix were most of the
+    tours' time) and applies the best 64 whose segments (with their neighbours) do not
+    overlap: such reversals do not interact.
     """
-    order = np.asarray(order, dtype=np.int64)
+    order = np.array(order, dtype=np.int64)
     n = len(order)
     if n < 3:
         return order.tolist()
-    i_idx, j_idx = np.triu_indices(n, k=1)
-    upper = np.triu(np.ones((n, n), dtype=bool), k=1)
-    before_i = np.zeros((n, n))         # the removed edge (i-1, i) less the new (i-1, j)
-    after_j = np.zeros((n, n))          # the removed edge (j, j+1) less the new (i, j+1)
+    distances = np.ascontiguousarray(distances, dtype=float)
+    moves = np.empty((n * (n - 1) // 2, 2), dtype=np.int64)
+    gains = np.empty(len(moves))
+    taken = np.zeros(n + 1, dtype=bool)         # positions touched by accepted moves
     for _ in range(max_rounds):
-        # Every move's gain from the distances in path order (one gather of the matrix,
-        # then whole rows and columns), the same numbers as gathering each move's four
-        # distances: on a 400-disc patch this is most of a tour's time.
-        path = distances[np.ix_(order, order)]
-        edges = np.diagonal(path, offset=1)                     # (i, i + 1)
-        np.subtract(edges[:, None], path[:-1], out=before_i[1:])
-        np.subtract(edges[None, :], path[:, 1:], out=after_j[:, :-1])
-        gain = (before_i + after_j)[upper]
-        improving = np.flatnonzero(gain > 1e-12)
-        if not len(improving):
+        count = _improving_moves(distances, order, moves, gains)
+        if not count:
             break
-        improving = improving[np.argsort(-gain[improving])]
-        taken = np.zeros(n + 1, dtype=bool)     # positions touched by accepted moves
-        for move in improving[:64]:
-            i, j = i_idx[move], j_idx[move]
-            low, high = max(i - 1, 0), min(j + 1, n - 1)
-            if taken[low:high + 1].any():
-                continue
-            taken[low:high + 1] = True
-            order[i:j + 1] = order[i:j + 1][::-1].copy()
+        # numpy's argsort (its tie order), as before the loops were compiled.
+        ranked = np.argsort(-gains[:count])[:64]
+        _reverse_apart(order, moves, ranked, taken)
     return order.tolist()
 
 
