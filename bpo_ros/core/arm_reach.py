@@ -465,13 +465,13 @@ def for_each_on_threads(items, function, threads: int) -> None:
         for item in items:
             function(item)
         return
-    taken, lock, failures = iter(items), threading.Lock(), []
+    taken, lock, failures, done = iter(items), threading.Lock(), [], object()
 
     def work():
         while True:
             with lock:
-                item = next(taken, None) if not failures else None
-            if item is None:
+                item = next(taken, done) if not failures else done
+            if item is done:
                 return
             try:
                 function(item)

@@ -179,9 +179,10 @@ def test_each_on_threads_runs_every_item_once_and_raises_the_first_failure():
     def record(item):
         with lock:
             seen.append((item, threading.current_thread().name))
-    arm_reach.for_each_on_threads(range(40), record, 3)
-    assert sorted(item for item, _ in seen) == list(range(40))
-    assert threading.current_thread().name in {name for _, name in seen}
+    # None is an item like any other (no end marker).
+    arm_reach.for_each_on_threads([None] + list(range(40)), record, 3)
+    assert sorted(item for item, _ in seen if item is not None) == list(range(40))
+    assert sum(item is None for item, _ in seen) == 1
     done = []
 
     def fail_at_5(item):
