@@ -22,6 +22,7 @@ thread (:class:`~bpo_ros.core.collision_split.QueryCollisions`). The loops are c
 
 import concurrent.futures
 from dataclasses import dataclass
+import functools
 import math
 import threading
 
@@ -288,13 +289,8 @@ class ArmReach:
             run(0, count)
             return
         bounds = np.linspace(0, count, slices + 1).astype(int)
-        others = [thread_pool().submit(run, low, high)
-                  for low, high in zip(bounds[1:-1], bounds[2:])]
-        try:
-            run(bounds[0], bounds[1])
-        finally:
-            for other in others:
-                other.result()
+        _run_together([functools.partial(run, low, high)
+                       for low, high in zip(bounds[:-1], bounds[1:])])
 
     def warm_up(self) -> None:
         """
@@ -451,6 +447,20 @@ def thread_pool() -> concurrent.futures.ThreadPoolExecutor:
         return _THREAD_POOL[0]
 
 
+def _run_together(tasks) -> None:
+    """
+    Call each of ``tasks`` (no arguments) at once: the first here, the others on the pool.
+
+    Returns once all have ended; raises what one raised (the others' first, if several).
+    """
+    others = [thread_pool().submit(task) for task in tasks[1:]]
+    try:
+        tasks[0]()
+    finally:
+        for other in others:
+            other.result()
+
+
 def for_each_on_threads(items, function, threads: int) -> None:
     """
     Call ``function(item)`` for each of ``items``, on up to ``threads`` threads at once.
@@ -479,10 +489,7 @@ def for_each_on_threads(items, function, threads: int) -> None:
                 with lock:
                     failures.append(error)
                 return
-    others = [thread_pool().submit(work) for _ in range(workers - 1)]
-    work()
-    for other in others:
-        other.result()
+    _run_together([work] * workers)
     if failures:
         raise failures[0]
 

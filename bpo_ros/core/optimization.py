@@ -271,7 +271,8 @@ OWNER_CHECK_S = 0.5
 def _owner_alive(owner: int) -> bool:
     """Tell whether process ``owner`` runs (a zombie, killed but not reaped, does not)."""
     try:
-        stat = open(f'/proc/{owner}/stat').read()
+        with open(f'/proc/{owner}/stat') as status:     # every OWNER_CHECK_S: closed
+            stat = status.read()
     except OSError:
         try:                    # no /proc: only whether the pid exists
             os.kill(owner, 0)
