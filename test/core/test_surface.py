@@ -176,3 +176,37 @@ def test_a_read_only_cloud_is_accepted_and_left_as_it_is(small_table):
     obstacles = fixture_points(points)
     assert len(discs.centres) > 10 and len(obstacles) > 100
     assert np.array_equal(points, before)
+
+
+def test_disc_areas_are_the_surface_they_stand_for_not_the_points():
+    # A 1 m x 0.6 m plane sampled four times as densely on its left half as on its right,
+    # 500 000 points: more than the working points, so thinned first to voxel means of a
+    # quarter radius, denser than the points on both halves. Each half is 0.3 m^2 of
+    # surface, each interior disc a pitch squared of it. (A cloud of fewer points is not
+    # thinned first, and the statistical outlier removal then drops points where the cloud
+    # is sparser than on average: not tested here.)
+    rng = np.random.default_rng(3)
+    left = np.column_stack([rng.uniform(0.0, 0.5, 400000), rng.uniform(0.0, 0.6, 400000)])
+    right = np.column_stack([rng.uniform(0.5, 1.0, 100000), rng.uniform(0.0, 0.6, 100000)])
+    flat = np.vstack([left, right])
+    points = np.column_stack([flat, np.full(len(flat), 0.8)])
+    radius = 0.03
+    discs = fit_slds(points, SurfaceOptions(disc_radius_m=radius))
+    pitch = radius * math.sqrt(2.0)
+    assert discs.areas.sum() == pytest.approx(pitch * pitch * len(discs))
+    # The total is a pitch squared a disc (the border discs' cells stick out of the
+    # surface); the halves share it as their surfaces do, not as their points.
+    on_left = discs.centres[:, 0] < 0.5
+    assert discs.areas[on_left].sum() == pytest.approx(discs.areas[~on_left].sum(), rel=0.05)
+    interior = np.all((discs.centres[:, :2] > [pitch, pitch]) &
+                      (discs.centres[:, :2] < [1.0 - pitch, 0.6 - pitch]), axis=1)
+    assert interior.sum() > 0.5 * len(discs)
+    assert np.median(discs.areas[interior]) == pytest.approx(pitch * pitch, rel=0.1)
+    # Each disc's area is its share of the surface nearest to it: on a fine uniform grid
+    # of the plane, the cells nearest each centre.
+    xs, ys = np.meshgrid(np.arange(0.0025, 1.0, 0.005), np.arange(0.0025, 0.6, 0.005))
+    cells = np.column_stack([xs.ravel(), ys.ravel()])
+    nearest = np.argmin(np.linalg.norm(cells[:, None] - discs.centres[None, :, :2], axis=-1),
+                        axis=1)
+    share = np.bincount(nearest, minlength=len(discs)) / len(cells)
+    assert np.abs(discs.areas / discs.areas.sum() - share).max() < 0.35 * pitch * pitch / 0.6
