@@ -65,6 +65,20 @@ TARGETS = {
                               '*x__final_plan__*', '*xǁ_Stagesǁ*'],
                  ['test/core/test_pipeline_stages.py', 'test/core/test_pipeline_mutants.py',
                   '-k', 'not whole_plan']),
+    # Fine-tuning (the paper's local base search) against the brute-force local search and
+    # the local-optimum check of test_refinement.
+    'refinement': ('refinement', ['*'], ['test/core/test_refinement.py']),
+    # The execution's local base search: its poses and its choice, against the by-hand
+    # grid of test_local_base_search (the re-partition is the execution tests').
+    'local_base_search': ('local_base_search',
+                          ['*x_correction_poses__*', '*x_best_correction__*'],
+                          ['test/core/test_local_base_search.py']),
+    # The favoured-placement filter against the by-hand grid, footprint distances and map
+    # answers of test_placements.
+    'placements': ('placements', ['*x_favoured_placements__*', '*x_collision_free__*',
+                                  '*x_candidate_*', '*xǁFloorFootprintǁ*',
+                                  '*x_default_region__*'],
+                   ['test/core/test_placements.py']),
 }
 
 #: Surviving mutants judged equivalent (same behaviour for every input the code can
@@ -235,6 +249,126 @@ EQUIVALENT.update({
     _PIPELINE + 'x_select__mutmut_23': 'as _21',
 })
 
+_REFINE = 'bpo_ros.core.refinement.'
+_TIME_ALONE = 'the in-loop time is the tours, whose sum is fixed by the covered discs, and ' \
+              'the drive between base positions: the partition (mount offsets, a duplicate ' \
+              'placement cleaning nothing) changes neither'
+EQUIVALENT.update({
+    _REFINE + 'x__better__mutmut_2': 'a coverage exactly 1e-6 above: measure zero',
+    _REFINE + 'x__better__mutmut_12': 'as _2',
+    _REFINE + 'x__better__mutmut_15': 'a time exactly 1e-6 below: measure zero',
+    _REFINE + 'x__scores_replacing__mutmut_23': _TIME_ALONE,
+    _REFINE + 'x__scores_replacing__mutmut_34': _TIME_ALONE,
+    _REFINE + 'x__best_move__mutmut_11': _TIME_ALONE + ' (the current set and itself again)',
+    _REFINE + 'x__best_move__mutmut_46': 'a bound of the set plus the candidate is no lower: '
+                                         'fewer pruned, the same best',
+    _REFINE + 'x__best_move__mutmut_67': 'a bound exactly 1e-6 below: measure zero',
+    _REFINE + 'x__best_move__mutmut_70': 'nothing pruned (the pruning only saves queries): '
+                                         'the same best',
+    _REFINE + 'x__best_move__mutmut_32': 'a second row past the one candidate is never read',
+    _REFINE + 'x__best_move__mutmut_36': 'as _32',
+    _REFINE + 'x__best_move__mutmut_115': 'coverages within 1e-6 of each other are equal ones '
+                                          '(area sums of the same discs): rounding at 6 or 7 '
+                                          'digits ties the same sets',
+    _REFINE + 'x__neighbours__mutmut_5': 'no travel: a lift sweep of the one height, the '
+                                         'current lift itself',
+    _REFINE + 'x__neighbours__mutmut_39': "'xy' indexing lists the same moves in another "
+                                          'order: only exact ties of coverage and time '
+                                          '(measure zero) see it',
+    _REFINE + 'x_refine__mutmut_4': 'poses and lifts reach it as float arrays (the '
+                                    "search's); float() of them is the same",
+    _REFINE + 'x_refine__mutmut_6': 'as _4',
+    _REFINE + 'x_refine__mutmut_9': 'as _4',
+    _REFINE + 'x_refine__mutmut_11': 'as _4',
+    _REFINE + 'x_refine__mutmut_52': 'None is falsy like False',
+    _REFINE + 'x_refine__mutmut_54': 'the slot loop checks the same flag with the same '
+                                     'message before any work',
+    _REFINE + 'x_refine__mutmut_62': "the round's lift sweeps asked ahead are only kept "
+                                     'rows (a lift sweep reads no lift): the same answers',
+    _REFINE + 'x_refine__mutmut_63': 'other rows asked ahead (the pose grid): kept rows '
+                                     'only, the same answers',
+    _REFINE + 'x_refine__mutmut_71': 'as _63',
+    _REFINE + 'x_refine__mutmut_72': 'as _63',
+    _REFINE + 'x_refine__mutmut_82': 'rows asked ahead for moves into keep-outs too: kept '
+                                     'rows only, each stage filters its own moves',
+    _REFINE + 'x_refine__mutmut_94': 'any stage name but lift is the pose grid',
+    _REFINE + 'x_refine__mutmut_95': 'as _94',
+    _REFINE + 'xǁ_MapAnswersǁ__init____mutmut_5': 'a float room compares as the int',
+    _REFINE + 'xǁ_MapAnswersǁ__init____mutmut_10': 'only for a surface of one disc: room '
+                                                   'for half the rows (a memory bound)',
+    _REFINE + 'xǁ_MapAnswersǁ_missing__mutmut_2': 'the indices are asked only when there are '
+                                                  'some: a list of ints is int64 anyway',
+    _REFINE + 'xǁ_MapAnswersǁ_missing__mutmut_4': 'as _2',
+    _REFINE + 'xǁ_MapAnswersǁrobust__mutmut_50': 'the rows are bool already',
+    _REFINE + 'xǁ_MapAnswersǁrobust__mutmut_52': 'as _50',
+})
+_LOCAL = 'bpo_ros.core.local_base_search.x_correction_poses__mutmut_'
+_EQUALLY_NEAR = 'poses equally near listed in another order: nearest first says nothing of ' \
+                'their order'
+EQUIVALENT.update({
+    _LOCAL + '108': 'a pose exactly 1e-9 nearer than the reached one: measure zero',
+    _LOCAL + '17': _EQUALLY_NEAR,
+    _LOCAL + '42': _EQUALLY_NEAR + ' (an unstable sort)',
+    _LOCAL + '44': 'as _42',
+    _LOCAL + '57': "numpy reads the sort kind case-blind: 'STABLE' is 'stable'",
+})
+_PLACE = 'bpo_ros.core.placements.'
+_INTS = 'regions and poses are floats (checked options, the cloud); ints would convert alike'
+_SHORTCUT = 'a shortcut made looser or stricter on the safe side: it only skips or spends ' \
+            'work, the answer is the full test'
+_NEAR = 'the reach filter is a superset of the reaching candidates (slack of 0.3 m here, ' \
+        '0.7 of the reach is caught): a looser one only asks the map more'
+EQUIVALENT.update({
+    _PLACE + 'x_candidate_count__mutmut_3': _INTS,
+    _PLACE + 'x_candidate_count__mutmut_5': _INTS,
+    _PLACE + 'x_candidate_count__mutmut_16': 'only for an empty region, which the options '
+                                             'and the default region never give',
+    _PLACE + 'x_candidate_count__mutmut_26': 'as _16',
+    _PLACE + 'x_candidate_placements__mutmut_13': _INTS,
+    _PLACE + 'x_candidate_placements__mutmut_15': _INTS,
+    _PLACE + 'x_candidate_placements__mutmut_22': _INTS,
+    _PLACE + 'x_candidate_placements__mutmut_24': _INTS,
+    _PLACE + 'x_collision_free__mutmut_15': _SHORTCUT + ' (a larger bounding radius)',
+    _PLACE + 'x_collision_free__mutmut_17': 'as _15',
+    _PLACE + 'x_collision_free__mutmut_41': 'a gap exactly the radius: measure zero',
+    _PLACE + 'x_collision_free__mutmut_50': 'another block size, the same answers',
+    _PLACE + 'x_favoured_placements__mutmut_44': 'transform_polygon reads x and y only',
+    _PLACE + 'x_favoured_placements__mutmut_59': 'another block size, the same answers',
+    _PLACE + 'x_favoured_placements__mutmut_65': _NEAR + ' (the discs mirrored: still near)',
+    _PLACE + 'x_favoured_placements__mutmut_74': _NEAR + ' (a block near or not as a whole)',
+    _PLACE + 'x_favoured_placements__mutmut_76': 'a gap exactly the reach: measure zero',
+    _PLACE + 'x_favoured_placements__mutmut_99': 'exactly the bound of pairs: measure zero',
+    _PLACE + 'x_favoured_placements__mutmut_143': 'no candidate kept: no favoured one either '
+                                                  'way, the same error',
+    _PLACE + 'x_favoured_placements__mutmut_145': 'as _143',
+    _PLACE + 'x_favoured_placements__mutmut_146': 'as _143 (one False is none favoured)',
+    _PLACE + 'xǁFloorFootprintǁ__init____mutmut_27': 'exactly the bound of cells: one cell',
+    _PLACE + 'xǁFloorFootprintǁ__init____mutmut_53': 'no clearance: the distance transform '
+                                                     'is 0 on the occupied cells, as the '
+                                                     'shortcut gives',
+    _PLACE + 'xǁFloorFootprintǁ__init____mutmut_63': 'no clearance: any positive distance '
+                                                     'of the free cells is beyond it',
+    _PLACE + 'xǁFloorFootprintǁ__init____mutmut_66': 'a distance exactly the clearance plus '
+                                                     '1e-9: measure zero',
+    _PLACE + 'xǁFloorFootprintǁclear_around__mutmut_4': 'a fixture always has an occupied '
+                                                        'cell (the field is asked then)',
+    _PLACE + 'xǁFloorFootprintǁclear_around__mutmut_7': 'as _4: the branch is never taken',
+    _PLACE + 'xǁFloorFootprintǁclear_around__mutmut_8': 'as _7',
+    _PLACE + 'xǁFloorFootprintǁclear_around__mutmut_9': 'as _7',
+    _PLACE + 'xǁFloorFootprintǁclear_around__mutmut_10': 'as _7',
+    _PLACE + 'xǁFloorFootprintǁclear_around__mutmut_22': _SHORTCUT + ' (the border cells '
+                                                         'not known clear)',
+    _PLACE + 'xǁFloorFootprintǁclear_around__mutmut_23': 'as _22',
+    _PLACE + 'xǁFloorFootprintǁclear_around__mutmut_25': 'axis +1 of a 2-d array is its '
+                                                         'last, -1',
+    _PLACE + 'xǁFloorFootprintǁclear_around__mutmut_35': 'a distance exactly the bound: '
+                                                         'measure zero',
+    _PLACE + 'xǁFloorFootprintǁclear_around__mutmut_40': _SHORTCUT,
+    _PLACE + 'xǁFloorFootprintǁclear_around__mutmut_41': _SHORTCUT,
+    _PLACE + 'xǁFloorFootprintǁoccupied__mutmut_19': 'a float result of 0 and 1 reads as '
+                                                     'the bool one',
+    _PLACE + 'xǁFloorFootprintǁoccupied__mutmut_21': 'as _19',
+})
 
 #: What the tests need: the package, the config and the core's unit tests.
 _TREE = ('bpo_ros', 'config', 'test/__init__.py', 'test/conftest.py', 'test/data', 'test/core',
