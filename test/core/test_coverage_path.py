@@ -261,6 +261,42 @@ def test_single_disc_gets_a_pass_over_its_centre():
     assert np.all(nearest_centre_gap(path.positions, centres) <= RADIUS_M + 1e-9)
 
 
+@pytest.mark.parametrize('tilt_deg', [0.0, 40.0])
+def test_two_discs_get_a_pass_over_both_on_their_surface(tilt_deg):
+    # Two discs fix no plane: the mean normal does (its length is that of the two).
+    tilt = math.radians(tilt_deg)
+    normal = np.array([0.0, -math.sin(tilt), math.cos(tilt)])
+    centres = np.array([[0.3, 0.2, 0.9], [0.3 + PITCH_M, 0.2, 0.9]])
+    path = plan_coverage_path(centres, [normal, normal], RADIUS_M, [0, 1])
+    check_attribution(path, centres, np.array([0, 1]))
+    assert np.all(distance_to_path(centres, path) <= 0.5 * SPACING_M + 1e-9)
+    # On the discs' plane, the path's normals theirs.
+    assert np.allclose((path.positions - centres[0]) @ normal, 0.0, atol=1e-9)
+    assert np.allclose(path.normals, normal, atol=1e-9)
+
+
+@pytest.mark.parametrize('turn_deg', [17.0, 122.0])
+def test_a_turned_strip_of_discs_is_swept_along_its_length(turn_deg):
+    # A 0.9 m x 0.17 m grid of discs turned about the vertical: the passes run along it
+    # (three passes, not a dozen across), and the path is the unturned one turned.
+    centres, normals = grid(0.9, 0.17)
+    turn = math.radians(turn_deg)
+    rotation = np.array([[math.cos(turn), -math.sin(turn), 0.0],
+                         [math.sin(turn), math.cos(turn), 0.0], [0.0, 0.0, 1.0]])
+    turned = (centres - [0.45, 0.085, 0.0]) @ rotation.T + [0.45, 0.085, 0.0]
+    straight = plan_coverage_path(centres, normals, RADIUS_M, np.arange(len(centres)))
+    path = plan_coverage_path(turned, normals, RADIUS_M, np.arange(len(centres)))
+    check_covers(path, turned)
+    check_attribution(path, turned, np.arange(len(centres)))
+    groups, direction = passes(path)
+    assert len(groups) == len(passes(straight)[0]) <= 3
+    assert abs(abs(direction @ rotation[:, 0]) - 1.0) < 1e-6
+    assert len(path) == len(straight)
+    assert path.contact_length_m == pytest.approx(straight.contact_length_m, abs=1e-9)
+    assert cleaning_time_s(path, 0.1, OPTIONS) == pytest.approx(
+        cleaning_time_s(straight, 0.1, OPTIONS), abs=1e-9)
+
+
 def test_bad_input_is_refused_with_the_values():
     centres, normals = grid(0.2, 0.2)
     everything = np.arange(len(centres))
