@@ -73,12 +73,12 @@ TARGETS = {
     'local_base_search': ('local_base_search',
                           ['*x_correction_poses__*', '*x_best_correction__*'],
                           ['test/core/test_local_base_search.py']),
-    # The favoured-placement filter against the by-hand grid, footprint distances and map
-    # answers of test_placements.
     # The coverage path of a placement's patch: passes, strips, their order and the path on
     # the surface, against test_coverage_path's hand-checked patches.
     'coverage_path': ('coverage_path', ['*'], ['test/core/test_coverage_path.py', '-k',
                                                'not planner_times']),
+    # The favoured-placement filter against the by-hand grid, footprint distances and map
+    # answers of test_placements.
     'placements': ('placements', ['*x_favoured_placements__*', '*x_collision_free__*',
                                   '*x_candidate_*', '*xǁFloorFootprintǁ*',
                                   '*x_default_region__*'],

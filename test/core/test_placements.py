@@ -116,14 +116,13 @@ def test_the_distance_field_shortcut_changes_no_footprint_answer(monkeypatch, sh
     assert 0 < fast.sum() < len(poses)
 
 
-def by_hand_grid(region, step_xy, step_yaw_deg):
-    """Lay the candidate grid by hand: x-major, then y, then yaw (from 0 up)."""
+def by_hand_grid(region, step_x, step_y, step_yaw_deg):
+    """Lay the candidate grid by hand: x-major, then y, then yaw (from 0 up, in (-pi, pi])."""
     (x0, y0), (x1, y1) = region
-    xs = [x0 + i * step_xy for i in range(int(math.floor((x1 - x0) / step_xy + 1e-6)) + 1)]
-    ys = [y0 + j * step_xy for j in range(int(math.floor((y1 - y0) / step_xy + 1e-6)) + 1)]
-    yaws = [math.atan2(math.sin(math.radians(k * step_yaw_deg)),
-                       math.cos(math.radians(k * step_yaw_deg)))
-            for k in range(int(round(360.0 / step_yaw_deg)))]
+    xs = [x0 + i * step_x for i in range(int(math.floor((x1 - x0) / step_x + 1e-6)) + 1)]
+    ys = [y0 + j * step_y for j in range(int(math.floor((y1 - y0) / step_y + 1e-6)) + 1)]
+    yaws = [math.atan2(math.sin(math.radians(yaw)), math.cos(math.radians(yaw)))
+            for yaw in np.arange(0.0, 360.0 - 1e-6, step_yaw_deg)]
     return np.array([(x, y, yaw) for x in xs for y in ys for yaw in yaws])
 
 
@@ -201,7 +200,7 @@ def test_favoured_placements_are_every_clear_candidate_that_reaches(reference_ro
     favoured, answer = favoured_placements(coarse_reach, discs, cloud, options, keep_out,
                                            lift_m=0.3, occupancy=occupancy,
                                            robust=case['robust'])
-    grid = by_hand_grid(region, 0.1, 90.0)
+    grid = by_hand_grid(region, 0.1, 0.1, 90.0)
     distance, inside = footprint_gaps(grid, cloud, half)
     # Clear beyond the clearance (5 cm) with room for the 2 cm rasters; or surely hit.
     clear = distance > options.clearance_m + 0.06
@@ -262,13 +261,8 @@ def test_favoured_placements_are_every_clear_candidate_that_reaches(reference_ro
 def test_the_candidate_grid_is_laid_x_then_y_then_yaw_and_counted_first(region, steps):
     options = PlacementOptions(step_x_m=steps[0], step_y_m=steps[1], step_yaw_deg=steps[2])
     grid = candidate_placements(region, options)
-    (x0, y0), (x1, y1) = region
-    xs = [x0 + i * steps[0] for i in range(int(math.floor((x1 - x0) / steps[0] + 1e-6)) + 1)]
-    ys = [y0 + j * steps[1] for j in range(int(math.floor((y1 - y0) / steps[1] + 1e-6)) + 1)]
-    yaws = np.arange(0.0, 360.0 - 1e-6, steps[2])
-    assert candidate_count(region, options) == len(grid) == len(xs) * len(ys) * len(yaws)
-    want = np.array([(x, y, math.radians(yaw if yaw <= 180.0 else yaw - 360.0))
-                     for x in xs for y in ys for yaw in yaws])
+    want = by_hand_grid(region, *steps)
+    assert candidate_count(region, options) == len(grid) == len(want)
     assert np.allclose(grid, want, atol=1e-9)
 
 
@@ -387,7 +381,6 @@ def test_favoured_placements_see_a_cancel_in_their_queries(reference_robot, coar
     cloud = counter_cloud()
     discs = fit_slds(cloud)
     options = PlacementOptions(region=((-1, -1.2), (1, 0)), step_x_m=0.1, step_y_m=0.1)
-    looks = []
 
     def cancelled():
         # True once the stage named is under way (the frames up the stack name it).
@@ -395,9 +388,7 @@ def test_favoured_placements_see_a_cancel_in_their_queries(reference_robot, coar
         while frame is not None:
             names.add(frame.f_code.co_name)
             frame = frame.f_back
-        looks.append(names)
-        return ('robust_reachable' in names) == (where != 'the reachability query') and \
-            'search_lift' not in names
+        return ('robust_reachable' in names) == (where != 'the reachability query')
     with pytest.raises(PlanningCancelled, match=f'^cancelled during {where}$'):
         favoured_placements(coarse_reach, discs, cloud, options, lift_m=0.3,
                             robust=RobustOptions(), cancelled=cancelled)

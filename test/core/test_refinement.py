@@ -117,6 +117,18 @@ def _stage_moves(reference_robot, pose, lift, stage, options):
     return moves
 
 
+def _scored_moves(coarse_reach, reference_robot, discs, fixture, problem, poses, lifts,
+                  slot, stage, options, occupancy, robust):
+    """Yield each collision-free move of one stage of ``slot``: pose, lift, coverage, time."""
+    for pose, lift in _stage_moves(reference_robot, poses[slot], lifts[slot], stage, options):
+        if not collision_free(pose[None], reference_robot.footprint, fixture, [])[0]:
+            continue
+        trial_poses, trial_lifts = poses.copy(), lifts.copy()
+        trial_poses[slot], trial_lifts[slot] = pose, lift
+        yield (pose, lift) + _set_scores(coarse_reach, discs, problem, trial_poses,
+                                         trial_lifts, occupancy, robust)[:2]
+
+
 def brute_force_refine(coarse_reach, reference_robot, discs, fixture, problem, poses, lifts,
                        options, occupancy, robust):
     """
@@ -125,28 +137,20 @@ def brute_force_refine(coarse_reach, reference_robot, discs, fixture, problem, p
     Each placement in turn, its lift sweep then its pose grid; of a stage's collision-free
     moves the best (coverage to 1e-6 first, then time; the first of equals) is taken when
     it raises coverage by more than 1e-6, or keeps it within 1e-6 and saves more than
-    1e-6 s. Rounds until none moves. Returns the poses, lifts, moves and rounds run.
+    1e-6 s. Rounds until none moves. Returns the poses, lifts and moves.
     """
     poses, lifts = np.array(poses, dtype=float), np.array(lifts, dtype=float)
-    moves, rounds = 0, 0
-    for rounds in range(1, options.max_rounds + 1):
+    moves = 0
+    for _ in range(options.max_rounds):
         moved = False
         for slot in range(len(poses)):
             for stage in ('lift', 'pose'):
                 now = _set_scores(coarse_reach, discs, problem, poses, lifts, occupancy,
                                   robust)[:2]
-                tried = []
-                for pose, lift in _stage_moves(reference_robot, poses[slot], lifts[slot],
-                                               stage, options):
-                    if not collision_free(pose[None], reference_robot.footprint, fixture,
-                                          [])[0]:
-                        continue
-                    trial_poses, trial_lifts = poses.copy(), lifts.copy()
-                    trial_poses[slot], trial_lifts[slot] = pose, lift
-                    coverage, time_s = _set_scores(coarse_reach, discs, problem, trial_poses,
-                                                   trial_lifts, occupancy, robust)[:2]
-                    tried.append((-round(coverage, 6), time_s, len(tried), pose, lift,
-                                  coverage))
+                tried = [(-round(coverage, 6), time_s, k, pose, lift, coverage)
+                         for k, (pose, lift, coverage, time_s) in enumerate(_scored_moves(
+                             coarse_reach, reference_robot, discs, fixture, problem, poses,
+                             lifts, slot, stage, options, occupancy, robust))]
                 if not tried:
                     continue
                 _, time_s, _, pose, lift, coverage = min(tried, key=lambda t: t[:3])
@@ -157,7 +161,7 @@ def brute_force_refine(coarse_reach, reference_robot, discs, fixture, problem, p
                     moved = True
         if not moved:
             break
-    return poses, lifts, moves, rounds
+    return poses, lifts, moves
 
 
 @pytest.mark.parametrize('robust', [None, RobustOptions()])
@@ -168,7 +172,7 @@ def test_fine_tuning_is_the_local_search_it_states(reference_robot, table_proble
     options = RefinementOptions(max_rounds=4)
     tuned = refine(coarse_reach, discs, poses, lifts, fixture, (), problem, options,
                    occupancy=occupancy, robust=robust)
-    want_poses, want_lifts, want_moves, _ = brute_force_refine(
+    want_poses, want_lifts, want_moves = brute_force_refine(
         coarse_reach, reference_robot, discs, fixture, problem, poses, lifts, options,
         occupancy, robust)
     assert want_moves >= 2
@@ -201,14 +205,9 @@ def test_fine_tuning_ends_where_no_move_of_a_stage_is_better(reference_robot, ta
     assert end[0] > start[0] + 1e-6 or (end[0] >= start[0] - 1e-6 and end[1] < start[1])
     for slot in range(len(poses)):
         for stage in ('lift', 'pose'):
-            for pose, lift in _stage_moves(reference_robot, tuned.poses[slot],
-                                           tuned.lifts_m[slot], stage, options):
-                if not collision_free(pose[None], reference_robot.footprint, fixture, [])[0]:
-                    continue
-                trial_poses, trial_lifts = tuned.poses.copy(), tuned.lifts_m.copy()
-                trial_poses[slot], trial_lifts[slot] = pose, lift
-                coverage, time_s = _set_scores(coarse_reach, discs, problem, trial_poses,
-                                               trial_lifts, occupancy, None)[:2]
+            for pose, lift, coverage, time_s in _scored_moves(
+                    coarse_reach, reference_robot, discs, fixture, problem, tuned.poses,
+                    tuned.lifts_m, slot, stage, options, occupancy, None):
                 assert coverage <= end[0] + 1e-6, (slot, stage, pose, lift)
                 assert not (abs(coverage - end[0]) <= 1e-6 and time_s < end[1] - 1e-6), \
                     (slot, stage, pose, lift)
@@ -287,7 +286,7 @@ def test_the_chosen_plan_is_tuned_on_its_objective_and_carries_both_rows(
     options = RefinementOptions(max_rounds=3)
     chosen = refine_chosen(coarse_reach, discs, poses, lifts, fixture, (), problem, options,
                            robust, robust_objective, occupancy=occupancy)
-    want_poses, want_lifts, want_moves, _ = brute_force_refine(
+    want_poses, want_lifts, want_moves = brute_force_refine(
         coarse_reach, reference_robot, discs, fixture, problem, poses, lifts, options,
         occupancy, robust if robust_objective else None)
     assert chosen.moves == want_moves >= 1
@@ -305,22 +304,22 @@ def test_the_chosen_plan_is_tuned_on_its_objective_and_carries_both_rows(
     assert chosen.environment_lost_coverage == pytest.approx(want, abs=1e-12)
 
 
+def in_robust_check() -> bool:
+    """Tell whether the caller runs inside robust_reachable (a cancel flag answering so)."""
+    frame = sys._getframe(1)
+    while frame is not None and frame.f_code.co_name != 'robust_reachable':
+        frame = frame.f_back
+    return frame is not None
+
+
 def test_a_cancel_is_seen_inside_the_fine_tunings_robust_check(table_problem, coarse_reach):
     # The flag answers True only when asked from within the robust check: fine-tuning must
     # hand it on there, or a cancel waits for the check's every query.
     discs, fixture, occupancy, problem, poses = table_problem
-
-    def cancelled():
-        frame = sys._getframe(1)
-        while frame is not None:
-            if frame.f_code.co_name == 'robust_reachable':
-                return True
-            frame = frame.f_back
-        return False
     with pytest.raises(PlanningCancelled, match='robust reachability check'):
         refine(coarse_reach, discs, poses, np.full(len(poses), 0.2), fixture, (), problem,
                RefinementOptions(max_rounds=2), occupancy=occupancy, robust=RobustOptions(),
-               cancelled=cancelled)
+               cancelled=in_robust_check)
 
 
 def test_a_move_is_better_by_coverage_first_then_time():
@@ -367,10 +366,18 @@ def test_refinement_options_at_their_bounds_are_taken(name, value):
     assert getattr(RefinementOptions(**{name: value}), name) == value
 
 
+def recorded_stages(monkeypatch) -> list:
+    """Record the slot of every stage whose moves fine-tuning scores (``_best_move``)."""
+    stages, best_move = [], refinement._best_move
+    monkeypatch.setattr(refinement, '_best_move',
+                        lambda *a: (stages.append(a[4]), best_move(*a))[1])
+    return stages
+
+
 def test_fine_tuning_keeps_at_most_its_bound_of_rows_and_stops_a_round_early(
         table_problem, coarse_reach, monkeypatch):
     discs, fixture, occupancy, problem, poses = table_problem
-    made, stages = [], []
+    made, stages = [], recorded_stages(monkeypatch)
 
     class Recorded(refinement._MapAnswers):
         def __init__(self, *args):
@@ -378,9 +385,6 @@ def test_fine_tuning_keeps_at_most_its_bound_of_rows_and_stops_a_round_early(
             made.append(self)
     monkeypatch.setattr(refinement, '_MapAnswers', Recorded)
     monkeypatch.setattr(refinement, '_KEPT_PAIRS', 7 * len(discs))     # room for 7 rows
-    best_move = refinement._best_move
-    monkeypatch.setattr(refinement, '_best_move',
-                        lambda *a: (stages.append(a[4]), best_move(*a))[1])
     tuned = refine(coarse_reach, discs, poses, np.full(len(poses), 0.2), fixture, (),
                    problem, RefinementOptions(max_rounds=30), occupancy=occupancy,
                    robust=RobustOptions())
@@ -405,10 +409,7 @@ def test_a_cancel_between_stages_is_seen_at_the_next_stage(table_problem, coarse
     # True from the second look on: the round's look, then the first stage's, before any
     # move of it is scored.
     discs, fixture, occupancy, problem, poses = table_problem
-    looks, scored = [], []
-    best_move = refinement._best_move
-    monkeypatch.setattr(refinement, '_best_move',
-                        lambda *a: (scored.append(1), best_move(*a))[1])
+    looks, scored = [], recorded_stages(monkeypatch)
 
     def cancelled():
         looks.append(1)
@@ -431,12 +432,6 @@ def test_the_chosen_plans_fine_tuning_and_robust_rows_see_a_cancel(
         refine_chosen(coarse_reach, discs, poses, lifts, fixture, (), problem,
                       RefinementOptions(), RobustOptions(), robust_objective,
                       occupancy=occupancy, cancelled=lambda: True)
-
-    def in_robust_check():
-        frame = sys._getframe(1)
-        while frame is not None and frame.f_code.co_name != 'robust_reachable':
-            frame = frame.f_back
-        return frame is not None
     # Not fine-tuned: the robust rows are still asked, and see it.
     with pytest.raises(PlanningCancelled, match='robust reachability check'):
         refine_chosen(coarse_reach, discs, poses, lifts, fixture, (), problem,
