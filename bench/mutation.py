@@ -83,6 +83,15 @@ TARGETS = {
                                   '*x_candidate_*', '*xǁFloorFootprintǁ*',
                                   '*x_default_region__*'],
                    ['test/core/test_placements.py']),
+    # Footprints and keep-out polygons on the floor against test_floor_polygons' oracles
+    # (exact rational geometry, no code shared) and the keep-out refusals.
+    'floor_polygons': ('floor_polygons', ['*'], ['test/core/test_floor_polygons.py',
+                                                 'test/core/test_placements.py']),
+    # Open tours (the time objective's per-placement path) against test_tour's brute force.
+    'tour': ('tour', ['*'], ['test/core/test_tour.py']),
+    # Scale-like discs against test_surface's planes, grids and areas (not its ten million
+    # points: 10 s a mutant, for the thinning's memory bound).
+    'surface': ('surface', ['*'], ['test/core/test_surface.py', '-k', 'not ten_million']),
 }
 
 #: Surviving mutants judged equivalent (same behaviour for every input the code can
@@ -372,6 +381,38 @@ EQUIVALENT.update({
     _PLACE + 'xǁFloorFootprintǁoccupied__mutmut_19': 'a float result of 0 and 1 reads as '
                                                      'the bool one',
     _PLACE + 'xǁFloorFootprintǁoccupied__mutmut_21': 'as _19',
+})
+
+_POLY = 'bpo_ros.core.floor_polygons.x_'
+_ON_EDGE = 'a point exactly on an edge, or level with a vertex: measure zero'
+_WARNINGS = 'numpy floating-point warnings only (the divisions by a level edge are masked)'
+_OTHER_END = 'the same edges, each walked from its other end'
+_BLOCKS = 'another block size, the same answers'
+EQUIVALENT.update({
+    **{_POLY + f'footprints_overlap__mutmut_{k}': _ON_EDGE
+       for k in (69, 72, 103, 128, 131, 165)},
+    **{_POLY + f'footprints_overlap__mutmut_{k}': _WARNINGS
+       for k in (73, 74, 75, 76, 132, 133, 134, 135)},
+    **{_POLY + f'points_in_polygon__mutmut_{k}': _WARNINGS for k in (26, 27, 28, 29)},
+    _POLY + 'points_in_polygon__mutmut_44': _ON_EDGE,
+    _POLY + 'points_in_polygon__mutmut_19': _OTHER_END,
+    _POLY + 'footprints_overlap__mutmut_26': _OTHER_END,
+    _POLY + 'footprints_overlap__mutmut_120': _OTHER_END,
+    **{_POLY + f'footprints_overlap__mutmut_{k}': _BLOCKS for k in (46, 58, 192, 199)},
+    _POLY + 'footprints_overlap__mutmut_52': _BLOCKS + ' (len(b0) >= polygons / sides: the '
+                                                       'larger term is the int one)',
+    _POLY + 'footprints_overlap__mutmut_175': 'the box filter skipped for the rows not hit '
+                                              'yet: more segment tests, the same answers',
+    _POLY + 'footprints_overlap__mutmut_180': 'as _175: a looser box filter',
+    _POLY + 'footprints_overlap__mutmut_181': 'boxes that only touch: measure zero (the '
+                                              'segment test decides the rest)',
+    _POLY + 'footprints_overlap__mutmut_182': 'as _181',
+    _POLY + 'polygons_overlap__mutmut_6': 'integer vertices give the same comparisons (the '
+                                          'arithmetic is float)',
+    _POLY + 'polygons_overlap__mutmut_8': 'as _6',
+    _POLY + 'validate_keep_out__mutmut_13': 'a thing without a length is refused either way, '
+                                            'by its shape',
+    _POLY + 'validate_keep_out__mutmut_90': 'an area of exactly 1e-12 m^2: measure zero',
 })
 
 #: What the tests need: the package, the config and the core's unit tests.

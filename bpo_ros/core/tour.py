@@ -18,8 +18,8 @@ EXACT_LIMIT = 12
 def distance_matrix(points: np.ndarray) -> np.ndarray:
     """Euclidean distances between all points (n, d) -> (n, n)."""
     points = np.asarray(points, dtype=float)
-    if points.ndim != 2 or points.shape[1] < 1:
-        return np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
+    if points.ndim != 2:
+        raise ValueError(f'points of shape {points.shape}; expected (n, d)')
     # Coordinate by coordinate, summed in the order np.linalg.norm sums them (the same
     # numbers) without the (n, n, d) temporaries.
     squares = np.zeros((len(points), len(points)))

@@ -210,3 +210,158 @@ def test_disc_areas_are_the_surface_they_stand_for_not_the_points():
                         axis=1)
     share = np.bincount(nearest, minlength=len(discs)) / len(cells)
     assert np.abs(discs.areas / discs.areas.sum() - share).max() < 0.35 * pitch * pitch / 0.6
+
+
+def grid_plane(width, depth, spacing, height=0.8):
+    """Make a noiseless grid of points on z = height."""
+    xs, ys = np.meshgrid(np.arange(0.0, width + 1e-9, spacing),
+                         np.arange(0.0, depth + 1e-9, spacing))
+    return np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, height)])
+
+
+def test_disc_centres_are_surface_points_a_pitch_apart():
+    points = grid_plane(0.8, 0.5, 0.01)
+    radius = 0.04
+    discs = fit_slds(points, SurfaceOptions(disc_radius_m=radius, outlier_neighbours=0))
+    # Snapped: each centre is one of the cloud's points (no voxel means below 400 000).
+    matches = np.all(np.abs(discs.centres[:, None, :] - points[None, :, :]) < 1e-12, axis=2)
+    assert np.all(matches.sum(axis=1) == 1)
+    # On the pitch's grid: the nearest other centre is a pitch away, to a grid step.
+    gaps = np.linalg.norm(discs.centres[:, None] - discs.centres[None], axis=-1)
+    np.fill_diagonal(gaps, np.inf)
+    pitch = radius * math.sqrt(2.0)
+    assert np.median(gaps.min(axis=1)) == pytest.approx(pitch, abs=0.011)
+    assert gaps.min() > 0.5 * pitch
+    # As many as the pitch's cells of the plane.
+    cells = math.ceil(0.8 / pitch + 1e-9) * math.ceil(0.5 / pitch + 1e-9)
+    assert 0.8 * cells <= len(discs) <= 1.2 * cells
+    assert np.array_equal(discs.radii, np.full(len(discs), radius))
+    assert discs.pitch_m == pytest.approx(pitch)
+    # Every point of the plane is within a radius of a centre, to a grid step.
+    assert np.min(np.linalg.norm(points[:, None] - discs.centres[None], axis=-1),
+                  axis=1).max() <= radius + 0.011
+
+
+@pytest.mark.parametrize('hint', [(0.0, -1.0, 0.2), (0.0, 1.0, 0.0), (0.3, -1.0, -0.5)])
+def test_normals_are_unit_and_turned_to_the_hint_s_side(hint):
+    # A wall in the xz plane at y = 1: its normals are +-y, on the hint's side.
+    xs, zs = np.meshgrid(np.arange(0.0, 0.6, 0.01), np.arange(0.5, 1.0, 0.01))
+    wall = np.column_stack([xs.ravel(), np.full(xs.size, 1.0), zs.ravel()])
+    discs = fit_slds(wall, SurfaceOptions(normal_hint=hint))
+    assert np.allclose(np.linalg.norm(discs.normals, axis=1), 1.0)
+    side = math.copysign(1.0, hint[1])
+    assert np.allclose(discs.normals, [0.0, side, 0.0], atol=1e-9)
+
+
+def test_a_disc_needs_five_points_within_its_radius():
+    # A 3 cm grid: with discs of 4 cm, a point and its four nearest neighbours (the
+    # diagonal ones are 4.2 cm away), five, are within a radius of every inner centre.
+    discs = fit_slds(grid_plane(0.6, 0.6, 0.03), SurfaceOptions(outlier_neighbours=0))
+    assert len(discs) > 20
+    # Border and corner points have 4 and 3: the discs snapped there are dropped.
+    assert np.all((discs.centres[:, :2] > 0.01) & (discs.centres[:, :2] < 0.59))
+    # A 4.5 cm grid has one point within a radius of any point: no disc at all.
+    with pytest.raises(CloudError, match='no surface patch has enough points for a disc; '
+                                         'the cloud is too sparse for discs of radius 0.04 m'):
+        fit_slds(grid_plane(0.9, 0.9, 0.045), SurfaceOptions(outlier_neighbours=0))
+
+
+@pytest.mark.parametrize('width, degenerate', [(0.03, True), (0.04, False)])
+def test_a_surface_narrower_than_a_quarter_radius_is_degenerate(width, degenerate):
+    # A strip of uniform width w spreads w / sqrt(12) across: 8.7 mm and 11.5 mm against
+    # the bound of a quarter of the 4 cm radius (10 mm).
+    rng = np.random.default_rng(1)
+    strip = np.column_stack([rng.uniform(0, 1.0, 20000), rng.uniform(0, width, 20000),
+                             np.full(20000, 0.8)])
+    options = SurfaceOptions(outlier_neighbours=0)
+    if degenerate:
+        with pytest.raises(CloudError, match=r'the surface is degenerate: it spreads 0\.2\d\d m '
+                                             r'one way but only 0\.008\d m across'):
+            fit_slds(strip, options)
+    else:
+        assert len(fit_slds(strip, options)) > 10
+
+
+def test_the_cleaning_steps_are_counted():
+    points, _ = plane(0.6, 0.5, noise=0.0)
+    rng = np.random.default_rng(4)
+    far = rng.uniform(5.0, 5.2, (40, 3))                         # another cluster
+    speck = np.array([[0.3, 0.25, 0.9]])                         # an outlier above it
+    cloud = np.vstack([points, far, speck, np.full((7, 3), np.nan)])
+    options = SurfaceOptions(exclusion_boxes=(((0.0, 0.0, 0.0), (0.1, 0.5, 1.0)),))
+    discs = fit_slds(cloud, options)
+    stats = discs.stats
+    excluded = int(np.sum(points[:, 0] <= 0.1))
+    assert stats['input_points'] == len(cloud)
+    assert stats['finite_points'] == len(cloud) - 7
+    assert stats['points_in_region'] == len(cloud) - 7 - excluded
+    assert stats['thinned_points'] == stats['points_in_region']          # not thinned
+    assert stats['fixture_points'] == stats['points_in_region'] - 40
+    assert stats['inlier_points'] < stats['fixture_points']
+    assert stats['discs'] == len(discs)
+    assert discs.centres[:, 0].min() > 0.1 and discs.centres[:, 2].max() < 0.81
+
+
+@pytest.mark.parametrize('options, message', [
+    ({'disc_radius_m': 0.0049}, r'disc_radius_m = 0\.0049; expected a number in \[0\.005, 0\.5\]'),
+    ({'disc_radius_m': 0.51}, 'disc_radius_m = 0.51'),
+    ({'disc_radius_m': math.inf}, 'disc_radius_m = inf'),
+    ({'disc_radius_m': '0.04'}, "disc_radius_m = '0.04'"),
+    ({'normal_hint': (0, 1)}, r'normal_hint = \(0, 1\); expected a non-zero \[x, y, z\]'),
+    ({'normal_hint': (0, math.nan, 1)}, 'normal_hint'),
+    ({'normal_hint': (0, 1e-10, 0)}, 'normal_hint'),
+    ({'region_of_interest': ((0, 0, 0), (1, 1))}, 'region_of_interest box'),
+    ({'region_of_interest': ((0, 0, 2), (1, 1, 1))}, 'region_of_interest box'),
+    ({'region_of_interest': 'box'}, 'region_of_interest box'),
+    ({'region_of_interest': ((0, 0, 0), (1, 1, 2e6))},
+     r'surface\.region_of_interest box .* has a bound beyond'),
+    ({'exclusion_boxes': (((0, 0, 0), (1, 1, 1)), ((0, 0, -math.inf), (1, 1, 1)))},
+     r'surface\.exclusion_boxes box .* \(or not finite\)'),
+    ({'min_points': 2}, 'min_points = 2; expected >= 3'),
+    ({'min_points': 10.0}, 'min_points = 10.0'),
+])
+def test_more_bad_options_are_named(options, message):
+    with pytest.raises(ConfigurationError, match=message):
+        SurfaceOptions(**options)
+
+
+@pytest.mark.parametrize('options', [{'disc_radius_m': 0.005}, {'disc_radius_m': 0.5},
+                                     {'min_points': 3},
+                                     {'region_of_interest': ((0, 0, 0), (0, 0, 0))},
+                                     {'normal_hint': (0, 0, -2)}])
+def test_options_at_their_bounds_are_accepted(options):
+    SurfaceOptions(**options)
+
+
+def test_too_few_points_are_named_with_the_counts():
+    points = grid_plane(0.3, 0.3, 0.01)
+    with pytest.raises(CloudError, match=r'the cloud has 961 usable points after cleaning '
+                                         r'\(of 961\); expected at least 1000'):
+        fit_slds(points, SurfaceOptions(min_points=1000, outlier_neighbours=0))
+    # The largest connected part counts on its own: here a quarter of the points.
+    apart = np.vstack([grid_plane(0.1, 0.1, 0.01) + [dx, 0, 0] for dx in (0, 1, 2, 3)])
+    with pytest.raises(CloudError, match=r'the fixture \(the largest connected part of the '
+                                         r'cloud\) has 121 points; expected at least 200'):
+        fit_slds(apart, SurfaceOptions(min_points=200, outlier_neighbours=0))
+    only = SurfaceOptions(min_points=121, outlier_neighbours=0)
+    assert fit_slds(apart, only).stats['fixture_points'] == 121
+    with pytest.raises(CloudError, match='the cloud has 117 points after outlier removal; '
+                                         'expected at least 121'):
+        fit_slds(apart, SurfaceOptions(min_points=121))
+
+
+def test_fixture_points_keep_what_is_near_and_ignore_the_region():
+    points = grid_plane(0.6, 0.4, 0.01)
+    rng = np.random.default_rng(5)
+    near = rng.uniform([0.0, 2.0, 0.0], [0.6, 3.3, 0.5], (400, 3))     # within 3 m of it
+    far = rng.uniform([0.0, 3.5, 0.0], [0.6, 5.0, 0.5], (400, 3))      # beyond 3 m
+    options = SurfaceOptions(region_of_interest=((0.0, 0.0, 0.7), (0.3, 0.4, 0.9)),
+                             outlier_neighbours=0)
+    obstacles = fixture_points(np.vstack([points, near, far]), options)
+    assert len(obstacles) == len(points) + 400
+    assert obstacles[:, 1].max() <= 3.4 + 1e-9
+    assert obstacles[:, 0].max() == pytest.approx(0.6)              # not only the region
+    with pytest.raises(CloudError, match='the fixture has 2 points after cleaning; expected at '
+                                         'least 3'):
+        fixture_points(np.array([[0, 0, 0], [0, 0, 0.001], [np.nan, 0, 0]]),
+                       SurfaceOptions(outlier_neighbours=0))

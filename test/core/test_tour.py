@@ -99,3 +99,168 @@ def test_the_compiled_2_opt_and_nearest_neighbour_make_the_numpy_paths(layout):
         assert two_opt(distances, path) == numpy_two_opt(distances, path), n
         shuffled = rng.permutation(n).tolist()
         assert two_opt(distances, shuffled) == numpy_two_opt(distances, shuffled), n
+
+
+def by_hand_distances(points):
+    points = np.asarray(points, dtype=float)
+    return np.array([[float(np.sqrt(sum((a - b) ** 2 for a, b in zip(p, q))))
+                      for q in points] for p in points])
+
+
+def by_hand_length(distances, order):
+    return sum(distances[a][b] for a, b in zip(order, order[1:]))
+
+
+def reversals(order):
+    """Every order one 2-opt move away: a segment order[i:j + 1] reversed, i < j."""
+    for i in range(len(order) - 1):
+        for j in range(i + 1, len(order)):
+            yield order[:i] + order[i:j + 1][::-1] + order[j + 1:]
+
+
+def run_moves(order):
+    """Every order one Or-opt move away: a run of 1-3 moved elsewhere, either way round."""
+    for run in (1, 2, 3):
+        for start in range(len(order) - run + 1):
+            segment = order[start:start + run]
+            rest = order[:start] + order[start + run:]
+            for gap in range(len(rest) + 1):
+                for piece in (segment, segment[::-1]):
+                    yield rest[:gap] + piece + rest[gap:]
+
+
+@pytest.mark.parametrize('dimensions', [1, 2, 3])
+def test_distance_matrix_by_hand(dimensions):
+    points = np.random.default_rng(dimensions).uniform(-1, 1, (7, dimensions))
+    assert np.allclose(distance_matrix(points), by_hand_distances(points), rtol=0, atol=1e-15)
+    assert distance_matrix(points.astype(np.float32)).dtype == float
+    assert distance_matrix(np.zeros((0, dimensions))).shape == (0, 0)
+    assert np.array_equal(distance_matrix(np.zeros((3, 0))), np.zeros((3, 3)))
+    with pytest.raises(ValueError, match=r'points of shape \(4,\); expected \(n, d\)'):
+        distance_matrix(np.zeros(4))
+
+
+def test_the_distances_are_np_linalg_norm_s_bit_for_bit():
+    points = np.random.default_rng(8).uniform(-1, 1, (30, 3))
+    assert np.array_equal(distance_matrix(points),
+                          np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1))
+
+
+def test_path_length_by_hand():
+    distances = by_hand_distances(np.random.default_rng(2).uniform(0, 1, (6, 2)))
+    for order in ([0, 1, 2, 3, 4, 5], [5, 3, 1, 0, 2, 4], [2, 4]):
+        assert np.isclose(path_length(distances, order), by_hand_length(distances, order))
+    assert path_length(distances, [3]) == 0.0 and path_length(distances, []) == 0.0
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_two_opt_ends_at_a_2_opt_local_optimum(seed):
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(0, 1, (int(rng.integers(4, 30)), 2))
+    distances = distance_matrix(points)
+    start = rng.permutation(len(points)).tolist()
+    order = two_opt(distances, start)
+    assert sorted(order) == list(range(len(points)))
+    length = by_hand_length(distances, order)
+    assert length < by_hand_length(distances, start)
+    assert min(by_hand_length(distances, other) for other in reversals(order)) >= length - 1e-9
+    # One round at most applies improving moves only.
+    once = two_opt(distances, start, max_rounds=1)
+    assert sorted(once) == sorted(start) and \
+        by_hand_length(distances, once) < by_hand_length(distances, start)
+    assert two_opt(distances, start, max_rounds=0) == start
+
+
+def test_nearest_neighbour_starts_at_the_first_point_unless_told():
+    distances = distance_matrix(np.array([[0.0, 0], [3, 0], [1, 0], [2.5, 0]]))
+    assert nearest_neighbour(distances) == [0, 2, 3, 1]
+    assert nearest_neighbour(distances, 1) == [1, 3, 2, 0]
+
+
+def test_two_opt_of_short_paths_is_the_path():
+    distances = by_hand_distances([[0, 0], [1, 0], [0.5, 0]])
+    assert two_opt(distances, [0, 1]) == [0, 1] and two_opt(distances, [2]) == [2]
+    assert two_opt(distances, [0, 1, 2]) in ([0, 2, 1], [1, 2, 0])
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_or_opt_ends_where_no_run_moved_helps(seed):
+    rng = np.random.default_rng(20 + seed)
+    points = rng.uniform(0, 1, (int(rng.integers(5, 14)), 2))
+    distances = distance_matrix(points)
+    start = rng.permutation(len(points)).tolist()
+    order = or_opt(distances, start)
+    assert sorted(order) == list(range(len(points)))
+    length = by_hand_length(distances, order)
+    assert length < by_hand_length(distances, start)
+    assert min(by_hand_length(distances, other) for other in run_moves(order)) >= length - 1e-9
+    # Its first move is the best single move of a run.
+    first = or_opt(distances, start, max_moves=1)
+    best = min(by_hand_length(distances, other) for other in run_moves(start))
+    assert np.isclose(by_hand_length(distances, first), best)
+    assert or_opt(distances, start, max_moves=0) == start
+
+
+def test_or_opt_puts_two_swapped_points_on_a_line_in_order():
+    # Visited at x = 0, 1, 2, 4, 3, 5 (length 7): one point moved gives the line (5).
+    points = np.array([[0.0, 0], [1, 0], [2, 0], [4, 0], [3, 0], [5, 0]])
+    distances = distance_matrix(points)
+    order = or_opt(distances, [0, 1, 2, 3, 4, 5])
+    assert by_hand_length(distances, order) == pytest.approx(5.0)
+    assert or_opt(distances, [0, 1]) == [0, 1] and or_opt(distances, [0]) == [0]
+
+
+def test_or_opt_s_first_move_is_the_best_one_on_many_small_paths():
+    # Small paths make the moves to and from the open ends often the best.
+    for seed in range(60):
+        rng = np.random.default_rng(seed)
+        distances = distance_matrix(rng.uniform(0, 1, (5, 2)))
+        start = rng.permutation(5).tolist()
+        best = min(by_hand_length(distances, other) for other in run_moves(start))
+        first = or_opt(distances, start, max_moves=1)
+        assert by_hand_length(distances, first) == pytest.approx(min(
+            best, by_hand_length(distances, start)), abs=1e-12), seed
+
+
+@pytest.mark.parametrize('count, seed', [(2, 2), (5, 5), (9, 9), (12, 1)])
+def test_open_tour_is_exact_up_to_the_limit(count, seed):
+    points = np.random.default_rng(seed).uniform(0, 1, (count, 2))
+    length, order = open_tour(points)
+    assert sorted(order) == list(range(count))
+    assert np.isclose(length, by_hand_length(by_hand_distances(points), order))
+    if count <= 8:
+        assert np.isclose(length, brute_force(points))
+    assert np.isclose(length, held_karp(distance_matrix(points))[0])
+
+
+def test_open_tour_of_none_or_one_point():
+    assert open_tour(np.zeros((0, 2))) == (0.0, [])
+    assert open_tour(np.array([[1.0, 2.0]])) == (0.0, [0])
+
+
+# Seeds whose 2-opt path Or-opt then improves (the polish is seen).
+@pytest.mark.parametrize('count, seed', [(13, 4), (40, 0), (80, 1), (81, 0)])
+def test_open_tour_above_the_limit_starts_at_an_end_and_is_locally_optimal(count, seed):
+    rng = np.random.default_rng(seed)
+    # Spread along x: the longest axis, so the start is the lowest x.
+    # Far from the origin across that axis: an axis of the uncentred points would be y.
+    points = rng.uniform(0, 1, (count, 2)) * [3.0, 0.5] + [0.0, 10.0]
+    length, order = open_tour(points)
+    distances = by_hand_distances(points)
+    assert sorted(order) == list(range(count))
+    assert np.isclose(length, by_hand_length(distances, order))
+    assert min(by_hand_length(distances, other) for other in reversals(order)) >= length - 1e-9
+    # The nearest-neighbour path starts at an end of x (the axis' sign is the SVD's).
+    unpolished = open_tour(points, polish=False)
+    computed = distance_matrix(points)
+    ends = [int(np.argmin(points[:, 0])), int(np.argmax(points[:, 0]))]
+    plains = [two_opt(computed, nearest_neighbour(computed, end)) for end in ends]
+    assert unpolished[1] in plains
+    plain = unpolished[1]
+    assert np.isclose(unpolished[0], by_hand_length(distances, plain))
+    if count <= 80:
+        assert order == two_opt(computed, or_opt(computed, plain)) != plain
+        assert min(by_hand_length(distances, other) for other in run_moves(order)) >= \
+            length - 1e-9
+    else:
+        assert order == plain
