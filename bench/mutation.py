@@ -89,6 +89,12 @@ TARGETS = {
                                                  'test/core/test_placements.py']),
     # Open tours (the time objective's per-placement path) against test_tour's brute force.
     'tour': ('tour', ['*'], ['test/core/test_tour.py']),
+    # The cleaning-time model (the time objective's and the execution's) against a
+    # simulated move, and the path's lengths and subsets against a walk of its waypoints.
+    'cleaning_time': ('cleaning_time', ['*'], ['test/core/test_cleaning_time.py']),
+    'coverage_path_types': ('coverage_path_types', ['*'],
+                            ['test/core/test_cleaning_time.py', 'test/core/test_coverage_path.py',
+                             '-k', 'not planner_times']),
     # Scale-like discs against test_surface's planes, grids and areas (not its ten million
     # points: 10 s a mutant, for the thinning's memory bound).
     'surface': ('surface', ['*'], ['test/core/test_surface.py', '-k', 'not ten_million']),
@@ -415,6 +421,65 @@ EQUIVALENT.update({
     _POLY + 'validate_keep_out__mutmut_90': 'an area of exactly 1e-12 m^2: measure zero',
 })
 
+_TOUR = 'bpo_ros.core.tour.x_'
+_DTYPE = 'the arrays given are of that type already (float distances and points, int ' \
+         'orders); the compiled loops would compile for another alike'
+_SCRATCH = 'unused spare room in a scratch array'
+_HELD_KARP_UNSET = "a table entry no walk reads (a set's non-members, a start's parent: " \
+                   'the walk stops at any negative)'
+EQUIVALENT.update({
+    **{_TOUR + name: _DTYPE for name in (
+        'distance_matrix__mutmut_3', 'distance_matrix__mutmut_5', 'held_karp__mutmut_18',
+        'held_karp__mutmut_21', 'nearest_neighbour__mutmut_14', 'nearest_neighbour__mutmut_16',
+        'open_tour__mutmut_4', 'open_tour__mutmut_6', 'path_length__mutmut_3',
+        'path_length__mutmut_5', 'two_opt__mutmut_4', 'two_opt__mutmut_6',
+        'two_opt__mutmut_12', 'two_opt__mutmut_14', 'two_opt__mutmut_17',
+        'two_opt__mutmut_19', 'two_opt__mutmut_30', 'two_opt__mutmut_32')},
+    _TOUR + 'held_karp__mutmut_118': 'the shortest path walked from its other end: the same '
+                                     'length (the distances are symmetric)',
+    _TOUR + 'held_karp__mutmut_2': 'one point through the table: (0.0, [0]) as well',
+    **{_TOUR + f'held_karp__mutmut_{k}': _HELD_KARP_UNSET for k in (23, 59, 77, 97, 98)},
+    _TOUR + 'held_karp__mutmut_52': 'the sets one larger are not filled yet (inf) when a size '
+                                    'is: a non-member end still costs inf',
+    _TOUR + 'held_karp__mutmut_63': 'as _52',
+    _TOUR + 'held_karp__mutmut_86': "take_along_axis's default axis is the last (numpy >= "
+                                    '2.3), axis 2 here',
+    _TOUR + 'open_tour__mutmut_19': 'full_matrices changes U, not the right singular vectors',
+    _TOUR + 'open_tour__mutmut_21': 'as _19',
+    _TOUR + 'open_tour__mutmut_25': 'as _19',
+    _TOUR + 'open_tour__mutmut_8': 'one point through held_karp: (0.0, [0]) as well',
+    _TOUR + 'or_opt__mutmut_1': 'a bound on moves no path of OR_OPT_LIMIT points reaches',
+    _TOUR + 'two_opt__mutmut_1': 'as or_opt__mutmut_1, for rounds',
+    _TOUR + 'or_opt__mutmut_122': 'another of equally good moves (an exact tie of gains); '
+                                  'the best move is the contract',
+    _TOUR + 'or_opt__mutmut_126': 'a run reversed in place is also a run of one fewer moved '
+                                  'reversed (the same gain), and the move put back where it '
+                                  'was gains exactly 0',
+    _TOUR + 'or_opt__mutmut_13': 'range(0, n) is range(n)',
+    _TOUR + 'or_opt__mutmut_25': 'a run that is the whole path is the last start',
+    **{_TOUR + f'or_opt__mutmut_{k}': 'another sentinel or placeholder index, masked by the '
+                                      'open ends (has_left, has_right)'
+       for k in (64, 67, 80, 87)},
+    _TOUR + 'path_length__mutmut_12': 'one point: an empty sum, 0.0 either way',
+    _TOUR + 'path_length__mutmut_7': 'as _12, and no point: an empty sum too',
+    _TOUR + 'two_opt__mutmut_22': _SCRATCH,
+    _TOUR + 'two_opt__mutmut_25': _SCRATCH,
+    _TOUR + 'two_opt__mutmut_34': _SCRATCH,
+    _TOUR + 'two_opt__mutmut_33': 'a move touching the last position touches the one before '
+                                  'it too, which is marked: the same moves are refused',
+})
+#: Surviving mutants judged not equivalent, which no test kills: why.
+NOT_KILLED = {
+    _TOUR + 'two_opt__mutmut_23': 'the moves array too small for every move: the compiled '
+                                  'loop writes past it unchecked only when nearly all moves '
+                                  'improve, and what it overwrites is not observable',
+    _TOUR + 'two_opt__mutmut_24': 'as _23',
+    _REFINE + 'x__best_move__mutmut_68': 'the pruning made stricter (bound >= now + 1e-6): '
+                                         'it loses only a move whose rows tie the current '
+                                         'coverage exactly and save time; no test case '
+                                         'found such a tie',
+}
+
 #: What the tests need: the package, the config and the core's unit tests.
 _TREE = ('bpo_ros', 'config', 'test/__init__.py', 'test/conftest.py', 'test/data', 'test/core',
          'pytest.ini')
@@ -538,7 +603,9 @@ def main(argv=None) -> int:
         print(f'{name}: {score:.1f} % of {total} mutants killed '
               f'({dict(sorted(counts.items()))}, {minutes:.1f} min)', flush=True)
         for mutant, diff in survivors:
-            verdict = EQUIVALENT.get(mutant, 'NOT JUDGED: a test may be missing')
+            verdict = EQUIVALENT.get(mutant) or (
+                f'NOT KILLED, judged not equivalent: {NOT_KILLED[mutant]}'
+                if mutant in NOT_KILLED else 'NOT JUDGED: a test may be missing')
             print(f'  survived {mutant}: {verdict}\n' +
                   '\n'.join('    ' + line for line in diff.strip().splitlines()[2:]))
     print('\ntarget               mutants  killed  survived  timeout  score  (wall time)')
