@@ -95,6 +95,9 @@ TARGETS = {
     'coverage_path_types': ('coverage_path_types', ['*'],
                             ['test/core/test_cleaning_time.py', 'test/core/test_coverage_path.py',
                              '-k', 'not planner_times']),
+    # The cloud's checks, thinning, fixture cluster and files against test_point_cloud's
+    # plain-Python oracles (a breadth-first walk of cells, a dictionary of voxels).
+    'point_cloud': ('point_cloud', ['*'], ['test/core/test_point_cloud.py']),
     # Scale-like discs against test_surface's planes, grids and areas (not its ten million
     # points: 10 s a mutant, for the thinning's memory bound).
     'surface': ('surface', ['*'], ['test/core/test_surface.py', '-k', 'not ten_million']),

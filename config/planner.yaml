@@ -30,7 +30,7 @@ planner_node:
       exclusion_boxes: []
       # disc normals point to this side (x, y, z): up for counters, towards the robot for walls
       normal_hint: [0.0, 0.0, 1.0]
-      # statistical outlier removal: neighbours (0 = off) [0 .. 200]
+      # statistical outlier removal: neighbours (0 = off; 1 is refused: a point is its own nearest) [0 .. 200]
       outlier_neighbours: 16
       # statistical outlier removal: spread beyond which a point is dropped [std] [0.5 .. 10.0]
       outlier_std_ratio: 2.5

@@ -57,7 +57,8 @@ PLANNER_PARAMETERS = ParameterTable('planner_node', (
               'disc normals point to this side (x, y, z): up for counters, towards the robot for '
               'walls', group=3),
     Parameter('surface.outlier_neighbours', _SURFACE.outlier_neighbours,
-              'statistical outlier removal: neighbours (0 = off)', 0, 200),
+              'statistical outlier removal: neighbours (0 = off; 1 is refused: a point is its '
+              'own nearest)', 0, 200),
     Parameter('surface.outlier_std_ratio', _SURFACE.outlier_std_ratio,
               'statistical outlier removal: spread beyond which a point is dropped [std]',
               0.5, 10.0),

@@ -152,8 +152,12 @@ def largest_cluster(points: np.ndarray, cell_m: float = CLUSTER_CELL_M) -> np.nd
     graph = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, columns)),
                        shape=(len(unique), len(unique)))
     _, label = connected_components(graph, directed=False)
-    sizes = np.bincount(label[owner])
-    return label[owner] == int(np.argmax(sizes))
+    part = label[owner]
+    sizes = np.bincount(part)
+    # Of the largest parts, the one whose first point comes first (the components are
+    # numbered in cell order, not point order).
+    largest = sizes == sizes.max()
+    return part == part[int(np.argmax(largest[part]))]
 
 
 def check_fixture_extent(points: np.ndarray) -> None:

@@ -9,7 +9,7 @@ the fixture; its area is the share of the surface closest to it. Reading, checki
 thinning the cloud and finding the fixture's cluster are :mod:`~bpo_ros.core.point_cloud`'s.
 """
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 import math
 
 from bpo_ros.core.errors import check_cancelled, CloudError, ConfigurationError
@@ -78,6 +78,15 @@ class SurfaceOptions:
                         f'+-{MAX_COORDINATE_M:g} m')
         if not isinstance(self.min_points, int) or self.min_points < 3:
             raise ConfigurationError(f'min_points = {self.min_points!r}; expected >= 3')
+        # open3d counts each point among its own nearest neighbours: with one, every
+        # point's mean distance is 0 and the removal drops the whole cloud.
+        if isinstance(self.outlier_neighbours, bool) or \
+                not isinstance(self.outlier_neighbours, int) or \
+                not (self.outlier_neighbours == 0 or 2 <= self.outlier_neighbours <= 200):
+            raise ConfigurationError(
+                f'surface.outlier_neighbours = {self.outlier_neighbours!r}; expected 0 (no '
+                'outlier removal) or 2 to 200 (open3d counts a point as its own neighbour: '
+                'with 1, every point would be dropped)')
 
 
 @dataclass(frozen=True)
@@ -279,8 +288,7 @@ def fixture_points(points: np.ndarray, options: SurfaceOptions = SurfaceOptions(
         high = fixture.max(axis=0) + OBSTACLE_MARGIN_M
         inside = in_box(points, (low, high), cancelled)
         points = points if inside.all() else points[inside]
-    whole = replace(options, region_of_interest=None, exclusion_boxes=(), min_points=3)
-    cloud = _thinned(points, whole, cancelled)
+    cloud = _thinned(points, options, cancelled)
     check_cancelled(cancelled, 'the cleaning of the obstacle points')
     if options.outlier_neighbours > 0 and len(cloud.points) > options.outlier_neighbours:
         cloud, _ = cloud.remove_statistical_outlier(options.outlier_neighbours,

@@ -385,3 +385,24 @@ def test_the_planner_times_its_plan_by_the_trajectories_the_execution_sends(
         model = cleaning_time_s(path, reference_robot.arm_cartesian_speed_mps,
                                 options.coverage_path)
         assert abs(swept - model) <= 0.15 * model
+
+
+@pytest.mark.parametrize('turn_deg', [23.0, 61.0, -12.5])
+def test_a_turned_square_grid_is_swept_along_its_rows(turn_deg):
+    # A square grid of discs, turned off the fan's 5-degree steps and jittered as voxel
+    # centroids are: its principal axes say nothing (the jitter sets them), but passes along a row
+    # direction (either) cross no edge at a slant, so each pass line is one strip.
+    centres, normals = grid(0.4, 0.4)
+    jitter = np.random.default_rng(int(abs(turn_deg) * 10)).uniform(-0.003, 0.003, centres.shape)
+    jitter[:, 2] = 0.0
+    turn = math.radians(turn_deg)
+    rotation = np.array([[math.cos(turn), -math.sin(turn), 0.0],
+                         [math.sin(turn), math.cos(turn), 0.0], [0.0, 0.0, 1.0]])
+    turned = (centres + jitter) @ rotation.T
+    path = plan_coverage_path(turned, normals, RADIUS_M, np.arange(len(centres)))
+    check_covers(path, turned)
+    groups, direction = passes(path)
+    along_rows = max(abs(direction @ rotation[:, 0]), abs(direction @ rotation[:, 1]))
+    assert along_rows > math.cos(math.radians(1.0))
+    assert all(len(group) == 1 for group in groups)
+    assert len(groups) <= math.ceil(0.4 / SPACING_M) + 1

@@ -319,6 +319,13 @@ def test_the_cleaning_steps_are_counted():
      r'surface\.exclusion_boxes box .* \(or not finite\)'),
     ({'min_points': 2}, 'min_points = 2; expected >= 3'),
     ({'min_points': 10.0}, 'min_points = 10.0'),
+    ({'outlier_neighbours': 1}, r'surface\.outlier_neighbours = 1; expected 0 \(no outlier '
+                                r'removal\) or 2 to 200 \(open3d counts a point as its own '
+                                r'neighbour: with 1, every point would be dropped\)'),
+    ({'outlier_neighbours': 201}, 'outlier_neighbours = 201'),
+    ({'outlier_neighbours': -1}, 'outlier_neighbours = -1'),
+    ({'outlier_neighbours': 16.0}, 'outlier_neighbours = 16.0'),
+    ({'outlier_neighbours': True}, 'outlier_neighbours = True'),
 ])
 def test_more_bad_options_are_named(options, message):
     with pytest.raises(ConfigurationError, match=message):
@@ -326,7 +333,8 @@ def test_more_bad_options_are_named(options, message):
 
 
 @pytest.mark.parametrize('options', [{'disc_radius_m': 0.005}, {'disc_radius_m': 0.5},
-                                     {'min_points': 3},
+                                     {'min_points': 3}, {'outlier_neighbours': 0},
+                                     {'outlier_neighbours': 2}, {'outlier_neighbours': 200},
                                      {'region_of_interest': ((0, 0, 0), (0, 0, 0))},
                                      {'normal_hint': (0, 0, -2)}])
 def test_options_at_their_bounds_are_accepted(options):
@@ -365,3 +373,109 @@ def test_fixture_points_keep_what_is_near_and_ignore_the_region():
                                          'least 3'):
         fixture_points(np.array([[0, 0, 0], [0, 0, 0.001], [np.nan, 0, 0]]),
                        SurfaceOptions(outlier_neighbours=0))
+
+
+def looks_at_the_cancel_flag(function, *arguments):
+    """Return where ``function`` looks at its cancel flag, in order: a cancel at each look."""
+    places = []
+    while True:
+        calls = []
+
+        def cancelled():
+            calls.append(None)
+            return len(calls) > len(places)
+        try:
+            function(*arguments, cancelled)
+        except PlanningCancelled as error:
+            places.append(str(error))
+            continue
+        assert len(calls) == len(places)          # every look was made, none raised
+        return places
+
+
+def test_the_fit_looks_at_the_cancel_flag_at_every_step():
+    # 49 discs: the disc loop looks before discs 0, 8, ..., 48 (7 looks).
+    points = grid_plane(0.35, 0.35, 0.01)
+    options = SurfaceOptions(region_of_interest=((-1, -1, 0), (2, 2, 2)),
+                             exclusion_boxes=(((5, 5, 5), (6, 6, 6)),))
+    discs = fit_slds(points, options)
+    assert len(discs) == 49
+    places = looks_at_the_cancel_flag(fit_slds, points, options)
+    fit = 'cancelled during the fit of the surface discs'
+    assert places == ['cancelled during the check of the cloud',
+                      'cancelled during the region of the cloud',
+                      'cancelled during the region of the cloud',
+                      'cancelled during the cleaning of the cloud',
+                      fit, *[fit] * math.ceil(49 / 8), fit,
+                      'cancelled during the areas of the surface discs']
+
+
+def test_the_obstacle_points_look_at_the_cancel_flag_at_every_step():
+    points = grid_plane(0.35, 0.35, 0.01)
+    options = SurfaceOptions(region_of_interest=((-1, -1, 0), (2, 2, 2)))
+    places = looks_at_the_cancel_flag(fixture_points, points, options)
+    assert places == ['cancelled during the check of the cloud',
+                      'cancelled during the region of the cloud',
+                      'cancelled during the region of the cloud',
+                      'cancelled during the cleaning of the obstacle points']
+
+
+def test_the_cleaning_messages_are_whole():
+    with pytest.raises(CloudError, match='^the cloud is empty$'):
+        fit_slds(np.zeros((0, 3)))
+    with pytest.raises(CloudError, match='^the cloud must be an array of numbers$'):
+        fit_slds([['a', 'b', 'c']] * 60)
+    with pytest.raises(CloudError, match=r'^the cloud has shape \(4,\); expected N x 3'):
+        fit_slds(np.zeros(4))
+
+
+def test_point_counts_at_their_bounds_are_enough():
+    points = grid_plane(0.3, 0.3, 0.01)                  # 961 points
+    exact = SurfaceOptions(min_points=961, outlier_neighbours=0)
+    assert fit_slds(points, exact).stats['inlier_points'] == 961
+    # Outlier removal with the fewest neighbours still runs: a point 4 cm above a plane of
+    # random points (its part of the cloud, 20 cm cells) goes.
+    rng = np.random.default_rng(8)
+    scattered = np.column_stack([rng.uniform(0, 0.3, (961, 2)), np.full(961, 0.8)])
+    above = np.vstack([scattered, [[0.15, 0.15, 0.84]]])
+    stats = fit_slds(above, SurfaceOptions(outlier_neighbours=2)).stats
+    assert stats['fixture_points'] == 962 and 900 < stats['inlier_points'] <= 961
+    obstacles = fixture_points(above, SurfaceOptions(outlier_neighbours=2))
+    assert 900 < len(obstacles) <= 961 and obstacles[:, 2].max() < 0.81
+    # As many points as neighbours: nothing to compare, no removal.
+    few = scattered[:60]
+    assert fit_slds(few, SurfaceOptions(outlier_neighbours=60)).stats['inlier_points'] == 60
+    assert len(fixture_points(few, SurfaceOptions(outlier_neighbours=60))) == 60
+    # Three obstacle points are enough.
+    three = np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0, 0.01, 0.0]])
+    assert len(fixture_points(three, SurfaceOptions(outlier_neighbours=0))) == 3
+
+
+def test_a_region_bound_at_the_coordinate_limit_is_accepted():
+    SurfaceOptions(region_of_interest=((-10_000.0, -1, -1), (10_000.0, 1, 1)))
+
+
+def test_a_huge_cloud_is_thinned_to_quarter_radius_voxel_means():
+    rng = np.random.default_rng(6)
+    count = 450_000
+    points = np.column_stack([rng.uniform(0, 0.8, count), rng.uniform(0, 0.5, count),
+                              np.full(count, 0.8)])
+    radius = 0.04
+    stats = fit_slds(points, SurfaceOptions(disc_radius_m=radius)).stats
+    voxel = radius / 4.0
+    low = points.min(axis=0) - 0.5 * voxel
+    voxels = np.unique(np.floor((points - low) / voxel).astype(np.int64), axis=0)
+    assert stats['thinned_points'] == len(voxels)
+
+
+def test_disc_areas_are_the_shares_of_the_quarter_radius_voxels_nearest_them():
+    # Random points: no voxel mean is equally near two centres.
+    rng = np.random.default_rng(9)
+    points = np.column_stack([rng.uniform(0, 0.6, (20000, 2)), np.full(20000, 0.8)])
+    radius = 0.04
+    discs = fit_slds(points, SurfaceOptions(disc_radius_m=radius, outlier_neighbours=0))
+    means = voxel_means(points, radius / 4.0)
+    nearest = np.argmin(np.linalg.norm(means[:, None] - discs.centres[None], axis=-1), axis=1)
+    share = np.bincount(nearest, minlength=len(discs)) / len(means)
+    pitch = radius * math.sqrt(2.0)
+    assert discs.areas == pytest.approx(share * pitch * pitch * len(discs), abs=1e-12)

@@ -71,6 +71,9 @@ REFUSED = {
                                                           'Min: 0.005']),
     'min above max placements': ('planning.min_placements', 5, ['max_placements']),
     'an unknown policy': ('planning.selection_policy', 'cheapest', ["'cheapest'"]),
+    'one outlier neighbour (every point dropped)': (
+        'surface.outlier_neighbours', 1, ['surface.outlier_neighbours = 1',
+                                          'open3d counts a point as its own neighbour']),
 }
 
 
