@@ -97,7 +97,9 @@ TARGETS = {
                              '-k', 'not planner_times']),
     # The cloud's checks, thinning, fixture cluster and files against test_point_cloud's
     # plain-Python oracles (a breadth-first walk of cells, a dictionary of voxels).
-    'point_cloud': ('point_cloud', ['*'], ['test/core/test_point_cloud.py']),
+    # (test_surface's voxel means of clouds too wide for one integer a voxel: rows of three.)
+    'point_cloud': ('point_cloud', ['*'], ['test/core/test_point_cloud.py',
+                                           'test/core/test_surface.py', '-k', 'not ten_million']),
     # Scale-like discs against test_surface's planes, grids and areas (not its ten million
     # points: 10 s a mutant, for the thinning's memory bound).
     'surface': ('surface', ['*'], ['test/core/test_surface.py', '-k', 'not ten_million']),
@@ -471,12 +473,112 @@ EQUIVALENT.update({
     _TOUR + 'two_opt__mutmut_33': 'a move touching the last position touches the one before '
                                   'it too, which is marked: the same moves are refused',
 })
+_TIME = 'bpo_ros.core.cleaning_time.x_'
+_PATH = 'bpo_ros.core.coverage_path_types.xǁCoveragePathǁ'
+_DISTINCT = 'the ids are distinct: any sort gives the same order'
+EQUIVALENT.update({
+    _TIME + 'motion_time_s__mutmut_21': 'at the length of the ramps both profiles take 2 v / a',
+    _TIME + 'motion_time_s__mutmut_7': 'np.maximum with 0.0 makes floats of any lengths',
+    _TIME + 'motion_time_s__mutmut_9': 'as _7',
+    **{_PATH + f'contact_length_per_disc__mutmut_{k}': _DISTINCT for k in (11, 13, 15)},
+    _PATH + 'contact_length_per_disc__mutmut_4': _DTYPE,
+    _PATH + 'contact_length_per_disc__mutmut_6': _DTYPE,
+    _PATH + 'contact_length_per_disc__mutmut_8': 'reshape(-2) is reshape(-1) (any negative '
+                                                 'size is the unknown one)',
+    _PATH + 'subset__mutmut_3': 'an integer mask of 0 and 1 has the same non-zero entries',
+    _PATH + 'subset__mutmut_5': 'as _3',
+})
+
+_CLOUD = 'bpo_ros.core.point_cloud.x_'
+_RESHAPE = 'reshape(None) of a 1-D array is itself, reshape(-2) is reshape(-1)'
+_ONE_TO_ONE = 'another one-to-one key of the voxel indices'
+EQUIVALENT.update({
+    _CLOUD + 'check_cloud__mutmut_12': 'a start of 1 m below the bound: the largest value is '
+                                       'what is compared',
+    _CLOUD + 'in_box__mutmut_3': 'integer bounds compare alike',
+    _CLOUD + 'in_box__mutmut_5': 'as _3',
+    **{_CLOUD + f'largest_cluster__mutmut_{k}': _DTYPE for k in (9, 116, 118)},
+    **{_CLOUD + f'largest_cluster__mutmut_{k}': 'weak components of the directed cell graph '
+                                                '(the default connection) are its undirected '
+                                                'ones' for k in (121, 123, 124)},
+    _CLOUD + 'largest_cluster__mutmut_14': 'cells less the lowest of all coordinates are still '
+                                           'at least 0 and below the span: the same keys',
+    _CLOUD + 'largest_cluster__mutmut_20': 'a wider span: the same distinct keys',
+    _CLOUD + 'largest_cluster__mutmut_38': _RESHAPE,
+    _CLOUD + 'largest_cluster__mutmut_40': _RESHAPE,
+    **{_CLOUD + f'largest_cluster__mutmut_{k}': 'offsets with a first component below 0 are '
+                                                'filtered out ((i, j, k) > (0, 0, 0)) anyway'
+       for k in (54, 55)},
+    _CLOUD + 'largest_cluster__mutmut_66': 'the zero offset joins a cell to itself',
+    _CLOUD + 'largest_cluster__mutmut_71': 'the opposite offsets find the same pairs from their '
+                                           'other cell (the graph is undirected)',
+    _CLOUD + 'load_cloud__mutmut_12': 'allow_pickle=None is falsy, as False',
+    _CLOUD + 'load_cloud__mutmut_14': "np.load's default is allow_pickle=False",
+    _CLOUD + 'voxel_means__mutmut_39': 'a higher box top: a wider span, the same voxels',
+    _CLOUD + 'voxel_means__mutmut_44': 'the grid shifted by exactly one voxel: the same '
+                                       'partition of the points',
+    _CLOUD + 'voxel_means__mutmut_47': 'float spans of whole numbers give the same keys, '
+                                       'exactly, below 2^53',
+    _CLOUD + 'voxel_means__mutmut_51': 'a wider span: the same distinct keys',
+    _CLOUD + 'voxel_means__mutmut_52': 'rows of three for every cloud: the same voxels, '
+                                       'slower',
+    _CLOUD + 'voxel_means__mutmut_61': 'a product exactly 2^62: measure zero',
+    _CLOUD + 'voxel_means__mutmut_62': 'as _52, for all but the tiniest boxes',
+    _CLOUD + 'voxel_means__mutmut_64': 'keys below 2^63 still fit an int64',
+    _CLOUD + 'voxel_means__mutmut_69': _ONE_TO_ONE,
+    _CLOUD + 'voxel_means__mutmut_71': _ONE_TO_ONE,
+    **{_CLOUD + f'voxel_means__mutmut_{k}': _RESHAPE for k in (108, 110, 143, 145)},
+    **{_CLOUD + f'voxel_means__mutmut_{k}': 'every voxel owns a point: bincount is as long '
+                                            'without its length' for k in (119, 126, 154, 163)},
+})
+
+_SURF = 'bpo_ros.core.surface.x'
+_OPTS = _SURF + 'ǁSurfaceOptionsǁ__post_init____mutmut_'
+_SVD = 'full_matrices changes U only: the same singular values and right vectors'
+_ONE_REFUSED = 'outlier_neighbours = 1 is refused by SurfaceOptions: > 0 and > 1 agree'
+EQUIVALENT.update({
+    **{_SURF + f'__nearest__mutmut_{k}': _BLOCKS for k in (11, 13, 18)},
+    _SURF + '__snapped_with_normals__mutmut_33': 'the first of two nearest is the nearest',
+    _SURF + '__snapped_with_normals__mutmut_43': 'None stored in a bool array is False',
+    **{_SURF + f'__snapped_with_normals__mutmut_{k}': _DTYPE for k in (5, 7)},
+    **{_SURF + f'__snapped_with_normals__mutmut_{k}': _SVD for k in (50, 52, 56)},
+    _SURF + '__snapped_with_normals__mutmut_62': 'a normal exactly across the hint: measure '
+                                                 'zero',
+    _SURF + '__snapped_with_normals__mutmut_9': 'the hint is only asked for its side (a sign): '
+                                                'any positive scale will do',
+    _SURF + '__thinned__mutmut_1': 'a cloud of exactly the bound of working points thinned '
+                                   'or not: either keeps the bound',
+    _SURF + '_clean_cloud__mutmut_21': 'an empty cloud is refused by check_cloud with the '
+                                       'same message',
+    _SURF + '_clean_cloud__mutmut_84': _ONE_REFUSED,
+    _SURF + '_fixture_points__mutmut_67': _ONE_REFUSED,
+    _SURF + '_fit_slds__mutmut_102': 'a surface wide enough for discs has two or more '
+                                     'quarter-radius voxels: the sum is at least 2',
+    _SURF + '_fit_slds__mutmut_20': _SVD,
+    _SURF + '_fit_slds__mutmut_29': 'a spread exactly the bound: measure zero',
+    _SURF + '_fit_slds__mutmut_87': 'astype(None) is float64',
+    **{_SURF + f'_fixture_points__mutmut_{k}': _DTYPE for k in (11, 13)},
+    _SURF + '_fixture_points__mutmut_15': 'reshape(-2, 3) is reshape(-1, 3)',
+    _SURF + '_fixture_points__mutmut_50': 'a copy of the same points',
+    **{_OPTS + str(k): _DTYPE for k in (12, 14, 36, 38)},
+    _OPTS + '23': 'a hint of length exactly 1e-9: measure zero',
+    _OPTS + '41': 'an unconvertible box has the wrong shape either way: the same error',
+})
+
 #: Surviving mutants judged not equivalent, which no test kills: why.
 NOT_KILLED = {
     _TOUR + 'two_opt__mutmut_23': 'the moves array too small for every move: the compiled '
                                   'loop writes past it unchecked only when nearly all moves '
                                   'improve, and what it overwrites is not observable',
     _TOUR + 'two_opt__mutmut_24': 'as _23',
+    _SURF + '_clean_cloud__mutmut_85': 'outlier removal also on a cloud of exactly as many '
+                                       'points as neighbours: the neighbours of each point are '
+                                       'the whole cloud (60 of 60 kept in the test), not '
+                                       'shown to drop nothing',
+    _SURF + '_fixture_points__mutmut_68': 'as _clean_cloud__mutmut_85',
+    _SURF + '_fit_slds__mutmut_91': 'the areas one short only where the last disc owns no '
+                                    'voxel mean; each centre is a cloud point, nearest its '
+                                    "own voxel's mean in every case tried",
     _REFINE + 'x__best_move__mutmut_68': 'the pruning made stricter (bound >= now + 1e-6): '
                                          'it loses only a move whose rows tie the current '
                                          'coverage exactly and save time; no test case '

@@ -64,15 +64,20 @@ def test_moves_by_hand_and_over_arrays():
 
 
 def straight_strips(strips, spacing=0.02, gap=0.1, height=0.8, tilt=0.0):
-    """Make a path of parallel strips along x, ``strips`` waypoints each, normals tilted."""
-    positions, strip_ids, discs = [], [], []
+    """Make a path of parallel strips along x, ``strips`` waypoints each, normals tilted.
+
+    The tilt about y alternates in sign from strip to strip (a folded surface): the lifted
+    ends of two strips are then farther apart or nearer than the ends themselves.
+    """
+    positions, normals, strip_ids, discs = [], [], [], []
     for strip, count in enumerate(strips):
+        turn = tilt if strip % 2 == 0 else -tilt
         for k in range(count):
             positions.append([k * spacing, strip * gap, height])
+            normals.append([math.sin(turn), 0.0, math.cos(turn)])
             strip_ids.append(strip)
             discs.append(3 * strip + k % 3)
-    normal = [math.sin(tilt), 0.0, math.cos(tilt)]
-    return CoveragePath(np.array(positions, dtype=float), np.tile(normal, (len(positions), 1)),
+    return CoveragePath(np.array(positions, dtype=float), np.array(normals),
                         np.array(strip_ids), np.array(discs))
 
 
@@ -108,9 +113,17 @@ def test_cleaning_time_is_the_walked_time(strips, tilt, speed):
 
 def test_cleaning_time_of_no_path_and_bad_speeds():
     assert cleaning_time_s(CoveragePath.empty(), 0.1) == 0.0
+    options = CoveragePathOptions(waypoint_spacing_m=0.01)
+    empty = CoveragePath.empty(options)
+    assert empty.options is options and CoveragePath.empty().options == CoveragePathOptions()
+    assert (empty.positions.shape, empty.normals.shape, empty.strips.shape,
+            empty.discs.shape) == ((0, 3), (0, 3), (0,), (0,))
+    assert empty.strips.dtype == empty.discs.dtype == np.int64
+    assert len(empty) == 0 and empty.strip_count == 0 and empty.contact_length_m == 0.0
     path = straight_strips([4])
     for speed in (0.0, -1.0, math.nan, 101.0):
-        with pytest.raises(ConfigurationError, match='speed_mps'):
+        with pytest.raises(ConfigurationError, match=r'^speed_mps = .*; expected a number in '
+                                                     r'\[1e-06, 100\.0\]$'):
             cleaning_time_s(path, speed)
 
 
@@ -132,15 +145,25 @@ def test_path_lengths_are_the_walked_ones():
         pytest.approx([per_disc.get(d, 0.0) for d in asked])
     assert path.contact_length_per_disc(asked).sum() == pytest.approx(path.contact_length_m)
     assert path.contact_length_per_disc([]).shape == (0,)
+    # Any shape of ids is read flat: one id, or a row of them.
+    assert path.contact_length_per_disc(7).tolist() == pytest.approx([per_disc[7]])
+    assert path.contact_length_per_disc([asked]).tolist() == \
+        path.contact_length_per_disc(asked).tolist()
 
 
 def test_a_subset_splits_its_strips_where_waypoints_are_gone():
-    path = straight_strips([6, 4])
+    options = CoveragePathOptions(tool_width_m=0.1, transfer_clearance_m=0.03)
+    path = straight_strips([6, 4], tilt=0.3)
+    path = CoveragePath(path.positions, path.normals, path.strips, path.discs, options)
     mask = np.array([1, 1, 0, 1, 1, 1, 1, 1, 0, 1], dtype=bool)
     kept = path.subset(mask)
     assert kept.strips.tolist() == [0, 0, 1, 1, 1, 2, 2, 3]
+    assert kept.strips.dtype == np.int64
+    assert kept.strip_lengths_m.tolist() == pytest.approx([0.02, 0.04, 0.02, 0.0])
     assert np.array_equal(kept.positions, path.positions[mask])
+    assert np.array_equal(kept.normals, path.normals[mask])
     assert np.array_equal(kept.discs, path.discs[mask])
+    assert kept.options is options
     # The last kept waypoint of strip 0 and the first of strip 1 touch, yet are two strips.
     whole = path.subset(np.ones(10, dtype=bool))
     assert whole.strips.tolist() == path.strips.tolist()

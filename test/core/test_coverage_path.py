@@ -314,13 +314,18 @@ def test_bad_input_is_refused_with_the_values():
         plan_coverage_path(far, [[0.0, 0.0, 1.0]] * 2, RADIUS_M, [0, 1])
 
 
-@pytest.mark.parametrize('name, value', [('tool_width_m', 0.0), ('pass_overlap', 0.95),
-                                         ('waypoint_spacing_m', -0.1),
-                                         ('transfer_clearance_m', float('nan')),
-                                         ('acceleration_mps2', 0.0)])
-def test_options_out_of_range_are_named(name, value):
-    with pytest.raises(ConfigurationError, match=name):
+@pytest.mark.parametrize('name, value, low, high', [
+    ('tool_width_m', 0.0, 0.005, 1.0), ('tool_width_m', 1.01, 0.005, 1.0),
+    ('pass_overlap', 0.95, 0.0, 0.9), ('pass_overlap', -0.01, 0.0, 0.9),
+    ('waypoint_spacing_m', -0.1, 0.001, 0.5), ('waypoint_spacing_m', 0.51, 0.001, 0.5),
+    ('transfer_clearance_m', float('nan'), 0.0, 0.5), ('transfer_clearance_m', 0.51, 0.0, 0.5),
+    ('acceleration_mps2', 0.0, 0.01, 10.0), ('acceleration_mps2', 10.5, 0.01, 10.0)])
+def test_options_out_of_range_are_named(name, value, low, high):
+    with pytest.raises(ConfigurationError, match=rf'^{name} = .*; expected .* in '
+                                                 rf'\[{low}, {high}\]$'):
         CoveragePathOptions(**{name: value})
+    CoveragePathOptions(**{name: low})
+    CoveragePathOptions(**{name: high})
 
 
 def test_pass_spacing_is_the_tool_width_less_the_overlap():

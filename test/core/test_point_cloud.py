@@ -11,7 +11,7 @@ import itertools
 import math
 
 from bpo_ros.core import point_cloud
-from bpo_ros.core.errors import CloudError
+from bpo_ros.core.errors import CloudError, PlanningCancelled
 from bpo_ros.core.point_cloud import check_cloud, check_fixture_extent, in_box, largest_cluster
 from bpo_ros.core.point_cloud import load_cloud, MAX_COORDINATE_M, MAX_FIXTURE_EXTENT_M
 from bpo_ros.core.point_cloud import voxel_means
@@ -77,6 +77,10 @@ def test_cluster_cells_touch_through_edges_and_corners():
     assert largest_cluster(tie, cell).tolist() == [True, True, False, False]
     assert largest_cluster(tie[::-1], cell).tolist() == [True, True, False, False]
     assert largest_cluster(np.zeros((0, 3))).shape == (0,)
+    assert largest_cluster(np.zeros((0, 3))).dtype == bool
+    # Cells diagonal across an axis's lowest cell: (0, 1, 0) and (1, 0, 0).
+    diagonal = np.array([[0.1, 0.3, 0.1], [0.3, 0.1, 0.1]])
+    assert largest_cluster(diagonal, cell).tolist() == [True, True]
     assert largest_cluster(np.array([[1.0, 2.0, 3.0]])).tolist() == [True]
 
 
@@ -96,8 +100,11 @@ def by_rows(points):
 @pytest.mark.parametrize('voxel_m, block', [(0.05, 500_000), (0.013, 97), (0.2, 1)])
 def test_voxel_means_are_the_dictionary_s(monkeypatch, voxel_m, block):
     monkeypatch.setattr(point_cloud, '_BLOCK_POINTS', block)
-    points = np.random.default_rng(4).uniform([-0.4, 1.0, 0.7], [0.3, 1.4, 0.8], (600, 3))
+    # Below zero on every axis (the grid is sized from the box's extent, not its ends),
+    # the lowest corner's point first.
+    points = np.random.default_rng(4).uniform([-0.4, -1.4, -0.8], [0.3, -1.0, -0.7], (600, 3))
     points[:50] = points[0]
+    points[0] = points.min(axis=0)
     mine = voxel_means(points, voxel_m)
     expected = means_by_dictionary(points, voxel_m)
     assert mine.shape == expected.shape
@@ -109,8 +116,10 @@ def test_in_box_is_inclusive_and_the_same_in_blocks(monkeypatch):
                        [0.2, 0.3, 0.4]], dtype=float)
     box = ((0, 0, 0), (1, 1, 1))
     assert in_box(points, box).tolist() == [True, True, False, False, True]
+    assert in_box(points, box).dtype == bool
     monkeypatch.setattr(point_cloud, '_BLOCK_POINTS', 2)
     assert in_box(points, box).tolist() == [True, True, False, False, True]
+    assert in_box(points[::-1], box).tolist() == [True, False, False, True, True]
     assert in_box(points[:0], box).shape == (0,)
 
 
@@ -133,9 +142,10 @@ def test_check_cloud_bounds_the_finite_coordinates(monkeypatch, block):
     dropped = np.array([[0, 0, 0], [1e30, np.nan, 0], [1, 1, 1]], dtype=float)
     assert len(check_cloud(dropped)) == 2
     beyond = np.array([[0, 0, 0], [1, 1, 1], [2, 2, 2], [3, 3, -1.5e4]], dtype=float)
-    with pytest.raises(CloudError, match=r'the cloud has coordinates up to 1\.5e\+04 m; '
+    with pytest.raises(CloudError, match=r'^the cloud has coordinates up to 1\.5e\+04 m; '
                                          r'expected metres within \+-10000 m of the planning '
-                                         r'frame \(float64 data labelled FLOAT32'):
+                                         r'frame \(float64 data labelled FLOAT32, or the wrong '
+                                         r'byte order, give values like these\)$'):
         check_cloud(beyond)
 
 
@@ -149,11 +159,15 @@ def test_check_cloud_refuses_empty_and_non_finite_clouds():
 
 def test_fixture_extent_bound():
     check_fixture_extent(np.zeros((0, 3)))
-    check_fixture_extent(np.array([[0, 0, 0], [MAX_FIXTURE_EXTENT_M, 1, 2]], dtype=float))
-    with pytest.raises(CloudError, match=r'the fixture \(the largest connected part of the '
+    # Far from the origin: the extent is the box's, not its ends'.
+    far = np.array([[100.0, -50.0, 7.0], [100.0 + MAX_FIXTURE_EXTENT_M, -49.0, 9.0]])
+    check_fixture_extent(far)
+    check_fixture_extent(np.array([[-5.0, 3.0, 1.0], [5.0, 4.0, 2.0], [0.0, 3.5, 12.0]]))
+    with pytest.raises(CloudError, match=r'^the fixture \(the largest connected part of the '
                                          r'cloud\) spans 1\.0 x 20\.1 x 0\.5 m; expected at '
-                                         r'most 20 m along each axis'):
-        check_fixture_extent(np.array([[0, 0, 0], [1, 20.1, 0.5]]))
+                                         r'most 20 m along each axis: cut it with '
+                                         r'surface\.region_of_interest$'):
+        check_fixture_extent(np.array([[30, 40, 5], [31, 60.1, 5.5]]))
 
 
 def test_load_cloud_reads_each_format(tmp_path):
@@ -204,3 +218,43 @@ def test_the_bounds_are_the_documented_ones():
     assert (MAX_COORDINATE_M, MAX_FIXTURE_EXTENT_M, point_cloud.CLUSTER_CELL_M) == \
         (10_000.0, 20.0, 0.2)
     assert math.isclose(point_cloud._BLOCK_POINTS, 500_000)
+
+
+@pytest.mark.parametrize('axis', [0, 1, 2])
+def test_a_line_of_cells_along_an_axis_is_one_cluster(axis):
+    # 12 points 0.19 m apart along one axis (each in the cell after the last's), and a
+    # blob of 11 elsewhere: the line is the largest part.
+    line = np.zeros((12, 3))
+    line[:, axis] = 0.05 + 0.19 * np.arange(12)
+    blob_points = np.random.default_rng(axis).normal([5.0, 5.0, 5.0], 0.01, (11, 3))
+    points = np.vstack([blob_points, line])
+    assert largest_cluster(points).tolist() == [False] * 11 + [True] * 12
+    assert largest_by_walk(points, point_cloud.CLUSTER_CELL_M).tolist() == \
+        [False] * 11 + [True] * 12
+
+
+def looks(function, points, *arguments):
+    """Return the cancel flag's looks of ``function``, in order: a cancel at each."""
+    places = []
+    while True:
+        calls = []
+
+        def cancelled():
+            calls.append(None)
+            return len(calls) > len(places)
+        try:
+            function(points, *arguments, cancelled)
+        except PlanningCancelled as error:
+            places.append(str(error))
+            continue
+        return places
+
+
+def test_every_block_of_rows_looks_at_the_cancel_flag(monkeypatch):
+    monkeypatch.setattr(point_cloud, '_BLOCK_POINTS', 4)
+    points = np.random.default_rng(3).uniform(0, 1, (10, 3))       # 3 blocks
+    assert looks(check_cloud, points) == ['cancelled during the check of the cloud'] * 3
+    assert looks(in_box, points, ((0, 0, 0), (1, 1, 1))) == \
+        ['cancelled during the region of the cloud'] * 3
+    # The box in blocks, the voxels in blocks, then their union.
+    assert looks(voxel_means, points, 0.1) == ['cancelled during the thinning of the cloud'] * 7
