@@ -1,5 +1,6 @@
-"""Fixtures of the core tests."""
+"""Fixtures and helpers of the core tests."""
 
+from bpo_ros.core.errors import PlanningCancelled
 import pytest
 
 
@@ -8,3 +9,26 @@ def coarse_reach(reference_robot, coarse_map):
     """Return the reference robot with the coarse map: what the planning stages receive."""
     from bpo_ros.core.arm_reach import ArmReach
     return ArmReach(reference_robot, coarse_map)
+
+
+def cancel_looks(function, *arguments):
+    """
+    Return where ``function(*arguments, cancelled)`` looks at its cancel flag, in order.
+
+    It is run once with a cancel at each look in turn (the message names the step), then
+    once to its end, which must make exactly as many looks.
+    """
+    places = []
+    while True:
+        calls = []
+
+        def cancelled():
+            calls.append(None)
+            return len(calls) > len(places)
+        try:
+            function(*arguments, cancelled)
+        except PlanningCancelled as error:
+            places.append(str(error))
+            continue
+        assert len(calls) == len(places)          # every look was made, none raised
+        return places

@@ -64,7 +64,8 @@ def test_moves_by_hand_and_over_arrays():
 
 
 def straight_strips(strips, spacing=0.02, gap=0.1, height=0.8, tilt=0.0):
-    """Make a path of parallel strips along x, ``strips`` waypoints each, normals tilted.
+    """
+    Make a path of parallel strips along x, ``strips`` waypoints each, normals tilted.
 
     The tilt about y alternates in sign from strip to strip (a folded surface): the lifted
     ends of two strips are then farther apart or nearer than the ends themselves.

@@ -11,13 +11,15 @@ import itertools
 import math
 
 from bpo_ros.core import point_cloud
-from bpo_ros.core.errors import CloudError, PlanningCancelled
+from bpo_ros.core.errors import CloudError
 from bpo_ros.core.point_cloud import check_cloud, check_fixture_extent, in_box, largest_cluster
 from bpo_ros.core.point_cloud import load_cloud, MAX_COORDINATE_M, MAX_FIXTURE_EXTENT_M
 from bpo_ros.core.point_cloud import voxel_means
 import numpy as np
 import open3d as o3d
 import pytest
+
+from .conftest import cancel_looks
 
 
 def clusters_by_walk(points, cell_m):
@@ -233,28 +235,12 @@ def test_a_line_of_cells_along_an_axis_is_one_cluster(axis):
         [False] * 11 + [True] * 12
 
 
-def looks(function, points, *arguments):
-    """Return the cancel flag's looks of ``function``, in order: a cancel at each."""
-    places = []
-    while True:
-        calls = []
-
-        def cancelled():
-            calls.append(None)
-            return len(calls) > len(places)
-        try:
-            function(points, *arguments, cancelled)
-        except PlanningCancelled as error:
-            places.append(str(error))
-            continue
-        return places
-
-
 def test_every_block_of_rows_looks_at_the_cancel_flag(monkeypatch):
     monkeypatch.setattr(point_cloud, '_BLOCK_POINTS', 4)
     points = np.random.default_rng(3).uniform(0, 1, (10, 3))       # 3 blocks
-    assert looks(check_cloud, points) == ['cancelled during the check of the cloud'] * 3
-    assert looks(in_box, points, ((0, 0, 0), (1, 1, 1))) == \
+    assert cancel_looks(check_cloud, points) == ['cancelled during the check of the cloud'] * 3
+    assert cancel_looks(in_box, points, ((0, 0, 0), (1, 1, 1))) == \
         ['cancelled during the region of the cloud'] * 3
     # The box in blocks, the voxels in blocks, then their union.
-    assert looks(voxel_means, points, 0.1) == ['cancelled during the thinning of the cloud'] * 7
+    thinning = 'cancelled during the thinning of the cloud'
+    assert cancel_looks(voxel_means, points, 0.1) == [thinning] * 7

@@ -12,6 +12,8 @@ import numpy as np
 import open3d as o3d
 import pytest
 
+from .conftest import cancel_looks
+
 
 def plane(width, depth, spacing=0.01, tilt_deg=0.0, noise=0.002, seed=0):
     """Make a rectangle in the xy plane turned by ``tilt_deg`` about x, with range noise."""
@@ -375,24 +377,6 @@ def test_fixture_points_keep_what_is_near_and_ignore_the_region():
                        SurfaceOptions(outlier_neighbours=0))
 
 
-def looks_at_the_cancel_flag(function, *arguments):
-    """Return where ``function`` looks at its cancel flag, in order: a cancel at each look."""
-    places = []
-    while True:
-        calls = []
-
-        def cancelled():
-            calls.append(None)
-            return len(calls) > len(places)
-        try:
-            function(*arguments, cancelled)
-        except PlanningCancelled as error:
-            places.append(str(error))
-            continue
-        assert len(calls) == len(places)          # every look was made, none raised
-        return places
-
-
 def test_the_fit_looks_at_the_cancel_flag_at_every_step():
     # 49 discs: the disc loop looks before discs 0, 8, ..., 48 (7 looks).
     points = grid_plane(0.35, 0.35, 0.01)
@@ -400,7 +384,7 @@ def test_the_fit_looks_at_the_cancel_flag_at_every_step():
                              exclusion_boxes=(((5, 5, 5), (6, 6, 6)),))
     discs = fit_slds(points, options)
     assert len(discs) == 49
-    places = looks_at_the_cancel_flag(fit_slds, points, options)
+    places = cancel_looks(fit_slds, points, options)
     fit = 'cancelled during the fit of the surface discs'
     assert places == ['cancelled during the check of the cloud',
                       'cancelled during the region of the cloud',
@@ -413,7 +397,7 @@ def test_the_fit_looks_at_the_cancel_flag_at_every_step():
 def test_the_obstacle_points_look_at_the_cancel_flag_at_every_step():
     points = grid_plane(0.35, 0.35, 0.01)
     options = SurfaceOptions(region_of_interest=((-1, -1, 0), (2, 2, 2)))
-    places = looks_at_the_cancel_flag(fixture_points, points, options)
+    places = cancel_looks(fixture_points, points, options)
     assert places == ['cancelled during the check of the cloud',
                       'cancelled during the region of the cloud',
                       'cancelled during the region of the cloud',

@@ -153,17 +153,25 @@ def test_path_length_by_hand():
     assert path_length(distances, [3]) == 0.0 and path_length(distances, []) == 0.0
 
 
-@pytest.mark.parametrize('seed', range(6))
-def test_two_opt_ends_at_a_2_opt_local_optimum(seed):
+def shuffled_path(seed, fewest, most):
+    """Return the distances of a random point set and a random order of its points."""
     rng = np.random.default_rng(seed)
-    points = rng.uniform(0, 1, (int(rng.integers(4, 30)), 2))
-    distances = distance_matrix(points)
-    start = rng.permutation(len(points)).tolist()
-    order = two_opt(distances, start)
-    assert sorted(order) == list(range(len(points)))
+    points = rng.uniform(0, 1, (int(rng.integers(fewest, most)), 2))
+    return distance_matrix(points), rng.permutation(len(points)).tolist()
+
+
+def assert_improved_to_a_local_optimum(distances, start, order, neighbours):
+    """Check that ``order`` visits each point once, is shorter than ``start``, and best."""
+    assert sorted(order) == list(range(len(distances)))
     length = by_hand_length(distances, order)
     assert length < by_hand_length(distances, start)
-    assert min(by_hand_length(distances, other) for other in reversals(order)) >= length - 1e-9
+    assert min(by_hand_length(distances, other) for other in neighbours(order)) >= length - 1e-9
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_two_opt_ends_at_a_2_opt_local_optimum(seed):
+    distances, start = shuffled_path(seed, 4, 30)
+    assert_improved_to_a_local_optimum(distances, start, two_opt(distances, start), reversals)
     # One round at most applies improving moves only.
     once = two_opt(distances, start, max_rounds=1)
     assert sorted(once) == sorted(start) and \
@@ -185,15 +193,8 @@ def test_two_opt_of_short_paths_is_the_path():
 
 @pytest.mark.parametrize('seed', range(6))
 def test_or_opt_ends_where_no_run_moved_helps(seed):
-    rng = np.random.default_rng(20 + seed)
-    points = rng.uniform(0, 1, (int(rng.integers(5, 14)), 2))
-    distances = distance_matrix(points)
-    start = rng.permutation(len(points)).tolist()
-    order = or_opt(distances, start)
-    assert sorted(order) == list(range(len(points)))
-    length = by_hand_length(distances, order)
-    assert length < by_hand_length(distances, start)
-    assert min(by_hand_length(distances, other) for other in run_moves(order)) >= length - 1e-9
+    distances, start = shuffled_path(20 + seed, 5, 14)
+    assert_improved_to_a_local_optimum(distances, start, or_opt(distances, start), run_moves)
     # Its first move is the best single move of a run.
     first = or_opt(distances, start, max_moves=1)
     best = min(by_hand_length(distances, other) for other in run_moves(start))
