@@ -525,6 +525,7 @@ EQUIVALENT.update({
     _CLOUD + 'voxel_means__mutmut_61': 'a product exactly 2^62: measure zero',
     _CLOUD + 'voxel_means__mutmut_62': 'as _52, for all but the tiniest boxes',
     _CLOUD + 'voxel_means__mutmut_64': 'keys below 2^63 still fit an int64',
+    _CLOUD + 'voxel_means__mutmut_66': 'np.unique of 1-D keys along axis 0 is along None',
     _CLOUD + 'voxel_means__mutmut_69': _ONE_TO_ONE,
     _CLOUD + 'voxel_means__mutmut_71': _ONE_TO_ONE,
     **{_CLOUD + f'voxel_means__mutmut_{k}': _RESHAPE for k in (108, 110, 143, 145)},

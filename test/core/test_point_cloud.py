@@ -106,11 +106,42 @@ def test_voxel_means_are_the_dictionary_s(monkeypatch, voxel_m, block):
     # the lowest corner's point first.
     points = np.random.default_rng(4).uniform([-0.4, -1.4, -0.8], [0.3, -1.0, -0.7], (600, 3))
     points[:50] = points[0]
-    points[0] = points.min(axis=0)
+    points[0] = points.min(axis=0) - 0.02             # below the others by 0.1-1.5 voxels
     mine = voxel_means(points, voxel_m)
     expected = means_by_dictionary(points, voxel_m)
     assert mine.shape == expected.shape
     assert np.abs(by_rows(mine) - by_rows(expected)).max() < 1e-12
+
+
+@pytest.mark.parametrize('extent', [(20_000.0, 20_000.0, 200.0), (20_000.0, 200.0, 20_000.0),
+                                    (200.0, 20_000.0, 20_000.0)])
+@pytest.mark.parametrize('block', [500_000, 64])
+def test_voxel_means_of_a_box_too_wide_for_one_integer_a_voxel(monkeypatch, extent, block):
+    # 1 mm voxels over 20 km x 20 km x 200 m: 8e19 voxels, more than an int64 key holds,
+    # so voxels are rows of three indices (a crowded voxel repeated across blocks).
+    monkeypatch.setattr(point_cloud, '_BLOCK_POINTS', block)
+    rng = np.random.default_rng(5)
+    points = rng.uniform(-0.5, 0.5, (300, 3)) * extent
+    points[100:180] = points[3] + rng.uniform(0, 1e-4, (80, 3))
+    mine = voxel_means(points, 0.001)
+    expected = means_by_dictionary(points, 0.001)
+    assert mine.shape == expected.shape and len(mine) in (220, 221)    # one voxel: 80 points
+    assert np.abs(by_rows(mine) - by_rows(expected)).max() < 1e-9
+
+
+@pytest.mark.parametrize('spans_log2, apart_log2',
+                         [((24, 24, 24), 16), ((25, 16, 24), 24), ((25, 24, 16), 24)])
+def test_voxels_whose_one_integer_keys_would_wrap_stay_apart(spans_log2, apart_log2):
+    # Voxels of 2^-10 m, a box of 2^a x 2^b x 2^c of them (a corner point at each end):
+    # more than 2^62, so rows of three. One integer a voxel, (i * 2^b + j) * 2^c + k, would
+    # wrap modulo 2^64 and make voxels 2^(64 - b - c) apart in x one: they must stay two.
+    voxel = 2.0 ** -10
+    far = [(2 ** n - 1) * voxel for n in spans_log2]
+    near = np.array([5.0, 7.0, 9.0]) * voxel
+    points = np.array([[0.0, 0.0, 0.0], far, near, near + [2 ** apart_log2 * voxel, 0, 0]])
+    assert 2 ** (64 - spans_log2[1] - spans_log2[2]) == 2 ** apart_log2 < 2 ** spans_log2[0]
+    means = voxel_means(points, voxel)
+    assert len(means) == 4 and np.array_equal(by_rows(means), by_rows(points))
 
 
 def test_in_box_is_inclusive_and_the_same_in_blocks(monkeypatch):

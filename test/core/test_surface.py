@@ -124,7 +124,7 @@ def by_rows(points):
 
 
 @pytest.mark.parametrize('scale, voxel_m', [(1.0, 0.01), (1.0, 0.003), (30.0, 0.0125),
-                                            (18_000.0, 0.00125)])   # the last: rows of 3
+                                            (18_000.0, 0.00125)])   # keys up to 1e15
 def test_voxel_means_are_open3d_voxel_down_sample(scale, voxel_m):
     rng = np.random.default_rng(3)
     # Two blocks of rows (bpo_ros.core.point_cloud._BLOCK_POINTS): voxels merged across them.
