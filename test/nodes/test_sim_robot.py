@@ -42,7 +42,10 @@ sim_robot:
       bias: [{BIAS[0]}, {BIAS[1]}, {BIAS[2]}]
       seed: 3
 """
-LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+#: Fixes (amcl_pose, latched) are read with a deep queue too: a fix a second of sim time
+#: is one each 0.2 s of wall time at RATE x, and with a depth of 1 a client stalled that
+#: long lost one (ci of 262344c: one fix received during a 2.4 s drive).
+LATCHED = QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
 ROBOT = load_robot()
 #: Wall-time bound of every wait: generous, for a loaded 2-core machine.
