@@ -100,6 +100,10 @@ TARGETS = {
     # (test_surface's voxel means of clouds too wide for one integer a voxel: rows of three.)
     'point_cloud': ('point_cloud', ['*'], ['test/core/test_point_cloud.py',
                                            'test/core/test_surface.py', '-k', 'not ten_million']),
+    # The fixture's distance field against the dilated grid, every sample looked up and
+    # coal's exact capsules (test_reachability's occupancy tests). Measured, not judged.
+    'environment': ('environment', ['*'], ['test/core/test_reachability.py', '-k',
+                                           'occupancy or occupied']),
     # Scale-like discs against test_surface's planes, grids and areas (not its ten million
     # points: 10 s a mutant, for the thinning's memory bound).
     'surface': ('surface', ['*'], ['test/core/test_surface.py', '-k', 'not ten_million']),
