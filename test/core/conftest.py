@@ -1,6 +1,7 @@
 """Fixtures and helpers of the core tests."""
 
 from bpo_ros.core.errors import PlanningCancelled
+import numpy as np
 import pytest
 
 
@@ -32,3 +33,8 @@ def cancel_looks(function, *arguments):
             continue
         assert len(calls) == len(places)          # every look was made, none raised
         return places
+
+
+def by_rows(points):
+    """Return the rows of ``points`` sorted lexicographically (to compare point sets)."""
+    return points[np.lexsort(points.T[::-1])]

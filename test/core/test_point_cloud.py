@@ -19,7 +19,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from .conftest import cancel_looks
+from .conftest import by_rows, cancel_looks
 
 
 def clusters_by_walk(points, cell_m):
@@ -93,10 +93,6 @@ def means_by_dictionary(points, voxel_m):
     for p in points:
         groups.setdefault(tuple(np.floor((p - low) / voxel_m).astype(int)), []).append(p)
     return np.array([np.mean(group, axis=0) for group in groups.values()])
-
-
-def by_rows(points):
-    return points[np.lexsort(points.T[::-1])]
 
 
 @pytest.mark.parametrize('voxel_m, block', [(0.05, 500_000), (0.013, 97), (0.2, 1)])

@@ -12,7 +12,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from .conftest import cancel_looks
+from .conftest import by_rows, cancel_looks
 
 
 def plane(width, depth, spacing=0.01, tilt_deg=0.0, noise=0.002, seed=0):
@@ -117,10 +117,6 @@ def test_a_ten_million_point_cloud_is_thinned_within_two_gigabytes():
     discs, peak_kib = int(out[0]), int(out[1])
     assert 500 < discs < 800          # 2 m x 1 m at a 5.7 cm pitch: about 36 x 18
     assert peak_kib < 2 * 1024 * 1024, f'peak memory {peak_kib / 1024:.0f} MiB'
-
-
-def by_rows(points):
-    return points[np.lexsort(points.T[::-1])]
 
 
 @pytest.mark.parametrize('scale, voxel_m', [(1.0, 0.01), (1.0, 0.003), (30.0, 0.0125),
