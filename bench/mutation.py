@@ -107,6 +107,18 @@ TARGETS = {
     # Scale-like discs against test_surface's planes, grids and areas (not its ten million
     # points: 10 s a mutant, for the thinning's memory bound).
     'surface': ('surface', ['*'], ['test/core/test_surface.py', '-k', 'not ten_million']),
+    # The base's pose controller (turn, drive, turn; the command lag) against the simulated
+    # base of test_base_control and test_base_control_lag.
+    'base_control': ('base_control', ['*'], ['test/core/test_base_control.py',
+                                             'test/core/test_base_control_lag.py']),
+    # The executor's progress record (its key, JSON, checks and file) against
+    # test_execution_progress's hand-damaged records, and the durable save of test_execution.
+    'execution_progress': ('execution_progress', ['*'],
+                           ['test/core/test_execution_progress.py', 'test/core/test_execution.py',
+                            '-k', 'progress or save or fsync']),
+    # The executable plan, its checks and the reports' sums against test_execution_plan's
+    # made-up plans and hand-placed footprints.
+    'execution_plan': ('execution_plan', ['*'], ['test/core/test_execution_plan.py']),
 }
 
 #: Surviving mutants judged equivalent (same behaviour for every input the code can

@@ -132,10 +132,14 @@ def validate_plan(plan: ExecutablePlan, robot, keep_out=(), controllers=()) -> N
     if not plan.placements:
         raise InvalidPlanError('the plan has no placements')
     count = len(plan.centres)
-    if count == 0 or plan.normals.shape != (count, 3) or \
-            not np.all(np.isfinite(plan.centres)) or not np.all(np.isfinite(plan.normals)):
-        raise InvalidPlanError(f'the plan has {count} discs with finite centres and normals; '
-                               'expected at least one')
+    if count == 0:
+        raise InvalidPlanError('the plan has no discs')
+    if np.shape(plan.centres) != (count, 3) or np.shape(plan.normals) != (count, 3):
+        raise InvalidPlanError(f'the plan has disc centres of shape {np.shape(plan.centres)} '
+                               f'and normals of shape {np.shape(plan.normals)}; expected '
+                               f'({count}, 3) each')
+    if not np.all(np.isfinite(plan.centres)) or not np.all(np.isfinite(plan.normals)):
+        raise InvalidPlanError('a disc of the plan has a centre or a normal that is not finite')
     if np.any(np.linalg.norm(plan.normals, axis=1) < 1e-9):
         raise InvalidPlanError('a disc of the plan has a zero normal')
     if not (math.isfinite(plan.radius_m) and plan.radius_m > 0):

@@ -96,8 +96,15 @@ def _report_to_json(report: PlacementReport) -> dict:
         'correction_moves': int(report.correction_moves)}
 
 
+def _whole(value) -> bool:
+    # Not int(): it takes 0.7, '1' and True, and a damaged record must not pass for one.
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 def _discs(values, count: int, what: str) -> np.ndarray:
-    array = np.asarray(values, dtype=np.int64).reshape(-1)
+    if not isinstance(values, list) or not all(_whole(v) for v in values):
+        raise ValueError(f'{what} is not a list of disc numbers')
+    array = np.array(values, dtype=np.int64).reshape(-1) if values else np.zeros(0, np.int64)
     if np.any(array < 0) or np.any(array >= count):
         raise ValueError(f'{what} names discs outside 0..{count - 1}')
     return np.unique(array)
@@ -110,10 +117,11 @@ def _pose(values, what: str) -> np.ndarray:
     return pose
 
 
-def _number(value, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+def _number(value, what: str, whole: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int if whole else (int, float)) or \
             not math.isfinite(value) or value < 0:
-        raise ValueError(f'{what} = {value!r}; expected a finite number >= 0')
+        raise ValueError(f'{what} = {value!r}; expected a {"whole" if whole else "finite"} '
+                         'number >= 0')
     return float(value)
 
 
@@ -127,7 +135,8 @@ def _report_from_json(data: dict, plan: ExecutablePlan, index: int) -> Placement
         reached_pose=None if data['reached_pose'] is None
         else _pose(data['reached_pose'], f'{what} reached_pose'),
         cleaned_discs=_discs(data['cleaned_discs'], count, f'{what} cleaned_discs'),
-        correction_moves=int(_number(data['correction_moves'], f'{what} correction_moves')))
+        correction_moves=int(_number(data['correction_moves'], f'{what} correction_moves',
+                                     whole=True)))
     for name in ('planned_path_length_m', 'executed_path_length_m',
                  'planned_cleaning_time_s', 'cleaning_time_s', 'correction_time_s'):
         setattr(report, name, _number(data[name], f'{what} {name}'))
@@ -161,7 +170,10 @@ def record_from_json(data, plan: ExecutablePlan) -> ProgressRecord:
     if not isinstance(started, list) or len(started) > len(plan.placements):
         raise ValueError('more placements started than the plan has')
     placements = [_report_from_json(p, plan, k) for k, p in enumerate(started)]
-    finished = sorted({int(i) for i in data['finished']})
+    finished = data['finished']
+    if not isinstance(finished, list) or not all(_whole(i) for i in finished):
+        raise ValueError('finished is not a list of placement numbers')
+    finished = sorted(set(finished))
     if any(not 0 <= i < len(placements) for i in finished):
         raise ValueError('a finished placement was never started')
     carried = {}
@@ -210,7 +222,9 @@ class ProgressStore:
             if not isinstance(data, dict) or data.get('plan_key') != key:
                 return None, f'the recorded progress ({path}) is of another plan'
             return record_from_json(data, plan), ''
-        except (OSError, ValueError, KeyError, TypeError, IndexError) as error:
+        except KeyError as error:
+            return None, f'the recorded progress ({path}) is unusable: it has no {error}'
+        except (OSError, ValueError, TypeError, IndexError) as error:
             return None, f'the recorded progress ({path}) is unusable: {error}'
 
     def save(self, record: ProgressRecord) -> None:
