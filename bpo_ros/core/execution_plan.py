@@ -152,6 +152,11 @@ def validate_plan(plan: ExecutablePlan, robot, keep_out=(), controllers=()) -> N
         if not low - 1e-9 <= task.lift_m <= high + 1e-9:
             raise InvalidPlanError(f'placement {k} lift {task.lift_m} m is outside the lift '
                                    f'range [{low}, {high}] m')
+        for name in ('path_length_m', 'cleaning_time_s'):
+            value = getattr(task, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise InvalidPlanError(f'placement {k} {name} = {value!r}; expected a finite '
+                                       'number >= 0 (0: not given)')
         bad = [int(i) for i in task.disc_indices if not 0 <= i < count]
         if bad:
             raise InvalidPlanError(f'placement {k} names discs {bad[:5]} of {count}')

@@ -273,3 +273,29 @@ def test_bad_options_and_inputs_are_refused():
         controller.update((0.0, 0.0), DT_S)
     with pytest.raises(InputError, match='dt_s'):
         controller.update((0.0, 0.0, 0.0), -0.1)
+
+
+#: Each option's declared range (bpo_ros.core.base_control.DriveOptions, config/execution.yaml).
+OPTION_RANGES = {'max_linear_speed_mps': (1e-6, 10.0), 'max_angular_speed_radps': (1e-6, 20.0),
+                 'max_linear_acceleration_mps2': (1e-6, 50.0),
+                 'max_angular_acceleration_radps2': (1e-6, 100.0),
+                 'position_tolerance_m': (1e-6, 1.0), 'yaw_tolerance_rad': (1e-6, 1.0),
+                 'command_lag_s': (0.0, 2.0)}
+
+
+@pytest.mark.parametrize('name', sorted(OPTION_RANGES))
+def test_each_option_is_taken_on_its_range_and_refused_off_it(name):
+    low, high = OPTION_RANGES[name]
+    for value in (low, high, (low + high) / 2, int(high)):
+        assert getattr(DriveOptions(**{name: value}), name) == value
+    for value in (low - max(1e-9, low * 1e-3), high * (1 + 1e-9), -1.0, float('inf'),
+                  float('-inf'), float('nan'), True, '0.1', None):
+        with pytest.raises(ConfigurationError) as refused:
+            DriveOptions(**{name: value})
+        assert str(refused.value) == (f'drive options: {name} = {value!r}; expected a number '
+                                      f'in [{low}, {high}]')
+    for value in (1, 0, 'true', None):
+        with pytest.raises(ConfigurationError, match=f'allow_reverse = {value!r}; expected '
+                                                     'true or false'):
+            DriveOptions(allow_reverse=value)
+    assert DriveOptions(allow_reverse=False).allow_reverse is False

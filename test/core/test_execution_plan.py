@@ -49,6 +49,7 @@ def test_a_good_plan_passes(plan, reference_robot):
     # An empty placement (its discs re-partitioned away) and lifts at the travel's ends.
     validate_plan(with_task(with_task(plan, 0, disc_indices=np.zeros(0, np.int64), lift_m=0.0),
                             1, lift_m=0.5 + 5e-10), reference_robot)
+    validate_plan(with_task(plan, 1, path_length_m=1.25, cleaning_time_s=30.0), reference_robot)
 
 
 def test_another_robots_plan_is_refused_naming_both_hashes(plan, reference_robot):
@@ -89,6 +90,14 @@ BAD_PLANS = [
      'placement 1 lift 0.500001 m is outside the lift range [0.0, 0.5] m'),
     ('a lift below', lambda p: with_task(p, 0, lift_m=-1e-6), 'placement 0 lift -1e-06 m'),
     ('a NaN lift', lambda p: with_task(p, 0, lift_m=float('nan')), 'placement 0 lift nan m'),
+    ('a NaN path length', lambda p: with_task(p, 1, path_length_m=float('nan')),
+     'placement 1 path_length_m = nan; expected a finite number >= 0 (0: not given)'),
+    ('a negative path length', lambda p: with_task(p, 0, path_length_m=-0.5),
+     'placement 0 path_length_m = -0.5'),
+    ('an infinite cleaning time', lambda p: with_task(p, 0, cleaning_time_s=float('inf')),
+     'placement 0 cleaning_time_s = inf'),
+    ('a negative cleaning time', lambda p: with_task(p, 1, cleaning_time_s=-1.0),
+     'placement 1 cleaning_time_s = -1.0'),
     ('a disc past the end', lambda p: with_task(p, 1, disc_indices=np.array([2, 4, 9, 3])),
      'placement 1 names discs [4, 9] of 4'),
     ('a negative disc', lambda p: with_task(p, 0, disc_indices=np.array([-1, 0])),
