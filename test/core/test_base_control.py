@@ -299,3 +299,61 @@ def test_each_option_is_taken_on_its_range_and_refused_off_it(name):
                                                      'true or false'):
             DriveOptions(allow_reverse=value)
     assert DriveOptions(allow_reverse=False).allow_reverse is False
+
+
+@pytest.mark.parametrize('angular_acceleration', [1.5, 100.0])
+def test_a_small_heading_error_is_steered_out_while_driving(angular_acceleration):
+    # 0.045 rad off the bearing: under ALIGNED_HEADING_RAD, so the drive starts at once.
+    # Heading correction is proportional (3 /s) where the angular deceleration allows it:
+    # the error should shrink like exp(-3 t), 0.045 -> 0.002 rad in a second, whatever
+    # the acceleration limit (above what the correction needs).
+    options = DriveOptions(max_angular_acceleration_radps2=angular_acceleration)
+    bearing = 0.4
+    start = (GOAL[0] - 1.5 * math.cos(bearing), GOAL[1] - 1.5 * math.sin(bearing),
+             bearing + 0.045)
+    run = drive(start, goal=(GOAL[0], GOAL[1], bearing), options=options)
+    assert run.phases[0] == 'drive' and run.done_at_s is not None
+    poses = run.poses[:int(round(1.0 / DT_S)) + 1]
+    error = [angle_difference(math.atan2(GOAL[1] - y, GOAL[0] - x), yaw) for x, y, yaw in poses]
+    assert abs(error[0]) == pytest.approx(0.045)
+    assert max(abs(e) for e in error[-4:]) < 0.006, error
+
+
+@pytest.mark.parametrize('side', [1.0, -1.0])
+def test_a_goal_straight_sideways_is_driven_to_forwards(side):
+    # A quarter turn, a drive and a quarter turn back either way: as much turning
+    # forwards as backwards, and the base drives backwards only when that turns less.
+    goal = (0.7, -0.3, 0.0)
+    run = drive((0.7, -0.3 - side * 0.5, 0.0), goal=goal)
+    assert run.done_at_s is not None and run.phases[:2] == ['turn_to_path', 'drive']
+    moving = run.commands[np.abs(run.commands[:, 0]) > 1e-6]
+    assert len(moving) and np.all(moving[:, 0] > 0.0)
+    assert np.max(np.abs(run.poses[:, 2])) == pytest.approx(math.pi / 2, abs=0.06)
+
+
+def test_a_base_pushed_during_the_final_turn_goes_back_to_its_path_at_once():
+    controller = PoseController(GOAL)
+    pose = (GOAL[0] - 1.0, GOAL[1], 0.0)        # a straight drive, then 0.4 rad to turn
+    for _ in range(2000):
+        pose = unicycle_step(pose, *controller.update(pose, DT_S), DT_S)
+        if controller.phase == 'turn_to_goal' and abs(angle_difference(pose[2], 0.2)) < 0.05:
+            break
+    assert controller.phase == 'turn_to_goal'
+    # Pushed 5 tolerances along x mid-turn: beyond the re-entry bound (3 tolerances).
+    pushed = (pose[0] + 0.05, pose[1], pose[2])
+    controller.update(pushed, DT_S)
+    assert controller.phase == 'turn_to_path'
+    for _ in range(2000):
+        pushed = unicycle_step(pushed, *controller.update(pushed, DT_S), DT_S)
+        if controller.done:
+            break
+    assert controller.done and math.hypot(pushed[0] - GOAL[0], pushed[1] - GOAL[1]) <= 0.01
+    # Pushed 2 tolerances mid-turn: within the bound, the turn goes on.
+    controller = PoseController(GOAL)
+    pose = (GOAL[0] - 1.0, GOAL[1], 0.0)
+    for _ in range(2000):
+        pose = unicycle_step(pose, *controller.update(pose, DT_S), DT_S)
+        if controller.phase == 'turn_to_goal' and abs(angle_difference(pose[2], 0.2)) < 0.05:
+            break
+    controller.update((pose[0] + 0.02, pose[1], pose[2]), DT_S)
+    assert controller.phase == 'turn_to_goal'
