@@ -50,6 +50,11 @@ def test_a_good_plan_passes(plan, reference_robot):
     validate_plan(with_task(with_task(plan, 0, disc_indices=np.zeros(0, np.int64), lift_m=0.0),
                             1, lift_m=0.5 + 5e-10), reference_robot)
     validate_plan(with_task(plan, 1, path_length_m=1.25, cleaning_time_s=30.0), reference_robot)
+    # The lift's range is taken with 1e-9 m to spare at either end, and no more.
+    validate_plan(with_task(with_task(plan, 0, lift_m=0.0 - 1e-9), 1, lift_m=0.5 + 1e-9),
+                  reference_robot)
+    with pytest.raises(InvalidPlanError, match='lift'):
+        validate_plan(with_task(plan, 0, lift_m=-2e-9), reference_robot)
 
 
 def test_another_robots_plan_is_refused_naming_both_hashes(plan, reference_robot):
@@ -64,58 +69,76 @@ def test_another_robots_plan_is_refused_naming_both_hashes(plan, reference_robot
 
 
 BAD_PLANS = [
-    ('no placements', lambda p: replace(p, placements=()), 'the plan has no placements'),
+    ('no placements', lambda p: replace(p, placements=()),
+     'the plan has no placements'),
     ('no discs', lambda p: replace(p, centres=np.zeros((0, 3)), normals=np.zeros((0, 3))),
      'the plan has no discs'),
     ('normals of other discs', lambda p: replace(p, normals=p.normals[:3]),
-     'centres of shape (4, 3) and normals of shape (3, 3); expected (4, 3) each'),
-    ('flat normals', lambda p: replace(p, normals=p.normals[:, :2]), 'normals of shape (4, 2)'),
-    ('flat centres', lambda p: replace(p, centres=p.centres[:, :2]), 'centres of shape (4, 2)'),
+     'the plan has disc centres of shape (4, 3) and normals of shape (3, 3); '
+     'expected (4, 3) each'),
+    ('flat normals', lambda p: replace(p, normals=p.normals[:, :2]),
+     'the plan has disc centres of shape (4, 3) and normals of shape (4, 2); '
+     'expected (4, 3) each'),
+    ('flat centres', lambda p: replace(p, centres=p.centres[:, :2]),
+     'the plan has disc centres of shape (4, 2) and normals of shape (4, 3); '
+     'expected (4, 3) each'),
     ('a NaN centre', lambda p: replace(p, centres=np.where(
         np.arange(12).reshape(4, 3) == 7, np.nan, p.centres)),
      'a disc of the plan has a centre or a normal that is not finite'),
     ('an infinite normal', lambda p: replace(p, normals=np.where(
-        np.arange(12).reshape(4, 3) == 2, np.inf, p.normals)), 'is not finite'),
+        np.arange(12).reshape(4, 3) == 2, np.inf, p.normals)),
+     'a disc of the plan has a centre or a normal that is not finite'),
     ('a zero normal', lambda p: replace(p, normals=np.where(
-        np.arange(4)[:, None] == 1, 0.0, p.normals)), 'a disc of the plan has a zero normal'),
-    ('a zero radius', lambda p: replace(p, radius_m=0.0), 'disc radius 0.0; expected > 0'),
-    ('a negative radius', lambda p: replace(p, radius_m=-0.02), 'disc radius -0.02'),
-    ('a NaN radius', lambda p: replace(p, radius_m=float('nan')), 'disc radius nan'),
-    ('an infinite radius', lambda p: replace(p, radius_m=float('inf')), 'disc radius inf'),
+        np.arange(4)[:, None] == 1, 0.0, p.normals)),
+     'a disc of the plan has a zero normal'),
+    ('a zero radius', lambda p: replace(p, radius_m=0.0),
+     'disc radius 0.0; expected > 0'),
+    ('a negative radius', lambda p: replace(p, radius_m=-0.02),
+     'disc radius -0.02; expected > 0'),
+    ('a NaN radius', lambda p: replace(p, radius_m=float('nan')),
+     'disc radius nan; expected > 0'),
+    ('an infinite radius', lambda p: replace(p, radius_m=float('inf')),
+     'disc radius inf; expected > 0'),
     ('a short pose', lambda p: with_task(p, 1, pose=np.array([1.0, -1.0])),
      'placement 1 pose array([ 1., -1.]) is not finite x, y, yaw'),
     ('a NaN yaw', lambda p: with_task(p, 0, pose=np.array([0.0, -1.0, np.nan])),
-     'placement 0 pose'),
+     'placement 0 pose array([ 0., -1., nan]) is not finite x, y, yaw'),
     ('a lift above', lambda p: with_task(p, 1, lift_m=0.5 + 1e-6),
      'placement 1 lift 0.500001 m is outside the lift range [0.0, 0.5] m'),
-    ('a lift below', lambda p: with_task(p, 0, lift_m=-1e-6), 'placement 0 lift -1e-06 m'),
-    ('a NaN lift', lambda p: with_task(p, 0, lift_m=float('nan')), 'placement 0 lift nan m'),
+    ('a lift below', lambda p: with_task(p, 0, lift_m=-1e-6),
+     'placement 0 lift -1e-06 m is outside the lift range [0.0, 0.5] m'),
+    ('a NaN lift', lambda p: with_task(p, 0, lift_m=float('nan')),
+     'placement 0 lift nan m is outside the lift range [0.0, 0.5] m'),
     ('a NaN path length', lambda p: with_task(p, 1, path_length_m=float('nan')),
      'placement 1 path_length_m = nan; expected a finite number >= 0 (0: not given)'),
     ('a negative path length', lambda p: with_task(p, 0, path_length_m=-0.5),
-     'placement 0 path_length_m = -0.5'),
+     'placement 0 path_length_m = -0.5; expected a finite number >= 0 (0: not given)'),
     ('an infinite cleaning time', lambda p: with_task(p, 0, cleaning_time_s=float('inf')),
-     'placement 0 cleaning_time_s = inf'),
+     'placement 0 cleaning_time_s = inf; expected a finite number >= 0 (0: not given)'),
     ('a negative cleaning time', lambda p: with_task(p, 1, cleaning_time_s=-1.0),
-     'placement 1 cleaning_time_s = -1.0'),
+     'placement 1 cleaning_time_s = -1.0; expected a finite number >= 0 (0: not given)'),
     ('a disc past the end', lambda p: with_task(p, 1, disc_indices=np.array([2, 4, 9, 3])),
      'placement 1 names discs [4, 9] of 4'),
     ('a negative disc', lambda p: with_task(p, 0, disc_indices=np.array([-1, 0])),
      'placement 0 names discs [-1] of 4'),
     ('many bad discs', lambda p: with_task(p, 0, disc_indices=np.arange(4, 12)),
-     'names discs [4, 5, 6, 7, 8] of 4'),
+     'placement 0 names discs [4, 5, 6, 7, 8] of 4'),
+    ('seven discs twice', lambda p: replace(p, centres=np.zeros((9, 3)), normals=np.tile(
+        [0.0, 0.0, 1.0], (9, 1)), placements=(replace(p.placements[0], disc_indices=np.arange(
+            8)), replace(p.placements[1], disc_indices=np.arange(7, 0, -1)))),
+     'discs [1, 2, 3, 4, 5] are assigned to two placements'),
     ('a disc twice', lambda p: with_task(p, 1, disc_indices=np.array([1, 2, 3, 0])),
      'discs [0, 1] are assigned to two placements'),
 ]
 
 
-@pytest.mark.parametrize('make, words', [case[1:] for case in BAD_PLANS],
+@pytest.mark.parametrize('make, message', [case[1:] for case in BAD_PLANS],
                          ids=[case[0] for case in BAD_PLANS])
-def test_an_unusable_plan_is_refused_naming_what_is_wrong(plan, reference_robot, make, words):
+def test_an_unusable_plan_is_refused_naming_what_is_wrong(plan, reference_robot, make, message):
     with pytest.raises(InvalidPlanError) as refused:
         validate_plan(make(plan), reference_robot)
     assert type(refused.value) is InvalidPlanError
-    assert words in str(refused.value)
+    assert str(refused.value) == message
 
 
 def square(x, y, half_x, half_y):
@@ -183,23 +206,36 @@ def test_a_placement_reports_the_share_of_its_path_executed():
 
 
 def test_a_planning_result_becomes_an_executable_plan():
-    placements = [SimpleNamespace(pose=[0.1, -0.8, 1.5], lift_m=0.25, disc_indices=[2, 0],
+    placements = [SimpleNamespace(pose=[0.1, -0.8, 1.5], lift_m=0.25,
+                                  disc_indices=np.array([2, 0], np.int32),
                                   path_length_m=1.5, cleaning_time_s=20.0),
-                  SimpleNamespace(pose=(0.6, -0.8, 1.7), lift_m=0, disc_indices=[1],
-                                  path_length_m=0.0, cleaning_time_s=7.0)]
+                  SimpleNamespace(pose=(1, -1, 2), lift_m=0, disc_indices=[1],
+                                  path_length_m=0.0, cleaning_time_s=7.0),
+                  # A plan of an older core: no path length (its time is recomputed).
+                  SimpleNamespace(pose=(0, 0, 0), lift_m=0.5, disc_indices=[],
+                                  cleaning_time_s=3.0)]
     discs = SimpleNamespace(centres=np.zeros((3, 3)), normals=np.tile([0, 0, 1.0], (3, 1)),
                             radii=np.full(3, 0.015))
     result = SimpleNamespace(plan=SimpleNamespace(placements=placements), discs=discs)
     made = executable_plan(result, 'hash')
     assert made.robot_hash == 'hash' and made.radius_m == 0.015
     assert made.coverage_path == CoveragePathOptions()
-    first, second = made.placements
+    first, second, third = made.placements
+    assert made.centres is discs.centres and made.normals is discs.normals
     assert first.pose.tolist() == [0.1, -0.8, 1.5] and first.lift_m == 0.25
     assert first.disc_indices.dtype == np.int64 and first.disc_indices.tolist() == [2, 0]
     assert first.path_length_m == 1.5 and first.cleaning_time_s == 20.0
     # A placement without a planned path length has its time recomputed (0 = not given).
     assert second.path_length_m == 0.0 and second.cleaning_time_s == 0.0
     assert type(second.lift_m) is float
+    assert second.pose.dtype == float and second.pose.tolist() == [1.0, -1.0, 2.0]
+    assert third.path_length_m == 0.0 and third.cleaning_time_s == 0.0
+    assert third.disc_indices.dtype == np.int64 and third.disc_indices.size == 0
+    # One disc: the plan's radius is that of its first.
+    single = SimpleNamespace(centres=np.zeros((1, 3)), normals=np.array([[0, 0, 1.0]]),
+                             radii=np.array([0.03]))
+    assert executable_plan(SimpleNamespace(plan=result.plan, discs=single),
+                           'hash').radius_m == 0.03
     # The plan's poses are its own: changing the result's afterwards changes nothing.
     pose = np.array([1.0, 2.0, 3.0])
     placements[0].pose = pose
