@@ -116,6 +116,15 @@ TARGETS = {
     'execution_progress': ('execution_progress', ['*'],
                            ['test/core/test_execution_progress.py', 'test/core/test_execution.py',
                             '-k', 'progress or save or fsync']),
+    # Floor poses (wrap, arc, limits, compose, invert) against test_floor_pose's matrices,
+    # atan2 and finely integrated unicycle.
+    'floor_pose': ('floor_pose', ['*'], ['test/core/test_floor_pose.py']),
+    # Rest-to-rest joint moves and the sampling of segments (not toppra_segment: the
+    # sweeps' tests, minutes a mutant) against test_trajectory_timing's closed forms.
+    'trajectory_timing': ('trajectory_timing', ['*x_trapezoid__*', '*x_line_knots__*',
+                                                '*x_sample_segments__*', '*x__sample_times__*',
+                                                '*x_joint_move__*'],
+                          ['test/core/test_trajectory_timing.py']),
     # The executable plan, its checks and the reports' sums against test_execution_plan's
     # made-up plans and hand-placed footprints.
     'execution_plan': ('execution_plan', ['*'], ['test/core/test_execution_plan.py']),
