@@ -13,8 +13,8 @@ controller's own previous command. The phases:
    line, so the base stops at the goal instead of passing it; it ends there only once the
    base can stop within a period (one held too long at speed brakes and backs up what it
    passed while still in the drive). A heading error beyond
-   :data:`REALIGN_HEADING_RAD` (a localisation fix moved the estimate sideways) brakes
-   and turns again on the spot.
+   :data:`REALIGN_HEADING_RAD` (a localisation fix moved the estimate sideways, or the
+   base passed the goal) brakes on the line, then turns again on the spot.
 3. ``turn_to_goal``: turn on the spot to the goal yaw; then ``done`` if the position is
    within tolerance, else the path again (a fix, or a lag measured a little off, moved
    the estimate during the turn).
@@ -201,13 +201,17 @@ class PoseController:
             # Arrived, and able to stop within this period: a base still fast there (a
             # stalled caller left it a command too long) brakes and backs up first.
             arrived = along_m <= ARRIVAL_SHARE * tolerance
-            if arrived and abs(self._command[0]) <= options.max_linear_acceleration_mps2 * dt_s:
+            stoppable = abs(self._command[0]) <= options.max_linear_acceleration_mps2 * dt_s
+            realign = abs(heading_error) > REALIGN_HEADING_RAD
+            if arrived and stoppable:
                 self._phase = 'turn_to_goal' if distance <= tolerance else self._start_path(
                     error_x, error_y, yaw)
-            elif abs(heading_error) > REALIGN_HEADING_RAD:
+            elif realign and stoppable:
                 self._phase = self._start_path(error_x, error_y, yaw)
-            else:
+            elif not realign:
                 v_target, w_target = self._drive(along_m, heading_error)
+            # Else brake on the line first (targets 0): a turn begun at speed would swing
+            # the base round on an arc (a stall that carried it past the goal, a fix).
         settled = False
         if self._phase == 'turn_to_goal':
             settled = abs(yaw_error) <= YAW_SETTLE_SHARE * options.yaw_tolerance_rad

@@ -104,7 +104,7 @@ def _whole(value) -> bool:
 def _discs(values, count: int, what: str) -> np.ndarray:
     if not isinstance(values, list) or not all(_whole(v) for v in values):
         raise ValueError(f'{what} is not a list of disc numbers')
-    array = np.array(values, dtype=np.int64).reshape(-1) if values else np.zeros(0, np.int64)
+    array = np.array(values, dtype=np.int64)
     if np.any(array < 0) or np.any(array >= count):
         raise ValueError(f'{what} names discs outside 0..{count - 1}')
     return np.unique(array)

@@ -9,7 +9,7 @@ it ever gets past the goal along the driving line.
 from dataclasses import dataclass
 import math
 
-from bpo_ros.core.base_control import DriveOptions, PoseController
+from bpo_ros.core.base_control import DriveOptions, PHASES, PoseController
 from bpo_ros.core.errors import ConfigurationError, InputError
 import numpy as np
 import pytest
@@ -58,6 +58,7 @@ def drive(start, goal=GOAL, options=DriveOptions(), limit_s=60.0, dt_s=DT_S,
             estimate = (pose[0] + rng.normal(0.0, noise[0]), pose[1] + rng.normal(0.0, noise[0]),
                         pose[2] + rng.normal(0.0, noise[1]))
         command = controller.update(estimate, step_s)
+        assert controller.phase in PHASES, controller.phase
         commands.append(command)
         steps.append(step_s)
         if not phases or phases[-1] != controller.phase:
@@ -236,7 +237,7 @@ def test_an_estimate_jumping_sideways_mid_drive_stops_the_drive_for_a_turn():
     """A localisation fix 0.6 m to the side: brake, turn on the spot, drive on; no arc."""
     controller = PoseController(GOAL)
     pose = (GOAL[0] - 2.0, GOAL[1], 0.0)
-    offset_y_m, phases, speeds = 0.0, [], []
+    offset_y_m, phases, speeds, turning_at_speed = 0.0, [], [], []
     for step in range(3000):
         if controller.phase == 'drive' and pose[0] > GOAL[0] - 1.2:
             offset_y_m = 0.6        # from now on the estimate is 0.6 m further left
@@ -244,6 +245,8 @@ def test_an_estimate_jumping_sideways_mid_drive_stops_the_drive_for_a_turn():
         if not phases or phases[-1] != controller.phase:
             phases.append(controller.phase)
         speeds.append(command[0])
+        if controller.phase == 'turn_to_path' and command[0] != 0.0:
+            turning_at_speed.append(command)
         pose = unicycle_step(pose, *command, DT_S)
         if controller.done:
             break
@@ -252,6 +255,8 @@ def test_an_estimate_jumping_sideways_mid_drive_stops_the_drive_for_a_turn():
     # It came to rest between the two drives.
     second_turn = [i for i in range(1, len(speeds)) if speeds[i - 1] != 0.0 and speeds[i] == 0.0]
     assert second_turn
+    # It braked on the line before turning: the turn is on the spot, not an arc.
+    assert not turning_at_speed, turning_at_speed[:3]
 
 
 def test_phases_in_order():
@@ -269,10 +274,16 @@ def test_bad_options_and_inputs_are_refused():
     with pytest.raises(InputError, match='goal'):
         PoseController((0.0, float('inf'), 0.0))
     controller = PoseController(GOAL)
-    with pytest.raises(InputError, match='pose'):
+    with pytest.raises(InputError) as refused:
         controller.update((0.0, 0.0), DT_S)
-    with pytest.raises(InputError, match='dt_s'):
-        controller.update((0.0, 0.0, 0.0), -0.1)
+    assert str(refused.value) == 'pose = (0.0, 0.0); expected (x [m], y [m], yaw [rad])'
+    for dt_s in (-0.1, float('nan'), float('inf'), True, '0.1', None):
+        with pytest.raises(InputError) as refused:
+            controller.update((0.0, 0.0, 0.0), dt_s)
+        assert str(refused.value) == f'dt_s = {dt_s!r}; expected a finite number >= 0 [s]'
+    # No time since the last update is a cycle too (nothing may change).
+    assert controller.update((0.0, 0.0, 0.0), 0.0) == (0.0, 0.0)
+    assert controller.update((0.0, 0.0, 0.0), 1) != (0.0, 0.0)
 
 
 #: Each option's declared range (bpo_ros.core.base_control.DriveOptions, config/execution.yaml).
@@ -357,3 +368,15 @@ def test_a_base_pushed_during_the_final_turn_goes_back_to_its_path_at_once():
             break
     controller.update((pose[0] + 0.02, pose[1], pose[2]), DT_S)
     assert controller.phase == 'turn_to_goal'
+
+
+def test_arriving_beside_the_goal_drives_again_rather_than_turning_to_the_goal_yaw():
+    # Along the driving line the goal is reached, but 2 cm to its side (2 tolerances, under
+    # the re-entry bound): the position is not within tolerance, so the drive starts over.
+    controller = PoseController(GOAL)
+    controller.update((GOAL[0] - 0.5 * math.cos(GOAL[2]), GOAL[1] - 0.5 * math.sin(GOAL[2]),
+                       GOAL[2]), DT_S)
+    assert controller.phase == 'drive'
+    beside = (GOAL[0] - 0.02 * math.sin(GOAL[2]), GOAL[1] + 0.02 * math.cos(GOAL[2]), GOAL[2])
+    controller.update(beside, 2 * DT_S)      # the command so far can stop within 0.1 s
+    assert controller.phase == 'turn_to_path'

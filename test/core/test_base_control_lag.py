@@ -216,9 +216,15 @@ def test_a_stall_that_carries_the_base_onto_the_goal_at_speed_is_braked_and_undo
     options = DriveOptions()
     controller = PoseController(GOAL, options)
     pose = (GOAL[0] - 1.0, GOAL[1], 0.0)
-    stalled, step_s = False, PERIOD_S
+    stalled, step_s, last = False, PERIOD_S, (0.0, 0.0)
     for _ in range(3000):
+        was = controller.phase
         v, w = controller.update(pose, step_s)
+        # The drive ends only where the base can stop within a period.
+        if was == 'drive' and controller.phase != 'drive':
+            assert abs(last[0]) <= options.max_linear_acceleration_mps2 * step_s + 1e-12, \
+                (last, controller.phase)
+        last = (v, w)
         if controller.done:
             break
         step_s = PERIOD_S

@@ -122,6 +122,24 @@ def test_a_record_reads_back_as_it_was_written_through_plain_json():
         else:
             assert read.reached_pose.tolist() == written.reached_pose.tolist()
     assert isinstance(back.placements[0].correction_moves, int)
+    assert back.placements[0].cleaned_discs.dtype == np.int64
+    # No discs cleaned yet: an empty int64 array, as a report starts.
+    empty = record_from_json(damaged(data, ('placements', 1, 'cleaned_discs'), []), plan)
+    assert empty.placements[1].cleaned_discs.dtype == np.int64
+    assert empty.placements[1].cleaned_discs.shape == (0,)
+    # A lift within 1e-9 m of the plan's is the plan's, also near 0 (absolute, not relative).
+    low = replace(plan, placements=(replace(plan.placements[0], lift_m=0.0),
+                                    plan.placements[1]))
+    near = damaged(data, ('placements', 0, 'lift_m'), 5e-10)
+    assert record_from_json(near, low).placements[0].lift_m == 0.0
+    with pytest.raises(ValueError, match="not the plan's placement 0"):
+        record_from_json(damaged(data, ('placements', 0, 'lift_m'), 2e-9), low)
+
+
+def test_the_default_directory_is_under_the_cache_root(monkeypatch, tmp_path):
+    monkeypatch.setenv('BPO_ROS_CACHE', str(tmp_path / 'cache'))
+    assert execution_progress.default_progress_directory() == tmp_path / 'cache' / \
+        'execution_node'
 
 
 def test_the_json_sorts_finished_drops_empty_carries_and_cleaned_is_the_union():
@@ -163,8 +181,8 @@ DELETE = object()
 DAMAGE = [
     (('format',), 2, 'format 1'),
     (('format',), DELETE, 'format 1'),
-    (('placements',), [{}] * 3, 'more placements'),
-    (('finished',), [2], 'never started'),
+    (('placements',), [{}] * 3, 'more placements started than the plan has'),
+    (('finished',), [2], 'a finished placement was never started'),
     (('finished',), [-1], 'never started'),
     (('carried',), {'2': [0]}, 'placement 2 of 2'),
     (('carried',), {'-1': [0]}, 'placement -1'),
@@ -180,7 +198,8 @@ DAMAGE = [
     (('placements', 0, 'lift_m'), 0.31, "not the plan's placement 0"),
     (('placements', 0, 'reached_pose'), [0.0, 'nan', 1.5], 'reached_pose is not a finite'),
     (('placements', 0, 'reached_pose'), [[0.0, 0.0, 1.5]], 'reached_pose is not a finite'),
-    (('placements', 0, 'cleaning_time_s'), -1.0, 'cleaning_time_s = -1.0'),
+    (('placements', 0, 'cleaning_time_s'), -1.0,
+     'placement 0 cleaning_time_s = -1.0; expected a finite number >= 0'),
     (('placements', 0, 'correction_time_s'), 'slow', 'correction_time_s'),
     (('placements', 0, 'executed_path_length_m'), True, 'executed_path_length_m = True'),
     (('placements', 0, 'planned_path_length_m'), None, 'planned_path_length_m'),
@@ -188,12 +207,16 @@ DAMAGE = [
     (('placements', 0, 'planned_cleaning_time_s'), DELETE, 'planned_cleaning_time_s'),
     # Disc and placement numbers are whole numbers, not anything int() accepts.
     (('placements', 0, 'cleaned_discs'), [0.5, 2], 'cleaned_discs'),
-    (('placements', 0, 'cleaned_discs'), ['1'], 'cleaned_discs'),
+    (('placements', 0, 'cleaned_discs'), ['1'],
+     'placement 0 cleaned_discs is not a list of disc numbers'),
+    (('placements', 0, 'cleaned_discs'), 3, 'placement 0 cleaned_discs is not a list'),
+    (('placements', 0, 'cleaned_discs'), [[0, 2]], 'placement 0 cleaned_discs is not a list'),
     (('placements', 0, 'cleaned_discs'), [True], 'cleaned_discs'),
-    (('placements', 0, 'correction_moves'), 1.5, 'correction_moves = 1.5'),
-    (('finished',), [0.7], 'finished'),
+    (('placements', 0, 'correction_moves'), 1.5,
+     'placement 0 correction_moves = 1.5; expected a whole number >= 0'),
+    (('finished',), [0.7], 'finished is not a list of placement numbers'),
     (('finished',), ['0'], 'finished'),
-    (('carried', '1'), [1.5], 'carried'),
+    (('carried', '1'), [1.5], 'discs carried to 1 is not a list of disc numbers'),
 ]
 
 
