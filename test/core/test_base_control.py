@@ -271,8 +271,13 @@ def test_bad_options_and_inputs_are_refused():
         DriveOptions(yaw_tolerance_rad=float('nan'))
     with pytest.raises(ConfigurationError, match='allow_reverse'):
         DriveOptions(allow_reverse='yes')
-    with pytest.raises(InputError, match='goal'):
+    with pytest.raises(InputError) as refused:
         PoseController((0.0, float('inf'), 0.0))
+    assert str(refused.value) == 'goal = (0.0, inf, 0.0); expected finite numbers'
+    with pytest.raises(ConfigurationError) as refused:
+        PoseController(GOAL, {'max_linear_speed_mps': 0.3})
+    assert str(refused.value) == \
+        "options = {'max_linear_speed_mps': 0.3}; expected DriveOptions"
     controller = PoseController(GOAL)
     with pytest.raises(InputError) as refused:
         controller.update((0.0, 0.0), DT_S)

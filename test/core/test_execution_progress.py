@@ -327,3 +327,101 @@ def test_a_failed_save_keeps_the_old_record_and_leaves_no_temporary_file(tmp_pat
         store.save(ProgressRecord(plan_key=plan_key(plan)))
     assert sorted(os.listdir(tmp_path)) == [RECORD_FILE]
     assert store.path.read_text() == before
+
+
+def test_discs_may_be_carried_to_any_placement_of_the_plan():
+    plan = small_plan()
+    data = record_to_json(full_record(plan))
+    data['carried'] = {'0': [4], '1': [1, 0]}
+    back = record_from_json(data, plan)
+    assert {k: v.tolist() for k, v in back.carried.items()} == {0: [4], 1: [0, 1]}
+
+
+def test_the_temporary_file_is_hidden_beside_the_record(tmp_path, monkeypatch):
+    seen = []
+    real_replace = os.replace
+
+    def replace_and_see(source, destination):
+        seen.append(Path(source))
+        real_replace(source, destination)
+
+    monkeypatch.setattr(execution_progress.os, 'replace', replace_and_see)
+    store = ProgressStore(tmp_path)
+    store.save(ProgressRecord(plan_key='k'))
+    assert seen[0].parent == tmp_path and seen[0].name.startswith('.progress.')
+    assert seen[0].name.endswith('.partial') and not seen[0].exists()
+
+
+class Fsyncs:
+    """os.fsync that records what it syncs, and can be held until released."""
+
+    def __init__(self, monkeypatch):
+        import threading
+        self.synced, self.release = [], threading.Event()
+        self.release.set()
+        self._real = os.fsync
+        monkeypatch.setattr(execution_progress.os, 'fsync', self)
+
+    def __call__(self, descriptor):
+        self.release.wait(10.0)
+        self.synced.append(os.readlink(f'/proc/self/fd/{descriptor}'))
+        self._real(descriptor)
+
+
+def test_changes_made_while_an_fsync_runs_are_synced_too(tmp_path, monkeypatch):
+    import time
+    fsyncs = Fsyncs(monkeypatch)
+    store = ProgressStore(tmp_path)
+    fsyncs.release.clear()
+    store.save(ProgressRecord(plan_key='first'))
+    # The fsync of the first save is held; waiting for it ends at the timeout.
+    started = time.monotonic()
+    assert not store.wait_durable(0.2)
+    assert 0.15 < time.monotonic() - started < 2.0
+    store.save(ProgressRecord(plan_key='second'))
+    store.save(ProgressRecord(plan_key='third'))
+    fsyncs.release.set()
+    assert store.wait_durable(5.0)
+    # A pair of fsyncs (record, directory) for the first save (its file replaced since:
+    # '(deleted)'), and one after the others.
+    records = [s for s in fsyncs.synced if s.startswith(str(store.path))]
+    assert len(records) >= 2 and records[-1] == str(store.path)
+    assert fsyncs.synced.count(str(store.directory)) >= 2
+    thread = store._durability._thread
+    assert thread.daemon and thread.name == 'progress-fsync'   # never holds up an exit
+    before = fsyncs.synced.count(str(store.directory))
+    store.clear()                   # the record is gone: its directory is still synced
+    assert store.wait_durable(5.0)
+    assert fsyncs.synced.count(str(store.directory)) == before + 1
+
+
+def test_a_record_that_cannot_be_opened_is_told_and_its_directory_still_synced(
+        tmp_path, monkeypatch):
+    import errno
+    fsyncs = Fsyncs(monkeypatch)
+    store = ProgressStore(tmp_path)
+    real_open = os.open
+
+    def refusing_open(path, flags, *rest):
+        if Path(path) == store.path:
+            raise PermissionError(errno.EACCES, 'permission denied', str(path))
+        return real_open(path, flags, *rest)
+
+    monkeypatch.setattr(execution_progress.os, 'open', refusing_open)
+    store.save(ProgressRecord(plan_key='k'))
+    assert not store.wait_durable(5.0)
+    assert isinstance(store.durability_error, PermissionError)
+    assert fsyncs.synced == [str(store.directory)]
+
+
+def test_a_fifo_in_the_records_place_does_not_hang_the_fsyncs(tmp_path):
+    store = ProgressStore(tmp_path)
+    store.save(ProgressRecord(plan_key='k'))
+    assert store.wait_durable(5.0)
+    store.path.unlink()
+    os.mkfifo(store.path)
+    store._durability.request()         # as a save would: the thread opens the FIFO
+    assert not store.wait_durable(5.0)  # no writer: a blocking open would hang here
+    assert store.durability_error is not None
+    store.save(ProgressRecord(plan_key='k'))     # a real record replaces it
+    assert store.wait_durable(5.0) and store.durability_error is None
