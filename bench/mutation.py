@@ -592,6 +592,37 @@ EQUIVALENT.update({
 })
 
 #: Surviving mutants judged not equivalent, which no test kills: why.
+_PLAN = 'bpo_ros.core.execution_plan.x_'
+EQUIVALENT.update({
+    _PLAN + 'executable_plan__mutmut_46': "getattr's default None or 0.0: both are false",
+    _PLAN + 'validate_plan__mutmut_134': 'a robot without a lift adds None to the known joints; '
+                                          'controller joints are names (strings), never None',
+    _PLAN + 'validate_plan__mutmut_42': 'a normal of length exactly 1e-9: a boundary of '
+                                         'measure zero',
+})
+_PROGRESS = 'bpo_ros.core.execution_progress.x'
+_NATIVE = 'numpy\'s default dtype here is the one named (little-endian float64, int64 for ' \
+    'the shape): the same bytes'
+EQUIVALENT.update({
+    **{_PROGRESS + f'_plan_key__mutmut_{n}': _NATIVE for n in (9, 11)},
+    _PROGRESS + '_plan_key__mutmut_10': 'without the shapes, two valid plans collide only '
+                                        "where a disc list's int64 bytes run on as the next "
+                                        "pose's float64 (denormal coordinates) or centres "
+                                        'pass rows to normals (an invalid plan)',
+    _PROGRESS + 'ǁProgressStoreǁclear__mutmut_2': 'unlink after is_file(): missing only if '
+                                                  'another process removed it in between',
+    _PROGRESS + 'ǁProgressStoreǁclear__mutmut_3': 'as clear__mutmut_2',
+    _PROGRESS + 'ǁProgressStoreǁsave__mutmut_39': "the temporary exists (mkstemp made it) "
+                                                  'until os.replace moves it, after which it '
+                                                  'is not unlinked',
+    _PROGRESS + 'ǁProgressStoreǁsave__mutmut_41': 'as save__mutmut_39',
+    _PROGRESS + 'ǁProgressStoreǁsave__mutmut_9': "json's default separators: the same JSON "
+                                                 'with spaces',
+    _PROGRESS + 'ǁProgressStoreǁsave__mutmut_11': 'as save__mutmut_9',
+    _PROGRESS + 'ǁ_Durabilityǁrequest__mutmut_3': 'the count of pending changes is compared '
+                                                  'with 0 and lowered by what was read of it: '
+                                                  'steps of 2 work as steps of 1',
+})
 NOT_KILLED = {
     _TOUR + 'two_opt__mutmut_23': 'the moves array too small for every move: the compiled '
                                   'loop writes past it unchecked only when nearly all moves '

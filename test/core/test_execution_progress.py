@@ -62,6 +62,15 @@ def test_the_key_is_a_sha256_that_every_field_of_the_plan_changes():
         replace(t, disc_indices=t.disc_indices.astype(np.int32), pose=list(t.pose))
         for t in plan.placements))
     assert plan_key(same) == key
+    # Whole numbers given as integers are the same plan as given as floats.
+    whole = replace(plan, centres=np.arange(18).reshape(6, 3), normals=np.tile([0, 0, 1], (6, 1)),
+                    radius_m=1, placements=tuple(replace(t, pose=np.array([k, -1, 2]), lift_m=0)
+                                                 for k, t in enumerate(plan.placements)))
+    floats = replace(whole, centres=whole.centres.astype(float),
+                     normals=whole.normals.astype(float), radius_m=1.0, placements=tuple(
+                         replace(t, pose=t.pose.astype(float), lift_m=0.0)
+                         for t in whole.placements))
+    assert plan_key(whole) == plan_key(floats)
     first, second = plan.placements
     others = {
         'robot hash': replace(plan, robot_hash='cd' * 32),
@@ -177,12 +186,12 @@ def damaged(data, path, value):
 DELETE = object()
 
 #: Damage to a good record (full_record of small_plan): the item changed, its new value,
-#: and words the refusal must hold.
+#: and words the refusal must hold (ending in '$': its whole message).
 DAMAGE = [
     (('format',), 2, 'format 1'),
     (('format',), DELETE, 'format 1'),
-    (('placements',), [{}] * 3, 'more placements started than the plan has'),
-    (('finished',), [2], 'a finished placement was never started'),
+    (('placements',), [{}] * 3, 'more placements started than the plan has$'),
+    (('finished',), [2], 'a finished placement was never started$'),
     (('finished',), [-1], 'never started'),
     (('carried',), {'2': [0]}, 'placement 2 of 2'),
     (('carried',), {'-1': [0]}, 'placement -1'),
@@ -214,7 +223,7 @@ DAMAGE = [
     (('placements', 0, 'cleaned_discs'), [True], 'cleaned_discs'),
     (('placements', 0, 'correction_moves'), 1.5,
      'placement 0 correction_moves = 1.5; expected a whole number >= 0'),
-    (('finished',), [0.7], 'finished is not a list of placement numbers'),
+    (('finished',), [0.7], 'finished is not a list of placement numbers$'),
     (('finished',), ['0'], 'finished'),
     (('carried', '1'), [1.5], 'discs carried to 1 is not a list of disc numbers'),
 ]
@@ -229,7 +238,10 @@ def test_a_damaged_record_is_refused_naming_what_is_wrong(path, value, words):
     record_from_json(json.loads(json.dumps(good)), plan)        # the undamaged one reads
     with pytest.raises((ValueError, KeyError, TypeError)) as refused:
         record_from_json(damaged(good, path, value), plan)
-    assert words in str(refused.value)
+    if words.endswith('$'):
+        assert str(refused.value) == words[:-1]
+    else:
+        assert words in str(refused.value)
 
 
 def test_a_record_that_is_no_dictionary_is_refused():
@@ -425,3 +437,24 @@ def test_a_fifo_in_the_records_place_does_not_hang_the_fsyncs(tmp_path):
     assert store.durability_error is not None
     store.save(ProgressRecord(plan_key='k'))     # a real record replaces it
     assert store.wait_durable(5.0) and store.durability_error is None
+
+
+def test_a_fresh_store_has_nothing_to_sync_and_no_error(tmp_path):
+    store = ProgressStore(tmp_path)
+    assert store.wait_durable(0.1) and store.durability_error is None
+
+
+def test_the_record_is_stamped_in_utc(monkeypatch):
+    import calendar
+    import time
+    monkeypatch.setenv('TZ', 'EST+05')
+    time.tzset()
+    try:
+        before = time.time()
+        stamp = record_to_json(ProgressRecord(plan_key='k'))['saved_at']
+        after = time.time()
+    finally:
+        monkeypatch.undo()
+        time.tzset()
+    seconds = calendar.timegm(time.strptime(stamp, '%Y-%m-%dT%H:%M:%SZ'))
+    assert int(before) - 1 <= seconds <= after + 1
