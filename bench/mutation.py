@@ -601,7 +601,7 @@ EQUIVALENT.update({
                                          'measure zero',
 })
 _PROGRESS = 'bpo_ros.core.execution_progress.x'
-_NATIVE = 'numpy\'s default dtype here is the one named (little-endian float64, int64 for ' \
+_NATIVE = "numpy's default dtype here is the one named (little-endian float64, int64 for " \
     'the shape): the same bytes'
 EQUIVALENT.update({
     **{_PROGRESS + f'_plan_key__mutmut_{n}': _NATIVE for n in (9, 11)},
@@ -612,7 +612,7 @@ EQUIVALENT.update({
     _PROGRESS + 'ǁProgressStoreǁclear__mutmut_2': 'unlink after is_file(): missing only if '
                                                   'another process removed it in between',
     _PROGRESS + 'ǁProgressStoreǁclear__mutmut_3': 'as clear__mutmut_2',
-    _PROGRESS + 'ǁProgressStoreǁsave__mutmut_39': "the temporary exists (mkstemp made it) "
+    _PROGRESS + 'ǁProgressStoreǁsave__mutmut_39': 'the temporary exists (mkstemp made it) '
                                                   'until os.replace moves it, after which it '
                                                   'is not unlinked',
     _PROGRESS + 'ǁProgressStoreǁsave__mutmut_41': 'as save__mutmut_39',
