@@ -125,6 +125,11 @@ TARGETS = {
                                                 '*x_sample_segments__*', '*x__sample_times__*',
                                                 '*x_joint_move__*'],
                           ['test/core/test_trajectory_timing.py']),
+    # Batch forward kinematics and manipulability against pinocchio and the UR closed form.
+    'kinematics': ('kinematics', ['*'], ['test/core/test_kinematics.py']),
+    # The simulated robot's physics (base, joint followers, localisation) against
+    # test_simulation's circles, cubic Hermite knots and noise statistics.
+    'simulation': ('simulation', ['*'], ['test/core/test_simulation.py']),
     # The executable plan, its checks and the reports' sums against test_execution_plan's
     # made-up plans and hand-placed footprints.
     'execution_plan': ('execution_plan', ['*'], ['test/core/test_execution_plan.py']),
