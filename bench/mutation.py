@@ -628,7 +628,40 @@ EQUIVALENT.update({
                                                   'with 0 and lowered by what was read of it: '
                                                   'steps of 2 work as steps of 1',
 })
+_POSE = 'bpo_ros.core.base_control.xǁPoseControllerǁ'
+_BOUNDARY = 'a comparison with a tolerance, share or limit: the two differ only where a ' \
+    'float error or speed equals it exactly (measure zero)'
+EQUIVALENT.update({
+    **{_POSE + name: _BOUNDARY for name in (
+        '_drive_heading_error__mutmut_1', '_reenter__mutmut_21', '_reenter__mutmut_35',
+        '_reenter__mutmut_8', 'update__mutmut_104', 'update__mutmut_132', 'update__mutmut_162',
+        'update__mutmut_59', 'update__mutmut_88', 'update__mutmut_93', 'update__mutmut_97')},
+    **{_POSE + f'__init____mutmut_{n}': 'an initial value read by nothing before it is set: '
+       '_direction by _start_path (the only way into turn_to_path and drive), _line and '
+       '_held_heading when a drive begins, _last_phase only compared with a phase'
+       for n in (17, 18, 19, 20, 21, 22, 23)},
+    _POSE + '_heading_error__mutmut_6': 'the direction is +1 or -1: < 0, <= 0 and < 1 agree',
+    _POSE + '_heading_error__mutmut_7': 'as _heading_error__mutmut_6',
+    **{_POSE + name: 'inside wrap_angle, adding or taking pi is the same angle (abs() of the '
+       'wrapped value is pi either way at the seam)'
+       for name in ('_heading_error__mutmut_9', '_start_path__mutmut_21',
+                    '_start_path__mutmut_24')},
+    _POSE + 'update__mutmut_125': 'settled None or False: both false where it is read',
+})
 NOT_KILLED = {
+    _POSE + '_reenter__mutmut_23': 'no phase for one update: the next update chooses the same '
+                                   'phase afresh (turn_to_path), one control period later, '
+                                   'the command braking meanwhile; not told apart by a test',
+    _POSE + 'update__mutmut_112': 'as _reenter__mutmut_23, for the realign exit of the drive',
+    _POSE + 'update__mutmut_145': "the first turn's reversals not counted: matters only where "
+                                  "a stall's stale estimate raised the lag and the first turn "
+                                  'circles its target; the stall tests show it in the final '
+                                  'turn only',
+    _POSE + 'update__mutmut_146': 'as update__mutmut_145',
+    _POSE + 'update__mutmut_173': "a lag probe also begun on 'done': it sees no command until "
+                                  "the next phase's, which it matches the same way; no test "
+                                  'case found a difference',
+    _POSE + 'update__mutmut_174': 'as update__mutmut_173',
     _TOUR + 'two_opt__mutmut_23': 'the moves array too small for every move: the compiled '
                                   'loop writes past it unchecked only when nearly all moves '
                                   'improve, and what it overwrites is not observable',

@@ -215,9 +215,10 @@ def test_a_displaced_base_drives_again():
     assert controller.update(nudged, DT_S) == (0.0, 0.0) and controller.done
     # Turned beyond the re-entry bound: it turns back on the spot.
     turned = (pose[0], pose[1], pose[2] + 0.1)
+    assert controller.update(turned, DT_S)[1] < 0.0      # turning back from this update on
     for _ in range(200):
         command = controller.update(turned, DT_S)
-        assert command[0] == 0.0
+        assert command[0] == 0.0 and controller.phase in PHASES
         turned = unicycle_step(turned, *command, DT_S)
         if controller.done:
             break
@@ -226,6 +227,7 @@ def test_a_displaced_base_drives_again():
     phases = set()
     for _ in range(2000):
         pushed = unicycle_step(pushed, *controller.update(pushed, DT_S), DT_S)
+        assert controller.phase in PHASES
         phases.add(controller.phase)
         if controller.done:
             break
@@ -242,6 +244,7 @@ def test_an_estimate_jumping_sideways_mid_drive_stops_the_drive_for_a_turn():
         if controller.phase == 'drive' and pose[0] > GOAL[0] - 1.2:
             offset_y_m = 0.6        # from now on the estimate is 0.6 m further left
         command = controller.update((pose[0], pose[1] + offset_y_m, pose[2]), DT_S)
+        assert controller.phase in PHASES
         if not phases or phases[-1] != controller.phase:
             phases.append(controller.phase)
         speeds.append(command[0])
@@ -361,6 +364,7 @@ def test_a_base_pushed_during_the_final_turn_goes_back_to_its_path_at_once():
     assert controller.phase == 'turn_to_path'
     for _ in range(2000):
         pushed = unicycle_step(pushed, *controller.update(pushed, DT_S), DT_S)
+        assert controller.phase in PHASES
         if controller.done:
             break
     assert controller.done and math.hypot(pushed[0] - GOAL[0], pushed[1] - GOAL[1]) <= 0.01
@@ -382,6 +386,8 @@ def test_arriving_beside_the_goal_drives_again_rather_than_turning_to_the_goal_y
     controller.update((GOAL[0] - 0.5 * math.cos(GOAL[2]), GOAL[1] - 0.5 * math.sin(GOAL[2]),
                        GOAL[2]), DT_S)
     assert controller.phase == 'drive'
-    beside = (GOAL[0] - 0.02 * math.sin(GOAL[2]), GOAL[1] + 0.02 * math.cos(GOAL[2]), GOAL[2])
+    # (Turned 0.03 rad too: a final turn would have to turn, not settle at once.)
+    beside = (GOAL[0] - 0.02 * math.sin(GOAL[2]), GOAL[1] + 0.02 * math.cos(GOAL[2]),
+              GOAL[2] + 0.03)
     controller.update(beside, 2 * DT_S)      # the command so far can stop within 0.1 s
     assert controller.phase == 'turn_to_path'
