@@ -648,6 +648,14 @@ EQUIVALENT.update({
                     '_start_path__mutmut_24')},
     _POSE + 'update__mutmut_125': 'settled None or False: both false where it is read',
 })
+_FLOOR = 'bpo_ros.core.floor_pose.x_'
+EQUIVALENT.update({
+    **{_FLOOR + f'compose_floor_poses__mutmut_{n}': _FLOAT for n in (3, 5, 7, 9)},
+    _FLOOR + 'compose_floor_poses__mutmut_15': 'transform_polygon reads the x and y columns of '
+                                               'the points it is given: a third is ignored',
+    _FLOOR + 'wrap_angle__mutmut_3': 'adding or taking pi before the modulo 2 pi: 2 pi apart, '
+                                     'the same remainder',
+})
 NOT_KILLED = {
     _POSE + '_reenter__mutmut_23': 'no phase for one update: the next update chooses the same '
                                    'phase afresh (turn_to_path), one control period later, '

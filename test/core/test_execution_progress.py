@@ -64,11 +64,11 @@ def test_the_key_is_a_sha256_that_every_field_of_the_plan_changes():
     assert plan_key(same) == key
     # Whole numbers given as integers are the same plan as given as floats.
     whole = replace(plan, centres=np.arange(18).reshape(6, 3), normals=np.tile([0, 0, 1], (6, 1)),
-                    radius_m=1, placements=tuple(replace(t, pose=np.array([k, -1, 2]), lift_m=0)
+                    radius_m=1, placements=tuple(replace(t, pose=np.array([k, -1, 2]), lift_m=1)
                                                  for k, t in enumerate(plan.placements)))
     floats = replace(whole, centres=whole.centres.astype(float),
                      normals=whole.normals.astype(float), radius_m=1.0, placements=tuple(
-                         replace(t, pose=t.pose.astype(float), lift_m=0.0)
+                         replace(t, pose=t.pose.astype(float), lift_m=1.0)
                          for t in whole.placements))
     assert plan_key(whole) == plan_key(floats)
     first, second = plan.placements
