@@ -10,7 +10,7 @@ import math
 
 from bpo_ros.core.errors import ConfigurationError, InputError
 from bpo_ros.core.trajectory_timing import _sample_times, joint_move, line_knots
-from bpo_ros.core.trajectory_timing import sample_segments, trapezoid
+from bpo_ros.core.trajectory_timing import sample_segments, Segment, trapezoid
 import numpy as np
 import pytest
 
@@ -61,6 +61,15 @@ def test_a_joint_move_is_the_fastest_within_the_limits(start, goal, velocity, ac
     assert np.allclose(central, qd[1:-1], atol=2e-3 * np.max(velocity))
     moved = np.sum(0.5 * (qd[1:] + qd[:-1]) * np.diff(t)[:, None], axis=0)
     assert np.allclose(moved, goal - start, atol=1e-5)
+    qdd = move.accelerations
+    change = (qd[2:] - qd[:-2]) / (t[2:] - t[:-2])[:, None]
+    # Away from the profile's switches (a sample or two), the velocities change as the
+    # accelerations say, speeding up and slowing down.
+    agree = np.all(np.abs(change - qdd[1:-1]) <= 1e-6 + 1e-9 * np.abs(qdd[1:-1]), axis=1)
+    assert agree.mean() > 0.95 or len(t) < 20
+    assert move.joint_names == names
+    assert move.waypoint_indices.dtype == np.int64 and len(move.waypoint_indices) == 0
+    assert move.cleaning_start_s == 0.0 and move.cleaning_end_s == 0.0
     # Time-optimal: some joint at its acceleration limit while speeding up.
     assert np.max(np.abs(move.accelerations[1]) / acceleration) == pytest.approx(1.0)
     # Symmetric: halfway in time, halfway there.
@@ -72,6 +81,12 @@ def test_a_move_to_where_the_joints_are_holds_them():
     move = joint_move(('a', 'b'), [0.3, -0.2], [0.3, -0.2], [1.0, 1.0], [1.0, 1.0], 0.05)
     assert move.times_s.tolist() == [0.0, 0.05]
     assert np.all(move.positions == [0.3, -0.2]) and np.all(move.velocities == 0)
+    assert move.positions.shape == move.velocities.shape == move.accelerations.shape == (2, 2)
+    assert move.contact_length_m.shape == (2,) and np.all(move.contact_length_m == 0)
+    # Column vectors are taken as the joints' values too.
+    column = joint_move(('a', 'b'), [[0.0], [1.0]], np.array([[1.0], [1.5]]), [1.0, 1.0],
+                        [2.0, 2.0], 0.05)
+    assert column.duration_s == pytest.approx(1.5) and column.positions.shape[1] == 2
     assert trapezoid(np.array([1.0]), np.array([1.0]), np.ones(1), np.ones(1)) is None
 
 
@@ -85,13 +100,17 @@ def test_a_joint_move_refuses_bad_input_naming_it():
             ([0.0, 0.0], [1.0, 1.0], [1.0, 1.0], [1.0], 'acceleration_limits = [1.0]'),
             ([0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [1.0, 1.0], 'limits must be > 0: velocity '
              '[1.0, 0.0], acceleration [1.0, 1.0]'),
-            ([0.0, 0.0], [1.0, 1.0], [1.0, 1.0], [-1.0, 1.0], 'limits must be > 0')):
+            ([0.0, 0.0], [1.0, 1.0], [1.0, 1.0], [-1.0, 1.0], 'limits must be > 0'),
+            ([0.0, 0.0], [1.0, 1.0], [1.0, 1.0], [1.0, 0.0], 'limits must be > 0: velocity '
+             '[1.0, 1.0], acceleration [1.0, 0.0]')):
         with pytest.raises(InputError) as refused:
             joint_move(names, start, goal, velocity, acceleration, 0.05)
         assert words in str(refused.value)
     for period in (0.0, 1e-4, 11.0, float('nan')):
-        with pytest.raises(ConfigurationError, match='sample_period_s'):
+        with pytest.raises(ConfigurationError) as refused:
             joint_move(names, [0, 0], [1, 1], [1, 1], [1, 1], period)
+        assert str(refused.value) == f'sample_period_s = {period!r}; expected a number in ' \
+            '[0.001, 10.0]'
 
 
 def test_samples_are_every_period_plus_the_ends_and_marks_exactly():
@@ -124,17 +143,46 @@ def test_knots_are_evenly_spaced_and_at_most_a_step_apart():
 def test_segments_are_glued_at_rest_and_the_marks_timed():
     a = trapezoid(np.array([0.0]), np.array([1.0]), np.ones(1), np.ones(1))
     b = trapezoid(np.array([1.0]), np.array([0.5]), np.ones(1), np.ones(1))
-    marks = [(-1, 0.0, 0), (0, 0.5, 1), (1, b.duration_s, 2)]
-    joined = sample_segments(('j',), [a, b], marks, np.array([7, 8, 9]), np.zeros(1), 0.1)
+    marks = [(-1, 0.0, 0), (0, 0.5, 1), (1, 0.123, 2), (1, b.duration_s, 3)]
+    joined = sample_segments(('j',), [a, b], marks, np.array([7, 8, 9, 6]), np.zeros(1), 0.1)
+    assert joined.joint_names == ('j',)
+    # Each segment's own marks: 0.123 s into the second, not into the first.
+    assert a.duration_s + 0.123 in joined.times_s.tolist()
+    assert 0.123 not in joined.times_s.tolist()
+    assert np.all(np.diff(joined.times_s) <= 0.1 + 1e-12)
     assert joined.duration_s == pytest.approx(a.duration_s + b.duration_s)
     assert np.all(np.diff(joined.times_s) > 0)              # the junction once
     junction = int(np.argmin(np.abs(joined.times_s - a.duration_s)))
     assert joined.times_s[junction] == pytest.approx(a.duration_s, abs=1e-12)
     assert joined.positions[junction] == pytest.approx([1.0])
     assert joined.velocities[junction] == pytest.approx([0.0], abs=1e-12)
-    assert joined.waypoint_indices.tolist() == [7, 8, 9]
-    assert joined.waypoint_times_s == pytest.approx([0.0, 0.5, a.duration_s + b.duration_s])
+    assert joined.waypoint_indices.tolist() == [7, 8, 9, 6]
+    assert joined.waypoint_times_s == pytest.approx(
+        [0.0, 0.5, a.duration_s + 0.123, a.duration_s + b.duration_s])
     assert joined.cleaning_start_s == 0.0
     assert joined.cleaning_end_s == pytest.approx(a.duration_s + b.duration_s)
     assert 0.5 in joined.times_s.tolist()
     assert np.allclose(joined.positions[-1], [0.5]) and np.all(joined.contact_length_m == 0)
+
+
+def test_sampled_segments_rest_at_their_ends_and_carry_their_contact_length():
+    # Two made-up segments that do not come to rest by themselves (velocity 1 throughout):
+    # the samples at each end are at rest all the same; the second cleans (contact), from
+    # 0.5 m swept before it, growing with its path parameter.
+    def moving(t):
+        t = np.asarray(t, dtype=float)
+        return (t[:, None] * np.ones(2), np.ones((len(t), 2)), np.full((len(t), 2), 0.5),
+                t / 0.4)
+    first = Segment(moving, 0.4, np.zeros(0), 0.0, False)
+    cleaning = Segment(moving, 0.4, np.zeros(0), 0.5, True)
+    joined = sample_segments(('a', 'b'), [first, cleaning], [], np.zeros(0, np.int64),
+                             np.zeros(2), 0.1)
+    ends = np.isclose(joined.times_s, 0.4) | np.isclose(joined.times_s, 0.8) | \
+        (joined.times_s == 0.0)
+    assert ends.sum() == 3
+    assert np.all(joined.velocities[ends] == 0) and np.all(joined.accelerations[ends] == 0)
+    assert np.all(joined.velocities[~ends] == 1.0) and np.all(joined.accelerations[~ends] == 0.5)
+    inside_first = joined.times_s <= 0.4 + 1e-12
+    assert np.all(joined.contact_length_m[inside_first] == 0.0)
+    local = joined.times_s[~inside_first] - 0.4
+    assert np.allclose(joined.contact_length_m[~inside_first], 0.5 + local / 0.4)
