@@ -3,6 +3,7 @@
 from bpo_ros.core.kinematics import arm_chain, forward_kinematics, manipulability
 import numpy as np
 import pinocchio as pin
+import pytest
 
 
 def test_batch_fk_and_manipulability_match_pinocchio(reference_robot):
@@ -43,3 +44,86 @@ def test_manipulability_of_a_short_arm_is_the_product_of_singular_values():
     jacobian = np.random.default_rng(0).normal(size=(5, 6, 3))
     expected = np.prod(np.linalg.svd(jacobian, compute_uv=False), axis=1)
     assert np.allclose(manipulability(jacobian), expected)
+
+
+def variant_robot(tmp_path, replacements):
+    """Load the reference robot with its URDF edited: (old, new) texts, each found once."""
+    from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
+    urdf = (REFERENCE_ROBOT.parent / 'robot.urdf').read_text()
+    for old, new in replacements:
+        assert urdf.count(old) == 1, old
+        urdf = urdf.replace(old, new)
+    (tmp_path / 'robot.urdf').write_text(urdf)
+    (tmp_path / 'robot.yaml').write_text(REFERENCE_ROBOT.read_text())
+    return load_robot(tmp_path / 'robot.yaml')
+
+
+def fk_matches_pinocchio(robot, q):
+    fk = forward_kinematics(arm_chain(robot), q, with_joint_poses=True)
+    model, data = robot.model, robot.model.createData()
+    tool, mount = model.getFrameId(robot.tool_link), model.getFrameId(robot.arm_mount_link)
+    for i in range(len(q)):
+        full = robot.configuration(q[i], 0.25)
+        pin.framesForwardKinematics(model, data, full)
+        mount_T_tool = (data.oMf[mount].inverse() * data.oMf[tool]).homogeneous
+        assert np.allclose(fk.tool_poses[i], mount_T_tool, atol=1e-12)
+        jacobian = pin.computeFrameJacobian(model, data, full, tool,
+                                            pin.LOCAL_WORLD_ALIGNED)[:, robot.arm_q_indices]
+        assert np.isclose(manipulability(fk.jacobian[i]),
+                          np.sqrt(abs(np.linalg.det(jacobian @ jacobian.T))), atol=1e-12)
+        for k, name in enumerate(robot.arm_joints):
+            joint = model.getJointId(name)
+            mount_T_joint = (data.oMf[mount].inverse() * data.oMi[joint]).homogeneous
+            assert np.allclose(fk.joint_poses[i, k], mount_T_joint, atol=1e-12), name
+
+
+def test_unaligned_and_prismatic_joints_match_pinocchio(tmp_path):
+    # Axes off the joint frame's axes (pinocchio's unaligned joints, unit or not), along
+    # x and -y, and a prismatic last joint.
+    robot = variant_robot(tmp_path, [
+        ('<origin xyz="-0.425 0 0" rpy="0 0 0"/>\n    <axis xyz="0 0 1"/>',
+         '<origin xyz="-0.425 0 0" rpy="0 0 0"/>\n    <axis xyz="0.72 0.96 1.6"/>'),
+        ('<origin xyz="-0.3922 0 0" rpy="0 0 0"/>\n    <axis xyz="0 0 1"/>',
+         '<origin xyz="-0.3922 0 0" rpy="0 0 0"/>\n    <axis xyz="1 0 0"/>'),
+        ('<origin xyz="0 0 0.1333" rpy="1.5707963267948966 0 0"/>\n    <axis xyz="0 0 1"/>',
+         '<origin xyz="0 0 0.1333" rpy="1.5707963267948966 0 0"/>\n    <axis xyz="0 -1 0"/>'),
+        ('<joint name="wrist_3_joint" type="revolute">',
+         '<joint name="wrist_3_joint" type="prismatic">'),
+        ('<axis xyz="0 0 1"/>\n    <limit lower="-6.283185307179586" upper="6.283185307179586" '
+         'velocity="3.14159" effort="28"/>\n  </joint>\n\n  <link name="flange"/>',
+         '<axis xyz="0.48 0.6 0.64"/>\n    <limit lower="-0.1" upper="0.1" velocity="0.5" '
+         'effort="28"/>\n  </joint>\n\n  <link name="flange"/>'),
+    ])
+    chain = arm_chain(robot)
+    assert chain.revolute.tolist() == [True] * 5 + [False]
+    assert np.allclose(np.linalg.norm(chain.axes, axis=1), 1.0)
+    assert np.allclose(chain.axes[2], [0.36, 0.48, 0.8])
+    assert np.allclose(chain.axes[3], [1, 0, 0])
+    assert np.allclose(chain.axes[4], [0, -1, 0]) and np.allclose(chain.axes[5],
+                                                                  [0.48, 0.6, 0.64])
+    rng = np.random.default_rng(5)
+    q = np.column_stack([rng.uniform(-np.pi, np.pi, (30, 5)), rng.uniform(-0.1, 0.1, 30)])
+    fk_matches_pinocchio(robot, q)
+
+
+def test_segment_radii_are_those_of_the_checked_links_collision_shapes(tmp_path,
+                                                                       reference_robot):
+    # The reference arm: cylinders of radius 0.065, 0.055, 0.045, 0.04, 0.04 on the links
+    # the environment check names (shoulder to wrist 2); wrist 3 is not checked.
+    assert arm_chain(reference_robot).segment_radii.tolist() == [0.065, 0.055, 0.045, 0.04,
+                                                                 0.04, 0.0]
+    # A box is bounded round its longest side by the half-diagonal of the other two; a
+    # sphere by its radius; of two shapes on one link, the larger counts.
+    robot = variant_robot(tmp_path, [
+        ('<geometry><cylinder radius="0.055" length="0.425"/></geometry>',
+         '<geometry><box size="0.06 0.425 0.08"/></geometry>'),
+        ('<geometry><cylinder radius="0.045" length="0.3922"/></geometry>',
+         '<geometry><sphere radius="0.07"/></geometry>'),
+        ('<geometry><cylinder radius="0.04" length="0.1333"/></geometry>\n    </collision>',
+         '<geometry><cylinder radius="0.04" length="0.1333"/></geometry>\n    </collision>\n'
+         '    <collision>\n      <origin xyz="0 0 0.05" rpy="0 0 0"/>\n'
+         '      <geometry><cylinder radius="0.05" length="0.02"/></geometry>\n'
+         '    </collision>'),
+    ])
+    radii = arm_chain(robot).segment_radii
+    assert radii == pytest.approx([0.065, 0.05, 0.07, 0.05, 0.04, 0.0], abs=1e-12)
