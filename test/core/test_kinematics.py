@@ -11,6 +11,7 @@ def test_batch_fk_and_manipulability_match_pinocchio(reference_robot):
     chain = arm_chain(robot)
     rng = np.random.default_rng(7)
     q = rng.uniform(-np.pi, np.pi, (40, 6))
+    fk_matches_pinocchio(robot, q)
     fk = forward_kinematics(chain, q, with_joint_poses=True)
     model, data = robot.model, robot.model.createData()
     tool, mount = model.getFrameId('tool0'), model.getFrameId('arm_mount')
@@ -71,10 +72,21 @@ def fk_matches_pinocchio(robot, q):
                                             pin.LOCAL_WORLD_ALIGNED)[:, robot.arm_q_indices]
         assert np.isclose(manipulability(fk.jacobian[i]),
                           np.sqrt(abs(np.linalg.det(jacobian @ jacobian.T))), atol=1e-12)
+        # The whole Jacobian, pinocchio's world-aligned one turned into the mount frame.
+        turn = data.oMf[mount].rotation.T
+        assert np.allclose(fk.jacobian[i, :3], turn @ jacobian[:3], atol=1e-12)
+        assert np.allclose(fk.jacobian[i, 3:], turn @ jacobian[3:], atol=1e-12)
         for k, name in enumerate(robot.arm_joints):
             joint = model.getJointId(name)
             mount_T_joint = (data.oMf[mount].inverse() * data.oMi[joint]).homogeneous
             assert np.allclose(fk.joint_poses[i, k], mount_T_joint, atol=1e-12), name
+            # The skeleton: each joint's origin before its own motion, then the tool point.
+            origin = data.oMf[mount].inverse() * data.oMi[model.parents[joint]] * \
+                model.jointPlacements[joint]
+            assert np.allclose(fk.skeleton[i, k], origin.translation, atol=1e-12), name
+        assert np.allclose(fk.skeleton[i, -1], mount_T_tool[:3, 3], atol=1e-12)
+    assert fk.skeleton.shape == (len(q), len(robot.arm_joints) + 1, 3)
+    assert forward_kinematics(arm_chain(robot), q[:2]).joint_poses is None
 
 
 def test_unaligned_and_prismatic_joints_match_pinocchio(tmp_path):
@@ -127,3 +139,42 @@ def test_segment_radii_are_those_of_the_checked_links_collision_shapes(tmp_path,
     ])
     radii = arm_chain(robot).segment_radii
     assert radii == pytest.approx([0.065, 0.05, 0.07, 0.05, 0.04, 0.0], abs=1e-12)
+
+
+def test_manipulability_of_wide_and_rank_deficient_jacobians():
+    rng = np.random.default_rng(4)
+    for shape in ((5, 3, 6), (5, 6, 7), (6, 6)):
+        jacobian = rng.normal(size=shape)
+        expected = np.prod(np.linalg.svd(jacobian, compute_uv=False), axis=-1)
+        assert np.allclose(manipulability(jacobian), expected)
+    # Two equal columns: singular. Rounding may make det(J J^T) a little negative; the
+    # manipulability is 0 all the same, never NaN.
+    jacobian = rng.normal(size=(200, 6, 6))
+    jacobian[:, :, 5] = jacobian[:, :, 4]
+    values = manipulability(jacobian)
+    assert np.all(np.isfinite(values)) and np.all(values >= 0) and np.all(values < 1e-4)
+    assert np.any(np.linalg.det(jacobian @ np.swapaxes(jacobian, -1, -2)) < 0)
+
+
+def test_a_configuration_of_another_length_is_refused(reference_robot):
+    with pytest.raises(ValueError) as refused:
+        forward_kinematics(arm_chain(reference_robot), np.zeros((2, 5)))
+    assert str(refused.value) == 'q has 5 joint values per row; the arm has 6'
+
+
+@pytest.mark.parametrize('old, new, message', [
+    ('  - elbow_joint\n  - wrist_1_joint\n', '  - wrist_1_joint\n  - elbow_joint\n',
+     "arm joint 'wrist_1_joint' does not follow 'shoulder_lift_joint': arm_joints must be a "
+     'serial chain, base to tool'),
+    ('tool_link: tool0', 'tool_link: wrist_2_link',
+     "tool_link 'wrist_2_link' must be carried by the last arm joint 'wrist_3_joint'")])
+def test_an_arm_that_is_no_serial_chain_to_its_tool_is_refused(tmp_path, old, new, message):
+    from bpo_ros.core.errors import RobotDescriptionError
+    from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
+    text = REFERENCE_ROBOT.read_text()
+    assert text.count(old) == 1
+    (tmp_path / 'robot.yaml').write_text(text.replace(old, new))
+    (tmp_path / 'robot.urdf').write_text((REFERENCE_ROBOT.parent / 'robot.urdf').read_text())
+    with pytest.raises(RobotDescriptionError) as refused:
+        arm_chain(load_robot(tmp_path / 'robot.yaml'))
+    assert str(refused.value) == f'{tmp_path / "robot.yaml"}: {message}'
