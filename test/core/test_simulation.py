@@ -297,3 +297,67 @@ def test_a_jump_moves_the_fixes_but_not_the_claimed_covariance():
     assert not any(fix.covariance)
     with pytest.raises(ConfigurationError, match='bias'):
         LocalisationModel(bias=(0.0, 0.0))
+
+
+# -- the rules, read exactly -----------------------------------------------------------------
+
+def test_base_limits_are_taken_on_their_range_and_refused_off_it():
+    for name in ('max_linear_speed_mps', 'max_angular_speed_radps',
+                 'max_linear_acceleration_mps2', 'max_angular_acceleration_radps2'):
+        for value in (1e-6, 1e3):
+            assert getattr(BaseLimits(**{name: value}), name) == value
+        for value in (0.0, 1e3 * (1 + 1e-9), float('nan'), True):
+            with pytest.raises(ConfigurationError) as refused:
+                BaseLimits(**{name: value})
+            assert str(refused.value) == \
+                f'base limits: {name} = {value!r}; expected a number in [1e-06, 1000.0]'
+
+
+def test_a_base_refuses_a_non_finite_command_or_step_and_takes_a_zero_step():
+    from bpo_ros.core.errors import InputError
+    sim = DiffDriveSim((1.0, 2.0, 0.5), INSTANT)
+    for v, w in ((float('nan'), 0.0), (0.0, float('inf')), (float('-inf'), float('nan'))):
+        with pytest.raises(InputError) as refused:
+            sim.step(v, w, 0.1)
+        assert str(refused.value) == f'command ({v!r}, {w!r}); expected finite'
+    for dt_s in (float('nan'), float('inf'), -0.01):
+        with pytest.raises(InputError) as refused:
+            sim.step(0.1, 0.0, dt_s)
+        assert str(refused.value) == f'dt_s = {dt_s!r}; expected a finite number >= 0 [s]'
+    sim.step(0.3, 0.2, 0.0)
+    assert sim.pose == pytest.approx((1.0, 2.0, 0.5), abs=0.0)
+    with pytest.raises(InputError) as refused:
+        LocalisationModel().fix((1.0, 2.0))
+    assert str(refused.value) == 'true_pose = (1.0, 2.0); expected (x [m], y [m], yaw [rad])'
+
+
+def test_knots_are_interpolated_between_them_from_where_the_joints_are():
+    from scipy.interpolate import CubicHermiteSpline
+    # Positions only: straight lines from the joints' present positions (not zero).
+    arm = follower(initial_positions=[0.5, -0.4, 0.1])
+    assert arm.accept(JOINTS, [2.0, 2.5], [[1.5, 0.6, 0.3], [0.5, 0.6, 0.5]], None,
+                      now_s=1.0)[0]
+    for t, share in ((1.5, 0.25), (2.0, 0.5), (2.75, 0.875)):
+        expected = np.array([0.5, -0.4, 0.1]) + share * np.array([1.0, 1.0, 0.2])
+        assert arm.sample(t) == pytest.approx(expected, abs=1e-12), t
+    assert arm.sample(3.25) == pytest.approx([1.0, 0.6, 0.4], abs=1e-12)
+    # With velocities: the cubic Hermite spline through the knots (scipy's), inside the
+    # segments too, over segments of 2 s and 0.5 s with velocities at both ends of the first.
+    arm = follower(initial_positions=[0.2, -0.1, 0.05])
+    times = [0.5, 2.5, 3.0]
+    positions = [[0.5, -1.0, 0.1], [1.0, 0.0, 0.3], [0.2, 0.5, 0.2]]
+    velocities = [[0.5, 1.0, 0.1], [-0.4, 0.8, 0.05], [0.0, 0.0, 0.0]]   # at rest at the end
+    assert arm.accept(JOINTS, times, positions, velocities, now_s=4.0) == (True, '')
+    spline = CubicHermiteSpline([4.0] + [4.0 + t for t in times],
+                                [[0.2, -0.1, 0.05]] + positions, [[0.0] * 3] + velocities)
+    for t in np.linspace(4.0, 7.0, 61):
+        assert arm.sample(t) == pytest.approx(spline(t), abs=1e-12), t
+
+
+def test_a_point_below_a_lower_limit_is_followed_to_the_limit():
+    arm = follower(initial_positions=[0.0, 0.0, 0.2])
+    assert arm.accept(JOINTS, [0.5], [[-1.0, 0.5, -0.3]], None, now_s=0.0)[0]   # c below 0
+    for k in range(1, 201):
+        arm.step(0.01 * k)
+        assert arm.positions[2] >= 0.0
+    assert arm.positions == pytest.approx([-1.0, 0.5, 0.0]) and not arm.active
