@@ -156,18 +156,30 @@ def test_joints_are_mapped_by_name():
 
 
 @pytest.mark.parametrize('names, times, positions, velocities, reason', [
-    ([], [1.0], [[]], None, 'empty'),
-    (JOINTS, [], np.zeros((0, 3)), None, 'empty'),
-    (['a', 'b', 'c', 'd'], [1.0], [[0, 0, 0, 0]], None, "unknown joints ['d']"),
-    (['a', 'b'], [1.0], [[0, 0]], None, "missing from the trajectory: ['c']"),
-    (['a', 'a', 'b'], [1.0], [[0, 0, 0]], None, 'repeat'),
-    (JOINTS, [1.0, 1.0], [[0, 0, 0], [1, 1, 0]], None, 'points 0 and 1 is not strictly'),
-    (JOINTS, [1.0, 2.0, 1.5], [[0, 0, 0]] * 3, None, 'points 1 and 2 is not strictly'),
-    (JOINTS, [-1.0, 1.0], [[0, 0, 0]] * 2, None, 'expected >= 0'),
-    (JOINTS, [1.0], [[0, 0, 0]], [[0, 1e-6, 0]], 'the last point has velocities'),
-    (JOINTS, [1.0], [[0, 0]], None, 'shape'),
-    (JOINTS, [1.0, 2.0], [[0, 0, 0]] * 2, [[0, 0, 0]], 'shape'),
-    (JOINTS, [1.0], [[0, float('nan'), 0]], None, 'not finite'),
+    ([], [1.0], [[]], None, 'empty trajectory: it has no joint names or no points'),
+    (JOINTS, [], np.zeros((0, 3)), None, 'empty trajectory: it has no joint names or no points'),
+    (['a', 'b', 'c', 'd'], [1.0], [[0, 0, 0, 0]], None,
+     "unknown joints ['d']; this controller has ['a', 'b', 'c']"),
+    (['a', 'b'], [1.0], [[0, 0]], None, "joints missing from the trajectory: ['c']"),
+    (['a', 'a', 'b'], [1.0], [[0, 0, 0]], None, "joint names repeat: ['a', 'a', 'b']"),
+    (JOINTS, [1.0, 1.0], [[0, 0, 0], [1, 1, 0]], None,
+     'time_from_start of points 0 and 1 is not strictly increasing (1.0 s, 1.0 s)'),
+    (JOINTS, [1.0, 2.0, 1.5], [[0, 0, 0]] * 3, None,
+     'time_from_start of points 1 and 2 is not strictly increasing (2.0 s, 1.5 s)'),
+    (JOINTS, [-1.0, 1.0], [[0, 0, 0]] * 2, None,
+     'time_from_start of the first point is -1.0 s; expected >= 0'),
+    (JOINTS, [1.0], [[0, 0, 0]], [[0, 1e-6, 0]],
+     'the last point has velocities [0.0, 1e-06, 0.0]; expected zero (the trajectory must '
+     'end at rest)'),
+    (JOINTS, [1.0], [[0, 0]], None, '1 points of 3 joints expected; positions have shape (1, 2)'),
+    (JOINTS, [1.0, 2.0], [[0, 0, 0]] * 2, [[0, 0, 0]],
+     '2 points of 3 joints expected; positions have shape (2, 3), velocities (1, 3)'),
+    (JOINTS, [1.0], [[0, float('nan'), 0]], None, 'a time, position or velocity is not finite'),
+    (JOINTS, [1.0], [[0, 0, 0]], [[0, float('inf'), 0]],
+     'a time, position or velocity is not finite'),
+    (JOINTS, [float('nan')], [[0, 0, 0]], None, 'a time, position or velocity is not finite'),
+    (JOINTS, [1.0], [['x', 0, 0]], None, 'positions or velocities are not numbers'),
+    (JOINTS, [1.0], [[0, 0, 0]], [[None, {}, 0]], 'positions or velocities are not numbers'),
 ])
 def test_each_rule_refuses_and_leaves_the_running_trajectory(
         names, times, positions, velocities, reason):
@@ -177,7 +189,7 @@ def test_each_rule_refuses_and_leaves_the_running_trajectory(
         controller.step(0.0)
         controller.step(0.5)
     accepted, why = arm.accept(names, times, positions, velocities, now_s=0.5)
-    assert not accepted and reason in why
+    assert not accepted and why == reason
     for k in range(1, 100):
         arm.step(0.5 + 0.01 * k)
         twin.step(0.5 + 0.01 * k)
@@ -190,7 +202,11 @@ def test_last_velocity_at_float_epsilon_is_accepted_and_past_ends_are_refused():
     assert arm.accept(JOINTS, [1.0], [[0, 0, 0]], [[FLOAT_EPSILON, 0, 0]], now_s=0.0)[0]
     accepted, why = arm.accept(JOINTS, [1.0, 2.0], [[0, 0, 0]] * 2, None, now_s=10.0,
                                start_s=7.5)
-    assert not accepted and 'before now' in why
+    assert not accepted and why == 'the trajectory ended at 9.500 s, before now (10.000 s)'
+    # Ending exactly now: taken, straight to its last point.
+    assert arm.accept(JOINTS, [1.0, 2.5], [[0.1, 0, 0], [0.2, 0.1, 0.1]], None, now_s=10.0,
+                      start_s=7.5)[0]
+    assert arm.sample(10.0) == pytest.approx([0.2, 0.1, 0.1])
     # Started in the past, ending in the future: from where the joints are to the next
     # point still ahead.
     assert arm.accept(JOINTS, [1.0, 4.0], [[3, 3, 0.5], [0.6, 0.6, 0.3]], None, now_s=10.0,
@@ -256,12 +272,35 @@ def test_stalled_joints_accept_but_do_not_move():
 
 
 def test_bad_follower_settings_are_refused():
-    with pytest.raises(ConfigurationError, match='distinct'):
-        JointTrajectoryFollower(['a', 'a'], [0, 0], [1, 1], [1, 1])
-    with pytest.raises(ConfigurationError, match='outside the limits'):
-        follower(initial_positions=[0.0, 0.0, 1.0])
-    with pytest.raises(ConfigurationError, match='velocity > 0'):
-        follower(velocity_limits=[1.0, 0.0, 1.0])
+    def refusal(make):
+        with pytest.raises(ConfigurationError) as refused:
+            make()
+        return str(refused.value)
+    assert refusal(lambda: JointTrajectoryFollower(['a', 'a'], [0, 0], [1, 1], [1, 1])) == \
+        "joint_names = ['a', 'a']; expected distinct names"
+    assert refusal(lambda: JointTrajectoryFollower([], [], [], [])) == \
+        'joint_names = []; expected distinct names'
+    assert refusal(lambda: follower(initial_positions=[0.0, 0.0, 1.0])) == \
+        "initial_positions [0.0, 0.0, 1.0] of ('a', 'b', 'c'): outside the limits at ['c']"
+    assert refusal(lambda: follower(initial_positions=[-3.5, 0.0, -0.1])) == \
+        "initial_positions [-3.5, 0.0, -0.1] of ('a', 'b', 'c'): outside the limits at " \
+        "['a', 'c']"
+    assert refusal(lambda: follower(velocity_limits=[1.0, 0.0, 1.0])) == \
+        "limits of ('a', 'b', 'c'): lower [-3.0, -3.0, 0.0], upper [3.0, 3.0, 0.5], velocity " \
+        '[1.0, 0.0, 1.0]; expected lower <= upper and velocity > 0'
+    assert 'expected lower <= upper' in refusal(lambda: follower(lower_limits=[-3.0, 3.5, 0.0]))
+    for name in ('lower_limits', 'upper_limits', 'velocity_limits', 'initial_positions'):
+        assert refusal(lambda: follower(**{name: [0.0, 1.0]})) == \
+            f'{name} = [0.0, 1.0]; expected 3 finite numbers'
+        assert refusal(lambda: follower(**{name: [0.0, float('nan'), 0.1]})) == \
+            f'{name} = [0.0, nan, 0.1]; expected 3 finite numbers'
+    # Equal limits (a locked joint) and positions on them are taken; by default the joints
+    # start mid-range.
+    locked = follower(lower_limits=[-3.0, 1.0, 0.0], upper_limits=[3.0, 1.0, 0.5],
+                      initial_positions=[3.0, 1.0, 0.0])
+    assert locked.positions.tolist() == [3.0, 1.0, 0.0] and not locked.active
+    assert follower(initial_positions=None).positions.tolist() == [0.0, 0.0, 0.25]
+    assert not follower().stalled
 
 
 # -- localisation ----------------------------------------------------------------------
