@@ -656,6 +656,20 @@ EQUIVALENT.update({
     _FLOOR + 'wrap_angle__mutmut_3': 'adding or taking pi before the modulo 2 pi: 2 pi apart, '
                                      'the same remainder',
 })
+_KIN = 'bpo_ros.core.kinematics.x_'
+EQUIVALENT.update({
+    **{_KIN + f'_geometry_radius__mutmut_{n}': 'URDF has no capsule or cone: hpp-fcl gives '
+       'a URDF robot boxes, cylinders, spheres and meshes only' for n in (7, 8, 9, 10, 11, 12)},
+    **{_KIN + name: _FLOAT for name in (
+        '_geometry_radius__mutmut_26', '_geometry_radius__mutmut_28', '_joint_axis__mutmut_18',
+        '_joint_axis__mutmut_20', 'forward_kinematics__mutmut_5', 'forward_kinematics__mutmut_7',
+        'manipulability__mutmut_3', 'manipulability__mutmut_5')},
+    _KIN + '_joint_axis__mutmut_21': "pinocchio normalises an unaligned joint's axis when it "
+                                     'reads the URDF (0.72 0.96 1.6 comes out unit): times or '
+                                     'over a norm of 1 is the same',
+    _KIN + 'manipulability__mutmut_9': 'a square Jacobian: det(J J^T) = det(J^T J), either '
+                                       'branch',
+})
 NOT_KILLED = {
     _POSE + '_reenter__mutmut_23': 'no phase for one update: the next update chooses the same '
                                    'phase afresh (turn_to_path), one control period later, '
@@ -687,6 +701,16 @@ NOT_KILLED = {
                                          'coverage exactly and save time; no test case '
                                          'found such a tie',
 }
+NOT_KILLED.update({
+    _KIN + '_geometry_radius__mutmut_36': 'a mesh (no primitive) counts radius 0 in the '
+                                          "environment check's skeleton: no test robot has a "
+                                          'mesh on a checked link; what it should count is '
+                                          'not decided (README: primitives only)',
+    _KIN + 'arm_chain__mutmut_8': "the mount check's message: load_robot refuses a lift that "
+                                  'does not carry the mount first, so only a robot without a '
+                                  'lift reaches it; no test robot is one',
+    _KIN + 'arm_chain__mutmut_9': 'as arm_chain__mutmut_8',
+})
 
 #: What the tests need: the package, the config and the core's unit tests.
 _TREE = ('bpo_ros', 'config', 'test/__init__.py', 'test/conftest.py', 'test/data', 'test/core',

@@ -228,7 +228,11 @@ def _approach_axis(config: dict, source: Path) -> np.ndarray:
     return approach / np.linalg.norm(approach)
 
 
-def _links(model: pin.Model, config: dict, source: Path, urdf: Path) -> tuple:
+#: Collision shapes the environment check models (as capsules round their long axes).
+MODELLED_SHAPES = ('Box', 'Cylinder', 'Sphere')
+
+
+def _links(model: pin.Model, collision_model, config: dict, source: Path, urdf: Path) -> tuple:
     """Return the environment collision links and the disabled collision pairs of links."""
     links = _require(config, 'environment_collision_links', list, source)
     for link in links:
@@ -236,6 +240,16 @@ def _links(model: pin.Model, config: dict, source: Path, urdf: Path) -> tuple:
             raise RobotDescriptionError(
                 f'{source}: environment_collision_links names {link!r}, '
                 f'not a link of {urdf.name}')
+        # A link without a modelled shape would be checked as a line: a mesh has none, and
+        # urdfdom drops a shape it cannot read (a <capsule>) with only a printed error.
+        shapes = [type(g.geometry).__name__ for g in collision_model.geometryObjects
+                  if model.frames[g.parentFrame].name == link]
+        if not any(shape in MODELLED_SHAPES for shape in shapes):
+            raise RobotDescriptionError(
+                f'{source}: environment_collision_links names {link!r}, which has '
+                f'{"collision shapes " + str(shapes) if shapes else "no collision shape"} in '
+                f'{urdf.name}; expected a box, cylinder or sphere (the check models those; '
+                'URDF has no capsule)')
     disabled = set()
     for pair in config.get('disabled_collisions') or []:
         if not (isinstance(pair, list) and len(pair) == 2 and
@@ -300,7 +314,7 @@ def load_robot(path: str | Path = REFERENCE_ROBOT) -> Robot:
     lift_joint = config.get('lift_joint')
     lift_limits = _lift_limits(model, lift_joint, source, urdf_path)
     approach = _approach_axis(config, source)
-    links, disabled = _links(model, config, source, urdf_path)
+    links, disabled = _links(model, collision_model, config, source, urdf_path)
     robot = Robot(
         name=_require(config, 'name', str, source),
         description_path=source,

@@ -70,8 +70,9 @@ def fk_matches_pinocchio(robot, q):
         assert np.allclose(fk.tool_poses[i], mount_T_tool, atol=1e-12)
         jacobian = pin.computeFrameJacobian(model, data, full, tool,
                                             pin.LOCAL_WORLD_ALIGNED)[:, robot.arm_q_indices]
-        assert np.isclose(manipulability(fk.jacobian[i]),
-                          np.sqrt(abs(np.linalg.det(jacobian @ jacobian.T))), atol=1e-12)
+        # (Squared: near a singular configuration the root magnifies the rounding.)
+        assert np.isclose(manipulability(fk.jacobian[i]) ** 2,
+                          abs(np.linalg.det(jacobian @ jacobian.T)), atol=1e-12)
         # The whole Jacobian, pinocchio's world-aligned one turned into the mount frame.
         turn = data.oMf[mount].rotation.T
         assert np.allclose(fk.jacobian[i, :3], turn @ jacobian[:3], atol=1e-12)
@@ -178,3 +179,46 @@ def test_an_arm_that_is_no_serial_chain_to_its_tool_is_refused(tmp_path, old, ne
     with pytest.raises(RobotDescriptionError) as refused:
         arm_chain(load_robot(tmp_path / 'robot.yaml'))
     assert str(refused.value) == f'{tmp_path / "robot.yaml"}: {message}'
+
+
+@pytest.mark.parametrize('axis, expected', [('0 0 1', [0, 0, 1]), ('0 1 0', [0, 1, 0]),
+                                            ('1 0 0', [1, 0, 0])])
+def test_a_prismatic_joint_along_its_frames_axis_matches_pinocchio(tmp_path, axis, expected):
+    robot = variant_robot(tmp_path, [
+        ('<joint name="wrist_3_joint" type="revolute">',
+         '<joint name="wrist_3_joint" type="prismatic">'),
+        ('<axis xyz="0 0 1"/>\n    <limit lower="-6.283185307179586" upper="6.283185307179586" '
+         'velocity="3.14159" effort="28"/>\n  </joint>\n\n  <link name="flange"/>',
+         f'<axis xyz="{axis}"/>\n    <limit lower="-0.1" upper="0.1" velocity="0.5" '
+         'effort="28"/>\n  </joint>\n\n  <link name="flange"/>'),
+    ])
+    chain = arm_chain(robot)
+    assert chain.revolute.tolist() == [True] * 5 + [False]
+    assert chain.axes[5].tolist() == expected
+    rng = np.random.default_rng(2)
+    q = np.column_stack([rng.uniform(-np.pi, np.pi, (10, 5)), rng.uniform(-0.1, 0.1, 10)])
+    fk_matches_pinocchio(robot, q)
+
+
+def test_a_spherical_arm_joint_is_refused(tmp_path):
+    from bpo_ros.core.errors import RobotDescriptionError
+    from bpo_ros.core.kinematics import _joint_axis
+    model = pin.Model()
+    joint = model.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), 'ball')
+    with pytest.raises(RobotDescriptionError) as refused:
+        _joint_axis(model, joint)
+    assert str(refused.value) == \
+        "joint 'ball' is a JointModelSpherical; the arm needs revolute or prismatic joints"
+
+
+def test_a_checked_link_needs_a_shape_the_environment_check_models(tmp_path):
+    from bpo_ros.core.errors import RobotDescriptionError
+    # urdfdom drops a <capsule> (printing an error): the link is left with no shape.
+    with pytest.raises(RobotDescriptionError) as refused:
+        variant_robot(tmp_path, [
+            ('<geometry><cylinder radius="0.055" length="0.425"/></geometry>',
+             '<geometry><capsule radius="0.06" length="0.425"/></geometry>')])
+    assert str(refused.value) == (
+        f"{tmp_path / 'robot.yaml'}: environment_collision_links names 'upper_arm_link', "
+        'which has no collision shape in robot.urdf; expected a box, cylinder or sphere (the '
+        'check models those; URDF has no capsule)')
