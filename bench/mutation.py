@@ -670,6 +670,24 @@ EQUIVALENT.update({
     _KIN + 'manipulability__mutmut_9': 'a square Jacobian: det(J J^T) = det(J^T J), either '
                                        'branch',
 })
+_TIMING = 'bpo_ros.core.trajectory_timing.x_'
+EQUIVALENT.update({
+    **{_TIMING + name: _BOUNDARY for name in (
+        '_sample_times__mutmut_28', 'trapezoid__mutmut_46', 'trapezoid__mutmut_47',
+        'trapezoid__mutmut_5')},
+    _TIMING + '_sample_times__mutmut_14': 'np.min over an empty axis of a (0, k) array is '
+                                          'the empty array the other branch makes',
+    **{_TIMING + f'joint_move__mutmut_{n}': _FLOAT for n in (6, 8, 14, 16, 22, 24, 30, 32)},
+    **{_TIMING + f'joint_move__mutmut_{n}': "numpy's reshape(-2) flattens as reshape(-1) "
+       'does (a column of joint values comes out flat either way)' for n in (10, 18, 26, 34)},
+    _TIMING + 'joint_move__mutmut_98': 'the waypoint rows are indexed by no mark: empty '
+                                       'whatever their length',
+    **{_TIMING + f'trapezoid__mutmut_{n}': "a segment's own marks_s and contact flag are not "
+       'read for a joint move (sample_segments takes the marks it is given; None is false)'
+       for n in (120, 122, 129)},
+    **{_TIMING + f'trapezoid__mutmut_{n}': 'the clip of the evaluation time: sample_segments '
+       'evaluates inside [0, duration] only' for n in (39, 40)},
+})
 NOT_KILLED = {
     _POSE + '_reenter__mutmut_23': 'no phase for one update: the next update chooses the same '
                                    'phase afresh (turn_to_path), one control period later, '

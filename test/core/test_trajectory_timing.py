@@ -84,8 +84,8 @@ def test_a_move_to_where_the_joints_are_holds_them():
     assert move.positions.shape == move.velocities.shape == move.accelerations.shape == (2, 2)
     assert move.contact_length_m.shape == (2,) and np.all(move.contact_length_m == 0)
     # Column vectors are taken as the joints' values too.
-    column = joint_move(('a', 'b'), [[0.0], [1.0]], np.array([[1.0], [1.5]]), [1.0, 1.0],
-                        [2.0, 2.0], 0.05)
+    column = joint_move(('a', 'b'), [[0.0], [1.0]], np.array([[1.0], [1.5]]), [[1.0], [1.0]],
+                        np.array([[2.0], [2.0]]), 0.05)
     assert column.duration_s == pytest.approx(1.5) and column.positions.shape[1] == 2
     assert trapezoid(np.array([1.0]), np.array([1.0]), np.ones(1), np.ones(1)) is None
 
