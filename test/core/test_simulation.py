@@ -96,10 +96,21 @@ def test_odometry_drifts_by_its_scale_errors_and_starts_at_zero():
 
 
 def test_bad_base_settings_are_refused():
+    from bpo_ros.core.errors import InputError
     with pytest.raises(ConfigurationError, match='max_linear_speed_mps'):
         BaseLimits(max_linear_speed_mps=0.0)
-    with pytest.raises(ConfigurationError, match='linear_scale_error'):
-        DiffDriveSim(linear_scale_error=2.0)
+    for name in ('linear_scale_error', 'angular_scale_error'):
+        for value in (-0.5, 0.5):
+            assert getattr(DiffDriveSim(**{name: value}), name) == value
+        for value in (-0.5 - 1e-9, 0.5 + 1e-9, 2.0):
+            with pytest.raises(ConfigurationError) as refused:
+                DiffDriveSim(**{name: value})
+            assert str(refused.value) == f'{name} = {value!r}; expected a number in [-0.5, 0.5]'
+    with pytest.raises(InputError) as refused:
+        DiffDriveSim(initial_pose=(0.0, float('nan'), 0.0))
+    assert str(refused.value) == 'initial_pose = (0.0, nan, 0.0); expected finite numbers'
+    assert DiffDriveSim(initial_pose=(1.0, 2.0, 7.0)).pose == pytest.approx(
+        (1.0, 2.0, 7.0 - 2 * math.pi))
 
 
 # -- joint trajectories ----------------------------------------------------------------
@@ -166,6 +177,8 @@ def test_joints_are_mapped_by_name():
      'time_from_start of points 0 and 1 is not strictly increasing (1.0 s, 1.0 s)'),
     (JOINTS, [1.0, 2.0, 1.5], [[0, 0, 0]] * 3, None,
      'time_from_start of points 1 and 2 is not strictly increasing (2.0 s, 1.5 s)'),
+    (JOINTS, [1.0, 2.0, 2.0], [[0, 0, 0]] * 3, None,
+     'time_from_start of points 1 and 2 is not strictly increasing (2.0 s, 2.0 s)'),
     (JOINTS, [-1.0, 1.0], [[0, 0, 0]] * 2, None,
      'time_from_start of the first point is -1.0 s; expected >= 0'),
     (JOINTS, [1.0], [[0, 0, 0]], [[0, 1e-6, 0]],
@@ -203,10 +216,14 @@ def test_last_velocity_at_float_epsilon_is_accepted_and_past_ends_are_refused():
     accepted, why = arm.accept(JOINTS, [1.0, 2.0], [[0, 0, 0]] * 2, None, now_s=10.0,
                                start_s=7.5)
     assert not accepted and why == 'the trajectory ended at 9.500 s, before now (10.000 s)'
+    accepted, why = arm.accept(JOINTS, [0.5, 1.0, 2.0], [[0, 0, 0]] * 3, None, now_s=10.0,
+                               start_s=7.5)
+    assert not accepted and why == 'the trajectory ended at 9.500 s, before now (10.000 s)'
     # Ending exactly now: taken, straight to its last point.
-    assert arm.accept(JOINTS, [1.0, 2.5], [[0.1, 0, 0], [0.2, 0.1, 0.1]], None, now_s=10.0,
-                      start_s=7.5)[0]
+    assert arm.accept(JOINTS, [1.0, 2.0, 2.5], [[0.1, 0, 0], [0.3, 0.2, 0.2], [0.2, 0.1, 0.1]],
+                      None, now_s=10.0, start_s=7.5)[0]
     assert arm.sample(10.0) == pytest.approx([0.2, 0.1, 0.1])
+    assert arm.sample(11.0) == pytest.approx([0.2, 0.1, 0.1])
     # Started in the past, ending in the future: from where the joints are to the next
     # point still ahead.
     assert arm.accept(JOINTS, [1.0, 4.0], [[3, 3, 0.5], [0.6, 0.6, 0.3]], None, now_s=10.0,
@@ -336,6 +353,16 @@ def test_a_jump_moves_the_fixes_but_not_the_claimed_covariance():
     assert not any(fix.covariance)
     with pytest.raises(ConfigurationError, match='bias'):
         LocalisationModel(bias=(0.0, 0.0))
+    for bias in (('a', 0.0, 0.0), None, (0.0, float('nan'), 0.0)):
+        with pytest.raises(ConfigurationError) as refused:
+            LocalisationModel(bias=bias)
+        assert str(refused.value) == f'bias = {bias!r}; expected [dx m, dy m, dyaw rad]'
+    for name, high in (('sigma_xy_m', 10.0), ('sigma_yaw_rad', math.pi)):
+        assert getattr(LocalisationModel(**{name: high}), name) == high
+        for value in (-1e-9, high * (1 + 1e-9)):
+            with pytest.raises(ConfigurationError) as refused:
+                LocalisationModel(**{name: value})
+            assert str(refused.value) == f'{name} = {value!r}; expected a number in [0.0, {high}]'
 
 
 # -- the rules, read exactly -----------------------------------------------------------------
@@ -400,3 +427,47 @@ def test_a_point_below_a_lower_limit_is_followed_to_the_limit():
         arm.step(0.01 * k)
         assert arm.positions[2] >= 0.0
     assert arm.positions == pytest.approx([-1.0, 0.5, 0.0]) and not arm.active
+
+
+def test_a_trajectory_from_time_zero_keeps_its_velocities_and_a_later_start_holds_at_rest():
+    from scipy.interpolate import CubicHermiteSpline
+    arm = follower(initial_positions=[0.2, 0.0, 0.1])
+    # Starting later, with a first point at time 0 (allowed: >= 0): that point is the
+    # start, and its velocities count.
+    times, positions = [0.0, 1.0, 3.0], [[0.2, 0.0, 0.1], [1.0, 1.0, 0.3], [0.5, 2.0, 0.2]]
+    velocities = [[0.4, -0.3, 0.1], [0.2, 0.9, 0.0], [0.0, 0.0, 0.0]]
+    assert arm.accept(JOINTS, times, positions, velocities, now_s=2.0, start_s=2.5) == \
+        (True, '')
+    spline = CubicHermiteSpline([2.5 + t for t in times], positions, velocities)
+    for t in np.linspace(2.5, 5.5, 31):
+        assert arm.sample(t) == pytest.approx(spline(t), abs=1e-12), t
+    # Moving, it takes a trajectory that starts later: it holds still until then, leaving
+    # from rest (zero velocity at the start), not with the velocity it had.
+    for k in range(1, 151):
+        arm.step(2.0 + 0.01 * k)
+    assert np.any(np.abs(arm.velocities) > 0.1)
+    here = arm.positions
+    assert arm.accept(JOINTS, [1.0], [[0.0, 0.0, 0.0]], [[0.0, 0.0, 0.0]], now_s=3.5,
+                      start_s=4.0)[0]
+    assert arm.sample(3.8) == pytest.approx(here) and arm.sample(4.0) == pytest.approx(here)
+    slope = (arm.sample(4.0 + 1e-6) - arm.sample(4.0)) / 1e-6
+    assert np.all(np.abs(slope) < 1e-4), slope
+
+
+def test_a_three_point_trajectory_is_followed_to_its_end_and_a_repeated_step_changes_nothing():
+    arm = follower()
+    points = [[0.5, 0.2, 0.1], [1.0, 0.5, 0.2], [0.8, 0.3, 0.4]]
+    assert arm.accept(JOINTS, [0.5, 1.0, 1.5], points, None, now_s=0.0)[0]
+    for k in range(1, 200):
+        arm.step(0.01 * k)
+        velocities = arm.velocities
+        arm.step(0.01 * k)                      # the same instant again: nothing moves
+        assert np.array_equal(arm.velocities, velocities)
+        assert np.all(np.isfinite(arm.velocities))
+        if 0.01 * k < 1.5:
+            assert arm.active
+    assert arm.positions == pytest.approx([0.8, 0.3, 0.4]) and not arm.active
+    # Without a time given, now is 0.
+    arm = follower()
+    assert arm.accept(JOINTS, [2.0], [[1.0, 1.0, 0.2]])[0]
+    assert arm.sample(1.0) == pytest.approx([0.5, 0.5, 0.1])
