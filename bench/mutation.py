@@ -688,6 +688,28 @@ EQUIVALENT.update({
     **{_TIMING + f'trapezoid__mutmut_{n}': 'the clip of the evaluation time: sample_segments '
        'evaluates inside [0, duration] only' for n in (39, 40)},
 })
+_SIM = 'bpo_ros.core.simulation.x'
+_FOLLOWER = _SIM + 'ǁJointTrajectoryFollowerǁ'
+EQUIVALENT.update({
+    **{_FOLLOWER + name: _FLOAT for name in (
+        '_vector__mutmut_4', '_vector__mutmut_6', 'accept__mutmut_7', 'accept__mutmut_9')},
+    **{_FOLLOWER + name: "numpy's reshape(-2), and reshape(None) of what is already flat, "
+       'as reshape(-1): joint values and times are given flat (a column is refused by the '
+       'shape check after it either way)' for name in (
+        '_vector__mutmut_2', '_vector__mutmut_8', 'accept__mutmut_5', 'accept__mutmut_11')},
+    **{_FOLLOWER + name: _BOUNDARY for name in (
+        'sample__mutmut_3', 'step__mutmut_49')},
+    _FOLLOWER + 'sample__mutmut_19': 'at a knot time exactly, left or right of it gives s = 1 '
+                                     'of the segment before or s = 0 of the one after: the '
+                                     'same point',
+    _FOLLOWER + 'accept__mutmut_130': 'the last knot is in the future whenever any is (times '
+                                      'increase): setting it again changes nothing',
+    _FOLLOWER + 'step__mutmut_2': 'accept() sets the clock that a first step would: a step '
+                                  'before any trajectory only holds the joints',
+    _FOLLOWER + '__init____mutmut_68': 'stalled None or False: both false where it is read',
+    **{_SIM + f'ǁLocalisationModelǁfix__mutmut_{n}': 'zero-mean Gaussian noise: its '
+       'negative has the same law (the fixes are checked statistically)' for n in (25, 28, 32)},
+})
 NOT_KILLED = {
     _POSE + '_reenter__mutmut_23': 'no phase for one update: the next update chooses the same '
                                    'phase afresh (turn_to_path), one control period later, '
@@ -718,6 +740,14 @@ NOT_KILLED = {
                                          'it loses only a move whose rows tie the current '
                                          'coverage exactly and save time; no test case '
                                          'found such a tie',
+    _FOLLOWER + 'step__mutmut_59': "the end test with numpy's default rtol (1e-5): a "
+                                   'trajectory ends up to 1e-5 of its last position short '
+                                   '(3e-5 rad at 3 rad); no test places a joint that close',
+    _FOLLOWER + 'step__mutmut_60': 'as step__mutmut_59 (atol 1e-8)',
+    _FOLLOWER + 'accept__mutmut_128': 'a knot exactly now taken as ahead: the joints would start '
+                                      'from it rather than from where they are; '
+                                      'test_a_point_exactly_now_is_left_from_where_the_joints_are '
+                                      'added, to be confirmed by the next run',
 }
 NOT_KILLED.update({
     _KIN + '_geometry_radius__mutmut_36': 'a mesh (no primitive) counts radius 0 in the '

@@ -471,3 +471,29 @@ def test_a_three_point_trajectory_is_followed_to_its_end_and_a_repeated_step_cha
     arm = follower()
     assert arm.accept(JOINTS, [2.0], [[1.0, 1.0, 0.2]])[0]
     assert arm.sample(1.0) == pytest.approx([0.5, 0.5, 0.1])
+
+
+def test_a_hold_at_the_end_is_followed_until_its_last_time():
+    arm = follower()
+    points = [[0.5, 0.2, 0.1], [1.0, 0.5, 0.2], [1.0, 0.5, 0.2]]
+    assert arm.accept(JOINTS, [0.5, 1.0, 2.0], points, None, now_s=0.0)[0]
+    for k in range(1, 200):
+        arm.step(0.01 * k)
+        assert arm.active, 0.01 * k          # at its last point from 1 s, holding until 2 s
+    arm.step(2.0)
+    assert not arm.active
+
+
+def test_a_point_exactly_now_is_left_from_where_the_joints_are():
+    arm = follower(initial_positions=[0.3, 0.3, 0.3])
+    # Started 2 s ago: its first point is due now, but the joints are elsewhere.
+    assert arm.accept(JOINTS, [2.0, 4.0], [[1.0, 1.0, 0.1], [2.0, 2.0, 0.2]], None,
+                      now_s=10.0, start_s=8.0)[0]
+    assert arm.sample(10.0) == pytest.approx([0.3, 0.3, 0.3])
+    assert arm.sample(11.0) == pytest.approx([1.15, 1.15, 0.25])
+
+
+def test_the_localisation_defaults_are_amcl_like_and_seeded():
+    model = LocalisationModel()
+    assert (model.sigma_xy_m, model.sigma_yaw_rad, model.bias) == (0.02, 0.035, (0.0, 0.0, 0.0))
+    assert model.fix((1.0, 2.0, 0.5)) == LocalisationModel(seed=0).fix((1.0, 2.0, 0.5))
