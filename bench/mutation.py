@@ -744,16 +744,8 @@ NOT_KILLED = {
                                    'trajectory ends up to 1e-5 of its last position short '
                                    '(3e-5 rad at 3 rad); no test places a joint that close',
     _FOLLOWER + 'step__mutmut_60': 'as step__mutmut_59 (atol 1e-8)',
-    _FOLLOWER + 'accept__mutmut_128': 'a knot exactly now taken as ahead: the joints would start '
-                                      'from it rather than from where they are; '
-                                      'test_a_point_exactly_now_is_left_from_where_the_joints_are '
-                                      'added, to be confirmed by the next run',
 }
 NOT_KILLED.update({
-    _KIN + '_geometry_radius__mutmut_36': 'a mesh (no primitive) counts radius 0 in the '
-                                          "environment check's skeleton: no test robot has a "
-                                          'mesh on a checked link; what it should count is '
-                                          'not decided (README: primitives only)',
     _KIN + 'arm_chain__mutmut_8': "the mount check's message: load_robot refuses a lift that "
                                   'does not carry the mount first, so only a robot without a '
                                   'lift reaches it; no test robot is one',

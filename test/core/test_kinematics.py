@@ -214,3 +214,24 @@ def test_a_checked_link_needs_a_shape_the_environment_check_models(tmp_path):
         f"{tmp_path / 'robot.yaml'}: environment_collision_links names 'upper_arm_link', "
         'which has no collision shape in robot.urdf; expected a box, cylinder or sphere (the '
         'check models those; URDF has no capsule)')
+
+
+def test_a_mesh_on_a_checked_link_counts_nothing_and_alone_is_refused(tmp_path):
+    from bpo_ros.core.errors import RobotDescriptionError
+    mesh = tmp_path / 'tetrahedron.obj'
+    mesh.write_text('v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.3\nf 1 2 3\nf 1 2 4\nf 1 3 4\n'
+                    'f 2 3 4\n')
+    beside = ('<geometry><cylinder radius="0.045" length="0.3922"/></geometry>\n    </collision>',
+              '<geometry><cylinder radius="0.045" length="0.3922"/></geometry>\n    </collision>\n'
+              '    <collision>\n      <geometry><mesh filename="file://' + str(mesh) +
+              '"/></geometry>\n    </collision>')
+    robot = variant_robot(tmp_path, [beside])
+    assert 'BVHModelOBBRSS' in [type(g.geometry).__name__
+                                for g in robot.collision_model.geometryObjects]
+    assert arm_chain(robot).segment_radii[2] == 0.045      # the cylinder's: the mesh adds 0
+    alone = ('<geometry><cylinder radius="0.045" length="0.3922"/></geometry>',
+             '<geometry><mesh filename="file://' + str(mesh) + '"/></geometry>')
+    with pytest.raises(RobotDescriptionError) as refused:
+        variant_robot(tmp_path, [alone])
+    assert "names 'forearm_link', which has collision shapes ['BVHModelOBBRSS'] in " \
+        'robot.urdf; expected a box, cylinder or sphere' in str(refused.value)
