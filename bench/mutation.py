@@ -130,6 +130,9 @@ TARGETS = {
     # The simulated robot's physics (base, joint followers, localisation) against
     # test_simulation's circles, cubic Hermite knots and noise statistics.
     'simulation': ('simulation', ['*'], ['test/core/test_simulation.py']),
+    # The robot description's loading and checks against test_robot's and test_kinematics'
+    # edited copies of the reference robot.
+    'robot': ('robot', ['*'], ['test/core/test_robot.py', 'test/core/test_kinematics.py']),
     # The executable plan, its checks and the reports' sums against test_execution_plan's
     # made-up plans and hand-placed footprints.
     'execution_plan': ('execution_plan', ['*'], ['test/core/test_execution_plan.py']),
