@@ -104,9 +104,10 @@ def _require(mapping: dict, key: str, kind, source: Path):
         raise RobotDescriptionError(f'{source}: missing key {key!r}')
     value = mapping[key]
     if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
+        expected = ' or '.join(k.__name__ for k in kind) if isinstance(kind, tuple) else \
+            kind.__name__
         raise RobotDescriptionError(
-            f'{source}: {key!r} is {value!r} ({type(value).__name__}); '
-            f'expected {getattr(kind, "__name__", kind)}')
+            f'{source}: {key!r} is {value!r} ({type(value).__name__}); expected {expected}')
     return value
 
 
@@ -197,7 +198,8 @@ def _arm(model: pin.Model, config: dict, source: Path, urdf: Path) -> tuple:
     """Return the arm joints, their position limits (n, 2) and velocity limits (n,)."""
     arm_joints = tuple(_require(config, 'arm_joints', list, source))
     if len(arm_joints) < 2:
-        raise RobotDescriptionError(f'{source}: arm_joints {arm_joints!r}: expected 2 or more')
+        raise RobotDescriptionError(f'{source}: arm_joints {list(arm_joints)!r}: expected 2 '
+                                    'or more')
     arm_ids = [_joint_id(model, name, 'arm joint', source, urdf) for name in arm_joints]
     for name, jid in zip(arm_joints, arm_ids):
         if model.nqs[jid] != 1:

@@ -109,3 +109,109 @@ def test_bad_values_are_named(tmp_path, old, new, message):
 def test_unknown_robot_file_is_refused(tmp_path):
     with pytest.raises(RobotDescriptionError, match='does not exist'):
         load_robot(tmp_path / 'nothing.yaml')
+
+
+FOOTPRINT = '  - [0.30, -0.25]\n  - [0.30, 0.25]\n  - [-0.30, 0.25]\n  - [-0.30, -0.25]\n'
+ARM_JOINTS = ('arm_joints:                      # base to tool, the joints the map samples\n'
+              '  - shoulder_pan_joint\n  - shoulder_lift_joint\n  - elbow_joint\n'
+              '  - wrist_1_joint\n  - wrist_2_joint\n  - wrist_3_joint\n')
+
+
+@pytest.mark.parametrize('old, new, message', [
+    ('name: bpo_reference_robot', 'name: 7', "'name' is 7 (int); expected str"),
+    ('name: bpo_reference_robot', 'name: true', "'name' is True (bool); expected str"),
+    ('urdf: robot.urdf ', 'urdf: other.urdf ', 'urdf {dir}/other.urdf does not exist'),
+    ('base_link: base_footprint ', 'base_link: tool0 ',
+     "base_link 'tool0' must be fixed to the URDF root"),
+    ('approach_axis: [0.0, 0.0, 1.0]', 'approach_axis: [0.0, 0.0, 0.0]',
+     'approach_axis [0.0, 0.0, 0.0]: expected a non-zero [x, y, z]'),
+    ('approach_axis: [0.0, 0.0, 1.0]', 'approach_axis: [0.0, 1.0]',
+     'approach_axis [0.0, 1.0]: expected a non-zero [x, y, z]'),
+    ('approach_axis: [0.0, 0.0, 1.0]', 'approach_axis: [0.0, .nan, 1.0]',
+     'approach_axis [0.0, nan, 1.0]: expected a non-zero [x, y, z]'),
+    ('lift_joint: lift_joint ', 'lift_joint: elbow_joint ',
+     "lift_joint 'elbow_joint' must be prismatic and carry the arm mount"),
+    ('lift_joint: lift_joint ', 'lift_joint: nothing ',
+     "lift_joint 'nothing' is not a moving joint of robot.urdf"),
+    ('arm_cartesian_speed_mps: 0.1 ', 'arm_cartesian_speed_mps: .inf ',
+     "'arm_cartesian_speed_mps' is inf; expected a number > 0"),
+    ('arm_cartesian_speed_mps: 0.1 ', 'arm_cartesian_speed_mps: 0 ',
+     "'arm_cartesian_speed_mps' is 0.0; expected a number > 0"),
+    ('arm_cartesian_speed_mps: 0.1 ', 'arm_cartesian_speed_mps: true ',
+     "'arm_cartesian_speed_mps' is True (bool); expected int or float"),
+    ('base_speed_mps: 0.2 ', 'base_speed_mps: fast ',
+     "'base_speed_mps' is 'fast' (str); expected int or float"),
+    (FOOTPRINT, '  - [0.30, -0.25]\n  - [0.30, 0.25]\n  - [0.30, 0.0]\n',
+     'footprint [[0.3, -0.25], [0.3, 0.25], [0.3, 0.0]] has no area'),
+    (FOOTPRINT, '  - [0.30, -0.25]\n  - [0.30, .nan]\n  - [-0.30, 0.25]\n',
+     'footprint has a non-finite point: [[0.3, -0.25], [0.3, nan], [-0.3, 0.25]]'),
+    (FOOTPRINT, '  - [0.3, -0.25, 0.0]\n  - [0.3, 0.25, 0.0]\n  - [-0.3, 0.25, 0.0]\n',
+     'footprint is [[0.3, -0.25, 0.0], [0.3, 0.25, 0.0], [-0.3, 0.25, 0.0]]; expected a list '
+     'of at least 3 [x, y] points'),
+    (FOOTPRINT, '  - [a, b]\n  - [0.30, 0.25]\n  - [-0.30, 0.25]\n',
+     "footprint is [['a', 'b'], [0.3, 0.25], [-0.3, 0.25]]; expected a list of at least 3 "
+     '[x, y] points'),
+    ('  - [wrist_1_link, wrist_3_link]', '  - [wrist_1_link]',
+     "disabled_collisions entry ['wrist_1_link']: expected [link, link]"),
+    ('  - [wrist_1_link, wrist_3_link]', '  - [wrist_1_link, gripper]',
+     "disabled_collisions entry ['wrist_1_link', 'gripper']: expected [link, link]"),
+    ('  - shoulder_link\n', '  - gripper\n',
+     "environment_collision_links names 'gripper', not a link of robot.urdf"),
+    (ARM_JOINTS, 'arm_joints: [shoulder_pan_joint]\n',
+     "arm_joints ['shoulder_pan_joint']: expected 2 or more"),
+    (ARM_JOINTS, 'arm_joints: 3\n', "'arm_joints' is 3 (int); expected list"),
+])
+def test_each_bad_description_is_refused_with_what_is_wrong(tmp_path, old, new, message):
+    text = REFERENCE_ROBOT.read_text()
+    assert text.count(old) == 1, old
+    (tmp_path / 'robot.yaml').write_text(text.replace(old, new))
+    (tmp_path / 'robot.urdf').write_text((REFERENCE_ROBOT.parent / 'robot.urdf').read_text())
+    with pytest.raises(RobotDescriptionError) as refused:
+        load_robot(tmp_path / 'robot.yaml')
+    assert str(refused.value) == f'{tmp_path / "robot.yaml"}: ' + message.format(dir=tmp_path)
+
+
+def test_the_footprint_turns_counter_clockwise_and_the_approach_is_a_unit_vector(tmp_path):
+    text = REFERENCE_ROBOT.read_text()
+    clockwise = '  - [-0.30, -0.25]\n  - [-0.30, 0.25]\n  - [0.30, 0.25]\n  - [0.30, -0.25]\n'
+    text = text.replace(FOOTPRINT, clockwise).replace('approach_axis: [0.0, 0.0, 1.0]',
+                                                      'approach_axis: [0.0, 0.0, 2.0]')
+    (tmp_path / 'robot.yaml').write_text(text)
+    (tmp_path / 'robot.urdf').write_text((REFERENCE_ROBOT.parent / 'robot.urdf').read_text())
+    robot = load_robot(tmp_path / 'robot.yaml')
+    x, y = robot.footprint[:, 0], robot.footprint[:, 1]
+    assert 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) == pytest.approx(0.3)
+    assert sorted(map(tuple, robot.footprint.tolist())) == sorted(
+        [(-0.3, -0.25), (-0.3, 0.25), (0.3, 0.25), (0.3, -0.25)])
+    assert robot.approach_axis.tolist() == [0.0, 0.0, 1.0]
+    # A description is named by the bytes of both files: the same robot, another hash.
+    assert robot.description_hash != load_robot().description_hash
+
+
+def test_the_description_and_urdf_files_must_be_readable(tmp_path):
+    for text, message in (('name: [unclosed', 'not valid YAML'),
+                          ('- a list', "expected a mapping of keys, got ['a list']")):
+        (tmp_path / 'robot.yaml').write_text(text)
+        with pytest.raises(RobotDescriptionError, match=message.replace('[', r'\[')):
+            load_robot(tmp_path / 'robot.yaml')
+    (tmp_path / 'robot.yaml').write_text(REFERENCE_ROBOT.read_text())
+    (tmp_path / 'robot.urdf').write_text('<robot name="broken"><link name="a"></robot>')
+    with pytest.raises(RobotDescriptionError, match='pinocchio cannot parse it'):
+        load_robot(tmp_path / 'robot.yaml')
+
+
+def test_frames_lifts_and_configurations(reference_robot):
+    robot = reference_robot
+    lifts = np.array([[0.0, 0.1], [0.25, 0.5]])
+    mounts = robot.base_T_mount(lifts)
+    assert mounts.shape == (2, 2, 4, 4)
+    assert np.allclose(mounts[..., :3, 3] - robot.base_T_mount_at_zero_lift[:3, 3],
+                       lifts[..., None] * [0.0, 0.0, 1.0])
+    for lift in (0.0, 0.3):
+        q = robot.configuration(np.zeros(6), lift)
+        assert np.allclose(robot.frame_pose(q, robot.arm_mount_link), robot.base_T_mount(lift))
+    q = robot.configuration(np.arange(6) * 0.1, 0.2)
+    assert q[robot.lift_q_index] == 0.2 and np.allclose(q[robot.arm_q_indices],
+                                                        np.arange(6) * 0.1)
+    with pytest.raises(RobotDescriptionError, match="frame 'gripper' is not in robot.urdf"):
+        robot.frame_pose(q, 'gripper')
