@@ -1,5 +1,7 @@
 """The reference robot and robot descriptions."""
 
+from pathlib import Path
+
 from bpo_ros.core.errors import RobotDescriptionError
 from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
 import numpy as np
@@ -215,3 +217,42 @@ def test_frames_lifts_and_configurations(reference_robot):
                                                         np.arange(6) * 0.1)
     with pytest.raises(RobotDescriptionError, match="frame 'gripper' is not in robot.urdf"):
         robot.frame_pose(q, 'gripper')
+
+
+def test_a_fresh_load_has_the_urdfs_values_and_the_stated_collision_pairs():
+    # Loaded here, not from the session fixture: the values are checked on this load.
+    import hashlib
+    robot = load_robot()
+    urdf = REFERENCE_ROBOT.parent / 'robot.urdf'
+    assert robot.urdf_path == urdf.resolve()
+    assert robot.description_hash == hashlib.sha256(
+        REFERENCE_ROBOT.read_bytes() + b'\0' + urdf.read_bytes()).hexdigest()
+    # lift_joint at (0.15, 0, 0.37), arm_mount_joint 0.08 above it; the lift along z.
+    assert robot.base_T_mount_at_zero_lift == pytest.approx(np.array(
+        [[1, 0, 0, 0.15], [0, 1, 0, 0], [0, 0, 1, 0.45], [0, 0, 0, 1]]), abs=1e-12)
+    assert robot.lift_axis_in_base.tolist() == pytest.approx([0.0, 0.0, 1.0], abs=1e-12)
+    turn = 2 * np.pi
+    assert np.allclose(robot.arm_joint_limits,
+                       [[-turn, turn]] * 2 + [[-np.pi, np.pi]] + [[-turn, turn]] * 3)
+    assert robot.arm_joint_velocity_limits.tolist() == [3.14159] * 6
+    assert robot.footprint.tolist() == [[0.3, -0.25], [0.3, 0.25], [-0.3, 0.25], [-0.3, -0.25]]
+    # Self-collision pairs: every two links moved by joints neither the same nor parent and
+    # child, less the disabled pair. The chain, base to tool (tool_link rides on wrist 3):
+    chain = {'base_link': 0, 'lift_link': 1, 'shoulder_link': 2, 'upper_arm_link': 3,
+             'forearm_link': 4, 'wrist_1_link': 5, 'wrist_2_link': 6, 'wrist_3_link': 7,
+             'tool_link': 7}
+    expected = {frozenset((a, b)) for a in chain for b in chain
+                if a < b and abs(chain[a] - chain[b]) >= 2} - \
+        {frozenset(('wrist_1_link', 'wrist_3_link'))}
+    model, geometry = robot.model, robot.collision_model
+    pairs = [frozenset((model.frames[geometry.geometryObjects[p.first].parentFrame].name,
+                        model.frames[geometry.geometryObjects[p.second].parentFrame].name))
+             for p in geometry.collisionPairs]
+    assert len(pairs) == len(set(pairs)) and set(pairs) == expected
+
+
+def test_a_robot_without_a_lift_has_none(tmp_path):
+    robot = load_robot(Path(__file__).resolve().parents[1] / 'data' / 'planar_robot.yaml')
+    assert robot.lift_joint is None and robot.lift_limits_m == (0.0, 0.0)
+    assert robot.lift_q_index is None and robot.lift_axis_in_base.tolist() == [0.0, 0.0, 0.0]
+    assert np.array_equal(robot.base_T_mount(0.3), robot.base_T_mount_at_zero_lift)
