@@ -162,6 +162,15 @@ ARM_JOINTS = ('arm_joints:                      # base to tool, the joints the m
     (ARM_JOINTS, 'arm_joints: [shoulder_pan_joint]\n',
      "arm_joints ['shoulder_pan_joint']: expected 2 or more"),
     (ARM_JOINTS, 'arm_joints: 3\n', "'arm_joints' is 3 (int); expected list"),
+    ('  - wrist_3_joint', '  - wrist_4_joint',
+     "arm joint 'wrist_4_joint' is not a moving joint of robot.urdf"),
+    ('approach_axis: [0.0, 0.0, 1.0]', 'approach_axis: 3', "'approach_axis' is 3 (int); "
+     'expected list'),
+    ('environment_collision_links:\n', 'environment_collision_links: 5\nunused_links:\n',
+     "'environment_collision_links' is 5 (int); expected list"),
+    ('footprint:\n', 'footprint: 1\nunused_footprint:\n', "'footprint' is 1 (int); expected list"),
+    ('urdf: robot.urdf ', 'urdf: 5 ', "'urdf' is 5 (int); expected str"),
+    ('base_link: base_footprint ', 'base_link: 3 ', "'base_link' is 3 (int); expected str"),
 ])
 def test_each_bad_description_is_refused_with_what_is_wrong(tmp_path, old, new, message):
     text = REFERENCE_ROBOT.read_text()
@@ -256,3 +265,17 @@ def test_a_robot_without_a_lift_has_none(tmp_path):
     assert robot.lift_joint is None and robot.lift_limits_m == (0.0, 0.0)
     assert robot.lift_q_index is None and robot.lift_axis_in_base.tolist() == [0.0, 0.0, 0.0]
     assert np.array_equal(robot.base_T_mount(0.3), robot.base_T_mount_at_zero_lift)
+
+
+def test_a_continuous_arm_joint_is_refused(tmp_path):
+    urdf = (REFERENCE_ROBOT.parent / 'robot.urdf').read_text()
+    old = '<joint name="elbow_joint" type="revolute">'
+    assert urdf.count(old) == 1
+    (tmp_path / 'robot.urdf').write_text(urdf.replace(
+        old, '<joint name="elbow_joint" type="continuous">'))
+    (tmp_path / 'robot.yaml').write_text(REFERENCE_ROBOT.read_text())
+    with pytest.raises(RobotDescriptionError) as refused:
+        load_robot(tmp_path / 'robot.yaml')
+    assert str(refused.value) == (
+        f"{tmp_path / 'robot.yaml'}: arm joint 'elbow_joint' has 2 coordinates; expected a "
+        'revolute or prismatic joint (continuous joints are not supported)')
