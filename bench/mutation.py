@@ -713,6 +713,27 @@ EQUIVALENT.update({
     **{_SIM + f'ǁLocalisationModelǁfix__mutmut_{n}': 'zero-mean Gaussian noise: its '
        'negative has the same law (the fixes are checked statistically)' for n in (25, 28, 32)},
 })
+_ROBOT = 'bpo_ros.core.robot.x'
+EQUIVALENT.update({
+    **{_ROBOT + name: _BOUNDARY for name in (
+        '__approach_axis__mutmut_24', '__footprint__mutmut_46', '__place_mount__mutmut_52')},
+    **{_ROBOT + name: _FLOAT for name in (
+        '__approach_axis__mutmut_3', '__approach_axis__mutmut_5', '__arm__mutmut_50',
+        '__arm__mutmut_52', 'ǁRobotǁbase_T_mount__mutmut_3', 'ǁRobotǁbase_T_mount__mutmut_5')},
+    _ROBOT + '__footprint__mutmut_51': 'an area of 0 is refused before (no area)',
+    _ROBOT + '__footprint__mutmut_8': 'a 1-D array is refused by the shape check either way',
+    **{_ROBOT + f'__place_mount__mutmut_{n}': 'the arm mount rides on the lift, upstream of '
+       "the arm: the arm's values (none, or 0 broadcast) do not move it"
+       for n in (6, 13, 15, 16, 27)},
+    **{_ROBOT + f'__read_urdf__mutmut_{n}': 'the first two of what buildModelsFromUrdf '
+       'returns are the model and the collision model whatever geometry it is asked for'
+       for n in (18, 20, 22)},
+    **{_ROBOT + f'__self_collision_model__mutmut_{n}': "pinocchio's addCollisionPair keeps "
+       'one pair of two objects (i, j) and (j, i) alike: all j, or j < i, add the same pairs'
+       for n in (5, 6)},
+    **{_ROBOT + f'load_robot__mutmut_{n}': 'placeholders _place_mount replaces before any '
+       'read' for n in (91, 92, 162, 164)},
+})
 NOT_KILLED = {
     _POSE + '_reenter__mutmut_23': 'no phase for one update: the next update chooses the same '
                                    'phase afresh (turn_to_path), one control period later, '
@@ -747,6 +768,18 @@ NOT_KILLED = {
                                    'trajectory ends up to 1e-5 of its last position short '
                                    '(3e-5 rad at 3 rad); no test places a joint that close',
     _FOLLOWER + 'step__mutmut_60': 'as step__mutmut_59 (atol 1e-8)',
+    _ROBOT + '__arm__mutmut_13': 'a two-joint arm refused: no test robot has two arm joints',
+    _ROBOT + '__arm__mutmut_14': 'as __arm__mutmut_13',
+    _ROBOT + '__footprint__mutmut_28': 'the area read for its sign and against 1e-6 m2: 1.5 '
+                                       'for 0.5 moves that bound to 3.3e-7 m2; no footprint '
+                                       'tried is that small',
+    _ROBOT + '__footprint__mutmut_37': 'a shoelace term rolled by 2: the sign of a 4-gon '
+                                       'survives it; test_a_clockwise_triangle... added, to '
+                                       'be confirmed by the next run',
+    _ROBOT + '__footprint__mutmut_44': 'as __footprint__mutmut_37',
+    _ROBOT + '__self_collision_model__mutmut_8': 'pairs of consecutive geometry objects '
+                                                 'skipped: in the reference URDF these are '
+                                                 'always on one joint or on neighbours',
 }
 NOT_KILLED.update({
     _KIN + 'arm_chain__mutmut_8': "the mount check's message: load_robot refuses a lift that "

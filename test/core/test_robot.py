@@ -226,6 +226,7 @@ def test_frames_lifts_and_configurations(reference_robot):
                                                         np.arange(6) * 0.1)
     with pytest.raises(RobotDescriptionError, match="frame 'gripper' is not in robot.urdf"):
         robot.frame_pose(q, 'gripper')
+    assert robot.configuration(np.zeros(6))[robot.lift_q_index] == 0.0    # the lift's default
 
 
 def test_a_fresh_load_has_the_urdfs_values_and_the_stated_collision_pairs():
@@ -279,3 +280,12 @@ def test_a_continuous_arm_joint_is_refused(tmp_path):
     assert str(refused.value) == (
         f"{tmp_path / 'robot.yaml'}: arm joint 'elbow_joint' has 2 coordinates; expected a "
         'revolute or prismatic joint (continuous joints are not supported)')
+
+
+def test_a_clockwise_triangle_footprint_is_turned_counter_clockwise(tmp_path):
+    text = REFERENCE_ROBOT.read_text().replace(
+        FOOTPRINT, '  - [0.3, 0.0]\n  - [-0.3, -0.25]\n  - [-0.3, 0.25]\n')
+    (tmp_path / 'robot.yaml').write_text(text)
+    (tmp_path / 'robot.urdf').write_text((REFERENCE_ROBOT.parent / 'robot.urdf').read_text())
+    footprint = load_robot(tmp_path / 'robot.yaml').footprint
+    assert footprint.tolist() == [[-0.3, 0.25], [-0.3, -0.25], [0.3, 0.0]]
