@@ -731,7 +731,7 @@ EQUIVALENT.update({
     **{_ROBOT + f'__self_collision_model__mutmut_{n}': "pinocchio's addCollisionPair keeps "
        'one pair of two objects (i, j) and (j, i) alike: all j, or j < i, add the same pairs'
        for n in (5, 6)},
-    **{_ROBOT + f'load_robot__mutmut_{n}': 'placeholders _place_mount replaces before any '
+    **{_ROBOT + f'_load_robot__mutmut_{n}': 'placeholders _place_mount replaces before any '
        'read' for n in (91, 92, 162, 164)},
 })
 NOT_KILLED = {
@@ -773,10 +773,6 @@ NOT_KILLED = {
     _ROBOT + '__footprint__mutmut_28': 'the area read for its sign and against 1e-6 m2: 1.5 '
                                        'for 0.5 moves that bound to 3.3e-7 m2; no footprint '
                                        'tried is that small',
-    _ROBOT + '__footprint__mutmut_37': 'a shoelace term rolled by 2: the sign of a 4-gon '
-                                       'survives it; test_a_clockwise_triangle... added, to '
-                                       'be confirmed by the next run',
-    _ROBOT + '__footprint__mutmut_44': 'as __footprint__mutmut_37',
     _ROBOT + '__self_collision_model__mutmut_8': 'pairs of consecutive geometry objects '
                                                  'skipped: in the reference URDF these are '
                                                  'always on one joint or on neighbours',
