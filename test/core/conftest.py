@@ -38,3 +38,21 @@ def cancel_looks(function, *arguments):
 def by_rows(points):
     """Return the rows of ``points`` sorted lexicographically (to compare point sets)."""
     return points[np.lexsort(points.T[::-1])]
+
+
+def edited_robot_files(folder, yaml_edits=(), urdf_edits=()):
+    """
+    Write the reference robot.yaml and URDF into ``folder``, edited; return the robot.yaml.
+
+    Each edit is (old, new) text; each old text must be found exactly once.
+    """
+    from bpo_ros.core.robot import REFERENCE_ROBOT
+    for name, source, edits in (('robot.yaml', REFERENCE_ROBOT, yaml_edits),
+                                ('robot.urdf', REFERENCE_ROBOT.parent / 'robot.urdf',
+                                 urdf_edits)):
+        text = source.read_text()
+        for old, new in edits:
+            assert text.count(old) == 1, old
+            text = text.replace(old, new)
+        (folder / name).write_text(text)
+    return folder / 'robot.yaml'

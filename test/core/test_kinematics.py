@@ -5,6 +5,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from .conftest import edited_robot_files
+
 
 def test_batch_fk_and_manipulability_match_pinocchio(reference_robot):
     robot = reference_robot
@@ -41,14 +43,8 @@ def test_manipulability_of_a_short_arm_is_the_product_of_singular_values():
 
 def variant_robot(tmp_path, replacements):
     """Load the reference robot with its URDF edited: (old, new) texts, each found once."""
-    from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
-    urdf = (REFERENCE_ROBOT.parent / 'robot.urdf').read_text()
-    for old, new in replacements:
-        assert urdf.count(old) == 1, old
-        urdf = urdf.replace(old, new)
-    (tmp_path / 'robot.urdf').write_text(urdf)
-    (tmp_path / 'robot.yaml').write_text(REFERENCE_ROBOT.read_text())
-    return load_robot(tmp_path / 'robot.yaml')
+    from bpo_ros.core.robot import load_robot
+    return load_robot(edited_robot_files(tmp_path, urdf_edits=replacements))
 
 
 def fk_matches_pinocchio(robot, q):
@@ -163,13 +159,10 @@ def test_a_configuration_of_another_length_is_refused(reference_robot):
      "tool_link 'wrist_2_link' must be carried by the last arm joint 'wrist_3_joint'")])
 def test_an_arm_that_is_no_serial_chain_to_its_tool_is_refused(tmp_path, old, new, message):
     from bpo_ros.core.errors import RobotDescriptionError
-    from bpo_ros.core.robot import load_robot, REFERENCE_ROBOT
-    text = REFERENCE_ROBOT.read_text()
-    assert text.count(old) == 1
-    (tmp_path / 'robot.yaml').write_text(text.replace(old, new))
-    (tmp_path / 'robot.urdf').write_text((REFERENCE_ROBOT.parent / 'robot.urdf').read_text())
+    from bpo_ros.core.robot import load_robot
+    path = edited_robot_files(tmp_path, yaml_edits=[(old, new)])
     with pytest.raises(RobotDescriptionError) as refused:
-        arm_chain(load_robot(tmp_path / 'robot.yaml'))
+        arm_chain(load_robot(path))
     assert str(refused.value) == f'{tmp_path / "robot.yaml"}: {message}'
 
 

@@ -8,6 +8,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from .conftest import edited_robot_files
+
 # UR5e standard DH parameters, as published by Universal Robots.
 UR5E_D = [0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996]
 UR5E_A = [0.0, -0.425, -0.3922, 0.0, 0.0, 0.0]
@@ -173,23 +175,17 @@ ARM_JOINTS = ('arm_joints:                      # base to tool, the joints the m
     ('base_link: base_footprint ', 'base_link: 3 ', "'base_link' is 3 (int); expected str"),
 ])
 def test_each_bad_description_is_refused_with_what_is_wrong(tmp_path, old, new, message):
-    text = REFERENCE_ROBOT.read_text()
-    assert text.count(old) == 1, old
-    (tmp_path / 'robot.yaml').write_text(text.replace(old, new))
-    (tmp_path / 'robot.urdf').write_text((REFERENCE_ROBOT.parent / 'robot.urdf').read_text())
+    path = edited_robot_files(tmp_path, yaml_edits=[(old, new)])
     with pytest.raises(RobotDescriptionError) as refused:
-        load_robot(tmp_path / 'robot.yaml')
-    assert str(refused.value) == f'{tmp_path / "robot.yaml"}: ' + message.format(dir=tmp_path)
+        load_robot(path)
+    assert str(refused.value) == f'{path}: ' + message.format(dir=tmp_path)
 
 
 def test_the_footprint_turns_counter_clockwise_and_the_approach_is_a_unit_vector(tmp_path):
-    text = REFERENCE_ROBOT.read_text()
     clockwise = '  - [-0.30, -0.25]\n  - [-0.30, 0.25]\n  - [0.30, 0.25]\n  - [0.30, -0.25]\n'
-    text = text.replace(FOOTPRINT, clockwise).replace('approach_axis: [0.0, 0.0, 1.0]',
-                                                      'approach_axis: [0.0, 0.0, 2.0]')
-    (tmp_path / 'robot.yaml').write_text(text)
-    (tmp_path / 'robot.urdf').write_text((REFERENCE_ROBOT.parent / 'robot.urdf').read_text())
-    robot = load_robot(tmp_path / 'robot.yaml')
+    robot = load_robot(edited_robot_files(tmp_path, yaml_edits=[
+        (FOOTPRINT, clockwise),
+        ('approach_axis: [0.0, 0.0, 1.0]', 'approach_axis: [0.0, 0.0, 2.0]')]))
     x, y = robot.footprint[:, 0], robot.footprint[:, 1]
     assert 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) == pytest.approx(0.3)
     assert sorted(map(tuple, robot.footprint.tolist())) == sorted(
@@ -269,23 +265,17 @@ def test_a_robot_without_a_lift_has_none(tmp_path):
 
 
 def test_a_continuous_arm_joint_is_refused(tmp_path):
-    urdf = (REFERENCE_ROBOT.parent / 'robot.urdf').read_text()
-    old = '<joint name="elbow_joint" type="revolute">'
-    assert urdf.count(old) == 1
-    (tmp_path / 'robot.urdf').write_text(urdf.replace(
-        old, '<joint name="elbow_joint" type="continuous">'))
-    (tmp_path / 'robot.yaml').write_text(REFERENCE_ROBOT.read_text())
+    path = edited_robot_files(tmp_path, urdf_edits=[
+        ('<joint name="elbow_joint" type="revolute">',
+         '<joint name="elbow_joint" type="continuous">')])
     with pytest.raises(RobotDescriptionError) as refused:
-        load_robot(tmp_path / 'robot.yaml')
+        load_robot(path)
     assert str(refused.value) == (
         f"{tmp_path / 'robot.yaml'}: arm joint 'elbow_joint' has 2 coordinates; expected a "
         'revolute or prismatic joint (continuous joints are not supported)')
 
 
 def test_a_clockwise_triangle_footprint_is_turned_counter_clockwise(tmp_path):
-    text = REFERENCE_ROBOT.read_text().replace(
-        FOOTPRINT, '  - [0.3, 0.0]\n  - [-0.3, -0.25]\n  - [-0.3, 0.25]\n')
-    (tmp_path / 'robot.yaml').write_text(text)
-    (tmp_path / 'robot.urdf').write_text((REFERENCE_ROBOT.parent / 'robot.urdf').read_text())
-    footprint = load_robot(tmp_path / 'robot.yaml').footprint
+    footprint = load_robot(edited_robot_files(tmp_path, yaml_edits=[
+        (FOOTPRINT, '  - [0.3, 0.0]\n  - [-0.3, -0.25]\n  - [-0.3, 0.25]\n')])).footprint
     assert footprint.tolist() == [[-0.3, 0.25], [-0.3, -0.25], [0.3, 0.0]]
