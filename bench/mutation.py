@@ -136,6 +136,22 @@ TARGETS = {
     # The executable plan, its checks and the reports' sums against test_execution_plan's
     # made-up plans and hand-placed footprints.
     'execution_plan': ('execution_plan', ['*'], ['test/core/test_execution_plan.py']),
+    # The map query object (keys, ranking, the base and fixture checks, threads) against
+    # test_reachability's brute-force answers and test_query_fast_paths' slow paths.
+    'arm_reach': ('arm_reach', ['*'], ['test/core/test_reachability.py',
+                                       'test/core/test_query_fast_paths.py']),
+    # The robust check and the search lift against test_placements' and
+    # test_query_fast_paths' pose-by-pose answers.
+    'placement_query': ('placement_query', ['*'], ['test/core/test_placements.py',
+                                                   'test/core/test_query_fast_paths.py']),
+    # The pose controller's command-lag estimate against test_base_control_lag's lagging
+    # simulated bases.
+    'command_lag': ('command_lag', ['*'], ['test/core/test_base_control_lag.py',
+                                           'test/core/test_base_control.py']),
+    # The executor's run and its stages (drive, relocalise, replan, follow, correct, record)
+    # against test_execution's simulated robot.
+    'execution': ('execution', ['*'], ['test/core/test_execution.py']),
+    'execution_stages': ('execution_stages', ['*'], ['test/core/test_execution.py']),
 }
 
 #: Surviving mutants judged equivalent (same behaviour for every input the code can

@@ -1,6 +1,9 @@
 """The query's and the robust check's fast paths answer as plain references do."""
 
+import json
 import math
+import subprocess
+import sys
 
 from bpo_ros.core import arm_reach, placement_query
 from bpo_ros.core.environment import Occupancy
@@ -114,6 +117,28 @@ def test_world_skeletons_are_the_chains_at_the_pose(reference_robot, coarse_map,
         assert np.allclose(got, expected, atol=2e-6)
 
 
+def test_environment_collides_is_what_the_query_refuses(reference_robot, coarse_reach, case):
+    # The pairs whose configuration the query without the fixture answers: the slab
+    # query changes exactly those whose skeleton collides (it moves on to a later
+    # candidate, or to none); the placed skeletons' own check says the same.
+    discs, poses, lifts, slab = case
+    bare = coarse_reach.query(poses, discs.centres, discs.normals, lifts)
+    base, disc = np.nonzero(bare.reachable)
+    config, q1 = bare.config_index[base, disc], bare.first_joint_rad[base, disc]
+    mounts = world_T_base(poses) @ reference_robot.base_T_mount(lifts)
+    got = coarse_reach.environment_collides(config, q1, mounts, base, slab)
+    assert got.shape == (len(config),) and got.dtype == bool
+    assert 20 < got.sum() < len(got) - 20
+    skeletons = coarse_reach.world_skeletons(config, q1, mounts, base)
+    assert np.array_equal(got, slab.collides(skeletons, coarse_reach.chain.segment_radii))
+    with_slab = coarse_reach.query(poses, discs.centres, discs.normals, lifts, occupancy=slab)
+    assert np.array_equal(with_slab.config_index[base, disc] != config, got)
+    nothing = Occupancy(np.zeros((0, 3)), 0.02)
+    assert not coarse_reach.environment_collides(config, q1, mounts, base, nothing).any()
+    assert coarse_reach.environment_collides(config[:0], q1[:0], mounts, base[:0],
+                                             slab).shape == (0,)
+
+
 def test_asked_pairs_are_answered_as_in_the_whole_query(reference_robot, coarse_reach, case):
     discs, poses, lifts, slab = case
     whole = coarse_reach.query(poses, discs.centres, discs.normals, lifts,
@@ -172,6 +197,21 @@ def test_the_robust_check_is_the_whole_queries_of_the_perturbed_poses(
     assert set(asked_on) == {1} and len(asked_on) >= 2
 
 
+@pytest.mark.parametrize('position_m, yaw_deg', [(0.0, 5.0), (0.05, 0.0)])
+def test_a_position_or_a_yaw_error_alone_is_checked(reference_robot, coarse_reach, case,
+                                                    position_m, yaw_deg):
+    # Only both errors zero leave the nominal answer: one alone still moves the poses.
+    discs, poses, lifts, slab = case
+    options = RobustOptions(position_error_m=position_m, yaw_error_deg=yaw_deg,
+                            perturbed_poses=4)
+    nominal = coarse_reach.query(poses, discs.centres, discs.normals, lifts,
+                                 occupancy=slab).reachable
+    expected = robust_by_hand(coarse_reach, poses, lifts, discs, nominal, options, slab)
+    assert expected.sum() < nominal.sum()
+    assert np.array_equal(robust_reachable(coarse_reach, discs, poses, lifts, nominal,
+                                           options, slab), expected)
+
+
 def test_each_on_threads_runs_every_item_once_and_raises_the_first_failure():
     import threading
     seen, lock = [], threading.Lock()
@@ -192,6 +232,21 @@ def test_each_on_threads_runs_every_item_once_and_raises_the_first_failure():
     with pytest.raises(PlanningCancelled, match='stop'):
         arm_reach.for_each_on_threads(range(1000), fail_at_5, 2)
     assert len(done) < 100           # the others stopped taking items
+    # Three items that wait for each other can only end on three threads at once; one
+    # thread (threads=1) runs them in the caller's thread, in order.
+    barrier = threading.Barrier(3, timeout=10.0)
+    ran = []
+
+    def meet(item):
+        barrier.wait()
+        with lock:
+            ran.append(threading.current_thread().name)
+    arm_reach.for_each_on_threads(range(3), meet, 3)
+    assert len(set(ran)) == 3 and threading.current_thread().name in ran
+    order = []
+    arm_reach.for_each_on_threads(range(5), lambda item: order.append(
+        (item, threading.current_thread().name)), 1)
+    assert order == [(item, threading.current_thread().name) for item in range(5)]
 
 
 def sample_coverage(rows, areas, counts):
@@ -259,6 +314,52 @@ def test_the_search_lift_is_the_covering_level_not_the_busiest(reference_robot):
     assert chosen == levels[4]
 
 
+def twenty_discs():
+    count = 20
+    return type('Discs', (), {'centres': np.zeros((count, 3)), 'normals': np.tile(
+        [0.0, 0.0, 1.0], (count, 1)), 'areas': np.full(count, 1e-3), 'pitch_m': 0.05})()
+
+
+@pytest.mark.parametrize('case_name', ['more pairs', 'lower', 'sampled', 'sampled, robust'])
+def test_the_search_lift_ties_and_sample(reference_robot, case_name):
+    # 'more pairs': levels 1 and 3 cover the same surface, 3 with more pairs; 'lower':
+    # 1 and 3 alike in both; 'sampled': of 300 candidates only those of the fixed-stride
+    # sample of 150 count (the others reach everything at level 1, where the sampled
+    # reach less than at level 3); 'sampled, robust': as 'sampled', asked robustly.
+    discs, levels = twenty_discs(), np.linspace(*reference_robot.lift_limits_m, 6)
+    sample = set(np.linspace(0, 299, 150).astype(int).tolist())
+
+    def reached(level, candidate):
+        if case_name == 'more pairs':
+            return {1: np.arange(8) if candidate % 2 else np.arange(4),
+                    3: np.arange(8)}.get(level, np.zeros(0, dtype=int))
+        if case_name == 'lower':
+            return np.arange(8) if level in (1, 3) else np.zeros(0, dtype=int)
+        if candidate not in sample:
+            return np.arange(20) if level == 1 else np.zeros(0, dtype=int)
+        return {1: np.arange(5), 3: np.arange(6)}.get(level, np.zeros(0, dtype=int))
+    count = 30 if case_name in ('more pairs', 'lower') else 300
+    candidates = np.column_stack([np.arange(float(count)), np.zeros(count), np.zeros(count)])
+    robust = RobustOptions(position_error_m=0.01, yaw_error_deg=0.0, perturbed_poses=2) \
+        if case_name.endswith('robust') else None
+    chosen = placement_query.search_lift(LevelMap(reference_robot, reached), discs,
+                                         candidates, None, robust, (2, 3))
+    assert chosen == levels[1 if case_name == 'lower' else 3]
+
+
+def test_the_search_lift_of_a_fixed_lift_or_no_candidate_is_the_low_end(reference_robot):
+    discs = twenty_discs()
+    candidates = np.zeros((4, 3))
+    fixed = type('FixedLift', (), {'lift_limits_m': (0.3, 0.3)})()
+    asked = []
+    never = type('Never', (), {'robot': fixed, 'query': lambda *a, **k: asked.append(a)})()
+    assert placement_query.search_lift(never, discs, candidates) == 0.3
+    free = type('Free', (), {'robot': reference_robot, 'query': never.query})()
+    assert placement_query.search_lift(free, discs, candidates[:0]) == \
+        reference_robot.lift_limits_m[0]
+    assert not asked
+
+
 @pytest.mark.parametrize('asked_every', [None, 3])
 def test_a_query_split_over_threads_answers_as_on_one(reference_robot, coarse_map, case,
                                                       monkeypatch, asked_every):
@@ -297,3 +398,52 @@ def test_query_threads_outside_1_to_64_are_refused(reference_robot, coarse_map, 
     with pytest.raises(arm_reach.InputError, match=r'threads = .*expected a whole number in '
                                                    r'\[1, 64\]'):
         ArmReach(reference_robot, coarse_map, threads=threads)
+
+
+#: A fresh process: the kernels' compiled signatures before and after warm_up, and after
+#: a whole plan of a small table with the default options (a few NSGA-II generations).
+WARM_UP = r"""
+import json
+import numba
+import numpy as np
+from bpo_ros.core import inverse_kinematics, query_kernels, tour
+from bpo_ros.core.arm_reach import ArmReach
+from bpo_ros.core.pipeline import plan
+from bpo_ros.core.planner_options import PlannerOptions
+from bpo_ros.core.optimization import NsgaOptions
+from bpo_ros.core.reachability import ReachabilityMap
+from bpo_ros.core.reachability_format import default_map_path
+from bpo_ros.core.robot import load_robot
+robot = load_robot()
+reach = ArmReach(robot, ReachabilityMap.load(default_map_path(robot), robot))
+
+def compiled():
+    return {f'{module.__name__}.{name}': [str(s) for s in kernel.signatures]
+            for module in (inverse_kinematics, query_kernels, tour)
+            for name, kernel in vars(module).items()
+            if isinstance(kernel, numba.core.registry.CPUDispatcher)}
+fresh = compiled()
+reach.warm_up()
+warm = compiled()
+rng = np.random.default_rng(0)
+xs, ys = np.meshgrid(np.arange(-0.5, 0.5, 0.01), np.arange(-0.3, 0.3, 0.01))
+table = np.column_stack([xs.ravel(), ys.ravel(), 0.75 + rng.normal(0, 0.002, xs.size)])
+plan(table, reach, PlannerOptions(optimization=NsgaOptions(population_size=8, generations=2)),
+     seed=1)
+print(json.dumps({'fresh': fresh, 'warm': warm, 'planned': compiled()}))
+"""
+
+
+def test_warm_up_compiles_every_kernel_a_plan_runs():
+    # warm_up is what keeps a node's first request (and a cancel waiting on it) from
+    # paying 10-25 s of compiling: a plan after it must find every signature it runs.
+    out = subprocess.run([sys.executable, '-c', WARM_UP], check=True, capture_output=True,
+                         text=True, timeout=300)
+    kernels = json.loads(out.stdout.strip().splitlines()[-1])
+    assert not any(kernels['fresh'].values())
+    assert kernels['planned'] == kernels['warm']
+    used = {name.rsplit('.', 1)[1] for name, signatures in kernels['planned'].items()
+            if signatures}
+    assert used >= {'map_rows', 'ranked_candidates', 'first_free_candidates',
+                    '_damped_least_squares', '_nearest_neighbour', '_improving_moves',
+                    '_reverse_apart'}

@@ -177,6 +177,46 @@ def test_joint_configurations_of_a_query_reach_the_disc_cell(reference_robot, sm
         result.joint_configuration(0, int(np.flatnonzero(~result.reachable[0])[0]))
 
 
+def test_a_first_joint_held_off_zero_turns_to_each_disc(tmp_path):
+    # Joint 1 limited to [0.5, 5.5] rad: the build holds it at 0.5, not 0, and every
+    # query recovers joint 1 as held + azimuth turn. Oracle: pinocchio's tool pose of each
+    # answered configuration (shares nothing with the map's key and turn).
+    from .conftest import edited_robot_files
+    pan = '<axis xyz="0 0 1"/>\n    <limit lower="-6.283185307179586" upper="6.283185307179586"'
+    robot = load_robot(edited_robot_files(tmp_path, urdf_edits=[
+        ('<child link="shoulder_link"/>\n    <origin xyz="0 0 0" rpy="0 0 0"/>\n    ' + pan,
+         '<child link="shoulder_link"/>\n    <origin xyz="0 0 0" rpy="0 0 0"/>\n    '
+         '<axis xyz="0 0 1"/>\n    <limit lower="0.5" upper="5.5"')]))
+    built = ReachabilityMap.build(robot, MapOptions(samples_per_joint=10, resolution_m=0.05,
+                                                    configurations_per_bin=32))
+    assert built.first_joint_held_rad == 0.5
+    rng = np.random.default_rng(4)
+    base, lift = np.array([0.2, -0.1, 0.4]), 0.2
+    centres = rng.uniform([-0.6, -1.0, 0.9], [1.1, 0.8, 1.4], (200, 3))
+    normals = rng.normal(size=(200, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    result = ArmReach(robot, built).query(base[None], centres, normals, lift)
+    assert result.reachable.sum() > 20
+    world_T_mount = world_T_base(base[None])[0] @ robot.base_T_mount(lift)
+    cell = built.resolution_m
+    for j in np.flatnonzero(result.reachable[0]):
+        q = result.joint_configuration(0, j)
+        assert 0.5 - 1e-9 <= q[0] <= 5.5 + 1e-9
+        tool = world_T_base(base[None])[0] @ robot.frame_pose(robot.configuration(q, lift),
+                                                              'tool0')
+        tool_in_mount = np.linalg.solve(world_T_mount, np.r_[tool[:3, 3], 1.0])
+        disc_in_mount = np.linalg.solve(world_T_mount, np.r_[centres[j], 1.0])
+        assert math.floor(math.hypot(*tool_in_mount[:2]) / cell + 1e-9) == \
+            math.floor(math.hypot(*disc_in_mount[:2]) / cell + 1e-9)
+        assert math.floor(tool_in_mount[2] / cell + 1e-9) == \
+            math.floor(disc_in_mount[2] / cell + 1e-9)
+        # Turned to the disc's azimuth: the tool is within a cell's angle of it.
+        gap = math.atan2(tool_in_mount[1], tool_in_mount[0]) - \
+            math.atan2(disc_in_mount[1], disc_in_mount[0])
+        assert abs(math.remainder(gap, 2 * math.pi)) < 1e-6
+        assert math.degrees(math.acos(np.clip(-tool[:3, 2] @ normals[j], -1, 1))) <= 20.001
+
+
 def test_self_colliding_configurations_are_removed(reference_robot):
     built = ReachabilityMap.build(reference_robot, MapOptions(samples_per_joint=4,
                                                               collision_margin_m=0.0))
@@ -629,7 +669,19 @@ def test_occupancy_refuses_a_voxel_grid_beyond_its_bound():
         Occupancy(np.array([[0.0, 0.0, 0.0], [30.0, 30.0, 2.0]]), resolution_m=0.02)
 
 
-def test_query_skeletons_are_the_chain_of_each_pair(reference_robot, small_map):
+def held_at(reachability_map, held_rad: float):
+    """Return the map with joint 1's held value changed (its skeletons are FK at it)."""
+    metadata = dict(reachability_map.metadata)
+    joint1 = metadata['arm_joints'][0]
+    metadata['held_joints'] = dict(metadata['held_joints'], **{joint1: held_rad})
+    return ReachabilityMap(dict(reachability_map.arrays), metadata)
+
+
+@pytest.mark.parametrize('held_rad', [0.0, 0.4])
+def test_query_skeletons_are_the_chain_of_each_pair(reference_robot, small_map, held_rad):
+    # Joint 1 held at 0.4 rad: the cached skeletons are turned by q1 minus it, not plus.
+    small_map = held_at(small_map, held_rad)
+    assert small_map.first_joint_held_rad == held_rad
     rng = np.random.default_rng(5)
     config = rng.integers(0, small_map.metadata['stored_configurations'], 50)
     q1 = rng.uniform(-math.pi, math.pi, 50)
@@ -653,9 +705,12 @@ def test_query_skeletons_are_the_chain_of_each_pair(reference_robot, small_map):
     assert per_base.shape == (80, 7, 3) and np.array_equal(per_base, per_pair)
 
 
-def test_skeletons_turn_about_a_first_joint_off_the_mount_origin(reference_robot, small_map):
+@pytest.mark.parametrize('held_rad', [0.0, -0.7])
+def test_skeletons_turn_about_a_first_joint_off_the_mount_origin(reference_robot, small_map,
+                                                                 held_rad):
     # The reference arm's joint 1 sits at the mount's origin, where the turn's offset
     # term vanishes: here it is moved and tilted, and each pair's own chain is the oracle.
+    small_map = held_at(small_map, held_rad)
     rng = np.random.default_rng(8)
     reach = ArmReach(reference_robot, small_map)
     moved = reach.chain.placements.copy()
