@@ -152,6 +152,10 @@ TARGETS = {
     # against test_execution's simulated robot.
     'execution': ('execution', ['*'], ['test/core/test_execution.py']),
     'execution_stages': ('execution_stages', ['*'], ['test/core/test_execution.py']),
+    # The nodes' message conversions (clouds, poses, plans, trajectories, results) against
+    # test_conversions' hand-packed clouds and plans, and its fuzzed clouds.
+    'conversions': ('nodes.conversions', ['*'], ['test/nodes/test_conversions.py',
+                                                 'test/nodes/test_conversions_fuzz.py']),
 }
 
 #: Surviving mutants judged equivalent (same behaviour for every input the code can
@@ -799,10 +803,38 @@ NOT_KILLED.update({
                                   'lift reaches it; no test robot is one',
     _KIN + 'arm_chain__mutmut_9': 'as arm_chain__mutmut_8',
 })
+_REACH = 'bpo_ros.core.arm_reach.x'
+_CAST = ('the array is of that type already (the callers pass float q1, int64 base '
+         'indices and float transforms); dtype None keeps it')
+EQUIVALENT.update({
+    _REACH + 'ǁArmReachǁ_placing__mutmut_5': _CAST,
+    _REACH + 'ǁArmReachǁ_placing__mutmut_7': _CAST,
+    _REACH + 'ǁArmReachǁ_placing__mutmut_9': _CAST,
+    _REACH + 'ǁArmReachǁ_placing__mutmut_11': _CAST,
+    _REACH + 'ǁArmReachǁ_placing__mutmut_13': _CAST,
+    _REACH + 'ǁArmReachǁ_placing__mutmut_15': _CAST,
+    _REACH + 'ǁArmReachǁ_placing__mutmut_16': "the mounts' fourth row [0 0 0 1] kept: the "
+                                              'kernel reads rows 0 to 2 only',
+    _REACH + 'ǁArmReachǁ_placing__mutmut_17': 'a 4-column transform sliced to 5 columns is '
+                                              'the same 4 columns',
+})
 
 #: What the tests need: the package, the config and the core's unit tests.
 _TREE = ('bpo_ros', 'config', 'test/__init__.py', 'test/conftest.py', 'test/data', 'test/core',
-         'pytest.ini')
+         'test/nodes', 'pytest.ini')
+
+
+def _dotted(module: str) -> str:
+    """Return ``module`` under bpo_ros, dotted: a bare name is the core's (nodes.x a node's)."""
+    return module if '.' in module else f'core.{module}'
+
+
+def _package(module: str) -> str:
+    return _dotted(module).rsplit('.', 1)[0].replace('.', '/')
+
+
+def _plain(module: str) -> str:
+    return _dotted(module).rsplit('.', 1)[1]
 
 
 def copy_tree(destination: Path, commit: str | None = None):
@@ -827,7 +859,8 @@ def copy_tree(destination: Path, commit: str | None = None):
 
 
 def write_config(destination: Path, module: str, tests: list[str]):
-    lines = ['[mutmut]', 'source_paths = bpo_ros', f'only_mutate = bpo_ros/core/{module}.py',
+    lines = ['[mutmut]', 'source_paths = bpo_ros',
+             f'only_mutate = bpo_ros/{_package(module)}/{_plain(module)}.py',
              'pytest_add_cli_args_test_selection =']
     lines += [f'    {test}' for test in tests]
     # A mutant that loops for ever (the fronts' peeling never ending) is stopped after
@@ -841,7 +874,10 @@ def write_config(destination: Path, module: str, tests: list[str]):
 
 
 def mutmut(directory: Path, *arguments) -> str:
-    environment = dict(os.environ, PYTHONPATH=str(directory))
+    # The tree first; then what the environment had (the interface package's install,
+    # which the node modules' tests import).
+    inherited = [p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]
+    environment = dict(os.environ, PYTHONPATH=os.pathsep.join([str(directory)] + inherited))
     result = subprocess.run([sys.executable, '-m', 'mutmut', *arguments], cwd=directory,
                             env=environment, capture_output=True, text=True)
     if result.returncode:
@@ -858,7 +894,7 @@ def run_target(name: str, jobs: int, keep: Path | None, commit: str | None = Non
     try:
         copy_tree(directory, commit)
         write_config(directory, module, tests)
-        patterns = [f'bpo_ros.core.{module}.' + (glob.lstrip('*') or '*') for glob in globs]
+        patterns = [f'bpo_ros.{_dotted(module)}.' + (glob.lstrip('*') or '*') for glob in globs]
         mutmut(directory, 'run', '--max-children', str(jobs), *patterns)
         listing = mutmut(directory, 'results', '--all', 'true')
         statuses = {}
@@ -907,7 +943,8 @@ def main(argv=None) -> int:
     arguments.targets = arguments.targets or list(TARGETS)
     if arguments.list:
         for name, (module, globs, tests) in TARGETS.items():
-            print(f'{name}: bpo_ros/core/{module}.py {" ".join(globs)}; tests {" ".join(tests)}')
+            print(f'{name}: bpo_ros/{_package(module)}/{_plain(module)}.py {" ".join(globs)}; '
+                  f'tests {" ".join(tests)}')
         return 0
     rows = []
     for name in arguments.targets:

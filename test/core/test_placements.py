@@ -383,12 +383,14 @@ def test_favoured_placements_see_a_cancel_in_their_queries(reference_robot, coar
     options = PlacementOptions(region=((-1, -1.2), (1, 0)), step_x_m=0.1, step_y_m=0.1)
 
     def cancelled():
-        # True once the stage named is under way (the frames up the stack name it).
+        # True once the stage named is under way (the frames up the stack name it; a
+        # name containing it: the mutation tester renames functions it wraps).
         frame, names = sys._getframe(1), set()
         while frame is not None:
             names.add(frame.f_code.co_name)
             frame = frame.f_back
-        return ('robust_reachable' in names) == (where != 'the reachability query')
+        robust_check = any('robust_reachable' in name for name in names)
+        return robust_check == (where != 'the reachability query')
     with pytest.raises(PlanningCancelled, match=f'^cancelled during {where}$'):
         favoured_placements(coarse_reach, discs, cloud, options, lift_m=0.3,
                             robust=RobustOptions(), cancelled=cancelled)

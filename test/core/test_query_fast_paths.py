@@ -279,17 +279,28 @@ class LevelMap:
 
     threads = 1
 
-    def __init__(self, robot, reached):
+    def __init__(self, robot, reached, blocked=(), moved=(), blocked_moved=()):
         self.robot = robot
         self.reached = reached          # (level index, candidate) -> reached discs
+        self.blocked = blocked          # levels the occupancy, when given, leaves nothing
+        self.moved = moved              # levels a pose off the grid (perturbed) reaches nothing
+        self.blocked_moved = blocked_moved      # levels where both together leave nothing
 
     def query(self, base_poses, disc_centres, disc_normals, lift_heights_m=None,
               occupancy=None, asked=None, threads=None):
         low, high = self.robot.lift_limits_m
         levels = np.rint((np.asarray(lift_heights_m) - low) / (high - low) * 5).astype(int)
+        levels = np.broadcast_to(levels, (len(base_poses),))
         reachable = np.zeros((len(base_poses), len(disc_centres)), dtype=bool)
         for row, (level, pose) in enumerate(zip(levels, base_poses)):
+            off_grid = abs(pose[0] - round(pose[0])) > 1e-9 or abs(pose[1]) > 1e-9
+            fixture = occupancy is not None
+            if (fixture and level in self.blocked) or (off_grid and level in self.moved) or \
+                    (fixture and off_grid and level in self.blocked_moved):
+                continue
             reachable[row, self.reached(level, int(round(pose[0])))] = True
+        if asked is not None:
+            reachable &= asked
         return type('Answer', (), {'reachable': reachable})()
 
 
@@ -345,6 +356,50 @@ def test_the_search_lift_ties_and_sample(reference_robot, case_name):
     chosen = placement_query.search_lift(LevelMap(reference_robot, reached), discs,
                                          candidates, None, robust, (2, 3))
     assert chosen == levels[1 if case_name == 'lower' else 3]
+
+
+@pytest.mark.parametrize('robust', [False, True])
+def test_the_search_lift_asks_with_the_fixture_and_the_error(reference_robot, robust):
+    # Level 3 covers most, but the fixture (occupancy given) leaves it nothing (robustly:
+    # at its perturbed poses); robustly, level 2 loses everything to the error (its
+    # perturbed poses reach nothing).
+    discs, levels = twenty_discs(), np.linspace(*reference_robot.lift_limits_m, 6)
+    widths = {1: 4, 2: 8, 3: 12}
+
+    def reached(level, candidate):
+        return np.arange(widths.get(level, 0))
+    candidates = np.column_stack([np.arange(30.0), np.zeros(30), np.zeros(30)])
+    options = RobustOptions(position_error_m=0.01, yaw_error_deg=1.0, perturbed_poses=2) \
+        if robust else None
+    asker = LevelMap(reference_robot, reached, moved=(2,),
+                     **{'blocked_moved' if robust else 'blocked': (3,)})
+    assert placement_query.search_lift(asker, discs, candidates, None, options) == levels[3]
+    assert placement_query.search_lift(asker, discs, candidates, 'fixture', options) == \
+        levels[1 if robust else 2]
+    if robust:
+        with pytest.raises(PlanningCancelled, match='robust reachability check'):
+            placement_query.search_lift(asker, discs, candidates, 'fixture', options,
+                                        cancelled=lambda: True)
+
+
+@pytest.mark.parametrize('gap, level', [(2e-12, 1), (1e-9, 3)])
+def test_the_search_lift_ties_within_a_billionth_of_the_surface(reference_robot, gap, level):
+    # Levels 1 and 3 cover the same share of the surface but for disc 8's area beside disc
+    # 7's: ``gap`` more [m2]. A difference of 2e-10 of the surface is rounding (the level
+    # reaching more pairs, 1, wins); 1e-7 is not (3 covers more).
+    discs, levels = twenty_discs(), np.linspace(*reference_robot.lift_limits_m, 6)
+    discs.areas = np.full(20, 1e-3)
+    discs.areas[8] += gap
+
+    def reached(lift_level, candidate):
+        if lift_level == 1:
+            return np.arange(8)
+        if lift_level == 3 and candidate % 2:
+            return np.r_[np.arange(7), 8]
+        return np.zeros(0, dtype=int)
+    candidates = np.column_stack([np.arange(30.0), np.zeros(30), np.zeros(30)])
+    assert placement_query.search_lift(LevelMap(reference_robot, reached), discs,
+                                       candidates, None, None, (2, 3)) == levels[level]
 
 
 def test_the_search_lift_of_a_fixed_lift_or_no_candidate_is_the_low_end(reference_robot):
