@@ -815,6 +815,8 @@ EQUIVALENT.update({
     _REACH + 'ǁArmReachǁ_placing__mutmut_15': _CAST,
     _REACH + 'ǁArmReachǁ_placing__mutmut_16': "the mounts' fourth row [0 0 0 1] kept: the "
                                               'kernel reads rows 0 to 2 only',
+    'bpo_ros.core.placement_query.x_search_lift__mutmut_74':
+        'numpy reshape takes any negative size as the one to infer (numpy 2.4: -2 as -1)',
     _REACH + 'ǁArmReachǁ_placing__mutmut_17': 'a 4-column transform sliced to 5 columns is '
                                               'the same 4 columns',
 })

@@ -72,3 +72,158 @@ def test_sizes_that_disagree_are_refused_before_reading():
 def test_yaw_pose_round_trip():
     for yaw in (-3.0, -1.0, 0.0, 0.5, 3.1):
         assert np.allclose(pose_yaw(yaw_pose(1.0, -2.0, yaw)), (1.0, -2.0, yaw))
+
+
+def made_up_plan():
+    """A two-placement core Plan and its discs, every field a distinct value."""
+    from bpo_ros.core.pipeline import Plan, PlannedPlacement
+    from bpo_ros.core.surface import SurfaceDiscs
+    rng = np.random.default_rng(3)
+    normals = rng.normal(size=(5, 3))
+    discs = SurfaceDiscs(centres=rng.uniform(-1, 1, (5, 3)),
+                         normals=normals / np.linalg.norm(normals, axis=1, keepdims=True),
+                         radii=np.full(5, 0.04), areas=np.array([1e-3, 2e-3, 3e-3, 4e-3, 5e-3]))
+    placements = [
+        PlannedPlacement(pose=np.array([0.5, -1.25, 2.75]), lift_m=0.3,
+                         disc_indices=np.array([3, 0, 1]), manipulability=0.07,
+                         tour_length_m=0.9, cleaning_time_s=41.5, path_length_m=1.75),
+        PlannedPlacement(pose=np.array([-0.75, 0.125, -1.5]), lift_m=0.45,
+                         disc_indices=np.array([2]), manipulability=0.05,
+                         tour_length_m=0.0, cleaning_time_s=6.25, path_length_m=None)]
+    plan = Plan(placements=placements, coverage=0.8, verified_coverage=0.7, time_s=120.5,
+                driving_time_s=12.25, manipulability=0.06, uncovered=np.array([4]),
+                unverified=np.array([1]), robust_coverage=0.65)
+    provenance = {'seed': 7, 'reachability_map_hash': 'a' * 64, 'robot_hash': 'b' * 64,
+                  'options_yaml': 'coverage_path:\n  pass_overlap: 0.25\n'}
+    return plan, discs, provenance
+
+
+def test_a_plan_message_carries_every_field():
+    from std_msgs.msg import Header
+    from bpo_ros.nodes.conversions import placements_to_pose_array, plan_to_message
+    plan, discs, provenance = made_up_plan()
+    message = plan_to_message(plan, discs, Header(frame_id='map'), provenance)
+    assert message.header.frame_id == 'map'
+    first, second = message.placements
+    assert pose_yaw(first.pose) == pytest.approx((0.5, -1.25, 2.75), abs=1e-12)
+    assert pose_yaw(second.pose) == pytest.approx((-0.75, 0.125, -1.5), abs=1e-12)
+    assert (first.lift_height, second.lift_height) == (0.3, 0.45)
+    assert list(first.disc_indices) == [3, 0, 1] and list(second.disc_indices) == [2]
+    assert (first.manipulability, first.tour_length, first.path_length,
+            first.cleaning_time) == (0.07, 0.9, 1.75, 41.5)
+    assert (second.path_length, second.cleaning_time) == (0.0, 6.25)   # None: not computed
+    assert len(message.discs) == 5
+    for disc, centre, normal, area in zip(message.discs, discs.centres, discs.normals,
+                                          discs.areas):
+        assert [disc.centre.x, disc.centre.y, disc.centre.z] == centre.tolist()
+        assert [disc.normal.x, disc.normal.y, disc.normal.z] == normal.tolist()
+        assert (disc.radius, disc.area) == (0.04, area)
+    assert (message.coverage, message.verified_coverage, message.robust_coverage) == \
+        (0.8, 0.7, 0.65)
+    assert (message.time, message.driving_time, message.manipulability) == \
+        (120.5, 12.25, 0.06)
+    assert list(message.uncovered_disc_indices) == [4]
+    assert list(message.unverified_disc_indices) == [1]
+    assert (message.seed, message.reachability_map_hash, message.robot_hash,
+            message.parameters_yaml) == (7, 'a' * 64, 'b' * 64, provenance['options_yaml'])
+    # A front member: no discs, coverages not computed (-1), no provenance.
+    plan.verified_coverage = plan.robust_coverage = None
+    bare = plan_to_message(plan, discs, Header(), None, with_discs=False)
+    assert not bare.discs and (bare.verified_coverage, bare.robust_coverage) == (-1.0, -1.0)
+    assert (bare.seed, bare.robot_hash, bare.parameters_yaml) == (0, '', '')
+    poses = placements_to_pose_array(plan, Header(frame_id='odom'))
+    assert poses.header.frame_id == 'odom'
+    assert [pose_yaw(p) for p in poses.poses] == [pose_yaw(first.pose), pose_yaw(second.pose)]
+
+
+def test_a_plan_message_reads_back_as_the_executable_plan():
+    from std_msgs.msg import Header
+    from bpo_ros.core.errors import InvalidPlanError
+    from bpo_ros.nodes.conversions import message_to_executable_plan, plan_to_message
+    plan, discs, provenance = made_up_plan()
+    message = plan_to_message(plan, discs, Header(frame_id='map'), provenance)
+    executable = message_to_executable_plan(message)
+    assert np.array_equal(executable.centres, discs.centres)
+    assert np.array_equal(executable.normals, discs.normals)
+    assert executable.radius_m == 0.04 and executable.robot_hash == 'b' * 64
+    # The planner's coverage-path options, from its parameters_yaml.
+    assert executable.coverage_path.pass_overlap == 0.25
+    first, second = executable.placements
+    assert first.pose == pytest.approx([0.5, -1.25, 2.75], abs=1e-12)
+    assert second.pose == pytest.approx([-0.75, 0.125, -1.5], abs=1e-12)
+    assert (first.lift_m, second.lift_m) == (0.3, 0.45)
+    assert first.disc_indices.tolist() == [3, 0, 1] and first.disc_indices.dtype == np.int64
+    assert (first.path_length_m, first.cleaning_time_s) == (1.75, 41.5)
+    assert (second.path_length_m, second.cleaning_time_s) == (0.0, 6.25)
+    message.parameters_yaml = ''
+    from bpo_ros.core.coverage_path import CoveragePathOptions
+    assert message_to_executable_plan(message).coverage_path == CoveragePathOptions()
+    for yaml_text, expected in (('coverage_path: {pass_overlap: fast}', 'coverage_path'),
+                                ('coverage_path: {no_such_option: 1}', 'coverage_path'),
+                                ('[unclosed', 'coverage_path')):
+        message.parameters_yaml = yaml_text
+        with pytest.raises(InvalidPlanError, match=expected):
+            message_to_executable_plan(message)
+    message.parameters_yaml = ''
+    message.discs[2].radius = 0.05
+    with pytest.raises(InvalidPlanError, match='radii from 0.04 to 0.05 m; expected one'):
+        message_to_executable_plan(message)
+    message.discs = []
+    with pytest.raises(InvalidPlanError, match='no discs'):
+        message_to_executable_plan(message)
+
+
+def test_a_trajectory_message_has_the_named_columns_and_exact_times():
+    from bpo_ros.core.trajectory_types import ArmTrajectory
+    from bpo_ros.nodes.conversions import trajectory_to_message
+    # 1.025 s is 1024999999.9999999 ns in doubles: rounded, not truncated.
+    times = np.array([0.0, 0.3, 1.025, 2.75])
+    positions = np.arange(12.0).reshape(4, 3)
+    trajectory = ArmTrajectory(
+        joint_names=('a', 'b', 'c'), times_s=times, positions=positions,
+        velocities=positions + 100.0, accelerations=positions + 200.0,
+        contact_length_m=np.zeros(4), waypoint_indices=np.zeros(0, np.int64),
+        waypoint_times_s=np.zeros(0), cleaning_start_s=0.0, cleaning_end_s=0.0)
+    message = trajectory_to_message(trajectory, [2, 0], ['c', 'a'])
+    assert message.joint_names == ['c', 'a']
+    assert [list(p.positions) for p in message.points] == positions[:, [2, 0]].tolist()
+    assert [list(p.velocities) for p in message.points] == \
+        (positions[:3, [2, 0]] + 100.0).tolist() + [[0.0, 0.0]]
+    assert [list(p.accelerations) for p in message.points] == \
+        (positions[:, [2, 0]] + 200.0).tolist()
+    assert [(p.time_from_start.sec, p.time_from_start.nanosec) for p in message.points] == \
+        [(0, 0), (0, 300_000_000), (1, 25_000_000), (2, 750_000_000)]
+    assert message.header.stamp.sec == 0 and message.header.stamp.nanosec == 0
+    assert trajectory.velocities[-1].tolist() == [109.0, 110.0, 111.0]    # left as it was
+
+
+def test_an_execution_result_carries_every_placement_and_disc():
+    from bpo_interfaces.action import ExecuteBasePlacements
+    from bpo_ros.core.execution_plan import ExecutionReport, PlacementReport
+    from bpo_ros.nodes.conversions import execution_result
+    reached = PlacementReport(
+        planned_pose=np.array([0.5, -1.0, 1.25]), lift_m=0.3, planned_discs=np.array([0, 2]),
+        reached_pose=np.array([0.51, -0.99, 1.2]), cleaned_discs=np.array([0, 2]),
+        planned_path_length_m=2.0, executed_path_length_m=1.5, planned_cleaning_time_s=30.0,
+        cleaning_time_s=28.5, correction_time_s=4.0, correction_moves=2)
+    never = PlacementReport(planned_pose=np.array([-0.5, 0.25, -2.0]), lift_m=0.4,
+                            planned_discs=np.array([1, 3]), planned_path_length_m=1.0)
+    report = ExecutionReport(placements=[reached, never], cleaned={2, 0, 5},
+                             planned={0, 1, 2, 3}, started_s=10.0, finished_s=72.5)
+    result = execution_result(report, ExecuteBasePlacements.Result())
+    first, second = result.placements
+    assert pose_yaw(first.planned_pose) == pytest.approx((0.5, -1.0, 1.25), abs=1e-12)
+    assert pose_yaw(first.reached_pose) == pytest.approx((0.51, -0.99, 1.2), abs=1e-12)
+    assert (first.lift_height, list(first.planned_disc_indices),
+            list(first.cleaned_disc_indices)) == (0.3, [0, 2], [0, 2])
+    assert (first.planned_path_length, first.executed_path_length, first.path_coverage,
+            first.planned_cleaning_time, first.cleaning_time, first.correction_moves) == \
+        (2.0, 1.5, 0.75, 30.0, 28.5, 2)
+    # Never reached: an identity pose, nothing cleaned, none of its path.
+    assert (second.reached_pose.orientation.w, second.reached_pose.position.x) == (1.0, 0.0)
+    assert list(second.cleaned_disc_indices) == [] and second.path_coverage == 0.0
+    assert list(result.path_coverage_per_placement) == [0.75, 0.0]
+    assert result.path_coverage == pytest.approx(1.5 / 3.0)
+    assert list(result.cleaned_disc_indices) == [0, 2, 5]
+    assert list(result.not_cleaned_disc_indices) == [1, 3]
+    assert result.duration == 62.5
