@@ -75,7 +75,7 @@ def test_yaw_pose_round_trip():
 
 
 def made_up_plan():
-    """A two-placement core Plan and its discs, every field a distinct value."""
+    """Make a two-placement core Plan and its discs, every field a distinct value."""
     from bpo_ros.core.pipeline import Plan, PlannedPlacement
     from bpo_ros.core.surface import SurfaceDiscs
     rng = np.random.default_rng(3)
