@@ -482,10 +482,39 @@ def test_bad_query_input_is_named(reference_robot, small_map, bases, centres, no
 
 def test_bad_lift_and_cone_are_named(reference_robot, small_map):
     one = ([[0, 0, 0]], [[1, 0, 1]], [[0, 0, 1]])
-    with pytest.raises(InputError, match='outside the lift range'):
-        ArmReach(reference_robot, small_map).query(*one, lift_heights_m=0.9)
-    with pytest.raises(InputError, match='approach_cone_deg = 30'):
-        ArmReach(reference_robot, small_map).query(*one, approach_cone_deg=30)
+    reach = ArmReach(reference_robot, small_map)
+    for lift in (0.9, -0.01, 0.5 + 1e-6, [0.2, 0.6], float('nan')):
+        with pytest.raises(InputError, match=r'^lift_heights_m .* outside the lift range '
+                                             r'\[0\.0, 0\.5\] m$'):
+            reach.query([[0, 0, 0], [0.1, 0, 0]], *one[1:], lift_heights_m=lift)
+    for lift in (0.0, 0.5, 0.5 + 1e-10, [0.0, 0.5]):      # the ends (to rounding) are in
+        reach.query([[0, 0, 0], [0.1, 0, 0]], *one[1:], lift_heights_m=lift)
+    for cone in (30, 20.001, 0.0, -5.0):
+        with pytest.raises(InputError, match=rf'^approach_cone_deg = {cone}; expected in '
+                                             r'\(0, 20\.0\] \(the cone the map was built '
+                                             r'for\)$'):
+            reach.query(*one, approach_cone_deg=cone)
+    reach.query(*one, approach_cone_deg=20.0 + 1e-10)
+    with pytest.raises(InputError, match=r'^asked has shape \(1, 2\) and dtype bool; '
+                                         r'expected bool \(1, 1\) \(base poses x discs\)$'):
+        reach.query(*one, asked=np.ones((1, 2), dtype=bool))
+    with pytest.raises(InputError, match=r'^asked has shape \(1, 1\) and dtype int64; '):
+        reach.query(*one, asked=np.ones((1, 1), dtype=np.int64))
+
+
+def test_a_narrower_cone_keeps_the_pairs_within_it(reference_robot, small_map):
+    # Within 10 deg: exactly the 20 deg answers whose approach angle is within 10 deg,
+    # or a later candidate of the pair that is (the ranking walks on).
+    centres, normals = _low_discs(300, 23)
+    reach = ArmReach(reference_robot, small_map)
+    wide = reach.query(np.zeros((1, 3)), centres, normals, 0.2)
+    narrow = reach.query(np.zeros((1, 3)), centres, normals, 0.2, approach_cone_deg=10.0)
+    assert 10 < narrow.reachable.sum() < wide.reachable.sum()
+    assert not np.any(narrow.reachable & ~wide.reachable)
+    assert np.all(narrow.approach_angle_deg[narrow.reachable] <= 10.0 + 1e-6)
+    within = wide.reachable & (wide.approach_angle_deg <= 10.0)
+    assert np.all(narrow.reachable[within])
+    assert np.array_equal(narrow.config_index[within], wide.config_index[within])
 
 
 @pytest.mark.parametrize('options, message', [
