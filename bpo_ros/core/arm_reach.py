@@ -24,6 +24,7 @@ import concurrent.futures
 from dataclasses import dataclass
 import functools
 import math
+import os
 import threading
 
 from bpo_ros.core.collision_split import QueryCollisions
@@ -436,6 +437,22 @@ class QueryResult:
 
 _THREAD_POOL: list = []
 _THREAD_POOL_LOCK = threading.Lock()
+
+
+def _forget_thread_pool() -> None:
+    """
+    Drop the pool a forked child inherits: its threads stayed in the parent.
+
+    The inherited executor counts the parent's idle threads as its own and starts none,
+    so the child's first split query waited for ever (multiprocessing's default start on
+    Linux forks; so does the mutation tester). The child makes a pool of its own on need.
+    """
+    global _THREAD_POOL_LOCK
+    _THREAD_POOL_LOCK = threading.Lock()    # another thread may have held it at the fork
+    _THREAD_POOL.clear()
+
+
+os.register_at_fork(after_in_child=_forget_thread_pool)
 
 
 def thread_pool() -> concurrent.futures.ThreadPoolExecutor:

@@ -502,3 +502,49 @@ def test_warm_up_compiles_every_kernel_a_plan_runs():
     assert used >= {'map_rows', 'ranked_candidates', 'first_free_candidates',
                     '_damped_least_squares', '_nearest_neighbour', '_improving_moves',
                     '_reverse_apart'}
+
+
+#: A fresh process: a split query, then the same query in a child forked after it.
+FORKED = r"""
+import multiprocessing, sys
+import numpy as np
+from bpo_ros.core.arm_reach import ArmReach
+from bpo_ros.core.reachability import ReachabilityMap
+from bpo_ros.core.reachability_format import default_map_path
+from bpo_ros.core.robot import load_robot
+robot = load_robot()
+reach = ArmReach(robot, ReachabilityMap.load(default_map_path(robot), robot), threads=2)
+rng = np.random.default_rng(0)
+poses = rng.uniform(-1.0, 1.0, (400, 3))       # 120 000 pairs: two slices
+centres = rng.uniform(-0.5, 0.5, (300, 3)) + [0.0, 0.0, 0.8]
+normals = np.tile([0.0, 0.0, 1.0], (300, 1))
+expected = reach.query(poses, centres, normals).reachable
+
+
+def child(answers):
+    answers.put(reach.query(poses, centres, normals).reachable)
+
+
+context = multiprocessing.get_context('fork')
+answers = context.Queue()
+process = context.Process(target=child, args=(answers,))
+process.start()
+try:
+    # Read before joining: a child's queued answer must be read before it can exit.
+    answer = answers.get(timeout=30.0)
+except Exception:
+    process.kill()
+    print('the forked child never answered')
+    sys.exit(0)
+process.join()
+print('same' if np.array_equal(answer, expected) else 'different', int(expected.sum()))
+"""
+
+
+def test_a_child_forked_after_a_split_query_splits_its_own():
+    # The thread pool a forked child inherits has no threads in it (they stayed in the
+    # parent): the child's first split query waited on them for ever.
+    out = subprocess.run([sys.executable, '-c', FORKED], check=True, capture_output=True,
+                         text=True, timeout=300)
+    verdict, reached = out.stdout.strip().splitlines()[-1].rsplit(' ', 1)
+    assert verdict == 'same' and int(reached) > 1000
