@@ -804,6 +804,12 @@ NOT_KILLED.update({
     _KIN + 'arm_chain__mutmut_9': 'as arm_chain__mutmut_8',
 })
 _REACH = 'bpo_ros.core.arm_reach.x'
+_QUERY = 'bpo_ros.core.placement_query.'
+_BLOCKS = ("the robust check's blocks (their rows' order, their size), whether a block's "
+           'perturbed poses are asked one by one, and the threads of its queries decide '
+           'which queries ask what, not the answer (each pair is its own): '
+           'test_the_robust_check_is_the_whole_queries_of_the_perturbed_poses gets the same '
+           'answer for every block size and mode')
 _CAST = ('the array is of that type already (the callers pass float q1, int64 base '
          'indices and float transforms); dtype None keeps it')
 EQUIVALENT.update({
@@ -815,8 +821,15 @@ EQUIVALENT.update({
     _REACH + 'ǁArmReachǁ_placing__mutmut_15': _CAST,
     _REACH + 'ǁArmReachǁ_placing__mutmut_16': "the mounts' fourth row [0 0 0 1] kept: the "
                                               'kernel reads rows 0 to 2 only',
-    'bpo_ros.core.placement_query.x_search_lift__mutmut_74':
+    _QUERY + 'x_search_lift__mutmut_74':
         'numpy reshape takes any negative size as the one to infer (numpy 2.4: -2 as -1)',
+    **{_QUERY + f'x_robust_reachable__mutmut_{n}': _BLOCKS
+       for n in (33, 34, 41, 42, 43, 47, 49, 56, 61, 62, 79, 100, 144, 146)},
+    **{_QUERY + f'x_robust_reachable__mutmut_{n}': _CAST for n in (3, 5, 12, 14, 21, 23)},
+    _QUERY + 'x_robust_reachable__mutmut_130': 'as x_search_lift__mutmut_74 (reshape -2)',
+    _QUERY + 'x_robust_reachable__mutmut_157': 'as x_search_lift__mutmut_74 (reshape -2)',
+    _QUERY + 'x_perturbed_poses__mutmut_6': "transform_polygon reads the offsets' columns "
+                                            '0 and 1 only: a third column changes nothing',
     _REACH + 'ǁArmReachǁ_placing__mutmut_17': 'a 4-column transform sliced to 5 columns is '
                                               'the same 4 columns',
 })

@@ -197,6 +197,39 @@ def test_the_robust_check_is_the_whole_queries_of_the_perturbed_poses(
     assert set(asked_on) == {1} and len(asked_on) >= 2
 
 
+def test_the_robust_check_asks_only_the_pairs_still_standing(reference_robot, coarse_reach,
+                                                             case, monkeypatch):
+    # One perturbed pose at a time (every block above the bound): each query asks only
+    # the pairs the ones before kept, so fewer in all than the four poses at once, which
+    # (every block below the bound) make one query a block of all its standing pairs.
+    discs, poses, lifts, slab = case
+    options = RobustOptions(position_error_m=0.05, yaw_error_deg=5.0, perturbed_poses=4)
+    nominal = coarse_reach.query(poses, discs.centres, discs.normals, lifts,
+                                 occupancy=slab).reachable
+    expected = robust_by_hand(coarse_reach, poses, lifts, discs, nominal, options, slab)
+    monkeypatch.setattr(placement_query, '_ROBUST_BLOCK', 5)
+    blocks = -(-int(nominal.any(axis=1).sum()) // 5)
+    asked_in = {}
+    for one_by_one_above in (0, 10 ** 9):
+        monkeypatch.setattr(placement_query, '_ONE_BY_ONE_ABOVE', one_by_one_above)
+        calls = asked_in[one_by_one_above] = []
+
+        def query(*arguments, **keywords):
+            calls.append((len(arguments[0]), keywords['asked']))
+            return ArmReach.query(coarse_reach, *arguments, **keywords)
+        monkeypatch.setattr(coarse_reach, 'query', query)
+        assert np.array_equal(robust_reachable(coarse_reach, discs, poses, lifts, nominal,
+                                               options, slab), expected)
+        monkeypatch.undo()
+        monkeypatch.setattr(placement_query, '_ROBUST_BLOCK', 5)
+        assert all(asked is not None for _, asked in calls)
+    one, together = asked_in[0], asked_in[10 ** 9]
+    assert len(together) == blocks and 3 * blocks < len(one) <= 4 * blocks
+    assert sum(count for count, _ in together) == 4 * int(nominal.any(axis=1).sum())
+    assert sum(asked.sum() for _, asked in together) == 4 * nominal.sum()
+    assert sum(asked.sum() for _, asked in one) < sum(asked.sum() for _, asked in together)
+
+
 @pytest.mark.parametrize('position_m, yaw_deg', [(0.0, 5.0), (0.05, 0.0)])
 def test_a_position_or_a_yaw_error_alone_is_checked(reference_robot, coarse_reach, case,
                                                     position_m, yaw_deg):
