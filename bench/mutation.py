@@ -1,5 +1,5 @@
 """
-Mutation testing of the core's deciding parts: how many planted bugs the unit tests catch.
+Mutation testing of the deciding parts: how many planted bugs the unit tests catch.
 
     nice -n 19 python bench/mutation.py                    # every target
     nice -n 19 python bench/mutation.py optimization_selection --jobs 1   # 5-7 min
@@ -15,6 +15,12 @@ mutants killed, survived and timed out and the score (killed + timed out over al
 then every surviving mutant's diff, to be judged: a test missing, or an equivalent
 mutant (list those in ``EQUIVALENT`` below with why). Not part of the test suite: it
 is slow (each mutant is a test run).
+
+mutmut runs each mutant in a worker forked from its own process. Before 0729621 the map
+query's thread pool survived that fork without its threads, so every mutant whose tests
+split a query over threads hung until mutmut's limit stopped it, and counted as timed
+out: a timeout of a figure measured before then says nothing. A target is a core module
+by its bare name, or another module of bpo_ros dotted (``nodes.conversions``).
 """
 
 import argparse
