@@ -19,7 +19,8 @@ is slow (each mutant is a test run).
 mutmut runs each mutant in a worker forked from its own process. Before 0729621 the map
 query's thread pool survived that fork without its threads, so every mutant whose tests
 split a query over threads hung until mutmut's limit stopped it, and counted as timed
-out: a timeout of a figure measured before then says nothing. A target is a core module
+out: where a target's tests split queries, its timeouts measured before then say nothing
+(arm_reach's, placement_query's). A target is a core module
 by its bare name, or another module of bpo_ros dotted (``nodes.conversions``).
 """
 
