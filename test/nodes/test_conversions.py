@@ -1,5 +1,8 @@
 """PointCloud2 layouts and plan messages, without a running node."""
 
+import copy
+import math
+
 from bpo_ros.core.errors import CloudError
 from bpo_ros.nodes.conversions import cloud_to_points, points_to_cloud, pose_yaw, yaw_pose
 import numpy as np
@@ -164,12 +167,18 @@ def test_a_plan_message_reads_back_as_the_executable_plan():
         message.parameters_yaml = yaml_text
         with pytest.raises(InvalidPlanError, match=expected):
             message_to_executable_plan(message)
+    message.parameters_yaml = '[1, 2]'         # not a mapping: the defaults
+    assert message_to_executable_plan(message).coverage_path == CoveragePathOptions()
+    one_disc = copy.deepcopy(message)
+    one_disc.discs = one_disc.discs[:1]
+    assert message_to_executable_plan(one_disc).radius_m == 0.04
     message.parameters_yaml = ''
     message.discs[2].radius = 0.05
     with pytest.raises(InvalidPlanError, match='radii from 0.04 to 0.05 m; expected one'):
         message_to_executable_plan(message)
     message.discs = []
-    with pytest.raises(InvalidPlanError, match='no discs'):
+    with pytest.raises(InvalidPlanError, match=r'^the plan has no discs \(a Pareto-front '
+                                               r'member\? execute the chosen plan\)$'):
         message_to_executable_plan(message)
 
 
@@ -177,24 +186,24 @@ def test_a_trajectory_message_has_the_named_columns_and_exact_times():
     from bpo_ros.core.trajectory_types import ArmTrajectory
     from bpo_ros.nodes.conversions import trajectory_to_message
     # 1.025 s is 1024999999.9999999 ns in doubles: rounded, not truncated.
-    times = np.array([0.0, 0.3, 1.025, 2.75])
-    positions = np.arange(12.0).reshape(4, 3)
+    times = np.array([0.0, 0.3, 1.0, 1.025, 2.75])
+    positions = np.arange(15.0).reshape(5, 3)
     trajectory = ArmTrajectory(
         joint_names=('a', 'b', 'c'), times_s=times, positions=positions,
         velocities=positions + 100.0, accelerations=positions + 200.0,
-        contact_length_m=np.zeros(4), waypoint_indices=np.zeros(0, np.int64),
+        contact_length_m=np.zeros(5), waypoint_indices=np.zeros(0, np.int64),
         waypoint_times_s=np.zeros(0), cleaning_start_s=0.0, cleaning_end_s=0.0)
     message = trajectory_to_message(trajectory, [2, 0], ['c', 'a'])
     assert message.joint_names == ['c', 'a']
     assert [list(p.positions) for p in message.points] == positions[:, [2, 0]].tolist()
     assert [list(p.velocities) for p in message.points] == \
-        (positions[:3, [2, 0]] + 100.0).tolist() + [[0.0, 0.0]]
+        (positions[:4, [2, 0]] + 100.0).tolist() + [[0.0, 0.0]]
     assert [list(p.accelerations) for p in message.points] == \
         (positions[:, [2, 0]] + 200.0).tolist()
     assert [(p.time_from_start.sec, p.time_from_start.nanosec) for p in message.points] == \
-        [(0, 0), (0, 300_000_000), (1, 25_000_000), (2, 750_000_000)]
+        [(0, 0), (0, 300_000_000), (1, 0), (1, 25_000_000), (2, 750_000_000)]
     assert message.header.stamp.sec == 0 and message.header.stamp.nanosec == 0
-    assert trajectory.velocities[-1].tolist() == [109.0, 110.0, 111.0]    # left as it was
+    assert trajectory.velocities[-1].tolist() == [112.0, 113.0, 114.0]    # left as it was
 
 
 def test_an_execution_result_carries_every_placement_and_disc():
@@ -227,3 +236,90 @@ def test_an_execution_result_carries_every_placement_and_disc():
     assert list(result.cleaned_disc_indices) == [0, 2, 5]
     assert list(result.not_cleaned_disc_indices) == [1, 3]
     assert result.duration == 62.5
+
+
+def test_cloud_refusals_name_the_fields_and_sizes_exactly():
+    def cloud_of(fields, width=1, height=1, step=12, data=None):
+        cloud = PointCloud2()
+        cloud.fields = [PointField(name=n, offset=o, datatype=t, count=1) for n, o, t in fields]
+        cloud.width, cloud.height, cloud.point_step, cloud.row_step = width, height, step, \
+            step * width
+        cloud.data = bytes(step * width * height) if data is None else data
+        return cloud
+    f32, i16 = PointField.FLOAT32, PointField.INT16
+    with pytest.raises(CloudError, match=r'^PointCloud2 needs float32 or float64 fields x, y, '
+                                         r'z; it has x:float32, y:int16, z:99$'):
+        cloud_to_points(cloud_of([('x', 0, f32), ('y', 4, i16), ('z', 8, 99)]))
+    with pytest.raises(CloudError, match=r'it has none$'):
+        cloud_to_points(cloud_of([]))
+    many = [(f'f{i}', 0, f32) for i in range(25)]
+    listed = ', '.join(f'f{i}:float32' for i in range(20))
+    with pytest.raises(CloudError, match=rf'it has {listed}, \.\.\. \(25 fields\)$'):
+        cloud_to_points(cloud_of(many))
+    twenty = [(f'f{i}', 0, f32) for i in range(20)]
+    with pytest.raises(CloudError, match=rf'it has {listed}$'):
+        cloud_to_points(cloud_of(twenty))
+    xyz = [('x', 0, f32), ('y', 4, f32), ('z', 8, f32)]
+    for count, suffix in ((10, ''), (11, r', \.\.\. \(11 names\)')):
+        names = sorted(f'd{i:02d}' for i in range(count))
+        with pytest.raises(CloudError, match=rf'^PointCloud2 names field\(s\) '
+                                             rf'{", ".join(names[:10])}{suffix} more than once'):
+            cloud_to_points(cloud_of(xyz + [(n, 0, f32) for n in names] * 2))
+    with pytest.raises(CloudError, match=r'^PointCloud2 header says 2 rows x 12 bytes = 24 '
+                                         r'bytes, but data has 20$'):
+        cloud_to_points(cloud_of(xyz, height=2, data=bytes(20)))
+    from bpo_ros.nodes.conversions import MAX_CLOUD_POINTS
+    with pytest.raises(CloudError, match=rf'^PointCloud2 has {MAX_CLOUD_POINTS + 1} points; '
+                                         rf'expected at most {MAX_CLOUD_POINTS}: thin it '
+                                         r'before sending$'):
+        cloud_to_points(cloud_of(xyz, width=MAX_CLOUD_POINTS + 1))
+
+
+def test_a_packed_cloud_says_what_it_is():
+    from builtin_interfaces.msg import Time
+    cloud = points_to_cloud(POINTS, 'map', Time(sec=4, nanosec=5))
+    assert (cloud.header.frame_id, cloud.header.stamp.sec, cloud.header.stamp.nanosec) == \
+        ('map', 4, 5)
+    assert cloud.is_bigendian is False and cloud.is_dense is True
+    assert (cloud.height, cloud.width, cloud.point_step, cloud.row_step) == (1, 60, 12, 720)
+    unstamped = points_to_cloud(POINTS, 'odom')
+    assert (unstamped.header.frame_id, unstamped.header.stamp.sec) == ('odom', 0)
+
+
+def test_floor_poses_are_level_and_yaw_reads_any_rotation():
+    pose = yaw_pose(1.5, -2.0, 0.7)
+    assert (pose.position.x, pose.position.y, pose.position.z) == (1.5, -2.0, 0.0)
+    assert (pose.orientation.x, pose.orientation.y) == (0.0, 0.0)
+    # A tilted orientation: yaw is the heading of its x axis on the floor (matrix oracle).
+    import pinocchio as pin
+    from geometry_msgs.msg import Pose
+    rotation = pin.rpy.rpyToMatrix(0.3, -0.2, 2.1)
+    q = pin.Quaternion(rotation)
+    tilted = Pose()
+    tilted.orientation.x, tilted.orientation.y, tilted.orientation.z, tilted.orientation.w = \
+        q.x, q.y, q.z, q.w
+    assert pose_yaw(tilted)[2] == pytest.approx(math.atan2(rotation[1, 0], rotation[0, 0]),
+                                                abs=1e-12)
+
+
+def test_polygons_stamps_and_timings_convert():
+    from builtin_interfaces.msg import Time
+    from bpo_ros.core.errors import InputError
+    from bpo_ros.nodes.conversions import (arrays_to_polygon, polygons_to_arrays,
+                                           stamp_seconds, timings_to_messages)
+    square = np.array([[0.0, 0.0], [1.5, 0.0], [1.5, -2.0]])
+    polygon = arrays_to_polygon(square)
+    assert [(p.x, p.y, p.z) for p in polygon.points] == [(0.0, 0.0, 0.0), (1.5, 0.0, 0.0),
+                                                         (1.5, -2.0, 0.0)]
+    polygon.points[0].z = 3.0                       # z is the floor's: ignored
+    back = polygons_to_arrays([polygon, arrays_to_polygon(np.zeros((0, 2)))])
+    assert back[0].tolist() == square.tolist() and back[0].dtype == float
+    assert back[1].shape == (0, 2)
+    from bpo_ros.core.floor_polygons import MAX_KEEP_OUT_VERTICES
+    huge = arrays_to_polygon(np.zeros((MAX_KEEP_OUT_VERTICES + 1, 2)))
+    with pytest.raises(InputError, match='vertices'):
+        polygons_to_arrays([huge])
+    assert stamp_seconds(Time(sec=12, nanosec=250_000_000)) == 12.25
+    timings = timings_to_messages({'surface_discs': 0.5, 'optimization': 2})
+    assert [(t.stage, t.duration) for t in timings] == [('surface_discs', 0.5),
+                                                        ('optimization', 2.0)]
