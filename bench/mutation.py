@@ -812,6 +812,7 @@ NOT_KILLED.update({
 })
 _REACH = 'bpo_ros.core.arm_reach.x'
 _QUERY = 'bpo_ros.core.placement_query.'
+_CONV = 'bpo_ros.nodes.conversions.x_'
 _BLOCKS = ("the robust check's blocks (their rows' order, their size), whether a block's "
            'perturbed poses are asked one by one, and the threads of its queries decide '
            'which queries ask what, not the answer (each pair is its own): '
@@ -837,6 +838,18 @@ EQUIVALENT.update({
     _QUERY + 'x_robust_reachable__mutmut_157': 'as x_search_lift__mutmut_74 (reshape -2)',
     _QUERY + 'x_perturbed_poses__mutmut_6': "transform_polygon reads the offsets' columns "
                                             '0 and 1 only: a third column changes nothing',
+    **{_CONV + name: "a ROS message field's default is 0.0: leaving it out is setting it"
+       for name in ('arrays_to_polygon__mutmut_7', 'yaw_pose__mutmut_8', 'yaw_pose__mutmut_17',
+                    'yaw_pose__mutmut_18')},
+    **{_CONV + name: 'as x_search_lift__mutmut_74 (reshape -2)'
+       for name in ('cloud_to_points__mutmut_124', 'polygons_to_arrays__mutmut_11')},
+    **{_CONV + name: 'numpy makes float64 of Python floats (and astype(None) is float64)'
+       for name in ('cloud_to_points__mutmut_126', 'polygons_to_arrays__mutmut_7',
+                    'polygons_to_arrays__mutmut_9')},
+    _CONV + 'cloud_to_points__mutmut_102': 'bytes(data) of bytes is the same bytes, and '
+                                           "np.frombuffer reads rclpy's array('B') as well",
+    _CONV + 'message_to_executable_plan__mutmut_19': 'radii spread by exactly 1e-9 m: a '
+                                                     'boundary of measure zero',
     _REACH + 'ǁArmReachǁ_placing__mutmut_17': 'a 4-column transform sliced to 5 columns is '
                                               'the same 4 columns',
 })

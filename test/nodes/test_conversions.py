@@ -256,6 +256,13 @@ def test_cloud_refusals_name_the_fields_and_sizes_exactly():
     listed = ', '.join(f'f{i}:float32' for i in range(20))
     with pytest.raises(CloudError, match=rf'it has {listed}, \.\.\. \(25 fields\)$'):
         cloud_to_points(cloud_of(many))
+    with pytest.raises(CloudError, match=r'f19:float32, \.\.\. \(21 fields\)$'):
+        cloud_to_points(cloud_of(many[:21]))
+    # Names cut at 32 characters (33 and more: '...'), unprintable ones as '?'.
+    for name, shown in (('n' * 32, 'n' * 32), ('n' * 33, 'n' * 32 + r'\.\.\.'),
+                        ('a\x1b[31mb', r'a\?\[31mb')):
+        with pytest.raises(CloudError, match=rf'it has {shown}:float32, y:float32$'):
+            cloud_to_points(cloud_of([(name, 0, f32), ('y', 4, f32)]))
     twenty = [(f'f{i}', 0, f32) for i in range(20)]
     with pytest.raises(CloudError, match=rf'it has {listed}$'):
         cloud_to_points(cloud_of(twenty))
@@ -273,6 +280,11 @@ def test_cloud_refusals_name_the_fields_and_sizes_exactly():
                                          rf'expected at most {MAX_CLOUD_POINTS}: thin it '
                                          r'before sending$'):
         cloud_to_points(cloud_of(xyz, width=MAX_CLOUD_POINTS + 1))
+    assert cloud_to_points(cloud_of(xyz, width=MAX_CLOUD_POINTS)).shape == (MAX_CLOUD_POINTS, 3)
+    nan = np.full((4, 3), np.nan, dtype=np.float32)
+    with pytest.raises(CloudError, match=r'^PointCloud2 has no finite point \(all 4 are NaN or '
+                                         r'infinite\)$'):
+        cloud_to_points(cloud_of(xyz, width=4, data=nan.tobytes()))
 
 
 def test_a_packed_cloud_says_what_it_is():
