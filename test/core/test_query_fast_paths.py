@@ -217,11 +217,10 @@ def test_the_robust_check_asks_only_the_pairs_still_standing(reference_robot, co
         def query(*arguments, **keywords):
             calls.append((len(arguments[0]), keywords['asked']))
             return ArmReach.query(coarse_reach, *arguments, **keywords)
-        monkeypatch.setattr(coarse_reach, 'query', query)
-        assert np.array_equal(robust_reachable(coarse_reach, discs, poses, lifts, nominal,
-                                               options, slab), expected)
-        monkeypatch.undo()
-        monkeypatch.setattr(placement_query, '_ROBUST_BLOCK', 5)
+        with monkeypatch.context() as spying:      # the shared coarse_reach, for this call
+            spying.setattr(coarse_reach, 'query', query)
+            assert np.array_equal(robust_reachable(coarse_reach, discs, poses, lifts,
+                                                   nominal, options, slab), expected)
         assert all(asked is not None for _, asked in calls)
     one, together = asked_in[0], asked_in[10 ** 9]
     assert len(together) == blocks and 3 * blocks < len(one) <= 4 * blocks
@@ -337,31 +336,35 @@ class LevelMap:
         return type('Answer', (), {'reachable': reachable})()
 
 
+def twenty_discs():
+    """Twenty stand-in discs of 1e-3 m2 (LevelMap decides which a candidate reaches)."""
+    count = 20
+    return type('Discs', (), {'centres': np.zeros((count, 3)), 'normals': np.tile(
+        [0.0, 0.0, 1.0], (count, 1)), 'areas': np.full(count, 1e-3), 'pitch_m': 0.05})()
+
+
+def numbered_candidates(count: int) -> np.ndarray:
+    """Candidates (count, 3) at x = their number (LevelMap's candidate), y = yaw = 0."""
+    return np.column_stack([np.arange(float(count)), np.zeros(count), np.zeros(count)])
+
+
 def test_the_search_lift_is_the_covering_level_not_the_busiest(reference_robot):
     # Level 2: every candidate reaches the same 10 of 20 discs (the most pairs, half the
     # surface); level 4: candidate i reaches 6 discs from 6 i on (fewer pairs, more
     # surface for 2 or 3 placements). The level reaching most pairs covers less.
-    count = 20
-    discs = type('Discs', (), {'centres': np.zeros((count, 3)), 'normals': np.tile(
-        [0.0, 0.0, 1.0], (count, 1)), 'areas': np.full(count, 1e-3), 'pitch_m': 0.05})()
+    discs = twenty_discs()
 
     def reached(level, candidate):
         if level == 2:
             return np.arange(10)
         if level == 4:
-            return (6 * candidate + np.arange(6)) % count
+            return (6 * candidate + np.arange(6)) % len(discs.centres)
         return np.zeros(0, dtype=int)
-    candidates = np.column_stack([np.arange(30.0), np.zeros(30), np.zeros(30)])
+    candidates = numbered_candidates(30)
     levels = np.linspace(*reference_robot.lift_limits_m, 6)
     chosen = placement_query.search_lift(LevelMap(reference_robot, reached), discs,
                                          candidates, None, None, (2, 3))
     assert chosen == levels[4]
-
-
-def twenty_discs():
-    count = 20
-    return type('Discs', (), {'centres': np.zeros((count, 3)), 'normals': np.tile(
-        [0.0, 0.0, 1.0], (count, 1)), 'areas': np.full(count, 1e-3), 'pitch_m': 0.05})()
 
 
 @pytest.mark.parametrize('case_name', ['more pairs', 'lower', 'sampled', 'sampled, robust'])
@@ -383,7 +386,7 @@ def test_the_search_lift_ties_and_sample(reference_robot, case_name):
             return np.arange(20) if level == 1 else np.zeros(0, dtype=int)
         return {1: np.arange(5), 3: np.arange(6)}.get(level, np.zeros(0, dtype=int))
     count = 30 if case_name in ('more pairs', 'lower') else 300
-    candidates = np.column_stack([np.arange(float(count)), np.zeros(count), np.zeros(count)])
+    candidates = numbered_candidates(count)
     robust = RobustOptions(position_error_m=0.01, yaw_error_deg=0.0, perturbed_poses=2) \
         if case_name.endswith('robust') else None
     chosen = placement_query.search_lift(LevelMap(reference_robot, reached), discs,
@@ -401,7 +404,7 @@ def test_the_search_lift_asks_with_the_fixture_and_the_error(reference_robot, ro
 
     def reached(level, candidate):
         return np.arange(widths.get(level, 0))
-    candidates = np.column_stack([np.arange(30.0), np.zeros(30), np.zeros(30)])
+    candidates = numbered_candidates(30)
     options = RobustOptions(position_error_m=0.01, yaw_error_deg=1.0, perturbed_poses=2) \
         if robust else None
     asker = LevelMap(reference_robot, reached, moved=(2,),
@@ -430,7 +433,7 @@ def test_the_search_lift_ties_within_a_billionth_of_the_surface(reference_robot,
         if lift_level == 3 and candidate % 2:
             return np.r_[np.arange(7), 8]
         return np.zeros(0, dtype=int)
-    candidates = np.column_stack([np.arange(30.0), np.zeros(30), np.zeros(30)])
+    candidates = numbered_candidates(30)
     assert placement_query.search_lift(LevelMap(reference_robot, reached), discs,
                                        candidates, None, None, (2, 3)) == levels[level]
 
