@@ -182,11 +182,12 @@ def test_a_first_joint_held_off_zero_turns_to_each_disc(tmp_path):
     # query recovers joint 1 as held + azimuth turn. Oracle: pinocchio's tool pose of each
     # answered configuration (shares nothing with the map's key and turn).
     from .conftest import edited_robot_files
-    pan = '<axis xyz="0 0 1"/>\n    <limit lower="-6.283185307179586" upper="6.283185307179586"'
+    # The shoulder pan joint's limits (its child link makes the text unique).
+    pan = '<child link="shoulder_link"/>\n    <origin xyz="0 0 0" rpy="0 0 0"/>\n    ' \
+        '<axis xyz="0 0 1"/>\n    <limit '
     robot = load_robot(edited_robot_files(tmp_path, urdf_edits=[
-        ('<child link="shoulder_link"/>\n    <origin xyz="0 0 0" rpy="0 0 0"/>\n    ' + pan,
-         '<child link="shoulder_link"/>\n    <origin xyz="0 0 0" rpy="0 0 0"/>\n    '
-         '<axis xyz="0 0 1"/>\n    <limit lower="0.5" upper="5.5"')]))
+        (pan + 'lower="-6.283185307179586" upper="6.283185307179586"',
+         pan + 'lower="0.5" upper="5.5"')]))
     built = ReachabilityMap.build(robot, MapOptions(samples_per_joint=10, resolution_m=0.05,
                                                     configurations_per_bin=32))
     assert built.first_joint_held_rad == 0.5
@@ -197,20 +198,20 @@ def test_a_first_joint_held_off_zero_turns_to_each_disc(tmp_path):
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     result = ArmReach(robot, built).query(base[None], centres, normals, lift)
     assert result.reachable.sum() > 20
-    world_T_mount = world_T_base(base[None])[0] @ robot.base_T_mount(lift)
+    world_T_robot = world_T_base(base[None])[0]
+    world_T_mount = world_T_robot @ robot.base_T_mount(lift)
     cell = built.resolution_m
     for j in np.flatnonzero(result.reachable[0]):
         q = result.joint_configuration(0, j)
         assert 0.5 - 1e-9 <= q[0] <= 5.5 + 1e-9
-        tool = world_T_base(base[None])[0] @ robot.frame_pose(robot.configuration(q, lift),
-                                                              'tool0')
+        tool = world_T_robot @ robot.frame_pose(robot.configuration(q, lift), 'tool0')
         tool_in_mount = np.linalg.solve(world_T_mount, np.r_[tool[:3, 3], 1.0])
         disc_in_mount = np.linalg.solve(world_T_mount, np.r_[centres[j], 1.0])
         assert math.floor(math.hypot(*tool_in_mount[:2]) / cell + 1e-9) == \
             math.floor(math.hypot(*disc_in_mount[:2]) / cell + 1e-9)
         assert math.floor(tool_in_mount[2] / cell + 1e-9) == \
             math.floor(disc_in_mount[2] / cell + 1e-9)
-        # Turned to the disc's azimuth: the tool is within a cell's angle of it.
+        # Turned to the disc's azimuth exactly (the map's symmetry), to rounding.
         gap = math.atan2(tool_in_mount[1], tool_in_mount[0]) - \
             math.atan2(disc_in_mount[1], disc_in_mount[0])
         assert abs(math.remainder(gap, 2 * math.pi)) < 1e-6
