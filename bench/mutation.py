@@ -818,6 +818,7 @@ _BLOCKS = ("the robust check's blocks (their rows' order, their size), whether a
            'which queries ask what, not the answer (each pair is its own): '
            'test_the_robust_check_is_the_whole_queries_of_the_perturbed_poses gets the same '
            'answer for every block size and mode')
+#: arm_reach._placing's casts.
 _CAST = ('the array is of that type already (the callers pass float q1, int64 base '
          'indices and float transforms); dtype None keeps it')
 EQUIVALENT.update({
@@ -833,7 +834,9 @@ EQUIVALENT.update({
         'numpy reshape takes any negative size as the one to infer (numpy 2.4: -2 as -1)',
     **{_QUERY + f'x_robust_reachable__mutmut_{n}': _BLOCKS
        for n in (33, 34, 41, 42, 43, 47, 49, 56, 61, 62, 79, 100, 144, 146)},
-    **{_QUERY + f'x_robust_reachable__mutmut_{n}': _CAST for n in (3, 5, 12, 14, 21, 23)},
+    **{_QUERY + f'x_robust_reachable__mutmut_{n}': 'the array is of that type already '
+       '(nominal is bool, poses and lifts float: the map answers and the candidate grid); '
+       'dtype None keeps it' for n in (3, 5, 12, 14, 21, 23)},
     _QUERY + 'x_robust_reachable__mutmut_130': 'as x_search_lift__mutmut_74 (reshape -2)',
     _QUERY + 'x_robust_reachable__mutmut_157': 'as x_search_lift__mutmut_74 (reshape -2)',
     _QUERY + 'x_perturbed_poses__mutmut_6': "transform_polygon reads the offsets' columns "
@@ -864,12 +867,9 @@ def _dotted(module: str) -> str:
     return module if '.' in module else f'core.{module}'
 
 
-def _package(module: str) -> str:
-    return _dotted(module).rsplit('.', 1)[0].replace('.', '/')
-
-
-def _plain(module: str) -> str:
-    return _dotted(module).rsplit('.', 1)[1]
+def _source(module: str) -> str:
+    """Return ``module``'s file, from the tree's root (bpo_ros/core/x.py)."""
+    return 'bpo_ros/' + _dotted(module).replace('.', '/') + '.py'
 
 
 def copy_tree(destination: Path, commit: str | None = None):
@@ -895,7 +895,7 @@ def copy_tree(destination: Path, commit: str | None = None):
 
 def write_config(destination: Path, module: str, tests: list[str]):
     lines = ['[mutmut]', 'source_paths = bpo_ros',
-             f'only_mutate = bpo_ros/{_package(module)}/{_plain(module)}.py',
+             f'only_mutate = {_source(module)}',
              'pytest_add_cli_args_test_selection =']
     lines += [f'    {test}' for test in tests]
     # A mutant that loops for ever (the fronts' peeling never ending) is stopped after
@@ -978,7 +978,7 @@ def main(argv=None) -> int:
     arguments.targets = arguments.targets or list(TARGETS)
     if arguments.list:
         for name, (module, globs, tests) in TARGETS.items():
-            print(f'{name}: bpo_ros/{_package(module)}/{_plain(module)}.py {" ".join(globs)}; '
+            print(f'{name}: {_source(module)} {" ".join(globs)}; '
                   f'tests {" ".join(tests)}')
         return 0
     rows = []
