@@ -77,6 +77,7 @@ def build_arm_trajectory(robot, base_pose, lift_m: float, path: CoveragePath,
     segments = _Segments(robot, lift_m, path, options)
     segments.sweep_strips(PlacementIk(robot, base_pose, lift_m, options), path.subset(reachable),
                           solution.q[kept], start_q, cancelled)
+    check_cancelled(cancelled, "the sweep's timing")
     return sample_segments(tuple(robot.arm_joints), segments.segments, segments.marks, kept,
                            start_q, options.sample_period_s)
 
@@ -138,6 +139,7 @@ class _Segments:
                 self.add(self.tool_move(line_knots(here, top_in, _JOINT_KNOT_RAD)))
             if above_in:
                 self.add(self.tool_move(np.vstack([above_in[::-1], q_strip[:1]])))
+            check_cancelled(cancelled, "the sweep's timing")
             if len(rows) > 1:
                 ss = np.cumsum(lengths[rows])
                 sweep = self.add(self.tool_move(q_strip, ss), sweeping=True)
@@ -167,6 +169,7 @@ def _seed_sets(robot, path, lift_m: float, seed_of: dict, map_seeds, seed_poses,
     """Yield the per-waypoint IK seeds (W, n) the sweep is solved from, one set at a time."""
     yield np.array([seed_of[int(d)] for d in path.discs])
     for other in seed_poses:
+        check_cancelled(cancelled, "the sweep's IK")
         seeds = {**seed_of, **map_seeds(other)}
         there = np.array([seeds[int(d)] for d in path.discs])
         yield there
@@ -203,10 +206,12 @@ def plan_sweep(arm_reach, centres, normals, radius_m: float, base_pose,
         waypoints made the execution take a sweep 25-30 % slower for one more waypoint of
         a disc the faster sweep reached too.
     :param cancelled: returns True to stop: looked at every few waypoints of the IK
-        (:data:`~bpo_ros.core.trajectory_ik.CANCEL_BLOCK_WAYPOINTS`) and before each
-        strip's timing, so a cancel is answered within about a tenth of a second (the
-        washbasin's placements: 2-6 ms between looks, 34-115 ms at most, on a loaded
-        machine; a whole plan_sweep 0.3-1.7 s). None: never.
+        (:data:`~bpo_ros.core.trajectory_ik.CANCEL_BLOCK_WAYPOINTS`), after the coverage
+        path, before each seed pose's map query, twice in each strip's timing and before
+        the sampling, so no stretch between two looks is longer than a few milliseconds
+        (the washbasin's placements at poses 2 cm / 2 degrees off, quiet machine: 0.5 ms
+        median, 8.9 ms at most, against 17.6 ms with one look per strip; a whole
+        plan_sweep 0.2-0.6 s). None: never.
     :raises PlanningCancelled: ``cancelled()`` said so.
     :returns: None when the map reaches none of the discs or IK none of the waypoints.
     """
@@ -230,6 +235,7 @@ def plan_sweep(arm_reach, centres, normals, radius_m: float, base_pose,
     if not seed_of:
         return None
     path = plan_coverage_path(centres, normals, radius_m, discs, path_options)
+    check_cancelled(cancelled, 'the coverage path')
     usable = np.array([int(d) in seed_of for d in path.discs], dtype=bool)
     if not usable.any():
         return None
