@@ -10,6 +10,10 @@ commands after it (the target is 0.2 s).
 
     python bench/execution_cancel.py               # 5 cancels while driving, 5 cleaning
     python bench/execution_cancel.py --cancels 10 --replanning   # and while replanning
+    python bench/execution_cancel.py --real-time-factor 1   # a real robot's message rates
+
+At the node tests' sim time x 10, odometry, joint_states and /clock reach the node 1 500
+times a second, ten times a real robot's (50 Hz each): the harder case for its executor.
 """
 
 import argparse
@@ -90,6 +94,9 @@ def main(argv=None):
     parser.add_argument('--cancels', type=int, default=5, help='per stage (>= 1)')
     parser.add_argument('--replanning', action='store_true',
                         help='also cancel while the sweep is replanned (IK, seconds)')
+    parser.add_argument('--real-time-factor', type=float, default=10.0,
+                        help="sim_robot's (the node tests' 10; 1 = a real robot's message "
+                             'rates)')
     parser.add_argument('--json', type=Path,
                         default=ROOT / 'bench' / 'results' / 'execution_cancel.json')
     arguments = parser.parse_args(argv)
@@ -102,7 +109,8 @@ def main(argv=None):
     # The node tests' settings: sim time x 10, timeouts that allow a loaded machine.
     from test.nodes.test_execution_node import SIM, SIM_TIME
     folder = Path(tempfile.mkdtemp(prefix='execution_cancel_'))
-    (folder / 'sim.yaml').write_text(SIM)
+    (folder / 'sim.yaml').write_text(SIM.replace(
+        'real_time_factor: 10.0', f'real_time_factor: {arguments.real_time_factor}'))
     (folder / 'sim_time.yaml').write_text(SIM_TIME)
     # A progress record of this run's own: nothing of another run is resumed.
     (folder / 'progress.yaml').write_text(
