@@ -57,7 +57,7 @@ from bpo_ros.core.robot import load_robot, robot_description_path
 from bpo_ros.core.robot_interfaces import RobotInterfaces
 from bpo_ros.nodes.conversions import execution_result, message_to_executable_plan
 from bpo_ros.nodes.conversions import polygons_to_arrays, yaw_pose
-from bpo_ros.nodes.execution_interfaces import LATCHED, Latest, RosBase, RosClock
+from bpo_ros.nodes.execution_interfaces import LATCHED, Latest, other_end, RosBase, RosClock
 from bpo_ros.nodes.execution_interfaces import RosJointController, RosJointStates, RosLocaliser
 from bpo_ros.nodes.parameters import declare_table
 from bpo_ros.nodes.shutdown import exit_now, init_with_stop_signals, spin_until
@@ -65,6 +65,7 @@ from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import String
@@ -148,6 +149,41 @@ class ExecutionNode(Node):
             f'progress recorded in {self._progress.directory}; '
             'ready: action execute_base_placements')
 
+    # rclpy gives every publisher and subscription QoS-event handlers (they log a warning
+    # when a peer's QoS cannot match), each a waitable that the executor puts into a new
+    # wait set at every wake-up, and this node wakes for every odometry, joint_states and
+    # /clock message: with them (18 here), at sim time x 10 (1 500 messages/s) the node
+    # took 104 % of a core and a cancel during a replanning 0.10 s median, 0.24-0.28 s at
+    # most; without them 74 % and 0.03 s (bench/execution_cancel.py --replanning). They
+    # are off for every entity of the node, rclpy's own included (this override is called
+    # for /parameter_events and /clock too); a timeout's message says instead what they
+    # would have logged (other_end).
+    def create_publisher(self, *args, event_callbacks=None, **kwargs):
+        """Create a publisher without the default QoS-event handlers (see above)."""
+        return super().create_publisher(
+            *args, event_callbacks=event_callbacks
+            or PublisherEventCallbacks(use_default_callbacks=False), **kwargs)
+
+    def create_subscription(self, *args, event_callbacks=None, **kwargs):
+        """Create a subscription without the default QoS-event handlers (see above)."""
+        return super().create_subscription(
+            *args, event_callbacks=event_callbacks
+            or SubscriptionEventCallbacks(use_default_callbacks=False), **kwargs)
+
+    def _silent_inputs(self, error: BaseException) -> str:
+        """Name the inputs or controllers behind a timeout that nobody (matching) serves."""
+        io = self._interfaces
+        ends = {OdometryTimeout: [(io.base.odometry_topic, True)],
+                JointStatesTimeout: [(io.joint_states.topic, True)],
+                RelocalizationFailed: [(io.localiser.fix_topic, True)] if io.localiser else [],
+                ControllerTimeout: [(c.topic, False) for c in (io.arm, io.lift) if c]}
+        ends = next((v for kind, v in ends.items() if isinstance(error, kind)), None)
+        if ends is None:
+            return ''
+        if self.get_parameter('use_sim_time').value:
+            ends.append(('/clock', True))           # the time source's subscription
+        return '; '.join(filter(None, (other_end(self, *end) for end in ends)))
+
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         proposed = dict(self._values)
         try:
@@ -225,6 +261,9 @@ class ExecutionNode(Node):
         except Exception as error:   # every failure becomes an error code; the node serves on
             result.error_code = error_code(error)
             result.error_msg = str(error) or type(error).__name__
+            silent = self._silent_inputs(error)
+            if silent:
+                result.error_msg = f'{result.error_msg} ({silent})'
             if result.error_code == Result.INTERNAL_ERROR:
                 self.get_logger().error(f'execution failed: {traceback.format_exc()}')
                 if execution is not None:

@@ -21,7 +21,8 @@ from nav_msgs.msg import Odometry
 import numpy as np
 import rclpy
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, qos_check_compatible, QoSCompatibility, QoSProfile
+from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Empty
 from trajectory_msgs.msg import JointTrajectory
@@ -29,6 +30,46 @@ from trajectory_msgs.msg import JointTrajectory
 #: Latched topics (the plan, AMCL's pose, the summary): a late subscriber gets the last one.
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
+
+
+#: The QoS of the inputs and commands that are not latched.
+STREAM = QoSProfile(depth=10)
+
+
+def other_end(node: Node, topic: str, subscribes: bool) -> str:
+    """
+    Say what is at the other end of one of ``node``'s topics, where that explains silence.
+
+    The execution node has rclpy's QoS-event handlers off (see
+    :meth:`~bpo_ros.nodes.execution.ExecutionNode.create_subscription`), so a timeout's
+    message says what their log warnings would have: nobody at the other end, or nobody
+    whose QoS matches ours. Empty when a matching peer is there (it fell silent).
+
+    Both ends' QoS are the ones discovery reports: a profile as the code writes it leaves
+    deadline and liveliness lease at 0 ("not set"), which the check reads as incompatible
+    with every discovered peer's (infinite, "set").
+
+    :param topic: the resolved topic name (the subscription's or publisher's own).
+    :param subscribes: whether ``node`` subscribes (else it publishes) to ``topic``.
+    """
+    publishers = node.get_publishers_info_by_topic(topic)
+    subscriptions = node.get_subscriptions_info_by_topic(topic)
+    mine, peers, peer = (subscriptions, publishers, 'publisher') if subscribes \
+        else (publishers, subscriptions, 'subscription')
+    me = (node.get_name(), node.get_namespace())
+    ours = [p.qos_profile for p in mine if (p.node_name, p.node_namespace) == me]
+    peers = [p for p in peers if (p.node_name, p.node_namespace) != me]
+    if not peers:
+        return f'{topic} has no {peer}'
+    if not ours:
+        return ''               # not (yet) in the graph ourselves: nothing to compare
+    verdicts = [qos_check_compatible(p.qos_profile, ours[0]) if subscribes
+                else qos_check_compatible(ours[0], p.qos_profile) for p in peers]
+    if all(kind == QoSCompatibility.ERROR for kind, _ in verdicts):
+        reasons = sorted({reason.removeprefix('ERROR: ').rstrip(';') for _, reason in verdicts})
+        return (f'{topic} has {len(peers)} {peer}{"s" * (len(peers) > 1)} and none whose QoS '
+                f'matches this node\'s ({"; ".join(reasons)})')
+    return ''
 
 
 #: Longest wait for the first /clock message [s of wall time] when the stall timeout is
@@ -99,10 +140,10 @@ class Latest:
 class RosBase(BaseDriver):
     def __init__(self, node: Node, cmd_topic: str, odom_topic: str, group):
         self._node = node
-        self._publisher = node.create_publisher(TwistStamped, cmd_topic, 10)
+        self._publisher = node.create_publisher(TwistStamped, cmd_topic, STREAM)
         self._odometry = Latest()
-        node.create_subscription(Odometry, odom_topic, self._on_odometry, 10,
-                                 callback_group=group)
+        self.odometry_topic = node.create_subscription(
+            Odometry, odom_topic, self._on_odometry, STREAM, callback_group=group).topic_name
 
     def _on_odometry(self, message: Odometry):
         self._odometry.put(PoseSample(stamp_seconds(message.header.stamp),
@@ -124,8 +165,9 @@ class RosLocaliser(Localiser):
     def __init__(self, node: Node, pose_topic: str, service: str, group):
         self._node = node
         self._fix = Latest()
-        node.create_subscription(PoseWithCovarianceStamped, pose_topic, self._on_fix, LATCHED,
-                                 callback_group=group)
+        self.fix_topic = node.create_subscription(
+            PoseWithCovarianceStamped, pose_topic, self._on_fix, LATCHED,
+            callback_group=group).topic_name
         self._client = node.create_client(Empty, service, callback_group=group) \
             if service else None
 
@@ -153,7 +195,8 @@ class RosJointController(JointController):
     def __init__(self, node: Node, controller: str, joint_names):
         self.joint_names = tuple(joint_names)
         self._publisher = node.create_publisher(JointTrajectory,
-                                                f'{controller}/joint_trajectory', 10)
+                                                f'{controller}/joint_trajectory', STREAM)
+        self.topic = self._publisher.topic_name
 
     def send(self, trajectory) -> None:
         names = list(self.joint_names)
@@ -164,8 +207,8 @@ class RosJointController(JointController):
 class RosJointStates(JointStateSource):
     def __init__(self, node: Node, topic: str, group):
         self._latest = Latest()
-        node.create_subscription(JointState, topic, self._on_joint_states, 10,
-                                 callback_group=group)
+        self.topic = node.create_subscription(JointState, topic, self._on_joint_states, STREAM,
+                                              callback_group=group).topic_name
 
     def _on_joint_states(self, message: JointState):
         self._latest.put(JointStateSample(stamp_seconds(message.header.stamp),

@@ -206,6 +206,27 @@ def test_a_controller_with_unknown_joints_is_refused(robot_nodes, robot, table_p
     good_goal_executes(robot, table_plan)
 
 
+def test_a_controller_nobody_runs_is_named_in_the_timeout(robot_nodes, robot, table_plan):
+    # The node's QoS-event handlers are off (their per-wake-up cost): the timeout's message
+    # says what their warning would have.
+    folder = robot_nodes['folder']
+    (folder / 'no_lift.yaml').write_text(
+        'execution_node:\n  ros__parameters:\n    lift:\n      controller: no_lift\n')
+    restart_execution_node(robot_nodes, robot, [folder / 'no_lift.yaml'])
+    try:
+        started = time.monotonic()
+        result, seconds = robot.execute(Goal(plan=small_plan(table_plan, lift_offset=0.1)),
+                                        timeout=60)
+        assert result.error_code == Result.CONTROLLER_TIMEOUT, result.error_msg
+        assert result.error_msg.endswith(
+            '(/no_lift/joint_trajectory has no subscription)'), result.error_msg
+        assert seconds < 30
+        assert commanded_to_rest(robot, started)
+    finally:
+        restart_execution_node(robot_nodes, robot)
+    good_goal_executes(robot, table_plan)
+
+
 def test_a_killed_execution_node_stops_the_base_and_resumes(robot_nodes, robot,
                                                             table_plan):
     plan = trimmed(table_plan)
