@@ -59,11 +59,20 @@ def seen(node, topic: str, count: int, publishers: bool):
         time.sleep(0.05)
 
 
+def make(client, *entities):
+    """Create (subscribes, type, topic, qos) subscriptions and publishers on the client."""
+    with client.holding_spin():
+        for subscribes, kind, topic, qos in entities:
+            if subscribes:
+                client.node.create_subscription(kind, topic, lambda m: None, qos)
+            else:
+                client.node.create_publisher(kind, topic, qos)
+
+
 def test_a_topic_nobody_publishes_or_subscribes_is_named(ends):
     ours, _ = ends
-    with ours.holding_spin():
-        ours.node.create_subscription(Odometry, '/other_end_a/odom', lambda m: None, STREAM)
-        ours.node.create_publisher(JointTrajectory, '/other_end_a/trajectory', STREAM)
+    make(ours, (True, Odometry, '/other_end_a/odom', STREAM),
+         (False, JointTrajectory, '/other_end_a/trajectory', STREAM))
     assert other_end(ours.node, '/other_end_a/odom', True) == \
         '/other_end_a/odom has no publisher'
     assert other_end(ours.node, '/other_end_a/trajectory', False) == \
@@ -72,13 +81,10 @@ def test_a_topic_nobody_publishes_or_subscribes_is_named(ends):
 
 def test_peers_whose_qos_cannot_match_are_named_with_why(ends):
     ours, robot = ends
-    with ours.holding_spin():
-        ours.node.create_subscription(Odometry, '/other_end_b/odom', lambda m: None, STREAM)
-        ours.node.create_publisher(JointTrajectory, '/other_end_b/trajectory', STREAM)
-    with robot.holding_spin():
-        robot.node.create_publisher(Odometry, '/other_end_b/odom', BEST_EFFORT)
-        robot.node.create_subscription(JointTrajectory, '/other_end_b/trajectory',
-                                       lambda m: None, LATCHED)
+    make(ours, (True, Odometry, '/other_end_b/odom', STREAM),
+         (False, JointTrajectory, '/other_end_b/trajectory', STREAM))
+    make(robot, (False, Odometry, '/other_end_b/odom', BEST_EFFORT),
+         (True, JointTrajectory, '/other_end_b/trajectory', LATCHED))
     seen(ours.node, '/other_end_b/odom', 1, publishers=True)
     seen(ours.node, '/other_end_b/trajectory', 1, publishers=False)
     assert other_end(ours.node, '/other_end_b/odom', True) == (
@@ -88,25 +94,22 @@ def test_peers_whose_qos_cannot_match_are_named_with_why(ends):
         "/other_end_b/trajectory has 1 subscription and none whose QoS matches this node's "
         '(Volatile publisher and transient local subscription)')
     # One matching peer among them: the topic is served, the silence is the peer's.
-    with robot.holding_spin():
-        robot.node.create_publisher(Odometry, '/other_end_b/odom', STREAM)
+    make(robot, (False, Odometry, '/other_end_b/odom', STREAM))
     seen(ours.node, '/other_end_b/odom', 2, publishers=True)
     assert other_end(ours.node, '/other_end_b/odom', True) == ''
 
 
 def test_matching_peers_and_our_own_endpoints(ends):
     ours, robot = ends
-    with ours.holding_spin():
-        ours.node.create_subscription(Odometry, '/other_end_c/odom', lambda m: None, BEST_EFFORT)
-        # Our own publisher on the topic is not its other end.
-        ours.node.create_publisher(Odometry, '/other_end_c/odom', STREAM)
+    # Our own publisher on the topic is not its other end.
+    make(ours, (True, Odometry, '/other_end_c/odom', BEST_EFFORT),
+         (False, Odometry, '/other_end_c/odom', STREAM))
     assert other_end(ours.node, '/other_end_c/odom', True) == \
         '/other_end_c/odom has no publisher'
-    with robot.holding_spin():
-        robot.node.create_publisher(Odometry, '/other_end_c/odom', STREAM)
-        robot.node.create_publisher(Odometry, '/other_end_c/odom',
-                                    QoSProfile(depth=1, durability=DurabilityPolicy.VOLATILE,
-                                               reliability=ReliabilityPolicy.BEST_EFFORT))
+    make(robot, (False, Odometry, '/other_end_c/odom', STREAM),
+         (False, Odometry, '/other_end_c/odom',
+          QoSProfile(depth=1, durability=DurabilityPolicy.VOLATILE,
+                     reliability=ReliabilityPolicy.BEST_EFFORT)))
     seen(ours.node, '/other_end_c/odom', 2, publishers=True)
     # A best-effort subscription matches reliable and best-effort publishers alike.
     assert other_end(ours.node, '/other_end_c/odom', True) == ''
