@@ -152,9 +152,10 @@ TARGETS = {
     'placement_query': ('placement_query', ['*'], ['test/core/test_placements.py',
                                                    'test/core/test_query_fast_paths.py']),
     # The pose controller's command-lag estimate against test_base_control_lag's lagging
-    # simulated bases.
+    # simulated bases and test_command_lag's cycles worked out by hand.
     'command_lag': ('command_lag', ['*'], ['test/core/test_base_control_lag.py',
-                                           'test/core/test_base_control.py']),
+                                           'test/core/test_base_control.py',
+                                           'test/core/test_command_lag.py']),
     # The executor's run and its stages (drive, relocalise, replan, follow, correct, record)
     # against test_execution's simulated robot.
     'execution': ('execution', ['*'], ['test/core/test_execution.py']),
@@ -855,6 +856,46 @@ EQUIVALENT.update({
                                                      'boundary of measure zero',
     _REACH + 'ǁArmReachǁ_placing__mutmut_17': 'a 4-column transform sliced to 5 columns is '
                                               'the same 4 columns',
+})
+
+_LAG = 'bpo_ros.core.command_lag.xǁCommandLagǁ'
+#: _commanded_at's guards: reached only where the walk back found a command whose total
+#: (then) is at most the motion, and its successor's (or the total now) above it.
+_LATER = ('the walk back stops at the first command whose total is at most the motion; its '
+          "successor's is above it, so the two differ and so do their times (a period of "
+          '0 s adds nothing to the total): later_s > given_s wherever this runs')
+_RATE = ('the rate there is the total between the command found (at most the motion) and '
+         'its successor (above it) over their time apart: always positive where it is read')
+EQUIVALENT.update({
+    _LAG + '__init____mutmut_13': 'only differences of the totals are read (probe starts, '
+                                  'the commands kept): an offset cancels',
+    _LAG + '__init____mutmut_18': "an axis's moving time is read only once its probe was "
+                                  'measured, which needs motion commanded there, and that '
+                                  'sets it: the start value is never read',
+    _LAG + '__init____mutmut_19': 'as __init____mutmut_18',
+    _LAG + '__init____mutmut_7': 'record sets the command before any phase begins: the first '
+                                 "advance's distance is in every probe's start and cancels",
+    **{_LAG + f'_commanded_at__mutmut_{n}': _LATER for n in (9, 13, 14)},
+    **{_LAG + f'_commanded_at__mutmut_{n}': _RATE for n in (18, 21, 23)},
+    _LAG + '_commanded_at__mutmut_39': "the fall-back is reached only when the probe's start "
+                                       'command was dropped, older than MAX_LAG_S: both '
+                                       'sides are then at least MAX_LAG_S, the value taken',
+    _LAG + 'measure__mutmut_111': "a measured probe's bound is never read (phase_began "
+                                  'replaces the probe whole)',
+    _LAG + 'measure__mutmut_17': 'sign is +1 or -1: dividing by it is multiplying',
+    _LAG + 'measure__mutmut_4': "a probe's commanded and start are None together",
+    _LAG + 'measure__mutmut_78': 'motion of exactly the restart threshold: a boundary of '
+                                 'measure zero',
+    _LAG + 'phase_began__mutmut_16': 'as measure__mutmut_4',
+    _LAG + 'predicted__mutmut_1': 'a lag of 0 predicts over no time: the loop keeps nothing',
+    _LAG + 'predicted__mutmut_7': 'a command given exactly at the lag back adds a step of 0 s '
+                                  'and the one before it a negative one: neither is kept',
+    _LAG + 'predicted__mutmut_15': 'steps are never negative and an arc of 0 s is the same '
+                                   'pose',
+    _LAG + 'predicted__mutmut_16': 'as predicted__mutmut_15',
+    _LAG + 'record__mutmut_21': 'one more command older than MAX_LAG_S kept: the prediction '
+                                'stops before it and the lag is capped at MAX_LAG_S there',
+    _LAG + 'record__mutmut_24': 'as record__mutmut_21',
 })
 
 #: What the tests need: the package, the config and the core's unit tests.
