@@ -157,9 +157,10 @@ TARGETS = {
                                            'test/core/test_base_control.py',
                                            'test/core/test_command_lag.py']),
     # The executor's run and its stages (drive, relocalise, replan, follow, correct, record)
-    # against test_execution's simulated robot.
+    # against test_execution's simulated robot (and test_execution_stages' stage by stage).
     'execution': ('execution', ['*'], ['test/core/test_execution.py']),
-    'execution_stages': ('execution_stages', ['*'], ['test/core/test_execution.py']),
+    'execution_stages': ('execution_stages', ['*'], ['test/core/test_execution.py',
+                                                     'test/core/test_execution_stages.py']),
     # The nodes' message conversions (clouds, poses, plans, trajectories, results) against
     # test_conversions' hand-packed clouds and plans, and its fuzzed clouds.
     'conversions': ('nodes.conversions', ['*'], ['test/nodes/test_conversions.py',
@@ -943,6 +944,8 @@ def write_config(destination: Path, module: str, tests: list[str]):
     # multiplier x (its tests' time + constant) of wall time: mutmut's 15 x (t + 1 s)
     # made that 70 s a mutant here; 3 x (t + 1 s) stopped equivalent mutants (< and <=
     # on a random draw) of a loaded machine, whose pytest start-up alone takes seconds.
+    # The config folder too: tests compare config/*.yaml with the parameter tables.
+    lines += ['also_copy =', '    config']
     lines += ['pytest_add_cli_args =', '    -p', '    no:cacheprovider',
               'use_git_change_detection = false', 'timeout_multiplier = 4.0',
               'timeout_constant = 5.0', '']

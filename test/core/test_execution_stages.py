@@ -1,0 +1,133 @@
+"""
+The execution's stages one at a time, on test_execution's perfect robot in virtual time.
+
+test_execution runs whole plans through them; here each stage's own promises: the
+odometry's age, what holding sends, when the lift moves, the options' checks.
+"""
+
+from dataclasses import replace
+
+from bpo_ros.core.errors import ConfigurationError, OdometryTimeout
+from bpo_ros.core.execution_stages import ExecutionOptions, hold_trajectory, PlacementStages
+from bpo_ros.core.execution_stages import STAGE_LIFTING
+from bpo_ros.core.floor_pose import invert_floor_pose
+from bpo_ros.core.robot_interfaces import PoseSample
+import numpy as np
+import pytest
+
+from .test_execution import FakeBase, interfaces, OPTIONS, World
+
+
+class LateOdometry(FakeBase):
+    """Odometry stamped ``age_s`` before now."""
+
+    def __init__(self, world, age_s):
+        super().__init__(world)
+        self.age_s = age_s
+
+    def odometry(self):
+        sample = super().odometry()
+        return PoseSample(self.world.time_s - self.age_s, sample.pose)
+
+
+def stages(robot, world, feedback=None, **changes):
+    return PlacementStages(robot, replace(interfaces(world, robot), **changes), OPTIONS,
+                           feedback=feedback)
+
+
+def anchored(robot, world, **changes):
+    """Stages whose odometry is anchored where the base starts (as after a fix there)."""
+    placed = stages(robot, world, **changes)
+    placed._odom_T_world = invert_floor_pose(world.start)   # odometry's origin: the start
+    return placed
+
+
+def test_odometry_as_old_as_the_timeout_is_read_and_older_is_a_fault(reference_robot):
+    world = World(reference_robot, (1.0, 2.0, 0.5))
+    # 0.5 s old, the timeout: read (the base stands where it started).
+    base = LateOdometry(world, 0.5)
+    assert anchored(reference_robot, world, base=base).base_estimate() == \
+        pytest.approx([1.0, 2.0, 0.5], abs=1e-12)
+    base.age_s = 0.75
+    with pytest.raises(OdometryTimeout) as raised:
+        anchored(reference_robot, world, base=base).base_estimate()
+    assert str(raised.value) == 'no odometry within 0.5 s (the last is 0.75 s old)'
+    assert world.commands[-1] == (world.time_s, 0.0, 0.0)
+
+
+def test_no_odometry_at_all_is_a_fault_that_stops_the_base(reference_robot):
+    world = World(reference_robot, (0.0, 0.0, 0.0))
+    world.faults.add('odometry')
+    world.command = (0.3, 0.1, world.time_s)
+    with pytest.raises(OdometryTimeout) as raised:
+        anchored(reference_robot, world).base_estimate()
+    assert str(raised.value) == 'no odometry within 0.5 s (none received)'
+    assert world.commands == [(world.time_s, 0.0, 0.0)]
+
+
+def test_a_hold_is_a_tenth_of_a_second_at_rest_where_the_joints_are():
+    q = np.array([0.1, -0.2, 0.3])
+    held = hold_trajectory(['a', 'b', 'c'], [0.1, -0.2, 0.3])
+    assert held.joint_names == ('a', 'b', 'c')
+    assert held.times_s.tolist() == [0.0, 0.1] and held.duration_s == 0.1
+    assert held.positions.tolist() == [q.tolist(), q.tolist()]
+    assert held.positions.dtype == np.float64
+    for zeros in (held.velocities, held.accelerations):
+        assert zeros.shape == (2, 3) and not zeros.any()
+    assert held.contact_length_m.tolist() == [0.0, 0.0]
+    assert held.waypoint_indices.shape == (0,) and held.waypoint_indices.dtype == np.int64
+    assert held.waypoint_times_s.shape == (0,)
+    assert held.cleaning_start_s == 0.0 and held.cleaning_end_s == 0.0
+    assert held.position_at(np.array([0.05, 1.0])).tolist() == [q.tolist(), q.tolist()]
+
+
+def test_holding_stops_the_base_and_holds_every_controller_whose_joints_are_known(
+        reference_robot):
+    robot = reference_robot
+    world = World(robot, (0.0, 0.0, 0.0))
+    world.joints[robot.lift_joint] = 0.3
+    stages(robot, world).hold()
+    assert world.commands[-1][1:] == (0.0, 0.0)
+    arm, lift = world.sent['arm'][-1], world.sent['lift'][-1]
+    assert arm.positions[0].tolist() == [world.joints[n] for n in robot.arm_joints]
+    assert lift.positions.tolist() == [[0.3], [0.3]]
+    # An arm controller with a joint the states do not have is skipped, the lift still
+    # held; and a robot without a lift controller holds its arm.
+    world.sent = {'arm': [], 'lift': []}
+    io = interfaces(world, robot, arm_joints=['elbow', *robot.arm_joints[1:]])
+    PlacementStages(robot, io, OPTIONS).hold()
+    assert world.sent['arm'] == [] and len(world.sent['lift']) == 1
+    stages(robot, world, lift=None).hold()
+    assert len(world.sent['arm']) == 1 and len(world.sent['lift']) == 1
+
+
+def test_the_lift_moves_only_beyond_its_goal_tolerance_and_reports_lifting(reference_robot):
+    robot = reference_robot
+    world = World(robot, (0.0, 0.0, 0.0))
+    world.joints[robot.lift_joint] = 0.2
+    seen = []
+    lifting = stages(robot, world, feedback=lambda *args: seen.append(args[1]))
+    lifting.move_lift(0.2)
+    world.joints[robot.lift_joint] = OPTIONS.lift_goal_tolerance_m
+    lifting.move_lift(0.0)                       # exactly the tolerance away
+    assert world.sent['lift'] == [] and seen == [STAGE_LIFTING, STAGE_LIFTING]
+    world.joints[robot.lift_joint] = 0.2
+    seen.clear()
+    lifting.move_lift(0.3)
+    assert len(world.sent['lift']) == 1
+    assert world.joints[robot.lift_joint] == pytest.approx(0.3, abs=OPTIONS.lift_goal_tolerance_m)
+    assert len(seen) > 2 and set(seen) == {STAGE_LIFTING}
+    # Without a lift controller nothing is sent and no stage is entered.
+    seen.clear()
+    stages(robot, world, feedback=lambda *args: seen.append(args[1]), lift=None).move_lift(0.1)
+    assert seen == [] and len(world.sent['lift']) == 1
+
+
+@pytest.mark.parametrize('value', [0, 0.0, -1, float('inf'), float('nan'), '1', None])
+def test_each_time_and_limit_option_must_be_a_number_above_0(value):
+    for name in ('control_period_s', 'odometry_timeout_s', 'lift_speed_mps'):
+        with pytest.raises(ConfigurationError) as raised:
+            ExecutionOptions(**{name: value})
+        assert str(raised.value) == f'execution option {name} = {value!r}; expected a ' \
+            'number > 0'
+    assert ExecutionOptions(control_period_s=1e-9).control_period_s == 1e-9
