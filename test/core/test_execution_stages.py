@@ -7,9 +7,12 @@ odometry's age, what holding sends, when the lift moves, the options' checks.
 
 from dataclasses import replace
 
-from bpo_ros.core.errors import ConfigurationError, OdometryTimeout
+from bpo_ros.core.base_control import DriveOptions
+from bpo_ros.core.errors import ConfigurationError, ExecutionCancelled, JointStatesTimeout
+from bpo_ros.core.errors import OdometryTimeout, RelocalizationFailed, UnknownJointsError
 from bpo_ros.core.execution_stages import ExecutionOptions, hold_trajectory, PlacementStages
-from bpo_ros.core.execution_stages import STAGE_LIFTING
+from bpo_ros.core.execution_stages import STAGE_CLEANING, STAGE_CORRECTING, STAGE_DRIVING
+from bpo_ros.core.execution_stages import STAGE_LIFTING, STAGE_RELOCALIZING
 from bpo_ros.core.floor_pose import invert_floor_pose
 from bpo_ros.core.robot_interfaces import PoseSample
 import numpy as np
@@ -30,9 +33,9 @@ class LateOdometry(FakeBase):
         return PoseSample(self.world.time_s - self.age_s, sample.pose)
 
 
-def stages(robot, world, feedback=None, **changes):
+def stages(robot, world, feedback=None, cancelled=None, **changes):
     return PlacementStages(robot, replace(interfaces(world, robot), **changes), OPTIONS,
-                           feedback=feedback)
+                           feedback=feedback, cancelled=cancelled)
 
 
 def anchored(robot, world, **changes):
@@ -131,3 +134,111 @@ def test_each_time_and_limit_option_must_be_a_number_above_0(value):
         assert str(raised.value) == f'execution option {name} = {value!r}; expected a ' \
             'number > 0'
     assert ExecutionOptions(control_period_s=1e-9).control_period_s == 1e-9
+
+
+@pytest.mark.parametrize('stage, fault', [
+    (STAGE_DRIVING, OdometryTimeout), (STAGE_CORRECTING, OdometryTimeout),
+    (STAGE_RELOCALIZING, RelocalizationFailed), (STAGE_LIFTING, JointStatesTimeout),
+    (STAGE_CLEANING, JointStatesTimeout), ('', JointStatesTimeout)])
+def test_a_stopped_clock_is_the_fault_of_the_input_the_stage_waits_on(reference_robot, stage,
+                                                                      fault):
+    world = World(reference_robot, (0.0, 0.0, 0.0))
+    world.faults.add('clock')
+    waiting = stages(reference_robot, world)
+    waiting.stage = stage
+    with pytest.raises(fault) as raised:
+        waiting.tick(world.time_s + 0.05)
+    assert type(raised.value) is fault
+    assert str(raised.value) == ('the clock has not advanced for 2 s of wall time while '
+                                 f'{stage or "starting"}')
+
+
+def test_a_cancel_names_the_stage_it_stopped(reference_robot):
+    world = World(reference_robot, (0.0, 0.0, 0.0))
+    asked = stages(reference_robot, world, cancelled=lambda: True)
+    assert asked.cancel_requested() is True
+    with pytest.raises(ExecutionCancelled, match='^cancelled while starting$'):
+        asked.tick(world.time_s + 1.0)
+    asked.notify(STAGE_CLEANING)
+    with pytest.raises(ExecutionCancelled, match='^cancelled while cleaning$'):
+        asked.check_cancel()
+    assert world.time_s == 1.0                       # nothing waited
+    assert stages(reference_robot, world).cancel_requested() is False
+
+
+def test_joint_positions_are_read_by_name_fresh_or_named_as_missing_or_old(reference_robot):
+    robot = reference_robot
+    world = World(robot, (0.0, 0.0, 0.0))
+    world.joints[robot.lift_joint] = 0.25
+    reading = stages(robot, world)
+    names = [robot.arm_joints[2], robot.lift_joint, robot.arm_joints[0]]
+    assert reading.joint_positions(names).tolist() == [world.joints[n] for n in names]
+    with pytest.raises(UnknownJointsError) as raised:
+        reading.joint_positions(['nope', robot.lift_joint])
+    assert str(raised.value) == (f"joint_states has no joints ['nope']; it has "
+                                 f'{sorted(world.joints)}')
+    # Frozen states: waited for up to the timeout (in control periods), then named with
+    # their age.
+    world.faults.add('joint_states')
+    frozen_at = world.time_s
+    reading.joint_positions(names)                  # fresh still: frozen just now
+    world.advance(frozen_at + 0.3)
+    asked = world.time_s
+    with pytest.raises(JointStatesTimeout) as raised:
+        reading.joint_positions(names, timeout_s=0.2)
+    assert 0.2 <= world.time_s - asked <= 0.2 + 0.05 + 1e-9
+    assert str(raised.value) == \
+        f'no joint_states within 0.2 s (the last is {world.time_s - frozen_at:.2f} s old)'
+
+
+class NoJointStates:
+    def latest(self):
+        return None
+
+
+def test_no_joint_states_at_all_are_named_without_an_age(reference_robot):
+    world = World(reference_robot, (0.0, 0.0, 0.0))
+    with pytest.raises(JointStatesTimeout, match=r'^no joint_states within 0\.5 s$'):
+        stages(reference_robot, world, joint_states=NoJointStates()).joint_positions(['x'])
+
+
+def test_a_fix_must_be_newer_than_the_request_and_certain_enough(reference_robot):
+    world = World(reference_robot, (1.0, 0.5, 0.2))
+    world.fix_std = 0.05                             # exactly the bound: taken
+    fixing = stages(reference_robot, world)
+    assert fixing.relocalise() == pytest.approx([1.0, 0.5, 0.2], abs=1e-12)
+    assert len(world.fixes) == OPTIONS.localization_fixes
+    world.fix_std = 0.06
+    with pytest.raises(RelocalizationFailed) as raised:
+        fixing.relocalise()
+    assert str(raised.value) == ('the newest fix has std 0.060 m / 0.060 rad; expected <= '
+                                 '0.05 m / 0.1 rad')
+    world.faults.add('localization')                 # no fix comes: the old ones are older
+    started = world.time_s
+    with pytest.raises(RelocalizationFailed) as raised:
+        fixing.relocalise()
+    assert str(raised.value) == 'no localisation fix newer than the request within 5.0 s'
+    assert 5.0 <= world.time_s - started <= 5.0 + 0.05 + 1e-9
+
+
+def test_without_a_localiser_odometry_s_origin_is_the_planning_frame_s(reference_robot):
+    world = World(reference_robot, (1.0, 0.5, 0.2))
+    world.pose += [0.1, 0.0, 0.0]
+    pose = stages(reference_robot, world, localiser=None).relocalise()
+    assert pose == pytest.approx(world.odometry_pose, abs=1e-12)
+
+
+def test_a_drive_reports_driving_from_its_start_within_its_own_limits(reference_robot):
+    world = World(reference_robot, (0.0, 0.0, 0.0))
+    seen = []
+    options = replace(OPTIONS, drive=DriveOptions(max_linear_speed_mps=0.1,
+                                                  max_angular_speed_radps=0.3))
+    driving = PlacementStages(reference_robot, interfaces(world, reference_robot), options,
+                              feedback=lambda *args: seen.append(args[1:3]))
+    driving._odom_T_world = invert_floor_pose(world.start)
+    driving.drive(np.array([0.3, 0.0, 0.0]))
+    assert seen[0] == (STAGE_DRIVING, 0.0)
+    assert {stage for stage, _ in seen} == {STAGE_DRIVING}
+    assert max(abs(v) for _, v, _ in world.commands) == pytest.approx(0.1)
+    assert world.pose[:2] == pytest.approx([0.3, 0.0], abs=0.011)
+    assert world.commands[-1][1:] == (0.0, 0.0)
