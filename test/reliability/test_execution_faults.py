@@ -137,8 +137,14 @@ def test_a_bad_goal_or_a_fault_ends_with_its_code_and_the_node_serves_on(robot, 
 def test_a_localisation_jump_is_refused_and_the_node_serves_on(robot, table_plan):
     feedback = []
     started = time.monotonic()
+    # Half a metre away from where the cases before leave the base (at the placement): the
+    # fault below must be set before the drive ends. With no drive to make, it ended a few
+    # 5 ms control periods (wall time at sim time x 10) after the first driving feedback,
+    # before the fault was set, and the goal succeeded (the clean-clone run at eb065ab).
+    away = small_plan(table_plan)
+    away.placements[0].pose.position.y -= 0.5
     handle = robot.wait(robot.action.send_goal_async(
-        Goal(plan=small_plan(table_plan)),
+        Goal(plan=away),
         feedback_callback=lambda f: feedback.append(f.feedback)), 20, 'goal')
     deadline = time.monotonic() + 60
     while not any(f.stage == 'driving' for f in feedback):    # anchored by a first fix
