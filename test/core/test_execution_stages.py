@@ -8,7 +8,8 @@ odometry's age, what holding sends, when the lift moves, the options' checks.
 from dataclasses import replace
 
 from bpo_ros.core.base_control import DriveOptions
-from bpo_ros.core.errors import ConfigurationError, ExecutionCancelled, JointStatesTimeout
+from bpo_ros.core.errors import ConfigurationError, ControllerTimeout, DriveFailed
+from bpo_ros.core.errors import ExecutionCancelled, JointStatesTimeout
 from bpo_ros.core.errors import OdometryTimeout, RelocalizationFailed, UnknownJointsError
 from bpo_ros.core.execution_stages import ExecutionOptions, hold_trajectory, PlacementStages
 from bpo_ros.core.execution_stages import STAGE_CLEANING, STAGE_CORRECTING, STAGE_DRIVING
@@ -228,17 +229,57 @@ def test_without_a_localiser_odometry_s_origin_is_the_planning_frame_s(reference
     assert pose == pytest.approx(world.odometry_pose, abs=1e-12)
 
 
-def test_a_drive_reports_driving_from_its_start_within_its_own_limits(reference_robot):
-    world = World(reference_robot, (0.0, 0.0, 0.0))
+def test_a_drive_reports_its_progress_within_its_own_limits(reference_robot):
+    world = World(reference_robot, (1.0, 0.5, 0.0))
     seen = []
     options = replace(OPTIONS, drive=DriveOptions(max_linear_speed_mps=0.1,
                                                   max_angular_speed_radps=0.3))
     driving = PlacementStages(reference_robot, interfaces(world, reference_robot), options,
-                              feedback=lambda *args: seen.append(args[1:3]))
+                              feedback=lambda *args: seen.append(args[1:]))
     driving._odom_T_world = invert_floor_pose(world.start)
-    driving.drive(np.array([0.3, 0.0, 0.0]))
-    assert seen[0] == (STAGE_DRIVING, 0.0)
-    assert {stage for stage, _ in seen} == {STAGE_DRIVING}
+    goal = np.array([1.3, 0.5, 0.0])
+    driving.drive(goal)
+    assert seen[0][:2] == (STAGE_DRIVING, 0.0)
+    assert {stage for stage, *_ in seen} == {STAGE_DRIVING}
+    # The share of the 0.3 m done, from the estimate each feedback carries.
+    for _, progress, _, pose in seen[1:]:
+        assert progress == pytest.approx(1.0 - np.hypot(*(goal[:2] - pose[:2])) / 0.3,
+                                         abs=1e-9)
+    assert seen[-1][1] > 0.95
     assert max(abs(v) for _, v, _ in world.commands) == pytest.approx(0.1)
-    assert world.pose[:2] == pytest.approx([0.3, 0.0], abs=0.011)
+    assert world.pose[:2] == pytest.approx([1.3, 0.5], abs=0.011)
     assert world.commands[-1][1:] == (0.0, 0.0)
+
+
+def test_a_drive_past_its_timeout_fails_naming_where_the_base_stands(reference_robot):
+    world = World(reference_robot, (1.0, 0.5, 0.0))
+    options = replace(OPTIONS, drive_timeout_s=1.0,
+                      drive=DriveOptions(max_linear_speed_mps=0.1))
+    driving = PlacementStages(reference_robot, interfaces(world, reference_robot), options)
+    driving._odom_T_world = invert_floor_pose(world.start)
+    started = world.time_s
+    goal = np.array([1.3, 0.5, 0.0])
+    with pytest.raises(DriveFailed) as raised:
+        driving.drive(goal)
+    assert 1.0 < world.time_s - started <= 1.0 + options.control_period_s + 1e-9
+    assert str(raised.value) == (f'placement 0 not reached within 1.0 s (at '
+                                 f'{np.round(driving.estimate, 3)}, goal {np.round(goal, 3)})')
+    assert 1.05 < driving.estimate[0] < 1.15              # about 1 s at 0.1 m/s
+    assert world.commands[-1][1:] == (0.0, 0.0)
+
+
+def test_a_stalled_lift_times_out_a_tenth_of_its_duration_after_the_margin(reference_robot):
+    robot = reference_robot
+    world = World(robot, (0.0, 0.0, 0.0))
+    world.joints[robot.lift_joint] = 0.1
+    world.faults.add('lift_stalled')
+    lifting = stages(robot, world)
+    sent_at = world.time_s                       # the joint states are fresh: no wait
+    with pytest.raises(ControllerTimeout) as raised:
+        lifting.move_lift(0.4)
+    sent, held = world.sent['lift']              # the move, then the hold where it stands
+    assert held.positions.tolist() == [[0.1], [0.1]]
+    bound = sent.duration_s + OPTIONS.goal_time_margin_s + 0.1 * sent.duration_s
+    assert bound < world.time_s - sent_at <= bound + OPTIONS.control_period_s + 1e-9
+    assert f'not at the end of the trajectory {bound:.1f} s after its start' in str(raised.value)
+    assert 'error 0.300' in str(raised.value) and 'while lifting' in str(raised.value)
