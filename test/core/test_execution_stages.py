@@ -283,3 +283,50 @@ def test_a_stalled_lift_times_out_a_tenth_of_its_duration_after_the_margin(refer
     assert bound < world.time_s - sent_at <= bound + OPTIONS.control_period_s + 1e-9
     assert f'not at the end of the trajectory {bound:.1f} s after its start' in str(raised.value)
     assert 'error 0.300' in str(raised.value) and 'while lifting' in str(raised.value)
+
+
+def test_feedback_carries_the_placement_stage_progress_coverage_and_a_copy_of_the_pose(
+        reference_robot):
+    world = World(reference_robot, (0.0, 0.0, 0.0))
+    seen = []
+    reporting = stages(reference_robot, world, feedback=lambda *args: seen.append(args))
+    assert (reporting.index, reporting.stage, reporting.estimate) == (0, '', None)
+    reporting.notify(STAGE_CLEANING, 1)
+    assert seen[-1] == (0, STAGE_CLEANING, 1.0, 0.0, None)     # no coverage given: 0
+    assert type(seen[-1][2]) is float
+    reporting = PlacementStages(reference_robot, interfaces(world, reference_robot), OPTIONS,
+                                feedback=lambda *args: seen.append(args),
+                                path_coverage=lambda: 0.25)
+    reporting.index, reporting.estimate = 2, np.array([1.0, 2.0, 0.5])
+    reporting.notify(STAGE_DRIVING, 0.5)
+    index, stage, progress, coverage, pose = seen[-1]
+    assert (index, stage, progress, coverage, pose.tolist()) == \
+        (2, STAGE_DRIVING, 0.5, 0.25, [1.0, 2.0, 0.5])
+    pose[0] = 9.0
+    assert reporting.estimate[0] == 1.0
+    assert reporting.stage == STAGE_DRIVING
+
+
+def test_the_arm_is_stowed_at_half_its_speed_limits_unless_it_is_there(reference_robot):
+    robot = reference_robot
+    world = World(robot, (0.0, 0.0, 0.0))
+    stow = np.array(OPTIONS.stow_arm_positions)
+    stowing = stages(robot, world)
+    # Exactly the goal tolerance away (a binary fraction of it: exact): not moved.
+    world.joints[robot.arm_joints[0]] = stow[0] + 0.015625
+    stowing.stow()
+    assert world.sent['arm'] == []
+    world.joints[robot.arm_joints[0]] = stow[0] + 2.0
+    stowing.stow()
+    (sent,) = world.sent['arm']
+    limits = 0.5 * robot.arm_joint_velocity_limits * OPTIONS.trajectory.velocity_scale
+    peak = np.max(np.abs(sent.velocities), axis=0)
+    assert np.all(peak <= limits + 1e-9)
+    assert peak[0] == pytest.approx(limits[0], rel=1e-6)       # 2 rad: it cruises
+    assert [world.joints[n] for n in robot.arm_joints] == pytest.approx(stow, abs=0.02)
+    # No stow configuration: the arm stays.
+    world.sent['arm'].clear()
+    world.joints[robot.arm_joints[0]] = stow[0] + 1.0
+    PlacementStages(robot, interfaces(world, robot),
+                    replace(OPTIONS, stow_arm_positions=())).stow()
+    assert world.sent['arm'] == []
