@@ -2,7 +2,8 @@
 The execution's stages one at a time, on test_execution's perfect robot in virtual time.
 
 test_execution runs whole plans through them; here each stage's own promises: the
-odometry's age, what holding sends, when the lift moves, the options' checks.
+odometry's age, a stopped clock, a cancel, joint states and fixes, what holding sends, when
+the lift and the arm move, a drive's progress and timeout, feedback, the options' checks.
 """
 
 from dataclasses import replace
@@ -34,8 +35,9 @@ class LateOdometry(FakeBase):
         return PoseSample(self.world.time_s - self.age_s, sample.pose)
 
 
-def stages(robot, world, feedback=None, cancelled=None, **changes):
-    return PlacementStages(robot, replace(interfaces(world, robot), **changes), OPTIONS,
+def stages(robot, world, feedback=None, cancelled=None, options=OPTIONS, **changes):
+    """Make the stages over the world's interfaces, ``changes`` replacing some of them."""
+    return PlacementStages(robot, replace(interfaces(world, robot), **changes), options,
                            feedback=feedback, cancelled=cancelled)
 
 
@@ -234,9 +236,8 @@ def test_a_drive_reports_its_progress_within_its_own_limits(reference_robot):
     seen = []
     options = replace(OPTIONS, drive=DriveOptions(max_linear_speed_mps=0.1,
                                                   max_angular_speed_radps=0.3))
-    driving = PlacementStages(reference_robot, interfaces(world, reference_robot), options,
-                              feedback=lambda *args: seen.append(args[1:]))
-    driving._odom_T_world = invert_floor_pose(world.start)
+    driving = anchored(reference_robot, world, feedback=lambda *args: seen.append(args[1:]),
+                       options=options)
     goal = np.array([1.3, 0.5, 0.0])
     driving.drive(goal)
     assert seen[0][:2] == (STAGE_DRIVING, 0.0)
@@ -255,8 +256,7 @@ def test_a_drive_past_its_timeout_fails_naming_where_the_base_stands(reference_r
     world = World(reference_robot, (1.0, 0.5, 0.0))
     options = replace(OPTIONS, drive_timeout_s=1.0,
                       drive=DriveOptions(max_linear_speed_mps=0.1))
-    driving = PlacementStages(reference_robot, interfaces(world, reference_robot), options)
-    driving._odom_T_world = invert_floor_pose(world.start)
+    driving = anchored(reference_robot, world, options=options)
     started = world.time_s
     goal = np.array([1.3, 0.5, 0.0])
     with pytest.raises(DriveFailed) as raised:
@@ -327,6 +327,5 @@ def test_the_arm_is_stowed_at_half_its_speed_limits_unless_it_is_there(reference
     # No stow configuration: the arm stays.
     world.sent['arm'].clear()
     world.joints[robot.arm_joints[0]] = stow[0] + 1.0
-    PlacementStages(robot, interfaces(world, robot),
-                    replace(OPTIONS, stow_arm_positions=())).stow()
+    stages(robot, world, options=replace(OPTIONS, stow_arm_positions=())).stow()
     assert world.sent['arm'] == []
