@@ -16,11 +16,11 @@ from bpo_ros.core.execution_stages import ExecutionOptions, hold_trajectory, Pla
 from bpo_ros.core.execution_stages import STAGE_CLEANING, STAGE_CORRECTING, STAGE_DRIVING
 from bpo_ros.core.execution_stages import STAGE_LIFTING, STAGE_RELOCALIZING
 from bpo_ros.core.floor_pose import invert_floor_pose
-from bpo_ros.core.robot_interfaces import PoseSample
+from bpo_ros.core.robot_interfaces import PoseFix, PoseSample
 import numpy as np
 import pytest
 
-from .test_execution import FakeBase, interfaces, OPTIONS, World
+from .test_execution import FakeBase, FakeLocaliser, interfaces, OPTIONS, World
 
 
 class LateOdometry(FakeBase):
@@ -85,6 +85,7 @@ def test_a_hold_is_a_tenth_of_a_second_at_rest_where_the_joints_are():
     assert held.waypoint_times_s.shape == (0,)
     assert held.cleaning_start_s == 0.0 and held.cleaning_end_s == 0.0
     assert held.position_at(np.array([0.05, 1.0])).tolist() == [q.tolist(), q.tolist()]
+    assert hold_trajectory(['a'], [1]).positions.dtype == np.float64   # integers given
 
 
 def test_holding_stops_the_base_and_holds_every_controller_whose_joints_are_known(
@@ -312,14 +313,20 @@ def test_the_arm_is_stowed_at_half_its_speed_limits_unless_it_is_there(reference
     world = World(robot, (0.0, 0.0, 0.0))
     stow = np.array(OPTIONS.stow_arm_positions)
     stowing = stages(robot, world)
-    # Exactly the goal tolerance away (a binary fraction of it: exact): not moved.
-    world.joints[robot.arm_joints[0]] = stow[0] + 0.015625
+    # Exactly the goal tolerance away (the stow's pan is 0: exact): not moved.
+    assert stow[0] == 0.0
+    world.joints[robot.arm_joints[0]] = OPTIONS.arm_goal_tolerance_rad
     stowing.stow()
     assert world.sent['arm'] == []
+    # At half the URDF's limits times the velocity scale (a half here).
+    seen = []
+    slower = replace(OPTIONS, trajectory=replace(OPTIONS.trajectory, velocity_scale=0.5))
+    stowing = stages(robot, world, options=slower, feedback=lambda *args: seen.append(args[1]))
     world.joints[robot.arm_joints[0]] = stow[0] + 2.0
     stowing.stow()
     (sent,) = world.sent['arm']
-    limits = 0.5 * robot.arm_joint_velocity_limits * OPTIONS.trajectory.velocity_scale
+    assert set(seen) == {STAGE_DRIVING}                        # part of the drive's stage
+    limits = 0.25 * robot.arm_joint_velocity_limits
     peak = np.max(np.abs(sent.velocities), axis=0)
     assert np.all(peak <= limits + 1e-9)
     assert peak[0] == pytest.approx(limits[0], rel=1e-6)       # 2 rad: it cruises
@@ -329,3 +336,40 @@ def test_the_arm_is_stowed_at_half_its_speed_limits_unless_it_is_there(reference
     world.joints[robot.arm_joints[0]] = stow[0] + 1.0
     stages(robot, world, options=replace(OPTIONS, stow_arm_positions=())).stow()
     assert world.sent['arm'] == []
+
+
+def test_a_turn_on_the_spot_reports_no_progress_of_its_drive(reference_robot):
+    world = World(reference_robot, (1.0, 0.5, 0.0))
+    seen = []
+    turning = anchored(reference_robot, world, feedback=lambda *args: seen.append(args[2]))
+    turning.drive(np.array([1.0, 0.5, 0.5]))
+    assert len(seen) > 2 and set(seen) == {0.0}
+    assert world.pose[2] == pytest.approx(0.5, abs=OPTIONS.drive.yaw_tolerance_rad)
+
+
+class YawUncertain(FakeLocaliser):
+    """Fixes of the world's, with their yaw's std exactly the bound."""
+
+    def latest(self):
+        fix = super().latest()
+        return None if fix is None else PoseFix(fix.stamp_s, fix.pose, fix.std_xy_m,
+                                                OPTIONS.localization_max_std_yaw_rad)
+
+
+def test_a_fix_at_the_yaw_bound_is_taken(reference_robot):
+    world = World(reference_robot, (1.0, 0.5, 0.2))
+    fixing = stages(reference_robot, world, localiser=YawUncertain(world))
+    assert fixing.relocalise() == pytest.approx([1.0, 0.5, 0.2], abs=1e-12)
+
+
+def test_a_fix_far_from_where_odometry_puts_the_base_is_named_with_both(reference_robot):
+    world = World(reference_robot, (1.0, 0.5, 0.2))
+    fixing = stages(reference_robot, world)
+    fixing.relocalise()                              # anchors odometry to the first fixes
+    world.bias = np.array([0.3, 0.0, 0.0])
+    world.bias_from_fix = len(world.fixes)           # the next fixes are 0.3 m off
+    with pytest.raises(RelocalizationFailed) as raised:
+        fixing.relocalise()
+    assert str(raised.value) == (
+        'the localisation jumped 0.30 m from where odometry puts the base (at most 0.25 m): '
+        f'fix {np.round(world.pose + [0.3, 0.0, 0.0], 3)}, odometry {np.round(world.pose, 3)}')
