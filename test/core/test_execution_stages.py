@@ -9,7 +9,7 @@ the lift and the arm move, a drive's progress and timeout, feedback, the options
 from dataclasses import replace
 
 from bpo_ros.core.base_control import DriveOptions
-from bpo_ros.core.errors import ConfigurationError, ControllerTimeout, DriveFailed
+from bpo_ros.core.errors import ArmFailed, ConfigurationError, ControllerTimeout, DriveFailed
 from bpo_ros.core.errors import ExecutionCancelled, JointStatesTimeout
 from bpo_ros.core.errors import OdometryTimeout, RelocalizationFailed, UnknownJointsError
 from bpo_ros.core.execution_stages import ExecutionOptions, hold_trajectory, PlacementStages
@@ -211,6 +211,7 @@ def test_a_fix_must_be_newer_than_the_request_and_certain_enough(reference_robot
     world.fix_std = 0.05                             # exactly the bound: taken
     fixing = stages(reference_robot, world)
     assert fixing.relocalise() == pytest.approx([1.0, 0.5, 0.2], abs=1e-12)
+    assert fixing.estimate == pytest.approx([1.0, 0.5, 0.2], abs=1e-12)
     assert len(world.fixes) == OPTIONS.localization_fixes
     world.fix_std = 0.06
     with pytest.raises(RelocalizationFailed) as raised:
@@ -373,3 +374,48 @@ def test_a_fix_far_from_where_odometry_puts_the_base_is_named_with_both(referenc
     assert str(raised.value) == (
         'the localisation jumped 0.30 m from where odometry puts the base (at most 0.25 m): '
         f'fix {np.round(world.pose + [0.3, 0.0, 0.0], 3)}, odometry {np.round(world.pose, 3)}')
+
+
+def test_a_follow_reports_its_share_of_the_whole_trajectory(reference_robot):
+    robot = reference_robot
+    world = World(robot, (0.0, 0.0, 0.0))
+    world.joints[robot.lift_joint] = 0.1
+    seen = []
+    lifting = stages(robot, world, feedback=lambda *args: seen.append(args[2]))
+    lifting.move_lift(0.4)
+    assert seen[0] == 0.0 and seen[1] < 0.1 and seen[-1] == 1.0
+    assert all(0.0 <= a <= b <= 1.0 for a, b in zip(seen[1:], seen[2:]))
+    # A piece of a longer trajectory: its share of the whole, from the offset on.
+    seen.clear()
+    move = world.sent['lift'][-1]
+    world.joints[robot.lift_joint] = 0.1
+    held = replace(move, positions=np.full_like(move.positions, 0.1))   # as long, at rest
+    lifting.follow(lifting.io.lift, held, 0.0, 0.005, STAGE_LIFTING,
+                   total_s=(move.duration_s, 2 * move.duration_s))
+    assert seen[0] == pytest.approx(0.5, abs=0.05) and seen[-1] == 1.0
+
+
+def test_joint_states_that_stop_during_a_follow_end_it_naming_the_stage(reference_robot):
+    robot = reference_robot
+    world = World(robot, (0.0, 0.0, 0.0))
+    world.joints[robot.lift_joint] = 0.1
+    lifting = stages(robot, world)
+    original = lifting.notify
+
+    def notify(stage, progress=0.0):
+        if progress > 0.2:
+            world.faults.add('joint_states')
+        original(stage, progress)
+    lifting.notify = notify
+    with pytest.raises(JointStatesTimeout, match=r'^no joint_states for 0\.5 s while lifting$'):
+        lifting.move_lift(0.4)
+
+
+def test_an_arm_off_its_path_is_named_by_its_joints(reference_robot):
+    robot = reference_robot
+    world = World(robot, (0.0, 0.0, 0.0))
+    world.faults.add('arm_stalled')
+    world.joints[robot.arm_joints[0]] = 2.0
+    with pytest.raises(ArmFailed) as raised:
+        stages(robot, world).stow()
+    assert str(raised.value).startswith(', '.join(robot.arm_joints) + ' ')
