@@ -12,6 +12,13 @@ is sent while holding that lock, so no answer can be taken before its request is
 A sender does not wait out the spinning thread's 50 ms wait: it wakes the executor, whose
 wait condition (a sender is waiting) then ends the wait, and the thread lets the sender go
 first before it spins again.
+
+Entities are destroyed between two spins too: rclpy 7.1's executor calls
+``add_to_wait_set`` on every waitable of the node even where entering it raised
+InvalidHandle, so a subscription destroyed by another thread while the spinning thread
+builds its wait set raised there (its QoS-event handlers are waitables) and ended the
+spinning thread; every later request then waited out its deadline (CI, stop 27: three
+reliability cases "no answer within 60 s" after a late subscriber was destroyed).
 """
 
 from contextlib import contextmanager
@@ -22,6 +29,7 @@ import time
 import rclpy
 from rclpy.action import ActionClient
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.qos import qos_profile_services_default, QoSProfile
 
 
@@ -44,6 +52,38 @@ CALLER_QOS = caller_qos()
 SPIN_PERIOD_S = 0.05
 
 
+class _HeldNode(Node):
+    """A node whose entities are destroyed holding its :class:`SpinningClient`'s spin."""
+
+    def __init__(self, name: str, context, holding_spin):
+        super().__init__(name, context=context)
+        self._holding_spin = holding_spin
+
+    def destroy_publisher(self, publisher):
+        with self._holding_spin():
+            return super().destroy_publisher(publisher)
+
+    def destroy_subscription(self, subscription):
+        with self._holding_spin():
+            return super().destroy_subscription(subscription)
+
+    def destroy_client(self, client):
+        with self._holding_spin():
+            return super().destroy_client(client)
+
+    def destroy_service(self, service):
+        with self._holding_spin():
+            return super().destroy_service(service)
+
+    def destroy_timer(self, timer):
+        with self._holding_spin():
+            return super().destroy_timer(timer)
+
+    def destroy_guard_condition(self, guard):
+        with self._holding_spin():
+            return super().destroy_guard_condition(guard)
+
+
 class SpinningClient:
     """
     A node of its own context, spun in a background thread; waits with deadlines.
@@ -55,13 +95,15 @@ class SpinningClient:
     def __init__(self, name: str):
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
         # Re-entrant: a callback run by the spinning thread (which holds it) may send.
         self._spin_lock = threading.RLock()
         self._turn = threading.Condition()
         self._senders = 0
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.node = _HeldNode(name, self.context, self.holding_spin)
+        self.executor.add_node(self.node)
+        #: What ended the spinning thread other than close(), if anything did.
+        self.spin_error = None
         # One object for the executor's wait condition: rclpy keeps its generator of ready
         # callbacks across spins only while the arguments are equal (a new one each spin
         # left answers of a burst of 20 service calls untaken: no answer within 90 s).
@@ -83,6 +125,9 @@ class SpinningClient:
                     self.executor._spin_once_impl(SPIN_PERIOD_S, self._sender_waiting)
         except ExternalShutdownException:
             pass      # close() shut the context down
+        except BaseException as error:
+            self.spin_error = error
+            raise
 
     @contextmanager
     def holding_spin(self):
@@ -107,9 +152,13 @@ class SpinningClient:
         Return the future's result once done.
 
         :raises TimeoutError: not done within ``timeout`` [s] (the message names ``what``).
+        :raises RuntimeError: the spinning thread ended, so no answer can come.
         """
         deadline = time.monotonic() + timeout
         while not future.done():
+            if not self._thread.is_alive():
+                raise RuntimeError(f'no answer to {what}: the client stopped spinning '
+                                   f'({self.spin_error!r})')
             if time.monotonic() > deadline:
                 raise TimeoutError(f'no answer to {what} within {timeout} s')
             time.sleep(0.01)
