@@ -643,8 +643,12 @@ def test_a_save_is_visible_at_once_and_made_durable_behind_it(table_plan, tmp_pa
     real_fsync = os.fsync
 
     def slow_fsync(descriptor):
-        time.sleep(0.4)
-        synced.append(os.readlink(f'/proc/self/fd/{descriptor}'))
+        # os.fsync is patched for the whole process: an earlier test's store may still
+        # be making its last save durable (seen under load), so only this test's count.
+        path = os.readlink(f'/proc/self/fd/{descriptor}')
+        if path.startswith(str(tmp_path)):
+            time.sleep(0.4)
+            synced.append(path)
         real_fsync(descriptor)
 
     monkeypatch.setattr(execution_progress.os, 'fsync', slow_fsync)
