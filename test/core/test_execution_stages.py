@@ -20,7 +20,8 @@ from bpo_ros.core.robot_interfaces import PoseFix, PoseSample
 import numpy as np
 import pytest
 
-from .test_execution import FakeBase, FakeLocaliser, interfaces, OPTIONS, World
+from .test_execution import FakeBase, FakeController, FakeLocaliser, interfaces, OPTIONS
+from .test_execution import World
 
 
 class LateOdometry(FakeBase):
@@ -364,7 +365,8 @@ def test_a_fix_at_the_yaw_bound_is_taken(reference_robot):
 
 
 def test_a_fix_far_from_where_odometry_puts_the_base_is_named_with_both(reference_robot):
-    world = World(reference_robot, (1.0, 0.5, 0.2))
+    # Digits past the millimetre: the message rounds both poses to it.
+    world = World(reference_robot, (1.23456, 0.54321, 0.2))
     fixing = stages(reference_robot, world)
     fixing.relocalise()                              # anchors odometry to the first fixes
     world.bias = np.array([0.3, 0.0, 0.0])
@@ -419,3 +421,73 @@ def test_an_arm_off_its_path_is_named_by_its_joints(reference_robot):
     with pytest.raises(ArmFailed) as raised:
         stages(robot, world).stow()
     assert str(raised.value).startswith(', '.join(robot.arm_joints) + ' ')
+    # The failing sample's age since the send (the stow was sent at the world's start, 1 s).
+    assert str(raised.value).endswith(
+        f'in joint states stamped {world.time_s - 1.0:.3f} s after the send)'), raised.value
+
+
+def test_a_short_follow_reports_progress_from_zero_and_a_piece_of_no_length_as_done(
+        reference_robot):
+    robot = reference_robot
+    world = World(robot, (0.0, 0.0, 0.0))
+    seen = []
+    holding = stages(robot, world, feedback=lambda *args: seen.append(args[2]))
+    names = holding.io.arm.joint_names
+    hold = hold_trajectory(names, holding.joint_positions(names))          # 0.1 s long
+    assert holding.follow(holding.io.arm, hold, 0.3, 0.02, STAGE_CLEANING) == 0.1
+    assert seen[0] == 0.0 and seen[-1] == 1.0 and len(seen) >= 3
+    # A piece whose whole has no length is done from its start.
+    seen.clear()
+    holding.follow(holding.io.arm, hold, 0.3, 0.02, STAGE_CLEANING, total_s=(0.0, 0.0))
+    assert seen and all(progress == 1.0 for progress in seen)
+
+
+def test_a_follow_ends_at_its_last_sample(reference_robot):
+    # Two samples far apart: the end is the last one, not the one before it.
+    robot = reference_robot
+    world = World(robot, (0.0, 0.0, 0.0))
+    placed = stages(robot, world)
+    names = placed.io.arm.joint_names
+    start = placed.joint_positions(names)
+    end = start + 0.2
+    move = replace(hold_trajectory(names, start), times_s=np.array([0.0, 0.5]),
+                   positions=np.stack([start, end]))
+    assert placed.follow(placed.io.arm, move, 0.3, 0.02, STAGE_CLEANING) == 0.5
+    assert [world.joints[n] for n in names] == pytest.approx(end, abs=1e-12)
+
+
+class LateController(FakeController):
+    """Starts each trajectory ``lag_s`` after it was sent."""
+
+    def __init__(self, world, key, names, lag_s):
+        super().__init__(world, key, names)
+        self.lag_s = lag_s
+
+    def send(self, trajectory):
+        super().send(trajectory)
+        self.world.running[self.key] = (trajectory, self.world.time_s + self.lag_s)
+
+
+def test_a_controller_that_starts_late_is_followed_where_the_joints_are(reference_robot):
+    # The instant matched is looked for before the sample's time since the send (within
+    # the start latency): a lift started 0.2 s late is followed 0.2 s behind, from the
+    # first sample on, within the window's resolution (start_latency_s / 20).
+    robot = reference_robot
+    world = World(robot, (0.0, 0.0, 0.0))
+    world.joints[robot.lift_joint] = 0.1
+    lifting = stages(robot, world)
+    lifting.move_lift(0.4)
+    move = world.sent['lift'][-1]
+    assert move.duration_s > 1.2
+    world.joints[robot.lift_joint] = 0.1
+    late = LateController(world, 'lift', [robot.lift_joint], 0.2)
+    lifting = stages(robot, world, lift=late)
+    sent_at, followed = world.time_s, []
+    assert lifting.follow(late, move, 0.05, 0.005, STAGE_LIFTING,
+                          progress=lambda s: followed.append((world.time_s - sent_at, s))) \
+        == move.duration_s
+    resolution = OPTIONS.start_latency_s / 20
+    for since_sent, at in followed:
+        expected = min(max(since_sent - 0.2, 0.0), move.duration_s)
+        assert at == pytest.approx(expected, abs=0.6 * resolution), (since_sent, at)
+    assert len(followed) > move.duration_s / OPTIONS.control_period_s
