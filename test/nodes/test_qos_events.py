@@ -9,7 +9,6 @@ with the QoS compatibility rules.
 import time
 
 from bpo_ros.nodes.execution_interfaces import LATCHED, other_end, STREAM
-from bpo_ros.testing.ros_client import SpinningClient
 from nav_msgs.msg import Odometry
 import pytest
 import rclpy
@@ -42,11 +41,8 @@ def test_no_entity_of_the_node_has_qos_event_handlers():
 
 
 @pytest.fixture
-def ends():
-    ours, robot = SpinningClient('other_end_ours'), SpinningClient('other_end_robot')
-    yield ours, robot
-    robot.close()
-    ours.close()
+def ends(client_factory):
+    return client_factory('other_end_ours'), client_factory('other_end_robot')
 
 
 def seen(node, topic: str, count: int, publishers: bool):

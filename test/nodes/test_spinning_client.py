@@ -10,7 +10,6 @@ out its deadline (CI of stop 27: three reliability cases, "no answer within 60 s
 
 import time
 
-from bpo_ros.testing.ros_client import SpinningClient
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import String
@@ -22,11 +21,8 @@ LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 @pytest.fixture
-def pair():
-    server, client = SpinningClient('spinning_server'), SpinningClient('spinning_client')
-    yield server, client
-    client.close()
-    server.close()
+def pair(client_factory):
+    return client_factory('spinning_server'), client_factory('spinning_client')
 
 
 def test_late_subscribers_destroyed_while_spinning_leave_the_thread_spinning(pair):
