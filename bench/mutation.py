@@ -898,6 +898,37 @@ EQUIVALENT.update({
                                 'stops before it and the lag is capped at MAX_LAG_S there',
     _LAG + 'record__mutmut_24': 'as record__mutmut_21',
 })
+_STAGES = 'bpo_ros.core.execution_stages.xǁPlacementStagesǁ'
+_EXACT = ('a time or distance met exactly: a boundary of measure zero for clocks and poses '
+          'that move on their own (the tests step virtual time past it, not onto it)')
+EQUIVALENT.update({
+    _STAGES + '__init____mutmut_7': 'the cancel callable is only tested for truth: None and '
+                                    'False are both false',
+    _STAGES + '_fresh_fix__mutmut_6': 'the fix deadline met exactly: ' + _EXACT,
+    _STAGES + 'relocalise__mutmut_7': 'without a localiser the odometry anchor is only '
+                                      'inverted (invert_floor_pose reads three elements); a '
+                                      'fourth zero is never read',
+    _STAGES + 'drive__mutmut_37': 'the drive timeout met exactly: ' + _EXACT,
+    _STAGES + 'drive__mutmut_68': 'a drive of exactly 1e-6 m: ' + _EXACT,
+    _STAGES + 'follow__mutmut_37': 'a path error of exactly the tolerance: ' + _EXACT,
+    _STAGES + 'follow__mutmut_82': "the trajectory's end met exactly (the arm then is at its "
+                                   'last sample or not, whichever the next period sees): ' +
+                                   _EXACT,
+    _STAGES + 'follow__mutmut_83': 'a final error of exactly the goal tolerance: ' + _EXACT,
+    _STAGES + 'follow__mutmut_84': "the follow's time bound met exactly: " + _EXACT,
+    _STAGES + 'stow__mutmut_9': 'the stow target is compared with float joint positions '
+                                '(float arithmetic) and joint_move converts it to float '
+                                'itself: the dtype given is never seen',
+    _STAGES + 'stow__mutmut_11': 'as stow__mutmut_9',
+})
+NOT_KILLED.update({
+    _STAGES + '_matching_instant__mutmut_17': "the matching window's resolution (50 "
+                                              'instants over the start latency instead of 21): '
+                                              'the instant found moves by less than a '
+                                              'window step; test_a_controller_that_starts_late '
+                                              'checks it within 0.6 of the 21-instant step',
+    _STAGES + '_matching_instant__mutmut_24': 'as _matching_instant__mutmut_17 (22 instants)',
+})
 
 #: What the tests need: the package, the config and the core's unit tests.
 _TREE = ('bpo_ros', 'config', 'test/__init__.py', 'test/conftest.py', 'test/data', 'test/core',
