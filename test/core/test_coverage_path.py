@@ -411,3 +411,228 @@ def test_a_turned_square_grid_is_swept_along_its_rows(turn_deg):
     assert along_rows > math.cos(math.radians(1.0))
     assert all(len(group) == 1 for group in groups)
     assert len(groups) <= math.ceil(0.4 / SPACING_M) + 1
+
+
+def turned_grid(width_m, depth_m, turn_deg, jitter_m=0.0, seed=0):
+    """Make a grid's centres (z = 0.8), turned about the vertical and jittered in plane."""
+    centres, normals = grid(width_m, depth_m)
+    jitter = np.random.default_rng(seed).uniform(-jitter_m, jitter_m, centres.shape)
+    jitter[:, 2] = 0.0
+    turn = math.radians(turn_deg)
+    rotation = np.array([[math.cos(turn), -math.sin(turn), 0.0],
+                         [math.sin(turn), math.cos(turn), 0.0], [0.0, 0.0, 1.0]])
+    return (centres + jitter) @ rotation.T, normals
+
+
+def row_direction_by_hand(points):
+    """Return the median nearest-neighbour direction, folded to (-45, 45] degrees."""
+    folded = []
+    for k, point in enumerate(points):
+        others = [j for j in range(len(points)) if np.linalg.norm(points[j] - point) > 1e-12]
+        nearest = min(others, key=lambda j: np.linalg.norm(points[j] - point))
+        angle = math.degrees(math.atan2(*(points[nearest] - point)[::-1]))
+        while angle <= -45.0:
+            angle += 90.0
+        while angle > 45.0:
+            angle -= 90.0
+        folded.append(angle)
+    return float(np.median(folded))
+
+
+@pytest.mark.parametrize('turn_deg', [17.0, 38.0, -29.0])
+def test_the_candidate_directions_are_a_fan_and_the_grids_rows(turn_deg):
+    from bpo_ros.core.coverage_path import _directions
+    centres, _ = turned_grid(0.3, 0.2, turn_deg, jitter_m=0.003, seed=int(turn_deg) % 7)
+    plane = centres[:, :2] - centres[:, :2].mean(axis=0)
+    directions = np.degrees(_directions(plane))
+    # Half a turn in 5-degree steps from the long axis (0), then the rows' two directions.
+    assert directions[:36] == pytest.approx(np.arange(0.0, 180.0, 5.0), abs=1e-12)
+    row = row_direction_by_hand(plane)
+    assert directions[36:] == pytest.approx([row % 180.0, (row + 90.0) % 180.0], abs=1e-9)
+    # The grid's rows, within the jitter's reach.
+    assert abs((row - turn_deg + 45.0) % 90.0 - 45.0) < 1.0
+    # Three centres have rows, two have none.
+    assert len(_directions(plane[:3])) == 38 and len(_directions(plane[:2])) == 36
+
+
+def test_a_large_patchs_rows_are_found_from_a_sample_of_its_centres():
+    from bpo_ros.core.coverage_path import _directions
+    centres, _ = turned_grid(2.0, 1.0, 12.0)             # 36 x 18 = 648 discs
+    assert len(centres) > 500
+    row = math.degrees(_directions(centres[:, :2])[36])
+    assert row == pytest.approx(12.0, abs=1e-6)
+
+
+def flat_time(path):
+    return cleaning_time_s(path, 0.1, OPTIONS)
+
+
+@pytest.mark.parametrize('shape', ['rectangle', 'l', 'band', 'turned'])
+def test_the_path_is_the_fastest_of_its_candidate_directions(shape, monkeypatch):
+    # Each candidate direction planned alone (the others taken away), timed by the
+    # cleaning-time model: the path planned is the fastest of them, and the time that
+    # chose it is that model's time of the path made along it (the patch is flat).
+    from bpo_ros.core import coverage_path
+    if shape == 'rectangle':
+        centres, normals = grid(0.6, 0.3)
+    elif shape == 'l':
+        centres, normals = grid(0.8, 0.6, lambda c: (c[:, 0] < 0.25) | (c[:, 1] < 0.2))
+    elif shape == 'band':
+        # Discs of an x-aligned grid within a band 20 degrees off x.
+        along = np.array([math.cos(math.radians(20.0)), math.sin(math.radians(20.0)), 0.0])
+        centres, normals = grid(1.0, 0.5, lambda c: np.abs(
+            (c - [0.5, 0.25, 0.8]) @ [-along[1], along[0], 0.0]) < 0.09)
+    else:
+        centres, normals = turned_grid(0.5, 0.3, 33.0, jitter_m=0.002, seed=3)
+    patch = np.arange(len(centres))
+    real_directions, candidates = coverage_path._directions, []
+    monkeypatch.setattr(coverage_path, '_directions',
+                        lambda plane: candidates.extend(real_directions(plane)) or candidates)
+    chosen = plan_coverage_path(centres, normals, RADIUS_M, patch)
+    assert len(candidates) == 38
+    times = []
+    timed = []
+    real_runs = coverage_path._Runs
+
+    class TimedRuns(real_runs):
+        def time_s(self, options):
+            timed.append(super().time_s(options))
+            return timed[-1]
+    monkeypatch.setattr(coverage_path, '_Runs', TimedRuns)
+    for angle in list(candidates):
+        monkeypatch.setattr(coverage_path, '_directions', lambda plane, angle=angle: [angle])
+        timed.clear()
+        path = plan_coverage_path(centres, normals, RADIUS_M, patch)
+        times.append(flat_time(path))
+        assert timed == [pytest.approx(times[-1], abs=1e-9)]
+    assert flat_time(chosen) == pytest.approx(min(times), abs=1e-9)
+    if shape == 'band':
+        # Along the band, not along the rows: the rows would zigzag through its edges.
+        _, direction = passes(chosen)
+        assert abs(direction @ along) > math.cos(math.radians(3.0))
+
+
+def test_each_bad_input_is_named_with_its_value():
+    centres, normals = grid(0.2, 0.1)                   # 4 x 2 discs
+    every = np.arange(len(centres))
+
+    def refused(message, centres=centres, normals=normals, radius_m=RADIUS_M,
+                indices=every):
+        with pytest.raises(InputError) as raised:
+            plan_coverage_path(centres, normals, radius_m, indices)
+        assert str(raised.value) == message
+    refused('centres: expected an (N, 3) array of numbers',
+            centres=[['a', 'b', 'c']] * len(centres))
+    refused('normals has shape (8, 2); expected (N, 3)', normals=normals[:, :2])
+    refused('centres has shape (3,); expected (N, 3)', centres=[0.0, 0.0, 0.8])
+    bad = normals.copy()
+    bad[2, 0] = np.nan
+    refused('normals row 2 is not finite: [nan, 0.0, 1.0]', normals=bad)
+    refused('7 normals for 8 centres', normals=normals[:7])
+    for radius in (True, math.inf, '0.04', -1.0):
+        refused(f'radius_m = {radius!r}; expected a finite number > 0', radius_m=radius)
+    refused('disc_indices has dtype float64; expected whole numbers', indices=[0.0, 1.0])
+    refused('disc_indices span [-1, 8]; expected indices into 8 discs', indices=[5, -1, 8, 3])
+    zero = normals.copy()
+    zero[5] = 0.0
+    refused('normal of disc 5 has zero length', normals=zero, indices=[1, 5, 6])
+    # The size bound, by hand: 100 m between the two discs, passes 0.072 m apart with
+    # waypoints every 0.02 m and a reach of 0.04 m: (1388 + 1) x (5004 + 2) lines x samples.
+    far = np.array([[0.0, 0.0, 0.8], [100.0, 0.0, 0.8]])
+    with pytest.raises(InputError) as raised:
+        plan_coverage_path(far, [[0.0, 0.0, 1.0]] * 2, RADIUS_M, [0, 1])
+    assert f'could give {1389 * 5006} waypoints; at most 200000' in str(raised.value)
+
+
+def test_indices_of_any_shape_and_normals_of_any_length_give_the_same_path():
+    centres, normals = turned_grid(0.4, 0.3, 10.0)
+    # A curved patch, so that each waypoint's height comes from its discs' planes.
+    centres[:, 2] += 0.3 * centres[:, 1] ** 2
+    normals = np.column_stack([np.zeros(len(centres)), -0.6 * centres[:, 1],
+                               np.ones(len(centres))])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    patch = np.arange(len(centres) - len(centres) % 2)
+    path = plan_coverage_path(centres, normals, RADIUS_M, patch)
+    scaled = normals * np.linspace(0.1, 3.0, len(normals))[:, None]
+    again = plan_coverage_path(centres, scaled, RADIUS_M, patch.reshape(2, -1))
+    assert np.array_equal(again.discs, path.discs)
+    assert again.positions == pytest.approx(path.positions, abs=1e-12)
+    assert again.normals == pytest.approx(path.normals, abs=1e-12)
+
+
+def test_the_same_patch_in_another_order_gives_the_same_path():
+    # Equal patches, equal paths: the discs listed in another order (the plane fit's axes
+    # may come out with either sign) give the same waypoints in the same order.
+    centres, normals = turned_grid(0.5, 0.3, 25.0, jitter_m=0.002, seed=5)
+    path = plan_coverage_path(centres, normals, RADIUS_M, np.arange(len(centres)))
+    for seed in range(6):
+        order = np.random.default_rng(seed).permutation(len(centres))
+        shuffled = plan_coverage_path(centres[order], normals[order], RADIUS_M,
+                                      np.arange(len(centres)))
+        assert shuffled.positions == pytest.approx(path.positions, abs=1e-9), seed
+        assert np.array_equal(order[shuffled.discs], path.discs)
+
+
+def test_a_path_keeps_the_options_it_was_made_with():
+    centres, normals = grid(0.2, 0.1)
+    options = CoveragePathOptions(tool_width_m=0.1, waypoint_spacing_m=0.03)
+    assert plan_coverage_path(centres, normals, RADIUS_M, [], options).options == options
+    assert plan_coverage_path(centres, normals, RADIUS_M, [0, 1], options).options == options
+
+
+def unit(vector):
+    vector = np.asarray(vector, float)
+    return vector / np.linalg.norm(vector)
+
+
+def frame_of(centres, normals):
+    from bpo_ros.core.coverage_path import _patch_frame
+    normals = np.asarray(normals, float)
+    return _patch_frame(np.asarray(centres, float),
+                        normals / np.linalg.norm(normals, axis=1, keepdims=True))
+
+
+def check_frame(frame, origin, u, w):
+    """Check the frame is (origin, u, w x u, w), u's largest component positive."""
+    assert frame[0] == pytest.approx(origin, abs=1e-12)
+    u = np.asarray(u, float) * np.sign(u[int(np.argmax(np.abs(u)))])
+    assert frame[1] == pytest.approx(u, abs=1e-9)
+    assert frame[3] == pytest.approx(w, abs=1e-9)
+    assert frame[2] == pytest.approx(np.cross(w, u), abs=1e-9)
+
+
+def test_the_patch_frame_is_its_principal_axes_or_its_mean_normal():
+    # A tilted rectangle whose long axis points mostly along -x and +y: the fit's axes.
+    centres, _ = turned_grid(0.5, 0.2, 100.0)
+    tilt = math.radians(25.0)
+    lean = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(tilt), -math.sin(tilt)],
+                     [0.0, math.sin(tilt), math.cos(tilt)]])
+    centres = centres @ lean.T
+    normal = lean @ [0.0, 0.0, 1.0]
+    long_axis = lean @ [math.cos(math.radians(100.0)), math.sin(math.radians(100.0)), 0.0]
+    check_frame(frame_of(centres, [normal] * len(centres)), centres.mean(axis=0),
+                long_axis, normal)
+    # Three discs on a level plane, their normals leaning 30 degrees: the plane fitted to
+    # the centres, not the mean normal.
+    three = np.array([[0.0, 0.0, 0.8], [0.3, 0.0, 0.8], [0.1, 0.1, 0.8]])
+    leaning = [0.0, math.sin(math.radians(30.0)), math.cos(math.radians(30.0))]
+    frame = frame_of(three, [leaning] * 3)
+    assert frame[3] == pytest.approx([0.0, 0.0, 1.0], abs=1e-9)
+    # One row of discs (no plane to fit): the mean normal, passes along the row.
+    row = np.array([[0.0, 0.0, 0.8], [0.1, 0.0, 0.8], [0.2, 0.0, 0.8], [0.3, 0.0, 0.8]])
+    turn = math.radians(30.0)
+    row = row @ np.array([[math.cos(turn), -math.sin(turn), 0.0],
+                          [math.sin(turn), math.cos(turn), 0.0], [0.0, 0.0, 1.0]]).T
+    across = [-math.sin(turn), math.cos(turn), 0.0]
+    leaning = unit(np.array([0.0, 0.0, 1.0]) + 0.4 * np.array(across))
+    check_frame(frame_of(row, [leaning] * 4), row.mean(axis=0),
+                [math.cos(turn), math.sin(turn), 0.0], leaning)
+    # A row climbing at 20 degrees over level discs: along the row, laid into their plane.
+    rise = math.radians(20.0)
+    climbing = np.outer(np.arange(4) * 0.1, [0.0, math.cos(rise), math.sin(rise)])
+    check_frame(frame_of(climbing, [[0.0, 0.0, 1.0]] * 4), climbing.mean(axis=0),
+                [0.0, 1.0, 0.0], [0.0, 0.0, 1.0])
+    # One disc: the world axis least along its normal, laid into its plane.
+    facing = [0.6, 0.0, 0.8]
+    check_frame(frame_of([[1.0, 2.0, 0.5]], [facing]), [1.0, 2.0, 0.5], [0.0, 1.0, 0.0],
+                facing)
