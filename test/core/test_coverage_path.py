@@ -633,6 +633,93 @@ def test_the_patch_frame_is_its_principal_axes_or_its_mean_normal():
     check_frame(frame_of(climbing, [[0.0, 0.0, 1.0]] * 4), climbing.mean(axis=0),
                 [0.0, 1.0, 0.0], [0.0, 0.0, 1.0])
     # One disc: the world axis least along its normal, laid into its plane.
-    facing = [0.6, 0.0, 0.8]
-    check_frame(frame_of([[1.0, 2.0, 0.5]], [facing]), [1.0, 2.0, 0.5], [0.0, 1.0, 0.0],
-                facing)
+    facing = unit([0.6, 0.1, 0.8])
+    check_frame(frame_of([[1.0, 2.0, 0.5]], [facing]), [1.0, 2.0, 0.5],
+                unit(np.array([0.0, 1.0, 0.0]) - facing[1] * facing), facing)
+    # Normals that cancel (two faces of a plate): the first disc's; a ridge's: their mean.
+    pair = np.array([[0.0, 0.0, 0.8], [0.1, 0.0, 0.8]])
+    check_frame(frame_of(pair, [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]), pair.mean(axis=0),
+                [1.0, 0.0, 0.0], [0.0, 0.0, 1.0])
+    ridge = [[0.0, math.sin(a), math.cos(a)] for a in np.radians([70.0, -70.0])]
+    check_frame(frame_of(pair, ridge), pair.mean(axis=0), [1.0, 0.0, 0.0], [0.0, 0.0, 1.0])
+
+
+def bent(bend_m, width_m=0.4, depth_m=7 * PITCH_M, jitter_m=0.0):
+    """Lay a grid over a cylinder about the x axis (radius ``bend_m``); with normals."""
+    centres, _ = grid(width_m, depth_m)
+    centres[:, :2] += np.random.default_rng(1).uniform(-jitter_m, jitter_m, (len(centres), 2))
+    angle = (centres[:, 1] - 0.5 * depth_m) / bend_m
+    centres = np.column_stack([centres[:, 0], bend_m * np.sin(angle),
+                               0.8 + bend_m * (np.cos(angle) - 1.0)])
+    return centres, np.column_stack([np.zeros(len(angle)), np.sin(angle), np.cos(angle)])
+
+
+@pytest.mark.parametrize('bend_m', [0.5, 0.15])
+def test_each_waypoint_is_the_blend_of_its_discs_planes(bend_m):
+    # Symmetric about the xz plane, so the patch's plane is level (w = z) and a waypoint's
+    # height is measured up from the centres' mean height. Each disc within twice the
+    # reach weighs (1 - d / 2 reach)^2 (d: apart across the plane); a disc less than
+    # 0.3 along w (the 0.15 m bend's steep sides) gives its centre's height, the others
+    # the height of their plane there.
+    centres, normals = bent(bend_m)
+    path = plan_coverage_path(centres, normals, RADIUS_M, np.arange(len(centres)))
+    reach = max(RADIUS_M, 0.5 * SPACING_M)
+    base = centres[:, 2].mean()
+    steep = np.abs(normals[:, 2]) < 0.3
+    assert steep.any() == (bend_m < 0.2)
+    for position, normal in zip(path.positions, path.normals):
+        apart = np.hypot(*(centres[:, :2] - position[:2]).T)
+        weight = np.clip(1.0 - apart / (2.0 * reach), 0.0, None) ** 2
+        at = np.array([position[0], position[1], base])
+        height = np.where(steep, centres[:, 2] - base,
+                          ((centres - at) * normals).sum(axis=1) / np.where(
+                              steep, 1.0, normals[:, 2]))
+        assert position[2] == pytest.approx(base + weight @ height / weight.sum(), abs=1e-9)
+        assert normal == pytest.approx(unit(weight @ normals), abs=1e-9)
+
+
+def test_waypoints_go_to_their_nearest_disc_and_each_disc_claims_one():
+    # By hand: each waypoint's nearest disc; then each disc, closest to its pass line
+    # first, takes the free waypoint of that line nearest its centre along the line.
+    centres, normals = turned_grid(0.4, 0.25, 8.0, jitter_m=0.004, seed=2)
+    path = plan_coverage_path(centres, normals, RADIUS_M, np.arange(len(centres)))
+    _, along = passes(path)
+    across = np.cross([0.0, 0.0, 1.0], along)
+    line_of = np.round(path.positions @ across, 9)
+    lines = np.unique(line_of)
+    owner = [int(np.argmin(np.hypot(*(centres[:, :2] - p[:2]).T))) for p in path.positions]
+    disc_t = centres @ across
+    nearest_line = lines[np.argmin(np.abs(disc_t[:, None] - lines[None, :]), axis=1)]
+    taken = set()
+    for disc in sorted(range(len(centres)), key=lambda d: abs(disc_t[d] - nearest_line[d])):
+        free = [k for k in np.flatnonzero(line_of == nearest_line[disc]) if k not in taken]
+        if free:
+            best = min(free, key=lambda k: abs((path.positions[k] - centres[disc]) @ along))
+            owner[best] = disc
+            taken.add(best)
+    assert path.discs.tolist() == owner
+
+
+def test_a_row_of_discs_is_one_line_and_a_run_is_sampled_to_its_exact_ends():
+    # Two discs 0.06 m apart on one line (across: 0): one line, and one run from 0.04 m
+    # before the first to 0.04 m past the second, 0.14 m, in 7 steps of 0.02 m exactly.
+    from bpo_ros.core.coverage_path import _Runs
+    runs = _Runs(np.array([0.0, 0.06]), np.zeros(2), 0.04, OPTIONS)
+    assert runs.line_count == 1 and len(runs.run_line) == 1
+    s, t, line = runs.samples()
+    assert s == pytest.approx(np.linspace(-0.04, 0.10, 8), abs=1e-12)
+    assert np.all(t == 0.0) and np.all(line == 0)
+    # One row of a grid: one pass over it.
+    centres, normals = grid(0.6, 0.0)
+    assert plan_coverage_path(centres, normals, RADIUS_M,
+                              np.arange(len(centres))).strip_count == 1
+
+
+def test_a_long_patchs_passes_stay_apart():
+    # Passes 1.5 m long: each line's runs are merged on their own line only.
+    centres, normals = grid(1.5, 0.2)
+    path = plan_coverage_path(centres, normals, RADIUS_M, np.arange(len(centres)))
+    check_covers(path, centres)
+    groups, direction = passes(path)
+    assert all(len(group) == 1 for group in groups) and abs(direction[0]) > 0.999
+    assert len(groups) == math.ceil(0.2 / SPACING_M - 1e-9)
