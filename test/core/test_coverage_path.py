@@ -678,10 +678,25 @@ def test_each_waypoint_is_the_blend_of_its_discs_planes(bend_m):
         assert normal == pytest.approx(unit(weight @ normals), abs=1e-9)
 
 
-def test_waypoints_go_to_their_nearest_disc_and_each_disc_claims_one():
+def clustered():
+    """Make a long row of discs; beside it a cluster of more discs than its line has waypoints."""
+    rng = np.random.default_rng(4)
+    row = np.column_stack([np.arange(16) * 0.05, rng.uniform(-0.01, 0.01, 16)])
+    cluster = np.column_stack([0.3 + rng.uniform(0.0, 0.03, 14),
+                               0.07 + rng.uniform(-0.0005, 0.0005, 14)])
+    centres = np.column_stack([np.vstack([row, cluster]), np.full(30, 0.8)])
+    return centres, np.tile([0.0, 0.0, 1.0], (30, 1))
+
+
+@pytest.mark.parametrize('patch', ['grid', 'cluster'])
+def test_waypoints_go_to_their_nearest_disc_and_each_disc_claims_one(patch):
     # By hand: each waypoint's nearest disc; then each disc, closest to its pass line
-    # first, takes the free waypoint of that line nearest its centre along the line.
-    centres, normals = turned_grid(0.4, 0.25, 8.0, jitter_m=0.004, seed=2)
+    # first, takes the free waypoint of that line nearest its centre along the line
+    # (the cluster's line has fewer waypoints than discs: the last of them take none).
+    if patch == 'grid':
+        centres, normals = turned_grid(0.4, 0.25, 8.0, jitter_m=0.004, seed=2)
+    else:
+        centres, normals = clustered()
     path = plan_coverage_path(centres, normals, RADIUS_M, np.arange(len(centres)))
     _, along = passes(path)
     across = np.cross([0.0, 0.0, 1.0], along)
@@ -698,6 +713,8 @@ def test_waypoints_go_to_their_nearest_disc_and_each_disc_claims_one():
             owner[best] = disc
             taken.add(best)
     assert path.discs.tolist() == owner
+    if patch == 'cluster':
+        assert len(taken) < len(centres)
 
 
 def test_a_row_of_discs_is_one_line_and_a_run_is_sampled_to_its_exact_ends():
