@@ -108,9 +108,11 @@ TARGETS = {
     'point_cloud': ('point_cloud', ['*'], ['test/core/test_point_cloud.py',
                                            'test/core/test_surface.py', '-k', 'not ten_million']),
     # The fixture's distance field against the dilated grid, every sample looked up and
-    # coal's exact capsules (test_reachability's occupancy tests). Measured, not judged.
-    'environment': ('environment', ['*'], ['test/core/test_reachability.py', '-k',
-                                           'occupancy or occupied']),
+    # coal's exact capsules (test_reachability's occupancy tests); its refusals, fields
+    # per radius and grids (test_environment).
+    'environment': ('environment', ['*'], ['test/core/test_environment.py',
+                                           'test/core/test_reachability.py', '-k',
+                                           'occupancy or occupied or environment']),
     # Scale-like discs against test_surface's planes, grids and areas (not its ten million
     # points: 10 s a mutant, for the thinning's memory bound).
     'surface': ('surface', ['*'], ['test/core/test_surface.py', '-k', 'not ten_million']),
@@ -994,6 +996,22 @@ EQUIVALENT.update({
     _CP_RUNS + 'lines_near__mutmut_42': 'the reach asked is at least half a spacing, so every '
                                         'disc has a line within it: the count is never 0',
     _CP_RUNS + 'lines_near__mutmut_71': _CP_CASE,
+})
+_ENV = 'bpo_ros.core.environment.xǁOccupancyǁ'
+_ENV_DTYPE = 'numpy takes dtype None as float64: the same floats'
+EQUIVALENT.update({
+    _ENV + '_check_size__mutmut_4': _ENV_DTYPE,
+    **{_ENV + f'{name}__mutmut_{n}': _ENV_DTYPE for name in ('collides', 'grid')
+       for n in (3, 5)},
+    _ENV + '_field__mutmut_6': 'fields keyed to 0.01 mm instead of 0.1 mm: radii that close '
+                               'build one field each instead of sharing one, each right',
+    _ENV + '_field__mutmut_46': 'the clearance kept as floats instead of floored to uint8: '
+                                'only a lower bound for the certification, and the exact '
+                                'distance is one too',
+    _ENV + '_field__mutmut_51': 'a clearance of 256 voxels wraps to 0 in uint8: those voxels '
+                                'are looked up instead of certified, with the same answer',
+    _ENV + '_field__mutmut_53': "a voxel centre exactly at the bound from an occupied one's: "
+                                'a boundary of measure zero for skeleton samples',
 })
 _CP_TIES = ("numpy's default sort kept the order of equal keys in every case tried (exact "
             'grids included); only then does the order of discs at equal distances matter')

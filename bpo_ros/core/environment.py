@@ -51,7 +51,6 @@ class Occupancy:
         if not resolution_m > 0:
             raise InputError(f'occupancy resolution_m = {resolution_m}; expected > 0')
         self.resolution_m = float(resolution_m)
-        self.points = points
         self._cells = np.unique(np.floor(points / self.resolution_m).astype(np.int64), axis=0)
         if len(self._cells):
             self._check_size(self._cells.max(axis=0) - self._cells.min(axis=0) + 1)
