@@ -700,3 +700,73 @@ def test_a_failed_fsync_is_told_and_the_fsync_thread_ends_when_idle(table_plan, 
     assert not thread.is_alive() and store._durability._thread is None
     store.clear()                       # a change after the idle end starts a thread again
     assert store.wait_durable(5.0)
+
+
+@pytest.mark.parametrize('bias', [(0.045, 0.03, 0.0), (0.0, 0.0, 0.1)])
+def test_a_placement_reached_too_far_off_is_driven_to_again(table_plan, reference_robot,
+                                                            coarse_map, bias):
+    # Fixes off from the first placement on, by 5.4 cm (neither axis over the 5 cm redrive
+    # distance alone) or by 0.1 rad (over the 0.087 rad redrive yaw): the first drive ends
+    # where the fix is that far off the plan, the second where the fix is on it.
+    world = World(reference_robot, start_pose(table_plan))
+    world.bias = np.array(bias)
+    world.bias_from_fix = OPTIONS.localization_fixes
+    logged = []
+    _, execute = run(table_plan, reference_robot, coarse_map, world, log=logged.append)
+    report = execute()
+    first = table_plan.placements[0].pose
+    again = [line for line in logged if line.endswith('driving again')]
+    assert len(again) == 1, logged
+    # The drive ends within its tolerances (1 cm, 0.01 rad) of where it was sent.
+    found = re.fullmatch(r'placement 0: reached \[(.+)\], (\d+\.\d{3}) m off: driving again',
+                         again[0])
+    assert found, again
+    reached = np.array(found.group(1).split(), float)
+    assert reached == pytest.approx(first + bias, abs=0.012)
+    assert np.all(np.abs(reached * 1000 - np.round(reached * 1000)) < 1e-6)   # mm
+    assert float(found.group(2)) == pytest.approx(math.hypot(bias[0], bias[1]), abs=0.012)
+    # Driven again: the fix on the plan within the drive's tolerances.
+    reached = report.placements[0].reached_pose
+    assert np.hypot(*(reached - first)[:2]) <= 0.011 and abs(reached[2] - first[2]) <= 0.02
+
+
+class _Sweep:
+    """A sweep as _SweptSoFar reads it: waypoints' discs, lengths and times."""
+
+    def __init__(self, discs, segments, times, cleaning_s):
+        from types import SimpleNamespace
+        self.path = SimpleNamespace(discs=np.array(discs), segment_lengths=np.array(segments))
+        self.trajectory = SimpleNamespace(
+            waypoint_indices=np.arange(len(discs)), waypoint_times_s=np.array(times),
+            cleaning_start_s=cleaning_s[0], cleaning_end_s=cleaning_s[1])
+
+
+def test_what_a_sweep_has_swept_is_counted_from_its_waypoints_times():
+    from bpo_ros.core.execution import _SweptSoFar
+    from bpo_ros.core.execution_plan import PlacementReport
+    # Waypoints of discs 4, 4, 7, 9 (9: carried from another placement) at 1, 2, 3, 4 s;
+    # the tool in contact from 0.5 s to 4.5 s; 0.25 s and 0.5 m of earlier sweeps.
+    placement = PlacementReport(planned_pose=np.zeros(3), lift_m=0.3,
+                                planned_discs=np.array([4, 7]), cleaning_time_s=0.25,
+                                executed_path_length_m=0.5)
+    swept = _SweptSoFar(placement, _Sweep([4, 4, 7, 9], [0.1, 0.2, 0.4, 0.8],
+                                          [1.0, 2.0, 3.0, 4.0], (0.5, 4.5)), False)
+    assert swept.cleaned().tolist() == []                 # nothing followed yet
+    swept.update(0.4)                                     # before the contact
+    assert (placement.cleaning_time_s, placement.executed_path_length_m) == (0.25, 0.5)
+    swept.update(2.0)                                     # exactly at disc 4's last waypoint
+    assert swept.cleaned().tolist() == [4]
+    assert placement.cleaning_time_s == pytest.approx(0.25 + 1.5, abs=1e-12)
+    assert placement.executed_path_length_m == pytest.approx(0.5 + 0.3, abs=1e-12)
+    swept.update(1.0)                                     # never backwards
+    assert swept.cleaned().tolist() == [4]
+    swept.update(5.0)                                     # past the end: 4 s of contact
+    assert swept.cleaned().tolist() == [4, 7, 9]
+    assert placement.cleaning_time_s == pytest.approx(0.25 + 4.0, abs=1e-12)
+    # The carried disc's waypoint is not the placement's own path.
+    assert placement.executed_path_length_m == pytest.approx(0.5 + 0.7, abs=1e-12)
+    # A correction's sweep counts as correction time, not cleaning time.
+    correcting = _SweptSoFar(placement, _Sweep([7], [0.2], [1.0], (0.0, 1.0)), True)
+    correcting.update(1.0)
+    assert placement.correction_time_s == pytest.approx(1.0, abs=1e-12)
+    assert placement.cleaning_time_s == pytest.approx(4.25, abs=1e-12)
