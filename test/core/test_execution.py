@@ -274,12 +274,20 @@ def test_a_localisation_bias_is_recovered_by_the_later_placement_and_the_correct
         # distance beyond it), as a plan robust to the usual 2 cm may not cover.
         world.bias = np.array([0.0, 0.06, 0.0])
         world.bias_from_fix = OPTIONS.localization_fixes
+        stages = []
         _, execute = run(table_plan, reference_robot, coarse_map, world,
-                         replace(OPTIONS, correction_rounds=rounds, redrive_distance_m=0.5))
+                         replace(OPTIONS, correction_rounds=rounds, redrive_distance_m=0.5),
+                         feedback=lambda *args: stages.append(args[1]))
         report = execute()
         cleaned[rounds] = len(report.cleaned)
         moves = sum(p.correction_moves for p in report.placements)
         assert moves == 0 if rounds == 0 else moves >= 1
+        # A correction is fed back as such, and its sweeps count as correction time.
+        assert ('correcting' in stages) == (rounds > 0)
+        assert set(stages) <= {'driving', 'relocalizing', 'replanning', 'lifting', 'cleaning',
+                               'correcting'}
+        for placement in report.placements:
+            assert (placement.correction_time_s > 0) == (placement.correction_moves > 0)
     # Without the local search a few discs are given up; with it, none.
     assert cleaned[0] < cleaned[2] == len(report.planned)
 
