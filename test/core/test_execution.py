@@ -418,16 +418,22 @@ def test_an_arm_off_its_trajectory_is_named_with_its_joint_and_sample(
     assert float(since) >= 0.0
 
 
-class LateSender(FakeController):
-    """The controller starts the trajectory at once; the sender runs again only later."""
+class LateController(FakeController):
+    """
+    A controller that starts late, or a send that returns late.
 
-    def __init__(self, world, key, names, late_s):
+    The controller starts a trajectory ``starts_late_s`` after it was sent; the send returns
+    ``returns_late_s`` after that (a sender descheduled meanwhile).
+    """
+
+    def __init__(self, world, key, names, starts_late_s=0.0, returns_late_s=0.0):
         super().__init__(world, key, names)
-        self.late_s = late_s
+        self.starts_late_s, self.returns_late_s = starts_late_s, returns_late_s
 
     def send(self, trajectory):
         super().send(trajectory)
-        self.world.advance(self.world.time_s + self.late_s)
+        self.world.running[self.key] = (trajectory, self.world.time_s + self.starts_late_s)
+        self.world.advance(self.world.time_s + self.returns_late_s)
 
 
 def test_a_send_that_returns_late_leaves_the_arm_on_its_path(table_plan, reference_robot,
@@ -439,8 +445,8 @@ def test_a_send_that_returns_late_leaves_the_arm_on_its_path(table_plan, referen
     world = World(robot, start_pose(table_plan))
     world.joints.update(zip(robot.arm_joints, np.array(REFERENCE_STOW) + 1.0))
     io = interfaces(world, robot)
-    io = RobotInterfaces(io.clock, io.base, LateSender(world, 'arm', robot.arm_joints, 0.6),
-                         io.lift, io.joint_states, io.localiser)
+    late = LateController(world, 'arm', robot.arm_joints, returns_late_s=0.6)
+    io = RobotInterfaces(io.clock, io.base, late, io.lift, io.joint_states, io.localiser)
     execution = Execution(robot, coarse_map, table_plan, io, OPTIONS)
     execution.stages.stow()
     trajectory = world.sent['arm'][-1]

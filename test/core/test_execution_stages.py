@@ -20,7 +20,7 @@ from bpo_ros.core.robot_interfaces import PoseFix, PoseSample
 import numpy as np
 import pytest
 
-from .test_execution import FakeBase, FakeController, FakeLocaliser, interfaces, OPTIONS
+from .test_execution import FakeBase, FakeLocaliser, interfaces, LateController, OPTIONS
 from .test_execution import World
 
 
@@ -456,18 +456,6 @@ def test_a_follow_ends_at_its_last_sample(reference_robot):
     assert [world.joints[n] for n in names] == pytest.approx(end, abs=1e-12)
 
 
-class LateController(FakeController):
-    """Starts each trajectory ``lag_s`` after it was sent."""
-
-    def __init__(self, world, key, names, lag_s):
-        super().__init__(world, key, names)
-        self.lag_s = lag_s
-
-    def send(self, trajectory):
-        super().send(trajectory)
-        self.world.running[self.key] = (trajectory, self.world.time_s + self.lag_s)
-
-
 def test_a_controller_that_starts_late_is_followed_where_the_joints_are(reference_robot):
     # The instant matched is looked for before the sample's time since the send (within
     # the start latency): a lift started 0.2 s late is followed 0.2 s behind, from the
@@ -480,7 +468,7 @@ def test_a_controller_that_starts_late_is_followed_where_the_joints_are(referenc
     move = world.sent['lift'][-1]
     assert move.duration_s > 1.2
     world.joints[robot.lift_joint] = 0.1
-    late = LateController(world, 'lift', [robot.lift_joint], 0.2)
+    late = LateController(world, 'lift', [robot.lift_joint], starts_late_s=0.2)
     lifting = stages(robot, world, lift=late)
     sent_at, followed = world.time_s, []
     assert lifting.follow(late, move, 0.05, 0.005, STAGE_LIFTING,
