@@ -738,7 +738,9 @@ def test_a_placement_reached_too_far_off_is_driven_to_again(table_plan, referenc
     reached = np.array(found.group(1).split(), float)
     assert reached == pytest.approx(first + bias, abs=0.012)
     assert np.all(np.abs(reached * 1000 - np.round(reached * 1000)) < 1e-6)   # mm
-    assert float(found.group(2)) == pytest.approx(math.hypot(bias[0], bias[1]), abs=0.012)
+    # How far off: the distance of the pose reached (as logged, to the mm) from the plan.
+    assert float(found.group(2)) == pytest.approx(np.hypot(*(reached - first)[:2]),
+                                                  abs=0.0015)
     # Driven again: the fix on the plan within the drive's tolerances.
     reached = report.placements[0].reached_pose
     assert np.hypot(*(reached - first)[:2]) <= 0.011 and abs(reached[2] - first[2]) <= 0.02
@@ -784,3 +786,35 @@ def test_what_a_sweep_has_swept_is_counted_from_its_waypoints_times():
     correcting.update(1.0)
     assert placement.correction_time_s == pytest.approx(1.0, abs=1e-12)
     assert placement.cleaning_time_s == pytest.approx(4.25, abs=1e-12)
+
+
+def test_a_plan_without_path_figures_gets_them_from_its_coverage_paths(
+        table_plan, reference_robot, coarse_map):
+    # The planner's path length and cleaning time left out (0): the execution works them
+    # out from the placement's coverage path and the time model (the planner's own time
+    # comes from the IK trajectories: within 10 % of it); a placement without discs has
+    # none; figures given are kept, however small.
+    from dataclasses import replace
+    from bpo_ros.core.coverage_path import cleaning_time_s, plan_coverage_path
+    task = table_plan.placements[0]
+    tasks = [replace(task, path_length_m=0.0, cleaning_time_s=0.0),
+             replace(table_plan.placements[1], disc_indices=np.zeros(0, np.int64),
+                     path_length_m=0.0, cleaning_time_s=0.0)]
+    world = World(reference_robot, start_pose(table_plan))
+    _, execute = run(replace(table_plan, placements=tuple(tasks)), reference_robot,
+                     coarse_map, world)
+    first, second = execute().placements
+    path = plan_coverage_path(table_plan.centres, table_plan.normals, table_plan.radius_m,
+                              task.disc_indices, table_plan.coverage_path)
+    model = cleaning_time_s(path, reference_robot.arm_cartesian_speed_mps,
+                            table_plan.coverage_path)
+    assert first.planned_path_length_m == pytest.approx(task.path_length_m, rel=1e-9)
+    assert first.planned_cleaning_time_s == pytest.approx(model, rel=1e-12)
+    assert abs(model - task.cleaning_time_s) <= 0.1 * task.cleaning_time_s
+    assert (second.planned_path_length_m, second.planned_cleaning_time_s) == (0.0, 0.0)
+    given = replace(table_plan, placements=(replace(task, path_length_m=0.5,
+                                                    cleaning_time_s=7.0),))
+    world = World(reference_robot, start_pose(table_plan))
+    _, execute = run(given, reference_robot, coarse_map, world)
+    only, = execute().placements
+    assert (only.planned_path_length_m, only.planned_cleaning_time_s) == (0.5, 7.0)
