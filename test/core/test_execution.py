@@ -209,9 +209,16 @@ def test_the_stow_configuration_is_collision_free_and_over_the_base(reference_ro
 def test_a_plan_executes_and_every_covered_disc_is_cleaned(table_plan, reference_robot,
                                                            coarse_map):
     world = World(reference_robot, start_pose(table_plan))
-    feedback = []
+    feedback, lengths, held = [], [], {}
+
+    def on_feedback(*args):
+        # With the path length the report has for the placement at that moment.
+        placements = held['execution'].report.placements
+        feedback.append(args)
+        lengths.append(placements[-1].executed_path_length_m if placements else 0.0)
     execution, execute = run(table_plan, reference_robot, coarse_map, world,
-                             feedback=lambda *args: feedback.append(args))
+                             feedback=on_feedback)
+    held['execution'] = execution
     report = execute()
     planned = set(report.planned)
     assert planned and report.cleaned == planned, sorted(planned - report.cleaned)
@@ -250,6 +257,16 @@ def test_a_plan_executes_and_every_covered_disc_is_cleaned(table_plan, reference
     assert after.index('relocalizing') < after.index('replanning') < \
         after.index('lifting') < after.index('cleaning')
     assert {args[0] for args in feedback} == {0, 1}
+    # Feedback's coverage is the report's; a placement's stage progress never goes back
+    # while it cleans (pieces of its sweep are shares of the whole), and the report's path
+    # length grows while a piece is swept, not only at its end.
+    assert feedback[-1][3] == pytest.approx(report.path_coverage, abs=1e-12)
+    for index in (0, 1):
+        cleaning = [(args[2], length) for args, length in zip(feedback, lengths)
+                    if args[0] == index and args[1] == 'cleaning']
+        progress = [p for p, _ in cleaning]
+        assert progress == sorted(progress) and progress[-1] == pytest.approx(1.0, abs=0.05)
+        assert len({length for _, length in cleaning}) > len(world.sent['arm'])
 
 
 def test_lost_discs_move_to_a_later_placement(table_plan, reference_robot, coarse_reach):
@@ -468,7 +485,8 @@ def test_an_uncertain_or_jumping_fix_is_refused(table_plan, reference_robot, coa
         execute()
 
 
-def test_unusable_plans_are_refused_before_anything_moves(table_plan, reference_robot):
+def test_unusable_plans_are_refused_before_anything_moves(table_plan, reference_robot,
+                                                          coarse_map):
     from dataclasses import replace
     robot = reference_robot
     with pytest.raises(RobotMismatchError, match='0000'):
@@ -488,6 +506,15 @@ def test_unusable_plans_are_refused_before_anything_moves(table_plan, reference_
                                                   disc_indices=np.array([0, 10 ** 6])),))
     with pytest.raises(InvalidPlanError, match='1000000'):
         validate_plan(bad, robot)
+    # The same checks when the execution runs (its keep-out, its controllers' joints).
+    with pytest.raises(PlacementCollisionError, match='placement 0'):
+        Execution(robot, coarse_map, table_plan, interfaces(world, robot), OPTIONS,
+                  keep_out=[square]).run()
+    with pytest.raises(UnknownJointsError, match='elbow'):
+        Execution(robot, coarse_map, table_plan,
+                  interfaces(world, robot, arm_joints=['elbow', 'shoulder_pan_joint']),
+                  OPTIONS).run()
+    assert not world.commands and not world.sent['arm'] and not world.sent['lift']
     twice = replace(table_plan, placements=(table_plan.placements[0],
                                             table_plan.placements[0]))
     with pytest.raises(InvalidPlanError, match='two placements'):
@@ -818,3 +845,52 @@ def test_a_plan_without_path_figures_gets_them_from_its_coverage_paths(
     _, execute = run(given, reference_robot, coarse_map, world)
     only, = execute().placements
     assert (only.planned_path_length_m, only.planned_cleaning_time_s) == (0.5, 7.0)
+
+
+class _FailingStore:
+    """A progress store whose saves fail, or succeed but are not made durable."""
+
+    def __init__(self, directory, fails):
+        from bpo_ros.core.execution_progress import ProgressStore
+        self.store, self.fails, self.saves = ProgressStore(directory), fails, 0
+        self.path, self.directory = self.store.path, self.store.directory
+
+    def save(self, record):
+        import errno
+        self.saves += 1
+        if self.fails == 'save':
+            raise OSError(errno.ENOSPC, 'no space left on device')
+        self.store.save(record)
+
+    @property
+    def durability_error(self):
+        import errno
+        return OSError(errno.EIO, 'input/output error') if self.fails == 'fsync' else None
+
+    def load(self, plan, key):
+        return self.store.load(plan, key)
+
+    def clear(self):
+        self.store.clear()
+
+
+@pytest.mark.parametrize('fails', ['save', 'fsync'])
+def test_a_progress_record_that_cannot_be_kept_is_told_once_and_the_run_goes_on(
+        table_plan, reference_robot, coarse_map, tmp_path, fails):
+    world = World(reference_robot, start_pose(table_plan))
+    store = _FailingStore(tmp_path / 'data', fails)
+    logged = []
+    from dataclasses import replace
+    few = replace(table_plan, placements=tuple(replace(task, disc_indices=task.disc_indices[:6])
+                                               for task in table_plan.placements))
+    _, execute = run(few, reference_robot, coarse_map, world, log=logged.append,
+                     progress=store)
+    report = execute()
+    assert report.cleaned == report.planned and store.saves >= 3
+    told = [line for line in logged if line.startswith('progress ')]
+    if fails == 'save':
+        assert told == [f'progress not recorded in {store.directory}: [Errno 28] no space '
+                        'left on device']
+    else:
+        assert told == [f'progress recorded in {store.directory} but not made durable (a '
+                        'power loss may lose it): [Errno 5] input/output error']
