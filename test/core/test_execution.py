@@ -576,6 +576,17 @@ def test_a_run_stopped_at_placement_1_resumes_without_placement_0(table_plan, re
     zero = set(first.report.placements[0].cleaned_discs.tolist())
     partial = set(first.report.placements[1].cleaned_discs.tolist())
     assert zero and partial and zero | partial == done_before
+    # An execution not asked to resume starts anew: cancelled at once, its own record
+    # (nothing finished) replaces the first run's.
+    from bpo_ros.core.execution_progress import plan_key
+    kept = store.path.read_bytes()
+    fresh = Execution(robot, coarse_map, table_plan, interfaces(World(robot, world.pose), robot),
+                      OPTIONS, cancelled=lambda: True, progress=store)
+    with pytest.raises(ExecutionCancelled):
+        fresh.run()
+    assert fresh.report.resumed == [] and not fresh.report.cleaned
+    assert store.load(table_plan, plan_key(table_plan))[0].finished == []
+    store.path.write_bytes(kept)
     # The robot stands where the first run stopped, near placement 1.
     again = World(robot, world.pose)
     again.joints = dict(world.joints)
