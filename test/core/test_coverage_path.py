@@ -27,6 +27,26 @@ def grid(width_m, depth_m, keep=None):
     return centres, np.tile([0.0, 0.0, 1.0], (len(centres), 1))
 
 
+def about_z(angle_rad):
+    """Return the rotation by ``angle_rad`` about the vertical."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def about_x(angle_rad):
+    """Return the rotation by ``angle_rad`` about x."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def turned_grid(width_m, depth_m, turn_deg, jitter_m=0.0, seed=0):
+    """Make a grid's centres (z = 0.8), turned about the vertical and jittered in plane."""
+    centres, normals = grid(width_m, depth_m)
+    jitter = np.random.default_rng(seed).uniform(-jitter_m, jitter_m, centres.shape)
+    jitter[:, 2] = 0.0
+    return (centres + jitter) @ about_z(math.radians(turn_deg)).T, normals
+
+
 def distance_to_path(points, path):
     """Distance of each point to the contact path: strips as polylines, lone waypoints."""
     best = np.full(len(points), np.inf)
@@ -153,11 +173,7 @@ def test_l_shaped_patch_is_covered():
 
 def test_tilted_plane_path_lies_on_the_plane():
     centres, _ = grid(0.5, 0.3)
-    tilt = math.radians(35.0)
-    rotation = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(tilt), -math.sin(tilt)],
-                         [0.0, math.sin(tilt), math.cos(tilt)]])
-    rotation = np.array([[math.cos(0.4), -math.sin(0.4), 0.0],
-                         [math.sin(0.4), math.cos(0.4), 0.0], [0.0, 0.0, 1.0]]) @ rotation
+    rotation = about_z(0.4) @ about_x(math.radians(35.0))
     centres = (centres - [0.0, 0.0, 0.8]) @ rotation.T + [1.0, -0.5, 1.1]
     normal = rotation @ [0.0, 0.0, 1.0]
     normals = np.tile(normal, (len(centres), 1))
@@ -280,9 +296,7 @@ def test_a_turned_strip_of_discs_is_swept_along_its_length(turn_deg):
     # A 0.9 m x 0.17 m grid of discs turned about the vertical: the passes run along it
     # (three passes, not a dozen across), and the path is the unturned one turned.
     centres, normals = grid(0.9, 0.17)
-    turn = math.radians(turn_deg)
-    rotation = np.array([[math.cos(turn), -math.sin(turn), 0.0],
-                         [math.sin(turn), math.cos(turn), 0.0], [0.0, 0.0, 1.0]])
+    rotation = about_z(math.radians(turn_deg))
     turned = (centres - [0.45, 0.085, 0.0]) @ rotation.T + [0.45, 0.085, 0.0]
     straight = plan_coverage_path(centres, normals, RADIUS_M, np.arange(len(centres)))
     path = plan_coverage_path(turned, normals, RADIUS_M, np.arange(len(centres)))
@@ -397,31 +411,16 @@ def test_a_turned_square_grid_is_swept_along_its_rows(turn_deg):
     # A square grid of discs, turned off the fan's 5-degree steps and jittered as voxel
     # centroids are: its principal axes say nothing (the jitter sets them), but passes along a row
     # direction (either) cross no edge at a slant, so each pass line is one strip.
-    centres, normals = grid(0.4, 0.4)
-    jitter = np.random.default_rng(int(abs(turn_deg) * 10)).uniform(-0.003, 0.003, centres.shape)
-    jitter[:, 2] = 0.0
-    turn = math.radians(turn_deg)
-    rotation = np.array([[math.cos(turn), -math.sin(turn), 0.0],
-                         [math.sin(turn), math.cos(turn), 0.0], [0.0, 0.0, 1.0]])
-    turned = (centres + jitter) @ rotation.T
-    path = plan_coverage_path(turned, normals, RADIUS_M, np.arange(len(centres)))
+    turned, normals = turned_grid(0.4, 0.4, turn_deg, jitter_m=0.003,
+                                  seed=int(abs(turn_deg) * 10))
+    rotation = about_z(math.radians(turn_deg))
+    path = plan_coverage_path(turned, normals, RADIUS_M, np.arange(len(turned)))
     check_covers(path, turned)
     groups, direction = passes(path)
     along_rows = max(abs(direction @ rotation[:, 0]), abs(direction @ rotation[:, 1]))
     assert along_rows > math.cos(math.radians(1.0))
     assert all(len(group) == 1 for group in groups)
     assert len(groups) <= math.ceil(0.4 / SPACING_M) + 1
-
-
-def turned_grid(width_m, depth_m, turn_deg, jitter_m=0.0, seed=0):
-    """Make a grid's centres (z = 0.8), turned about the vertical and jittered in plane."""
-    centres, normals = grid(width_m, depth_m)
-    jitter = np.random.default_rng(seed).uniform(-jitter_m, jitter_m, centres.shape)
-    jitter[:, 2] = 0.0
-    turn = math.radians(turn_deg)
-    rotation = np.array([[math.cos(turn), -math.sin(turn), 0.0],
-                         [math.sin(turn), math.cos(turn), 0.0], [0.0, 0.0, 1.0]])
-    return (centres + jitter) @ rotation.T, normals
 
 
 def row_direction_by_hand(points):
@@ -604,9 +603,7 @@ def check_frame(frame, origin, u, w):
 def test_the_patch_frame_is_its_principal_axes_or_its_mean_normal():
     # A tilted rectangle whose long axis points mostly along -x and +y: the fit's axes.
     centres, _ = turned_grid(0.5, 0.2, 100.0)
-    tilt = math.radians(25.0)
-    lean = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(tilt), -math.sin(tilt)],
-                     [0.0, math.sin(tilt), math.cos(tilt)]])
+    lean = about_x(math.radians(25.0))
     centres = centres @ lean.T
     normal = lean @ [0.0, 0.0, 1.0]
     long_axis = lean @ [math.cos(math.radians(100.0)), math.sin(math.radians(100.0)), 0.0]
@@ -621,8 +618,7 @@ def test_the_patch_frame_is_its_principal_axes_or_its_mean_normal():
     # One row of discs (no plane to fit): the mean normal, passes along the row.
     row = np.array([[0.0, 0.0, 0.8], [0.1, 0.0, 0.8], [0.2, 0.0, 0.8], [0.3, 0.0, 0.8]])
     turn = math.radians(30.0)
-    row = row @ np.array([[math.cos(turn), -math.sin(turn), 0.0],
-                          [math.sin(turn), math.cos(turn), 0.0], [0.0, 0.0, 1.0]]).T
+    row = row @ about_z(turn).T
     across = [-math.sin(turn), math.cos(turn), 0.0]
     leaning = unit(np.array([0.0, 0.0, 1.0]) + 0.4 * np.array(across))
     check_frame(frame_of(row, [leaning] * 4), row.mean(axis=0),
