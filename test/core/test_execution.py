@@ -6,6 +6,7 @@ says) with switchable faults; what the tests check is the sequence: what is comm
 what is refused, and which fault ends it how.
 """
 
+import errno
 import math
 import re
 import time
@@ -18,6 +19,7 @@ from bpo_ros.core.errors import RobotMismatchError, UnknownJointsError
 from bpo_ros.core.execution import Execution, ExecutionOptions
 from bpo_ros.core.execution_config import REFERENCE_STOW
 from bpo_ros.core.execution_plan import executable_plan, validate_plan
+from bpo_ros.core.execution_progress import ProgressStore
 from bpo_ros.core.local_base_search import reachable_discs, repartition
 from bpo_ros.core.optimization import NsgaOptions
 from bpo_ros.core.pipeline import plan, PlannerOptions
@@ -209,16 +211,15 @@ def test_the_stow_configuration_is_collision_free_and_over_the_base(reference_ro
 def test_a_plan_executes_and_every_covered_disc_is_cleaned(table_plan, reference_robot,
                                                            coarse_map):
     world = World(reference_robot, start_pose(table_plan))
-    feedback, lengths, held = [], [], {}
+    feedback, lengths = [], []
 
     def on_feedback(*args):
         # With the path length the report has for the placement at that moment.
-        placements = held['execution'].report.placements
+        placements = execution.report.placements
         feedback.append(args)
         lengths.append(placements[-1].executed_path_length_m if placements else 0.0)
     execution, execute = run(table_plan, reference_robot, coarse_map, world,
                              feedback=on_feedback)
-    held['execution'] = execution
     report = execute()
     planned = set(report.planned)
     assert planned and report.cleaned == planned, sorted(planned - report.cleaned)
@@ -858,31 +859,23 @@ def test_a_plan_without_path_figures_gets_them_from_its_coverage_paths(
     assert (only.planned_path_length_m, only.planned_cleaning_time_s) == (0.5, 7.0)
 
 
-class _FailingStore:
+class _FailingStore(ProgressStore):
     """A progress store whose saves fail, or succeed but are not made durable."""
 
     def __init__(self, directory, fails):
-        from bpo_ros.core.execution_progress import ProgressStore
-        self.store, self.fails, self.saves = ProgressStore(directory), fails, 0
-        self.path, self.directory = self.store.path, self.store.directory
+        super().__init__(directory)
+        self.fails, self.saves = fails, 0
 
     def save(self, record):
-        import errno
         self.saves += 1
         if self.fails == 'save':
             raise OSError(errno.ENOSPC, 'no space left on device')
-        self.store.save(record)
+        super().save(record)
 
     @property
     def durability_error(self):
-        import errno
-        return OSError(errno.EIO, 'input/output error') if self.fails == 'fsync' else None
-
-    def load(self, plan, key):
-        return self.store.load(plan, key)
-
-    def clear(self):
-        self.store.clear()
+        return OSError(errno.EIO, 'input/output error') if self.fails == 'fsync' else \
+            super().durability_error
 
 
 @pytest.mark.parametrize('fails', ['save', 'fsync'])
