@@ -901,23 +901,23 @@ EQUIVALENT.update({
     _LAG + 'record__mutmut_24': 'as record__mutmut_21',
 })
 _STAGES = 'bpo_ros.core.execution_stages.xǁPlacementStagesǁ'
-_EXACT = ('a time or distance met exactly: a boundary of measure zero for clocks and poses '
-          'that move on their own (the tests step virtual time past it, not onto it)')
+#: A value met exactly where the code compares with it (a time, a distance, a tolerance).
+_MEASURE_ZERO = 'a boundary of measure zero'
 EQUIVALENT.update({
     _STAGES + '__init____mutmut_7': 'the cancel callable is only tested for truth: None and '
                                     'False are both false',
-    _STAGES + '_fresh_fix__mutmut_6': 'the fix deadline met exactly: ' + _EXACT,
+    _STAGES + '_fresh_fix__mutmut_6': 'the fix deadline met exactly: ' + _MEASURE_ZERO,
     _STAGES + 'relocalise__mutmut_7': 'without a localiser the odometry anchor is only '
                                       'inverted (invert_floor_pose reads three elements); a '
                                       'fourth zero is never read',
-    _STAGES + 'drive__mutmut_37': 'the drive timeout met exactly: ' + _EXACT,
-    _STAGES + 'drive__mutmut_68': 'a drive of exactly 1e-6 m: ' + _EXACT,
-    _STAGES + 'follow__mutmut_37': 'a path error of exactly the tolerance: ' + _EXACT,
+    _STAGES + 'drive__mutmut_37': 'the drive timeout met exactly: ' + _MEASURE_ZERO,
+    _STAGES + 'drive__mutmut_68': 'a drive of exactly 1e-6 m: ' + _MEASURE_ZERO,
+    _STAGES + 'follow__mutmut_37': 'a path error of exactly the tolerance: ' + _MEASURE_ZERO,
     _STAGES + 'follow__mutmut_82': "the trajectory's end met exactly (the arm then is at its "
                                    'last sample or not, whichever the next period sees): ' +
-                                   _EXACT,
-    _STAGES + 'follow__mutmut_83': 'a final error of exactly the goal tolerance: ' + _EXACT,
-    _STAGES + 'follow__mutmut_84': "the follow's time bound met exactly: " + _EXACT,
+                                   _MEASURE_ZERO,
+    _STAGES + 'follow__mutmut_83': 'a final error of exactly the goal tolerance: ' + _MEASURE_ZERO,
+    _STAGES + 'follow__mutmut_84': "the follow's time bound met exactly: " + _MEASURE_ZERO,
     _STAGES + 'stow__mutmut_9': 'the stow target is compared with float joint positions '
                                 '(float arithmetic) and joint_move converts it to float '
                                 'itself: the dtype given is never seen',
@@ -925,27 +925,25 @@ EQUIVALENT.update({
 })
 _CP = 'bpo_ros.core.coverage_path.x'
 _CP_RUNS = 'bpo_ros.core.coverage_path.xǁ_Runsǁ'
-_CP_EXACT = 'a value met exactly (within the guard): a boundary of measure zero'
 _CP_CASE = "numpy reads a sort's kind case-insensitively: 'STABLE' is 'stable'"
 _CP_SHIFT = ("any shift longer than a line's span of intervals (extent along the passes + "
              '2 reach) plus a waypoint spacing keeps the lines apart: 1 m more always does')
 _CP_ANGLE = ('the fold and the second row direction are taken modulo a quarter and a half '
              'turn: an offset of a whole period gives the same candidates')
 EQUIVALENT.update({
-    _CP + '__check_size__mutmut_23': 'a bound of exactly MAX_WAYPOINTS: ' + _CP_EXACT,
+    _CP + '__check_size__mutmut_23': 'a bound of exactly MAX_WAYPOINTS: ' + _MEASURE_ZERO,
     _CP + '__checked_inputs__mutmut_33': 'np.unique flattens the indices whatever their '
                                          'shape (reshape(None) keeps it)',
-    _CP + '__checked_inputs__mutmut_36': 'numpy takes any negative size as the one unknown '
-                                         'dimension: reshape(-2) is reshape(-1)',
+    _CP + '__checked_inputs__mutmut_36': _RESHAPE,
     **{_CP + f'__claim__mutmut_{n}': 'the line index rounds into [0, line_count - 1] '
                                      'unless the extent across is a whole number of '
-                                     'spacings within 1e-9: ' + _CP_EXACT
+                                     'spacings within 1e-9: ' + _MEASURE_ZERO
        for n in (11, 12, 20)},
     _CP + '__claim__mutmut_33': 'one more bound is never read (lines go to line_count - 1)',
     _CP + '__claim__mutmut_39': _CP_CASE,
-    _CP + '__directions__mutmut_30': 'two centres exactly 1e-12 apart: ' + _CP_EXACT,
+    _CP + '__directions__mutmut_30': 'two centres exactly 1e-12 apart: ' + _MEASURE_ZERO,
     **{_CP + f'__directions__mutmut_{n}': _CP_ANGLE for n in (45, 53, 57, 65, 67)},
-    _CP + '__fastest_runs__mutmut_21': 'a time exactly 1e-9 below the best: ' + _CP_EXACT,
+    _CP + '__fastest_runs__mutmut_21': 'a time exactly 1e-9 below the best: ' + _MEASURE_ZERO,
     _CP + '__onto_surface__mutmut_103': 'einsum subscripts in capitals name the same axes',
     _CP + '__onto_surface__mutmut_110': "a steep disc's plane height is computed and then "
                                         'discarded by the where: its divisor is never seen',
@@ -954,42 +952,41 @@ EQUIVALENT.update({
        for n in (16, 17)},
     **{_CP + f'__onto_surface__mutmut_{n}': 'one more bound is never read'
        for n in (25, 33)},
-    _CP + '__onto_surface__mutmut_36': 'a normal exactly 0.3 along w: ' + _CP_EXACT,
+    _CP + '__onto_surface__mutmut_36': 'a normal exactly 0.3 along w: ' + _MEASURE_ZERO,
     _CP + '__onto_surface__mutmut_41': "each line's slice to the end is rewritten by the "
                                        "lines after it; every sample's last write is its own "
                                        "line's",
     _CP + '__onto_surface__mutmut_78': "1e-12 on the closest disc's weight only keeps the sum "
                                        'from 0 where every weight is 0; minus it gives the '
                                        'same ratio there',
-    **{_CP + f'__patch_frame__mutmut_{n}': 'the full and reduced SVD agree on the rows read '
-                                           '(axes[2] only with 3 centres or more)'
-       for n in (17, 19, 21)},
+    **{_CP + f'__patch_frame__mutmut_{n}': _SVD + ' (axes[2] is read only with 3 centres '
+                                                  'or more)' for n in (17, 19, 21)},
     **{_CP + f'__patch_frame__mutmut_{n}': 'only spread[0] and spread[1] are read; a longer '
                                            'padding changes neither'
        for n in (25, 26)},
-    **{_CP + f'__patch_frame__mutmut_{n}': _CP_EXACT for n in (8, 33, 37, 51, 54)},
+    **{_CP + f'__patch_frame__mutmut_{n}': _MEASURE_ZERO for n in (8, 33, 37, 51, 54)},
     _CP + '__patch_frame__mutmut_40': 'the sign is +1 or -1 (0 is excluded by the 0.5 test '
                                       'before it): dividing by it is multiplying',
     _CP + '__patch_frame__mutmut_71': 'u is a unit vector: its largest component is never 0',
-    _CP + '_plan_coverage_path__mutmut_20': 'a normal exactly 1e-9 long: ' + _CP_EXACT,
+    _CP + '_plan_coverage_path__mutmut_20': 'a normal exactly 1e-9 long: ' + _MEASURE_ZERO,
     _CP + '_plan_coverage_path__mutmut_25': 'as _plan_coverage_path__mutmut_20',
     _CP_RUNS + '__init____mutmut_13': 'an extent across of a whole number of spacings: ' +
-                                      _CP_EXACT,
+                                      _MEASURE_ZERO,
     **{_CP_RUNS + f'__init____mutmut_{n}': _CP_SHIFT for n in (49, 52, 53, 54)},
     **{_CP_RUNS + f'__init____mutmut_{n}': 'equal lows lie on one line; whichever comes '
                                            "first, the second's low is within the first's "
                                            'interval and opens nothing'
        for n in (57, 59)},
     _CP_RUNS + '__init____mutmut_62': _CP_CASE,
-    _CP_RUNS + '__init____mutmut_75': 'a gap of exactly a waypoint spacing: ' + _CP_EXACT,
+    _CP_RUNS + '__init____mutmut_75': 'a gap of exactly a waypoint spacing: ' + _MEASURE_ZERO,
     **{_CP_RUNS + f'__init____mutmut_{n}': 'forward is read only as a truth value and an '
                                            'index mask: 0.0 / 1.0 behave as False / True'
        for n in (89, 91)},
     **{_CP_RUNS + f'_pieces__mutmut_{n}': 'a run of length 0 (a disc exactly at the reach '
-                                          'from a line): ' + _CP_EXACT
+                                          'from a line): ' + _MEASURE_ZERO
        for n in (6, 10, 16)},
     **{_CP_RUNS + f'lines_near__mutmut_{n}': 'a disc exactly at the reach from a line: ' +
-                                             _CP_EXACT for n in (10, 24)},
+                                             _MEASURE_ZERO for n in (10, 24)},
     **{_CP_RUNS + f'lines_near__mutmut_{n}': 'a clip the per-disc count (at least 0) makes '
                                              'moot: an empty range stays empty'
        for n in (5, 18, 30)},
