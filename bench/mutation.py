@@ -1036,6 +1036,21 @@ NOT_KILLED.update({
     _STAGES + '_matching_instant__mutmut_24': 'as _matching_instant__mutmut_17 (22 instants)',
 })
 
+_EXEC = 'bpo_ros.core.execution.xǁExecutionǁ'
+_SWEPT = 'bpo_ros.core.execution.xǁ_SweptSoFarǁ'
+_EXEC_EMPTY = ("no sweep's empty result is only setdiff1d's second argument, and setdiff1d "
+               "keeps its first argument's dtype: an empty float array removes the same "
+               'nothing')
+EQUIVALENT.update({
+    _EXEC + '_clean__mutmut_32': 'seeding the IK with the planned pose where the base stands '
+                                 'exactly on it: the same map configurations, the first set '
+                                 'of seeds again, the same sweep kept (ties keep the first)',
+    **{_EXEC + f'_clean__mutmut_{n}': _EXEC_EMPTY for n in (41, 43)},
+    _SWEPT + 'update__mutmut_7': 'a waypoint exactly 1e-9 s past the time followed: ' +
+                                 _MEASURE_ZERO,
+    _SWEPT + 'cleaned__mutmut_1': 'as update__mutmut_7',
+})
+
 #: What the tests need: the package, the config and the core's unit tests.
 _TREE = ('bpo_ros', 'config', 'test/__init__.py', 'test/conftest.py', 'test/data', 'test/core',
          'test/nodes', 'pytest.ini')

@@ -286,12 +286,10 @@ def test_a_localisation_bias_is_recovered_by_the_later_placement_and_the_correct
     from dataclasses import replace
     cleaned = {}
     for rounds in (0, 2):
-        world = World(reference_robot, start_pose(table_plan))
         # Fixes 6 cm off from the first placement on (the start's three anchor odometry):
         # the base stands 6 cm from where the plan put it (not driven again: a redrive
         # distance beyond it), as a plan robust to the usual 2 cm may not cover.
-        world.bias = np.array([0.0, 0.06, 0.0])
-        world.bias_from_fix = OPTIONS.localization_fixes
+        world = _biased_world(reference_robot, table_plan)
         stages = []
         _, execute = run(table_plan, reference_robot, coarse_map, world,
                          replace(OPTIONS, correction_rounds=rounds, redrive_distance_m=0.5),
@@ -898,3 +896,189 @@ def test_a_progress_record_that_cannot_be_kept_is_told_once_and_the_run_goes_on(
     else:
         assert told == [f'progress recorded in {store.directory} but not made durable (a '
                         'power loss may lose it): [Errno 5] input/output error']
+
+
+class _ClearFailingStore(ProgressStore):
+    """A progress store whose record cannot be removed."""
+
+    def clear(self):
+        raise OSError(errno.EACCES, 'permission denied')
+
+
+def test_a_progress_record_that_cannot_be_removed_is_told_and_the_run_succeeds(
+        table_plan, reference_robot, coarse_map, tmp_path):
+    # A run that is not resumed removes any record first, and a run that succeeds removes
+    # its own: each failed removal is told, with the record's path and the error.
+    from dataclasses import replace
+    few = replace(table_plan, placements=tuple(replace(task, disc_indices=task.disc_indices[:4])
+                                               for task in table_plan.placements))
+    store = _ClearFailingStore(tmp_path / 'data')
+    logged = []
+    _, execute = run(few, reference_robot, coarse_map, World(reference_robot,
+                                                             start_pose(table_plan)),
+                     log=logged.append, progress=store)
+    report = execute()
+    assert report.cleaned == report.planned
+    told = [line for line in logged if line.startswith('progress ')]
+    assert told == [f'progress record {store.path} not removed: [Errno 13] permission denied'] * 2
+
+
+def _far_disc_first(plan, placement):
+    """Return the plan with a disc 5 m off the fixture (index 0) as ``placement``'s only disc."""
+    from dataclasses import replace
+    centres = np.vstack([[0.0, 5.0, 0.75], plan.centres])
+    normals = np.vstack([[0.0, 0.0, 1.0], plan.normals])
+    tasks = [replace(task, disc_indices=np.asarray(task.disc_indices, np.int64) + 1)
+             for task in plan.placements]
+    tasks[placement] = replace(tasks[placement], disc_indices=np.array([0], np.int64),
+                               path_length_m=0.0, cleaning_time_s=0.0)
+    return replace(plan, centres=centres, normals=normals, placements=tuple(tasks))
+
+
+def test_a_placement_that_reaches_none_of_its_discs_gives_them_up_by_name(
+        table_plan, reference_robot, coarse_map):
+    # Placement 1's only disc is out of every reach: no sweep there, no later placement
+    # takes it, no correction reaches it; it is given up by its index, nothing is swept
+    # there, and the rest of the plan is cleaned.
+    plan_ = _far_disc_first(table_plan, 1)
+    world = World(reference_robot, start_pose(table_plan))
+    logged, stages = [], []
+    _, execute = run(plan_, reference_robot, coarse_map, world, log=logged.append,
+                     feedback=lambda *args: stages.append(args[:2]))
+    report = execute()
+    assert report.cleaned == report.planned - {0}
+    assert [line for line in logged if 'given up' in line] == \
+        ['placement 1: 1 discs given up: [0]']
+    second = report.placements[1]
+    assert len(second.cleaned_discs) == 0 and second.correction_moves == 0
+    assert second.executed_path_length_m == 0.0 and second.cleaning_time_s == 0.0
+    assert (1, 'cleaning') not in stages and (1, 'lifting') not in stages
+
+
+def test_the_replanning_seeds_its_ik_from_the_planned_pose_too(table_plan, reference_robot,
+                                                               coarse_map, monkeypatch):
+    # The base parks within a centimetre of the plan, not on it: each placement's sweep is
+    # replanned at the pose reached with the planned pose's map configurations as seeds
+    # too (a few centimetres move the map's seeds onto a slower branch of the arm).
+    import bpo_ros.core.execution as execution_module
+    calls = []
+    real = execution_module.plan_sweep
+
+    def recorded(*args, **kwargs):
+        calls.append((np.array(args[4]), kwargs['seed_poses']))
+        return real(*args, **kwargs)
+    monkeypatch.setattr(execution_module, 'plan_sweep', recorded)
+    _, execute = run(table_plan, reference_robot, coarse_map,
+                     World(reference_robot, start_pose(table_plan)))
+    report = execute()
+    assert len(calls) == len(report.placements) == 2
+    for (pose, seeds), task in zip(calls, table_plan.placements):
+        assert not np.allclose(pose, task.pose) and np.hypot(*(pose - task.pose)[:2]) <= 0.011
+        assert len(seeds) == 1 and np.array_equal(seeds[0], task.pose)
+
+
+def _biased_world(robot, plan):
+    """Return a world whose fixes are 6 cm off from the first placement on."""
+    world = World(robot, start_pose(plan))
+    world.bias = np.array([0.0, 0.06, 0.0])
+    world.bias_from_fix = OPTIONS.localization_fixes
+    return world
+
+
+def _recorded_corrections(monkeypatch):
+    """Record each local base search: its pose, the discs it looks for, what it chose."""
+    import bpo_ros.core.execution as execution_module
+    calls = []
+    real = execution_module.best_correction
+
+    def recorded(arm_reach, plan, pose, lift_m, remaining, *args):
+        target = real(arm_reach, plan, pose, lift_m, remaining, *args)
+        calls.append((pose.copy(), remaining.copy(), target))
+        return target
+    monkeypatch.setattr(execution_module, 'best_correction', recorded)
+    return calls
+
+
+def test_a_correction_that_cleans_what_was_left_ends_the_search(table_plan, reference_robot,
+                                                                coarse_map, monkeypatch):
+    # Under the 6 cm bias placement 0 leaves one disc no later placement reaches: one
+    # correction move reaches and cleans it, and the search ends there (rounds to spare).
+    from dataclasses import replace
+    calls = _recorded_corrections(monkeypatch)
+    execution, execute = run(table_plan, reference_robot, coarse_map,
+                             _biased_world(reference_robot, table_plan),
+                             replace(OPTIONS, correction_rounds=3, redrive_distance_m=0.5))
+    report = execute()
+    assert len(calls) == 1
+    pose, remaining, target = calls[0]
+    assert target is not None and len(remaining) >= 1
+    assert set(remaining.tolist()) <= report.cleaned == report.planned
+    assert [p.correction_moves for p in report.placements] == [1, 0]
+    # The disc left was placement 0's own, and placement 0's correction cleaned it.
+    first = report.placements[0]
+    assert set(remaining.tolist()) <= set(first.planned_discs.tolist()) & \
+        set(first.cleaned_discs.tolist())
+
+
+class _CorrectionsCleanNothing(Execution):
+    """An execution whose correction sweeps clean nothing (the arm's tool lifted, say)."""
+
+    def _clean(self, placement, pose, lift_m, discs, correction=False):
+        return np.zeros(0, np.int64) if correction else \
+            super()._clean(placement, pose, lift_m, discs, correction)
+
+
+def test_corrections_that_clean_nothing_are_tried_each_round_and_each_counted(
+        table_plan, reference_robot, coarse_map, monkeypatch):
+    from dataclasses import replace
+    calls = _recorded_corrections(monkeypatch)
+    world = _biased_world(reference_robot, table_plan)
+    execution = _CorrectionsCleanNothing(
+        reference_robot, coarse_map, table_plan, interfaces(world, reference_robot),
+        replace(OPTIONS, correction_rounds=3, redrive_distance_m=0.5))
+    report = execution.run()
+    # Placement 0's leftover disc is looked for three times, from where each move ended.
+    assert len(calls) == 3 and all(target is not None for _, _, target in calls)
+    assert all(np.array_equal(calls[0][1], remaining) for _, remaining, _ in calls)
+    for (_, _, target), (pose, _, _) in zip(calls, calls[1:]):
+        assert np.hypot(*(pose - target)[:2]) <= 0.011
+    assert [p.correction_moves for p in report.placements] == [3, 0]
+    assert report.cleaned == report.planned - set(calls[0][1].tolist())
+
+
+def test_a_correction_keeps_the_footprint_out_of_the_keep_out_polygons(
+        table_plan, reference_robot, coarse_map, monkeypatch):
+    # The correction of the test above moves the base 3 cm back from the fixture, its
+    # footprint's front edge past the planned placement's. A keep-out strip between the
+    # two edges (left of placement 1's footprint, clear of every planned one) sends it
+    # elsewhere, clear of the strip.
+    from dataclasses import replace
+    from bpo_ros.core.floor_polygons import polygons_overlap, transform_polygon
+    options = replace(OPTIONS, correction_rounds=1, redrive_distance_m=0.5)
+
+    def outline(pose):
+        return transform_polygon(reference_robot.footprint, np.asarray(pose, float)[None])
+
+    def correction_target(keep_out):
+        calls = _recorded_corrections(monkeypatch)
+        _, execute = run(table_plan, reference_robot, coarse_map,
+                         _biased_world(reference_robot, table_plan), options,
+                         keep_out=keep_out)
+        execute()
+        assert len(calls) == 1 and calls[0][2] is not None
+        return calls[0][2]
+    target = correction_target(())
+    planned_front = outline(table_plan.placements[0].pose)[0, :, 1].max()
+    target_front = outline(target)[0, :, 1].max()
+    assert target_front - planned_front > 0.02
+    low, high = planned_front + 0.005, target_front - 0.003
+    left = outline(target)[0, :, 0].min() + 0.005
+    right = outline(table_plan.placements[1].pose)[0, :, 0].min() - 0.005
+    assert right - left > 0.02
+    strip = np.array([[left, low], [right, low], [right, high], [left, high]])
+    assert polygons_overlap(outline(target), strip).all()
+    for task in table_plan.placements:
+        assert not polygons_overlap(outline(task.pose), strip).any()
+    avoided = correction_target([strip])
+    assert not np.allclose(avoided, target)
+    assert not polygons_overlap(outline(avoided), strip).any()
