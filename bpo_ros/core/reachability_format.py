@@ -286,9 +286,12 @@ def integrity_problem(arrays: dict, metadata: dict) -> str | None:
                 f'expected -1 (none) or 0 .. {stored - 1}, and a first one in every row')
     sizes = np.array([len(values) for values in grid])
     index = arrays['config_grid_index']
-    if len(index) and np.any(index.max(axis=0) >= sizes):
-        return (f'array config_grid_index reaches {index.max(axis=0).tolist()}; the joint '
-                f'grids hold {sizes.tolist()} values')
+    # Signed integers pass the dtype check, and a negative index would read its joint's
+    # grid from the end: a configuration the map never stored.
+    if len(index) and (np.any(index.min(axis=0) < 0) or np.any(index.max(axis=0) >= sizes)):
+        return (f'array config_grid_index reaches {index.min(axis=0).tolist()} .. '
+                f'{index.max(axis=0).tolist()}; the joint grids hold {sizes.tolist()} values '
+                '(indices from 0)')
     for name in ('config_azimuth', 'config_approach', 'config_manipulability',
                  'config_lowest_m'):
         values = arrays[name].astype(np.float64)

@@ -3,6 +3,7 @@
 from dataclasses import replace
 import json
 import math
+import re
 import threading
 
 from bpo_ros.core.arm_reach import ArmReach, world_T_base
@@ -420,6 +421,29 @@ def test_concurrent_queries_from_two_threads_answer_as_sequential_ones(reference
     mine = collisions.scratch()
     assert mine[0] is not scratch[0][1][0] and mine[1] is not scratch[0][1][1]
     assert collisions.scratch()[1] is mine[1]
+
+
+@pytest.mark.parametrize('value', ['-1', 'the grid size'])
+def test_a_joint_grid_index_outside_its_grid_is_refused(tmp_path, small_map, value):
+    # As a map built elsewhere (or altered, its hash made anew) may hold them: signed
+    # indices, one of them -1 (which would read the grid from its end) or one past it.
+    from bpo_ros.core.reachability_format import content_hash, write_map_file
+    arrays = dict(small_map.arrays)
+    index = arrays['config_grid_index'].astype(np.int16)
+    size = len(small_map.metadata['joint_grid'][1])
+    index[5, 1] = -1 if value == '-1' else size
+    arrays['config_grid_index'] = index
+
+    def written(name):
+        return write_map_file(tmp_path / name, arrays,
+                              dict(small_map.metadata, content_hash=content_hash(arrays)))
+    low, high = index.min(axis=0).tolist(), index.max(axis=0).tolist()
+    with pytest.raises(ReachabilityMapError, match=re.escape(
+            f'array config_grid_index reaches {low} .. {high}; the joint grids hold ')):
+        ReachabilityMap.load(written('outside.npz'))
+    # The same signed indices within their grids load.
+    index[5, 1] = size - 1
+    ReachabilityMap.load(written('inside.npz'))
 
 
 @pytest.mark.parametrize('damage', ['truncate', 'garbage', 'missing'])
