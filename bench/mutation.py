@@ -1046,6 +1046,21 @@ EQUIVALENT.update({
                                  'exactly on it: the same map configurations, the first set '
                                  'of seeds again, the same sweep kept (ties keep the first)',
     **{_EXEC + f'_clean__mutmut_{n}': _EXEC_EMPTY for n in (41, 43)},
+    _EXEC + 'run__mutmut_15': 'succeeded is only tested for truth: None and False are both '
+                              'false',
+    **{_EXEC + f'_execute_placement__mutmut_{n}': "a plan's disc indices are integers "
+                                                  '(executable_plan and the message '
+                                                  'conversion make them so): asarray keeps '
+                                                  'an integer dtype without being told'
+       for n in (19, 21)},
+    _EXEC + '_execute_placement__mutmut_44': "the cleaned discs are setdiff1d's second "
+                                             'argument, and setdiff1d keeps its first '
+                                             "argument's dtype",
+    _EXEC + '_execute_placement__mutmut_48': "fromiter's count only sizes its buffer ahead: "
+                                             'the same array without it',
+    **{_EXEC + f'_execute_placement__mutmut_{n}': 'a pose reached exactly the redrive distance '
+                                                  'or yaw off: ' + _MEASURE_ZERO
+       for n in (62, 66)},
     _SWEPT + 'update__mutmut_7': 'a waypoint exactly 1e-9 s past the time followed: ' +
                                  _MEASURE_ZERO,
     _SWEPT + 'cleaned__mutmut_1': 'as update__mutmut_7',

@@ -242,6 +242,12 @@ def test_a_plan_executes_and_every_covered_disc_is_cleaned(table_plan, reference
             assert abs(placement.cleaning_time_s - placement.planned_cleaning_time_s) <= \
                 0.35 * placement.planned_cleaning_time_s
     assert intact
+    # A placement sweeps its own discs and those an earlier one lost, nothing else.
+    lost = set()
+    for placement in report.placements:
+        assert set(placement.cleaned_discs.tolist()) <= \
+            set(placement.planned_discs.tolist()) | lost
+        lost |= set(placement.planned_discs.tolist()) - set(placement.cleaned_discs.tolist())
     assert report.path_coverage > 0.97 and report.duration_s > 0
     # Every base command within the drive limits; the last one zero.
     commands = np.array([(v, w) for _, v, w in world.commands])
@@ -589,12 +595,14 @@ def test_a_run_stopped_at_placement_1_resumes_without_placement_0(table_plan, re
     # The robot stands where the first run stopped, near placement 1.
     again = World(robot, world.pose)
     again.joints = dict(world.joints)
-    indices = []
+    indices, logged = [], []
     second = Execution(robot, coarse_map, table_plan, interfaces(again, robot), OPTIONS,
                        feedback=lambda index, *rest: indices.append(index), progress=store,
-                       resume=True)
+                       resume=True, log=logged.append)
     report = second.run()
     assert report.resumed == [0] and report.resume_note == ''
+    assert logged[0] == (f'resume: placements [0] finished and {len(done_before)} discs '
+                         f'cleaned by the recorded run ({store.path}): continuing')
     assert 0 not in indices and set(indices) == {1}
     # Placement 0 is not driven to again (true base poses of the resumed run).
     poses = np.array([pose for _, pose, _ in again.history])
@@ -644,9 +652,13 @@ def test_a_resume_without_a_record_of_this_plan_starts_anew(table_plan, referenc
     assert execution.report.resumed == []
     assert 'another plan' in execution.report.resume_note
     assert 'started anew' in execution.report.resume_note
-    # The record now is this plan's (nothing finished yet), replacing the other's.
+    # The record now is this plan's (nothing finished yet), replacing the other's, and
+    # keeps the report of the placement the run had started.
     record, note = store.load(table_plan, plan_key(table_plan))
     assert record is not None and record.finished == [], note
+    assert len(record.placements) == len(execution.report.placements) == 1
+    assert set(record.placements[0].planned_discs.tolist()) == \
+        set(execution.report.placements[0].planned_discs.tolist())
 
 
 def test_a_damaged_or_foreign_record_is_not_trusted(table_plan, tmp_path):
@@ -828,12 +840,22 @@ def test_what_a_sweep_has_swept_is_counted_from_its_waypoints_times():
 def test_a_plan_without_path_figures_gets_them_from_its_coverage_paths(
         table_plan, reference_robot, coarse_map):
     # The planner's path length and cleaning time left out (0): the execution works them
-    # out from the placement's coverage path and the time model (the planner's own time
-    # comes from the IK trajectories: within 10 % of it); a placement without discs has
-    # none; figures given are kept, however small.
+    # out from the placement's coverage path, with the plan's own options, and the time
+    # model (the planner's own time comes from the IK trajectories: within 10 % of it); a
+    # placement without discs has none; figures given are kept, however small.
     from dataclasses import replace
     from bpo_ros.core.coverage_path import cleaning_time_s, plan_coverage_path
     task = table_plan.placements[0]
+    path = plan_coverage_path(table_plan.centres, table_plan.normals, table_plan.radius_m,
+                              task.disc_indices, table_plan.coverage_path)
+    assert path.contact_length_m == pytest.approx(task.path_length_m, rel=1e-9)
+    assert abs(cleaning_time_s(path, reference_robot.arm_cartesian_speed_mps,
+                               table_plan.coverage_path) - task.cleaning_time_s) <= \
+        0.1 * task.cleaning_time_s
+    # Options other than the defaults: a narrower tool (a longer path) and a gentler
+    # acceleration (slower strips).
+    table_plan = replace(table_plan, coverage_path=replace(
+        table_plan.coverage_path, tool_width_m=0.05, acceleration_mps2=0.2))
     tasks = [replace(task, path_length_m=0.0, cleaning_time_s=0.0),
              replace(table_plan.placements[1], disc_indices=np.zeros(0, np.int64),
                      path_length_m=0.0, cleaning_time_s=0.0)]
@@ -845,9 +867,10 @@ def test_a_plan_without_path_figures_gets_them_from_its_coverage_paths(
                               task.disc_indices, table_plan.coverage_path)
     model = cleaning_time_s(path, reference_robot.arm_cartesian_speed_mps,
                             table_plan.coverage_path)
-    assert first.planned_path_length_m == pytest.approx(task.path_length_m, rel=1e-9)
+    assert path.contact_length_m > 1.2 * task.path_length_m
+    assert model > cleaning_time_s(path, reference_robot.arm_cartesian_speed_mps) + 1.0
+    assert first.planned_path_length_m == pytest.approx(path.contact_length_m, rel=1e-12)
     assert first.planned_cleaning_time_s == pytest.approx(model, rel=1e-12)
-    assert abs(model - task.cleaning_time_s) <= 0.1 * task.cleaning_time_s
     assert (second.planned_path_length_m, second.planned_cleaning_time_s) == (0.0, 0.0)
     given = replace(table_plan, placements=(replace(task, path_length_m=0.5,
                                                     cleaning_time_s=7.0),))
@@ -923,32 +946,33 @@ def test_a_progress_record_that_cannot_be_removed_is_told_and_the_run_succeeds(
     assert told == [f'progress record {store.path} not removed: [Errno 13] permission denied'] * 2
 
 
-def _far_disc_first(plan, placement):
-    """Return the plan with a disc 5 m off the fixture (index 0) as ``placement``'s only disc."""
+def _far_discs_first(plan, placement, count):
+    """Return the plan with discs 5 m off the fixture (0 .. count - 1), ``placement``'s only."""
     from dataclasses import replace
-    centres = np.vstack([[0.0, 5.0, 0.75], plan.centres])
-    normals = np.vstack([[0.0, 0.0, 1.0], plan.normals])
-    tasks = [replace(task, disc_indices=np.asarray(task.disc_indices, np.int64) + 1)
+    centres = np.vstack([np.column_stack([0.05 * np.arange(count), np.full(count, 5.0),
+                                          np.full(count, 0.75)]), plan.centres])
+    normals = np.vstack([np.tile([0.0, 0.0, 1.0], (count, 1)), plan.normals])
+    tasks = [replace(task, disc_indices=np.asarray(task.disc_indices, np.int64) + count)
              for task in plan.placements]
-    tasks[placement] = replace(tasks[placement], disc_indices=np.array([0], np.int64),
+    tasks[placement] = replace(tasks[placement], disc_indices=np.arange(count),
                                path_length_m=0.0, cleaning_time_s=0.0)
     return replace(plan, centres=centres, normals=normals, placements=tuple(tasks))
 
 
 def test_a_placement_that_reaches_none_of_its_discs_gives_them_up_by_name(
         table_plan, reference_robot, coarse_map):
-    # Placement 1's only disc is out of every reach: no sweep there, no later placement
-    # takes it, no correction reaches it; it is given up by its index, nothing is swept
-    # there, and the rest of the plan is cleaned.
-    plan_ = _far_disc_first(table_plan, 1)
+    # Placement 1's only discs (12) are out of every reach: no sweep there, no later
+    # placement takes them, no correction reaches them; they are given up, the first ten
+    # by index, nothing is swept there, and the rest of the plan is cleaned.
+    plan_ = _far_discs_first(table_plan, 1, 12)
     world = World(reference_robot, start_pose(table_plan))
     logged, stages = [], []
     _, execute = run(plan_, reference_robot, coarse_map, world, log=logged.append,
                      feedback=lambda *args: stages.append(args[:2]))
     report = execute()
-    assert report.cleaned == report.planned - {0}
+    assert report.cleaned == report.planned - set(range(12))
     assert [line for line in logged if 'given up' in line] == \
-        ['placement 1: 1 discs given up: [0]']
+        [f'placement 1: 12 discs given up: {list(range(10))}']
     second = report.placements[1]
     assert len(second.cleaned_discs) == 0 and second.correction_moves == 0
     assert second.executed_path_length_m == 0.0 and second.cleaning_time_s == 0.0
@@ -1082,3 +1106,42 @@ def test_a_correction_keeps_the_footprint_out_of_the_keep_out_polygons(
     avoided = correction_target([strip])
     assert not np.allclose(avoided, target)
     assert not polygons_overlap(outline(avoided), strip).any()
+
+
+def test_a_resume_asked_of_an_execution_without_a_record_says_why_it_starts_anew(
+        table_plan, reference_robot, coarse_map):
+    logged = []
+    world = World(reference_robot, start_pose(table_plan))
+    execution = Execution(reference_robot, coarse_map, table_plan,
+                          interfaces(world, reference_robot), OPTIONS, resume=True,
+                          log=logged.append, cancelled=lambda: world.time_s > 3.0)
+    with pytest.raises(ExecutionCancelled):
+        execution.run()
+    note = 'nothing to resume (the node keeps no progress record): started anew'
+    assert execution.report.resume_note == note and execution.report.resumed == []
+    assert logged[0] == f'resume: {note}'
+
+
+def test_a_resume_of_a_run_that_finished_every_placement_only_stows(
+        table_plan, reference_robot, coarse_map, tmp_path):
+    # Killed after its last placement, before the stow: the resumed run drives nowhere,
+    # cleans nothing, and its feedback names placement 0 (a placement number, never none).
+    from bpo_ros.core.execution_plan import PlacementReport
+    from bpo_ros.core.execution_progress import plan_key, ProgressRecord
+    store = ProgressStore(tmp_path)
+    done = [PlacementReport(planned_pose=task.pose.copy(), lift_m=task.lift_m,
+                            planned_discs=np.asarray(task.disc_indices, np.int64),
+                            reached_pose=task.pose.copy(),
+                            cleaned_discs=np.asarray(task.disc_indices, np.int64))
+            for task in table_plan.placements]
+    store.save(ProgressRecord(plan_key=plan_key(table_plan), finished=[0, 1], placements=done))
+    world = World(reference_robot, start_pose(table_plan))
+    feedback = []
+    execution = Execution(reference_robot, coarse_map, table_plan,
+                          interfaces(world, reference_robot), OPTIONS, progress=store,
+                          resume=True, feedback=lambda *args: feedback.append(args))
+    report = execution.run()
+    assert report.resumed == [0, 1] and report.cleaned == report.planned
+    assert feedback and {args[0] for args in feedback} == {0}
+    assert all(v == 0.0 and w == 0.0 for _, v, w in world.commands)
+    assert not world.sent['lift'] and not store.path.exists()
