@@ -1048,6 +1048,12 @@ EQUIVALENT.update({
     **{_EXEC + f'_clean__mutmut_{n}': _EXEC_EMPTY for n in (41, 43)},
     _EXEC + 'run__mutmut_15': 'succeeded is only tested for truth: None and False are both '
                               'false',
+    **{_EXEC + f'__init____mutmut_{n}': 'the failure flags are only tested for truth: None '
+                                        'and False are both false' for n in (34, 36)},
+    _EXEC + '__init____mutmut_15': "the default log's return value is never read",
+    _EXEC + '__init____mutmut_33': 'run sets the record before anything records progress '
+                                   '(a plan refused, or a record that cannot be read, raises '
+                                   'before the try whose finally records it)',
     **{_EXEC + f'_execute_placement__mutmut_{n}': "a plan's disc indices are integers "
                                                   '(executable_plan and the message '
                                                   'conversion make them so): asarray keeps '
