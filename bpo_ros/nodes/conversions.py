@@ -79,7 +79,10 @@ def cloud_to_points(cloud) -> np.ndarray:
     buffer = np.frombuffer(data, dtype=np.uint8, count=height * row_step)
     rows = buffer.reshape(height, row_step)[:, :width * step]
     records = np.ascontiguousarray(rows).view(dtype).reshape(-1)
-    points = np.column_stack([records['x'], records['y'], records['z']]).astype(np.float64)
+    # A signalling NaN (any bytes may hold one) raises the FPU's invalid flag as it widens,
+    # which numpy reports as a RuntimeWarning; such points are dropped below as every NaN is.
+    with np.errstate(invalid='ignore'):
+        points = np.column_stack([records['x'], records['y'], records['z']]).astype(np.float64)
     finite = points[np.all(np.isfinite(points), axis=1)]
     if not len(finite):
         raise CloudError(f'PointCloud2 has no finite point (all {len(points)} are NaN or '

@@ -54,6 +54,21 @@ def test_nan_points_are_dropped():
     assert len(cloud_to_points(points_to_cloud(points, 'map'))) == 60 - 15
 
 
+def test_signalling_nans_are_dropped_without_a_warning():
+    # Bit patterns of signalling NaNs (quiet bit clear), as a cloud's raw bytes may hold:
+    # widening them raises the FPU's invalid flag, a RuntimeWarning from numpy.
+    import warnings
+    cloud = points_to_cloud(POINTS, 'map')
+    words = np.frombuffer(bytes(cloud.data), dtype='<u4').copy()
+    words[[1, 7, 30]] = [0x7F800001, 0xFF800123, 0x7FA00000]
+    cloud.data = words.tobytes()
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        points = cloud_to_points(cloud)
+    assert len(points) == 57
+    assert np.allclose(points, np.delete(POINTS, [0, 2, 10], axis=0), atol=1e-6)
+
+
 def test_fields_that_are_not_float_xyz_are_named():
     cloud = packed_cloud(POINTS)
     cloud.fields[2].datatype = PointField.INT32
