@@ -1038,14 +1038,14 @@ NOT_KILLED.update({
 
 _EXEC = 'bpo_ros.core.execution.xǁExecutionǁ'
 _SWEPT = 'bpo_ros.core.execution.xǁ_SweptSoFarǁ'
-_EXEC_EMPTY = ("no sweep's empty result is only setdiff1d's second argument, and setdiff1d "
-               "keeps its first argument's dtype: an empty float array removes the same "
-               'nothing')
+_SETDIFF_DTYPE = "setdiff1d's result keeps its first argument's dtype"
 EQUIVALENT.update({
     _EXEC + '_clean__mutmut_32': 'seeding the IK with the planned pose where the base stands '
                                  'exactly on it: the same map configurations, the first set '
                                  'of seeds again, the same sweep kept (ties keep the first)',
-    **{_EXEC + f'_clean__mutmut_{n}': _EXEC_EMPTY for n in (41, 43)},
+    **{_EXEC + f'_clean__mutmut_{n}': "no sweep's empty result is only setdiff1d's second "
+                                      'argument: ' + _SETDIFF_DTYPE + ', and an empty float '
+                                      'array removes the same nothing' for n in (41, 43)},
     _EXEC + 'run__mutmut_15': 'succeeded is only tested for truth: None and False are both '
                               'false',
     **{_EXEC + f'__init____mutmut_{n}': 'the failure flags are only tested for truth: None '
@@ -1060,8 +1060,7 @@ EQUIVALENT.update({
                                                   'an integer dtype without being told'
        for n in (19, 21)},
     _EXEC + '_execute_placement__mutmut_44': "the cleaned discs are setdiff1d's second "
-                                             'argument, and setdiff1d keeps its first '
-                                             "argument's dtype",
+                                             'argument: ' + _SETDIFF_DTYPE,
     _EXEC + '_execute_placement__mutmut_48': "fromiter's count only sizes its buffer ahead: "
                                              'the same array without it',
     **{_EXEC + f'_execute_placement__mutmut_{n}': 'a pose reached exactly the redrive distance '

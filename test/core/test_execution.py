@@ -771,11 +771,9 @@ def test_a_placement_reached_too_far_off_is_driven_to_again(table_plan, referenc
     # Fixes off from the first placement on, by 5.4 cm (neither axis over the 5 cm redrive
     # distance alone) or by 0.1 rad (over the 0.087 rad redrive yaw): the first drive ends
     # where the fix is that far off the plan, the second where the fix is on it.
-    world = World(reference_robot, start_pose(table_plan))
-    world.bias = np.array(bias)
-    world.bias_from_fix = OPTIONS.localization_fixes
     logged = []
-    _, execute = run(table_plan, reference_robot, coarse_map, world, log=logged.append)
+    _, execute = run(table_plan, reference_robot, coarse_map,
+                     _biased_world(reference_robot, table_plan, bias), log=logged.append)
     report = execute()
     first = table_plan.placements[0].pose
     again = [line for line in logged if line.endswith('driving again')]
@@ -881,7 +879,7 @@ def test_a_plan_without_path_figures_gets_them_from_its_coverage_paths(
 
 
 class _FailingStore(ProgressStore):
-    """A progress store whose saves fail, or succeed but are not made durable."""
+    """A progress store whose saves fail, succeed but are not made durable, or can't clear."""
 
     def __init__(self, directory, fails):
         super().__init__(directory)
@@ -898,6 +896,18 @@ class _FailingStore(ProgressStore):
         return OSError(errno.EIO, 'input/output error') if self.fails == 'fsync' else \
             super().durability_error
 
+    def clear(self):
+        if self.fails == 'clear':
+            raise OSError(errno.EACCES, 'permission denied')
+        super().clear()
+
+
+def _first_discs(plan, count):
+    """Return the plan with each placement's first ``count`` discs only (shorter runs)."""
+    from dataclasses import replace
+    return replace(plan, placements=tuple(replace(task, disc_indices=task.disc_indices[:count])
+                                          for task in plan.placements))
+
 
 @pytest.mark.parametrize('fails', ['save', 'fsync'])
 def test_a_progress_record_that_cannot_be_kept_is_told_once_and_the_run_goes_on(
@@ -905,11 +915,8 @@ def test_a_progress_record_that_cannot_be_kept_is_told_once_and_the_run_goes_on(
     world = World(reference_robot, start_pose(table_plan))
     store = _FailingStore(tmp_path / 'data', fails)
     logged = []
-    from dataclasses import replace
-    few = replace(table_plan, placements=tuple(replace(task, disc_indices=task.disc_indices[:6])
-                                               for task in table_plan.placements))
-    _, execute = run(few, reference_robot, coarse_map, world, log=logged.append,
-                     progress=store)
+    _, execute = run(_first_discs(table_plan, 6), reference_robot, coarse_map, world,
+                     log=logged.append, progress=store)
     report = execute()
     assert report.cleaned == report.planned and store.saves >= 3
     told = [line for line in logged if line.startswith('progress ')]
@@ -921,25 +928,15 @@ def test_a_progress_record_that_cannot_be_kept_is_told_once_and_the_run_goes_on(
                         'power loss may lose it): [Errno 5] input/output error']
 
 
-class _ClearFailingStore(ProgressStore):
-    """A progress store whose record cannot be removed."""
-
-    def clear(self):
-        raise OSError(errno.EACCES, 'permission denied')
-
-
 def test_a_progress_record_that_cannot_be_removed_is_told_and_the_run_succeeds(
         table_plan, reference_robot, coarse_map, tmp_path):
     # A run that is not resumed removes any record first, and a run that succeeds removes
     # its own: each failed removal is told, with the record's path and the error.
-    from dataclasses import replace
-    few = replace(table_plan, placements=tuple(replace(task, disc_indices=task.disc_indices[:4])
-                                               for task in table_plan.placements))
-    store = _ClearFailingStore(tmp_path / 'data')
+    store = _FailingStore(tmp_path / 'data', 'clear')
     logged = []
-    _, execute = run(few, reference_robot, coarse_map, World(reference_robot,
-                                                             start_pose(table_plan)),
-                     log=logged.append, progress=store)
+    _, execute = run(_first_discs(table_plan, 4), reference_robot, coarse_map,
+                     World(reference_robot, start_pose(table_plan)), log=logged.append,
+                     progress=store)
     report = execute()
     assert report.cleaned == report.planned
     told = [line for line in logged if line.startswith('progress ')]
@@ -1001,10 +998,10 @@ def test_the_replanning_seeds_its_ik_from_the_planned_pose_too(table_plan, refer
         assert len(seeds) == 1 and np.array_equal(seeds[0], task.pose)
 
 
-def _biased_world(robot, plan):
-    """Return a world whose fixes are 6 cm off from the first placement on."""
+def _biased_world(robot, plan, bias=(0.0, 0.06, 0.0)):
+    """Return a world whose fixes are off by ``bias`` from the first placement on."""
     world = World(robot, start_pose(plan))
-    world.bias = np.array([0.0, 0.06, 0.0])
+    world.bias = np.array(bias)
     world.bias_from_fix = OPTIONS.localization_fixes
     return world
 
@@ -1029,9 +1026,9 @@ def test_a_correction_that_cleans_what_was_left_ends_the_search(table_plan, refe
     # correction move reaches and cleans it, and the search ends there (rounds to spare).
     from dataclasses import replace
     calls = _recorded_corrections(monkeypatch)
-    execution, execute = run(table_plan, reference_robot, coarse_map,
-                             _biased_world(reference_robot, table_plan),
-                             replace(OPTIONS, correction_rounds=3, redrive_distance_m=0.5))
+    _, execute = run(table_plan, reference_robot, coarse_map,
+                     _biased_world(reference_robot, table_plan),
+                     replace(OPTIONS, correction_rounds=3, redrive_distance_m=0.5))
     report = execute()
     assert len(calls) == 1
     pose, remaining, target = calls[0]
