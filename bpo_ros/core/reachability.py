@@ -15,7 +15,8 @@ import types
 from bpo_ros.core.arm_reach import ArmReach, QueryResult, world_T_base  # noqa: F401
 from bpo_ros.core.errors import ReachabilityMapError
 from bpo_ros.core.reachability_build import _Sampling, build_map
-from bpo_ros.core.reachability_format import MapOptions, read_map_file, write_map_file
+from bpo_ros.core.reachability_format import key_table_size, MapOptions, read_map_file
+from bpo_ros.core.reachability_format import write_map_file
 from bpo_ros.core.robot import Robot
 import numpy as np
 
@@ -73,10 +74,9 @@ class ReachabilityMap:
         self.candidates = arrays['candidates']
         # Dense (cell, bin) -> row table: a key's row is one index, no search (a query's
         # whole lookup).
-        cells = self.radial_cells * (int(metadata.get('height_cells', 0)) or
-                                     (int(self.keys.max(initial=0)) // self.bins //
-                                      self.radial_cells + 1))
-        self.row_of_key = np.full(cells * self.bins, -1, dtype=np.int32)
+        self.row_of_key = np.full(
+            key_table_size(self.radial_cells, metadata['height_cells'], self.per_face), -1,
+            dtype=np.int32)
         self.row_of_key[self.keys] = np.arange(len(self.keys), dtype=np.int32)
 
     # -- build and file --------------------------------------------------------------------
@@ -119,7 +119,7 @@ class ReachabilityMap:
 
     @property
     def content_hash(self) -> str:
-        """SHA-256 of the map's arrays."""
+        """SHA-256 of the map's arrays and metadata (``reachability_format.content_hash``)."""
         return self.metadata['content_hash']
 
     @property

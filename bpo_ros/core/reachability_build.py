@@ -31,7 +31,8 @@ from bpo_ros.core.collision_split import geometry_data, lowest_point, split_coll
 from bpo_ros.core.errors import ConfigurationError, RobotDescriptionError
 from bpo_ros.core.kinematics import arm_chain, ArmChain, forward_kinematics, manipulability
 from bpo_ros.core.reachability_format import content_hash, direction_bin
-from bpo_ros.core.reachability_format import direction_bin_geometry, FORMAT_VERSION, MapOptions
+from bpo_ros.core.reachability_format import direction_bin_geometry, FORMAT_VERSION
+from bpo_ros.core.reachability_format import key_table_size, MapOptions, MAX_KEY_TABLE
 from bpo_ros.core.robot import load_robot, Robot
 import numpy as np
 import pinocchio as pin
@@ -241,11 +242,12 @@ def build_map(robot: Robot, options: MapOptions = MapOptions(), jobs: int = 1,
     metadata.update(sampled_configurations=total,
                     collision_free_configurations=int(len(samples.q)),
                     build_seconds=round(time.monotonic() - started, 3))
+    metadata['content_hash'] = content_hash(arrays, metadata)
     return arrays, metadata
 
 
 def _bin_samples(options: MapOptions, sampling: _Sampling,
-                 samples: _Samples) -> tuple[dict, tuple[int, int]]:
+                 samples: _Samples) -> tuple[dict, tuple[int, int, int]]:
     """
     Keep the best configurations of each (cell, approach bin): the arrays, the cells.
 
@@ -259,6 +261,14 @@ def _bin_samples(options: MapOptions, sampling: _Sampling,
     height_cell = np.floor(samples.height / resolution).astype(np.int64)
     radial_cells = int(radial_cell.max()) + 1 if len(radial_cell) else 1
     lowest_height = int(height_cell.min()) if len(height_cell) else 0
+    height_cells = int(height_cell.max()) - lowest_height + 1 if len(height_cell) else 1
+    table = key_table_size(radial_cells, height_cells, per_face)
+    if table > MAX_KEY_TABLE:
+        raise ConfigurationError(
+            f'reachability map options resolution_m = {resolution} and '
+            f'direction_bins_per_face = {per_face} make a key table of {table} entries '
+            f'({radial_cells} x {height_cells} cells x {bins} bins); at most {MAX_KEY_TABLE}: '
+            'choose a coarser resolution_m or fewer direction_bins_per_face')
     cell = (height_cell - lowest_height) * radial_cells + radial_cell
     own_bin = direction_bin(samples.approach, per_face)
     k = options.configurations_per_bin
@@ -309,13 +319,13 @@ def _bin_samples(options: MapOptions, sampling: _Sampling,
         'config_manipulability': samples.manipulability[used].astype(np.float32),
         'config_lowest_m': samples.lowest[used].astype(np.float16),
     }
-    return arrays, (radial_cells, lowest_height)
+    return arrays, (radial_cells, height_cells, lowest_height)
 
 
 def _metadata(robot: Robot, options: MapOptions, sampling: _Sampling, split, arrays: dict,
-              cells: tuple[int, int]) -> dict:
-    """Return the metadata of a built map (what it was built for, how, and its hash)."""
-    radial_cells, lowest_height = cells
+              cells: tuple[int, int, int]) -> dict:
+    """Return the metadata of a built map: what it was built for and how (its hash: later)."""
+    radial_cells, height_cells, lowest_height = cells
     return {
         'format_version': FORMAT_VERSION,
         'robot_name': robot.name,
@@ -337,6 +347,7 @@ def _metadata(robot: Robot, options: MapOptions, sampling: _Sampling, split, arr
         'carried_top_m': _finite_or_none(split.carried_top_m),
         'lift_limits_m': list(robot.lift_limits_m),
         'radial_cells': radial_cells,
+        'height_cells': height_cells,
         'lowest_height_cell': lowest_height,
         'sampled_configurations': None,
         'collision_free_configurations': None,
@@ -344,7 +355,7 @@ def _metadata(robot: Robot, options: MapOptions, sampling: _Sampling, split, arr
         'keys': int(len(arrays['keys'])),
         'build_seconds': None,
         'built_at': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
-        'content_hash': content_hash(arrays),
+        'content_hash': None,       # made last (build_map): it covers the metadata
     }
 
 

@@ -7,7 +7,8 @@ arm joint's axis in the arm mount frame (``radial_cells`` across, counted up fro
 ``lowest_height_cell``), and an approach bin one of the ``6 * n^2`` bins of a cube map
 over the unit sphere (:func:`direction_bin`). The file is an ``.npz`` of the arrays plus
 the metadata as UTF-8 JSON, written atomically; reading it checks every array's shape
-and value range and the arrays' SHA-256 against the metadata (:func:`integrity_problem`).
+and value range against the metadata, and the SHA-256 of the arrays and the metadata
+against the one the metadata records (:func:`integrity_problem`).
 
 The default map's build parameters live in ``config/reachability_map.yaml``; the node,
 the ``plan`` command and setup find the default map through :func:`default_map_path`.
@@ -29,7 +30,13 @@ from bpo_ros.core.robot import Robot
 import numpy as np
 import yaml
 
-FORMAT_VERSION = 2
+#: 3: the content hash covers the metadata too, which records ``height_cells`` (in version
+#: 2 the hash covered the arrays alone: an edited ``radial_cells`` loaded and misread
+#: every key, and the key table's size came from the largest key).
+FORMAT_VERSION = 3
+#: Most entries of a map's dense (cell, approach bin) -> row table (int32: 1 GiB), which
+#: loading allocates from the metadata: the default map's holds 4.8 M.
+MAX_KEY_TABLE = 2 ** 28
 #: The arrays of a map file (see ReachabilityMap for what each holds).
 ARRAY_NAMES = frozenset({'keys', 'candidates', 'config_grid_index', 'config_azimuth',
                          'config_approach', 'config_manipulability', 'config_lowest_m'})
@@ -66,12 +73,13 @@ class MapOptions:
 
     @classmethod
     def from_mapping(cls, values: dict, source: str = 'options') -> 'MapOptions':
-        """Make options from a mapping, refusing unknown keys."""
+        """Make options from a mapping, refusing unknown keys (named after ``source: ``)."""
         known = set(cls.__dataclass_fields__)
         unknown = sorted(set(values) - known)
         if unknown:
             raise ConfigurationError(
-                f'{source}: unknown reachability map option(s) {unknown}; known: {sorted(known)}')
+                f'{source}: ' * bool(source) +
+                f'unknown reachability map option(s) {unknown}; known: {sorted(known)}')
         return cls(**values)
 
 
@@ -109,13 +117,32 @@ def direction_bin_geometry(per_face: int) -> tuple[np.ndarray, np.ndarray]:
 
 # --- the file ---------------------------------------------------------------------------
 
-def content_hash(arrays: dict[str, np.ndarray]) -> str:
-    """SHA-256 (hex) of a map's arrays: each name, then its bytes, in name order."""
+#: Metadata :func:`content_hash` leaves out.
+UNHASHED_METADATA = frozenset({'content_hash', 'built_at', 'build_seconds'})
+
+
+def content_hash(arrays: dict[str, np.ndarray], metadata: dict) -> str:
+    """
+    SHA-256 (hex) of a map: each array's name then bytes, in name order, then the metadata.
+
+    The metadata counts as its JSON text with sorted keys, without the keys of
+    :data:`UNHASHED_METADATA` (the hash itself, and when and how long the build ran: two
+    builds of one map hash alike). The text a file holds reads back to the same (JSON
+    floats round-trip).
+    """
     digest = hashlib.sha256()
     for name in sorted(arrays):
         digest.update(name.encode())
         digest.update(np.ascontiguousarray(arrays[name]).tobytes())
+    described = {key: value for key, value in metadata.items()
+                 if key not in UNHASHED_METADATA}
+    digest.update(json.dumps(described, sort_keys=True).encode())
     return digest.hexdigest()
+
+
+def key_table_size(radial_cells: int, height_cells: int, per_face: int) -> int:
+    """Entries of a map's dense key table: its cells times its ``6 * per_face^2`` bins."""
+    return int(radial_cells) * int(height_cells) * 6 * int(per_face) ** 2
 
 
 def write_map_file(path: str | Path, arrays: dict, metadata: dict) -> Path:
@@ -189,7 +216,7 @@ def read_map_file(path: str | Path, robot_hash: str | None = None,
 _METADATA_KEYS = {
     'robot_name': str, 'robot_hash': str, 'arm_joints': list, 'options': dict,
     'sampled_joints': list, 'joint_grid': list, 'held_joints': dict, 'joint_limits': list,
-    'lift_limits_m': list, 'radial_cells': int, 'lowest_height_cell': int,
+    'lift_limits_m': list, 'radial_cells': int, 'height_cells': int, 'lowest_height_cell': int,
     'stored_configurations': int, 'keys': int, 'content_hash': str}
 _OPTION_KEYS = ('resolution_m', 'direction_bins_per_face', 'approach_cone_deg',
                 'configurations_per_bin', 'collision_margin_m')
@@ -247,10 +274,25 @@ def integrity_problem(arrays: dict, metadata: dict) -> str | None:
     if problem:
         return problem
     options = metadata['options']
-    digest = content_hash(arrays)
+    digest = content_hash(arrays, metadata)
     if digest != metadata['content_hash']:
-        return (f'its arrays hash to {digest}, but its metadata records '
+        return (f'its arrays and metadata hash to {digest}, but its metadata records '
                 f'content_hash {metadata["content_hash"]}')
+    # The checks below hold for a map built elsewhere, or altered and hashed anew.
+    try:
+        MapOptions.from_mapping(options, source='')
+    except ConfigurationError as error:
+        return f'its metadata options: {error}'
+    radial_cells, height_cells = metadata['radial_cells'], metadata['height_cells']
+    if radial_cells < 1 or height_cells < 1:
+        return (f'its metadata has radial_cells {radial_cells} and height_cells '
+                f'{height_cells}; expected 1 or more of each')
+    per_face = int(options['direction_bins_per_face'])
+    table = key_table_size(radial_cells, height_cells, per_face)
+    if table > MAX_KEY_TABLE:
+        return (f'its key table would hold {table} entries ({radial_cells} radial x '
+                f'{height_cells} height cells x {6 * per_face ** 2} approach bins); at most '
+                f'{MAX_KEY_TABLE}')
     joints = metadata['arm_joints']
     sampled, held, grid = metadata['sampled_joints'], metadata['held_joints'], \
         metadata['joint_grid']
@@ -263,7 +305,6 @@ def integrity_problem(arrays: dict, metadata: dict) -> str | None:
         return 'a joint grid is empty or not finite'
     keys, candidates = arrays['keys'], arrays['candidates']
     stored, per_bin = metadata['stored_configurations'], int(options['configurations_per_bin'])
-    bins = 6 * int(options['direction_bins_per_face']) ** 2
     expected_shapes = {
         'keys': (metadata['keys'],), 'candidates': (metadata['keys'], per_bin),
         'config_grid_index': (stored, len(sampled)), 'config_azimuth': (stored,),
@@ -275,10 +316,8 @@ def integrity_problem(arrays: dict, metadata: dict) -> str | None:
     for name in ('keys', 'candidates', 'config_grid_index'):
         if arrays[name].dtype.kind not in 'iu':
             return f'array {name} holds {arrays[name].dtype}; expected integers'
-    height_cells = int(metadata.get('height_cells', 0) or 0)
-    key_bound = metadata['radial_cells'] * height_cells * bins if height_cells else 2 ** 31
-    if len(keys) and (keys[0] < 0 or keys[-1] >= key_bound or np.any(np.diff(keys) <= 0)):
-        return (f'array keys is not increasing within [0, {key_bound}) (from {keys.min()} to '
+    if len(keys) and (keys[0] < 0 or keys[-1] >= table or np.any(np.diff(keys) <= 0)):
+        return (f'array keys is not increasing within [0, {table}) (from {keys.min()} to '
                 f'{keys.max()})')
     if len(candidates) and (candidates.min() < -1 or candidates.max() >= stored or
                             np.any(candidates[:, 0] < 0)):

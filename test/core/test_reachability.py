@@ -435,8 +435,8 @@ def test_a_joint_grid_index_outside_its_grid_is_refused(tmp_path, small_map, val
     arrays['config_grid_index'] = index
 
     def written(name):
-        return write_map_file(tmp_path / name, arrays,
-                              dict(small_map.metadata, content_hash=content_hash(arrays)))
+        return write_map_file(tmp_path / name, arrays, dict(
+            small_map.metadata, content_hash=content_hash(arrays, small_map.metadata)))
     low, high = index.min(axis=0).tolist(), index.max(axis=0).tolist()
     with pytest.raises(ReachabilityMapError, match=re.escape(
             f'array config_grid_index reaches {low} .. {high}; the joint grids hold ')):

@@ -18,6 +18,9 @@ def write_map(path, arrays, metadata, rehash=True):
         for name in sorted(arrays):
             digest.update(name.encode())
             digest.update(np.ascontiguousarray(arrays[name]).tobytes())
+        described = {key: value for key, value in metadata.items()
+                     if key not in ('content_hash', 'built_at', 'build_seconds')}
+        digest.update(json.dumps(described, sort_keys=True).encode())
         metadata = dict(metadata, content_hash=digest.hexdigest())
     np.savez(path, metadata=np.frombuffer(json.dumps(metadata).encode(), dtype=np.uint8),
              **arrays)
@@ -56,9 +59,18 @@ def fewer_configurations(arrays, metadata):
     return dict(arrays, config_azimuth=arrays['config_azimuth'][:-1]), metadata, True
 
 
+def edited_metadata(arrays, metadata):
+    return arrays, dict(metadata, radial_cells=metadata['radial_cells'] + 1), False
+
+
+def huge_key_table(arrays, metadata):
+    # Loading would allocate the key table from these counts (x 864 approach bins).
+    return arrays, dict(metadata, radial_cells=10 ** 6, height_cells=10 ** 6), True
+
+
 CASES = {
     'shuffled candidates, checksums of the zip intact': (
-        shuffled, ['arrays hash to', 'but its metadata records content_hash']),
+        shuffled, ['arrays and metadata hash to', 'but its metadata records content_hash']),
     'NaN manipulability with a recomputed hash': (
         nan_manipulability, ['array config_manipulability has 1 non-finite values']),
     'out-of-range configuration index': (
@@ -66,6 +78,10 @@ CASES = {
     'out-of-range joint grid index': (
         grid_index_out_of_range, ['array config_grid_index reaches', 'the joint grids hold']),
     'a metadata key missing': (missing_key, ["its metadata has no key 'radial_cells'"]),
+    'metadata edited, its hash not': (
+        edited_metadata, ['arrays and metadata hash to', 'but its metadata records']),
+    'a key table of 8.6e14 entries, hashed anew': (
+        huge_key_table, ['its key table would hold 864000000000000 entries', 'at most 268435456']),
     'arrays shorter than the metadata says': (
         fewer_configurations, ['array config_azimuth has shape', 'its metadata says']),
 }
