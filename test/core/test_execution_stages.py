@@ -109,12 +109,18 @@ def test_holding_stops_the_base_and_holds_every_controller_whose_joints_are_know
     assert len(world.sent['arm']) == 1 and len(world.sent['lift']) == 1
 
 
+def lift_at(robot, lift_m: float, feedback_field: int):
+    """Return a world with the lift at ``lift_m``, its stages, and one field of each feedback."""
+    world = World(robot, (0.0, 0.0, 0.0))
+    world.joints[robot.lift_joint] = lift_m
+    seen = []
+    return world, stages(robot, world,
+                         feedback=lambda *args: seen.append(args[feedback_field])), seen
+
+
 def test_the_lift_moves_only_beyond_its_goal_tolerance_and_reports_lifting(reference_robot):
     robot = reference_robot
-    world = World(robot, (0.0, 0.0, 0.0))
-    world.joints[robot.lift_joint] = 0.2
-    seen = []
-    lifting = stages(robot, world, feedback=lambda *args: seen.append(args[1]))
+    world, lifting, seen = lift_at(robot, 0.2, 1)
     lifting.move_lift(0.2)
     world.joints[robot.lift_joint] = OPTIONS.lift_goal_tolerance_m
     lifting.move_lift(0.0)                       # exactly the tolerance away
@@ -380,10 +386,7 @@ def test_a_fix_far_from_where_odometry_puts_the_base_is_named_with_both(referenc
 
 def test_a_follow_reports_its_share_of_the_whole_trajectory(reference_robot):
     robot = reference_robot
-    world = World(robot, (0.0, 0.0, 0.0))
-    world.joints[robot.lift_joint] = 0.1
-    seen = []
-    lifting = stages(robot, world, feedback=lambda *args: seen.append(args[2]))
+    world, lifting, seen = lift_at(robot, 0.1, 2)
     lifting.move_lift(0.4)
     assert seen[0] == 0.0 and seen[1] < 0.1 and seen[-1] == 1.0
     assert all(0.0 <= a <= b <= 1.0 for a, b in zip(seen[1:], seen[2:]))
