@@ -290,3 +290,210 @@ def test_plan_sweep_hands_the_cancel_to_the_ik_and_the_timing(reference_robot, c
         with pytest.raises(PlanningCancelled):
             plan_sweep(*arguments, start_q=STOWED, cancelled=flag)
         assert flag.looks == n
+
+
+def test_each_seed_pose_is_looked_at_and_its_path_solved_there_with_the_cancel(
+        reference_robot, coarse_reach, monkeypatch):
+    from bpo_ros.core import trajectory
+    from bpo_ros.core.coverage_path import CoveragePathOptions
+    looks, solved_at = [], []
+    check, solve = trajectory.check_cancelled, trajectory.solve_path_ik
+
+    def looking(cancelled, where):
+        looks.append((cancelled, where))
+        check(cancelled, where)
+
+    def solving(*args, **named):
+        solved = solve(*args, **named)
+        solved_at.append((np.array(args[1]), args[6] if len(args) > 6 else
+                          named.get('cancelled'), solved.reachable, np.array(args[4])))
+        return solved
+    monkeypatch.setattr(trajectory, 'check_cancelled', looking)
+    monkeypatch.setattr(trajectory, 'solve_path_ik', solving)
+    centres, normals = table_patch()
+    # The last seed pose reaches only part of the path: the seeds taken from it are its
+    # solutions where it has them, the map's elsewhere.
+    others = (POSE + [0.01, 0.0, 0.0], POSE + [0.0, -0.01, 0.02], POSE + [-0.2, 0.0, 0.0])
+    never = CancelAt()
+    sweep = trajectory.plan_sweep(coarse_reach, centres, normals, RADIUS_M, POSE, LIFT_M,
+                                  np.arange(len(centres)), CoveragePathOptions(), OPTIONS,
+                                  start_q=STOWED, seed_poses=others, cancelled=never)
+    assert sweep is not None and sweep.solution.reachable.all()
+    # One look before each seed pose's map query, all at the caller's flag, each saying
+    # which step it stops.
+    assert [where for _, where in looks if 'IK' in where] == ["the sweep's IK"] * 3
+    assert looks[0][1] == 'the coverage path' and all(flag is never for flag, _ in looks)
+    assert {where for _, where in looks} == {'the coverage path', "the sweep's IK",
+                                             "the sweep's timing"}
+    # The path solved at each seed pose (between the sweeps solved at the pose itself),
+    # handed the caller's flag as every solve is.
+    elsewhere = [(pose, reached) for pose, _, reached, _ in solved_at
+                 if not np.array_equal(pose, POSE)]
+    assert np.array_equal([pose for pose, _ in elsewhere], others)
+    far = elsewhere[-1][1]
+    assert 0 < far.sum() < len(far)
+    assert all(flag is never for _, flag, _, _ in solved_at)
+    # The last sweep's seeds: the far pose's solutions, and where it has none the seeds it
+    # was solved from (the sweep before's).
+    there, last = solved_at[-3][3], solved_at[-1][3]
+    assert np.array_equal(last[~far], there[~far]) and np.isfinite(there[~far]).any()
+
+
+def odd_strips(path):
+    """Return the path with strips of one and of two waypoints cut out of its second."""
+    middle = path.strip_slices()[1]
+    k = middle.start + 2
+    strips = path.strips.copy()
+    strips[k] += 1
+    strips[k + 1:k + 3] += 2
+    strips[k + 3:] += 3
+    return CoveragePath(path.positions, path.normals, strips, path.discs, path.options)
+
+
+@pytest.mark.parametrize('clearance_m', [0.05, 0.0])
+def test_strips_of_one_and_two_waypoints_are_swept_and_timed(table, reference_robot,
+                                                             clearance_m):
+    from dataclasses import replace
+    path, _, solution, _ = table
+    cut = odd_strips(replace(path, options=replace(path.options,
+                                                   transfer_clearance_m=clearance_m)))
+    assert [s.stop - s.start for s in cut.strip_slices()][1:4] == [2, 1, 2]
+    trajectory = build_arm_trajectory(reference_robot, POSE, LIFT_M, cut, solution, STOWED,
+                                      OPTIONS)
+    # Every waypoint is passed, in order, where the path puts it, at the instant given.
+    assert trajectory.waypoint_indices.tolist() == list(range(len(cut)))
+    assert np.all(np.diff(trajectory.waypoint_times_s) > 0)
+    reached = tool_in_world(reference_robot, trajectory.position_at(trajectory.waypoint_times_s))
+    assert np.all(np.linalg.norm(reached - cut.positions, axis=1) <= 0.005)
+    # In contact only along the strips: the swept length is the path's.
+    assert np.isclose(trajectory.contact_length_m[-1], cut.contact_length_m)
+    assert cut.contact_length_m < path.contact_length_m
+    # From where the arm is, without a step the joints' speed could not make.
+    assert np.array_equal(trajectory.positions[0], STOWED)
+    velocity = reference_robot.arm_joint_velocity_limits * OPTIONS.velocity_scale
+    steps = np.abs(np.diff(trajectory.positions, axis=0))
+    assert np.all(steps <= velocity * np.diff(trajectory.times_s)[:, None] * (1 + 1e-3) + 1e-9)
+    if clearance_m == 0.0:      # no descent, no retract: the tool moves on the surface
+        end = tool_in_world(reference_robot, trajectory.positions[-1:])[0]
+        assert np.linalg.norm(end - cut.positions[-1]) <= 0.005
+
+
+def test_the_joints_keep_to_their_scaled_speed_limits(table, reference_robot):
+    path, _, solution, _ = table
+    slow = TrajectoryOptions(velocity_scale=0.1)
+    trajectory = build_arm_trajectory(reference_robot, POSE, LIFT_M, path, solution, STOWED,
+                                      slow)
+    limit = reference_robot.arm_joint_velocity_limits * 0.1
+    fastest = np.max(np.abs(trajectory.velocities) / limit)
+    assert 0.9 <= fastest <= 1.0 + 1e-6        # the approach runs at the scaled limit
+
+
+def test_a_sweep_already_over_its_only_waypoint_holds_there(table, reference_robot):
+    from dataclasses import replace
+    path, _, solution, _ = table
+    one = CoveragePath(path.positions[:1], path.normals[:1], np.zeros(1, np.int64),
+                       path.discs[:1], replace(path.options, transfer_clearance_m=0.0))
+    q = solution.q[:1]
+    trajectory = build_arm_trajectory(reference_robot, POSE, LIFT_M, one,
+                                      PathSolution(q, np.ones(1, bool)), q[0], OPTIONS)
+    assert trajectory.times_s.tolist() == [0.0, OPTIONS.sample_period_s]
+    assert np.array_equal(trajectory.positions, np.stack([q[0], q[0]]))
+    assert trajectory.waypoint_indices.tolist() == [0]
+    assert trajectory.waypoint_times_s.tolist() == [0.0]
+
+
+def test_bad_trajectory_input_is_named(table, reference_robot):
+    path, _, solution, trajectory = table
+    count = len(path)
+    nothing = PathSolution(np.full((count, 6), np.nan), np.zeros(count, dtype=bool))
+    for pose, shown in (((-0.70049, 0.08, 0.0), [-0.7, 0.08, 0.0]), ((1, 2, 0), [1.0, 2.0, 0.0])):
+        with pytest.raises(InputError) as raised:
+            build_arm_trajectory(reference_robot, pose, LIFT_M, path, nothing, STOWED, OPTIONS)
+        assert str(raised.value) == (f'no waypoint of the {count}-waypoint path is reachable '
+                                     f'from base pose {shown} at lift {LIFT_M} m')
+    for start_q in (np.r_[STOWED[:5], np.nan], STOWED[:5]):
+        with pytest.raises(InputError) as raised:
+            build_arm_trajectory(reference_robot, POSE, LIFT_M, path, solution, start_q, OPTIONS)
+        assert str(raised.value) == (f'start_q = {start_q.tolist()}; expected 6 finite joint '
+                                     'values')
+    narrow = PathSolution(solution.q[:, :5], solution.reachable)
+    with pytest.raises(InputError) as raised:
+        build_arm_trajectory(reference_robot, POSE, LIFT_M, path, narrow, STOWED, OPTIONS)
+    assert str(raised.value) == (f'solution for ({count},) waypoints, joints ({count}, 5); the '
+                                 f'path has {count} waypoints')
+    # A start as one row of a matrix is the same start.
+    again = build_arm_trajectory(reference_robot, POSE, LIFT_M, path, solution, STOWED[None],
+                                 OPTIONS)
+    assert np.array_equal(again.positions, trajectory.positions)
+
+
+def test_plan_sweep_uses_its_path_options_and_starts_where_told(reference_robot, coarse_reach):
+    from bpo_ros.core.coverage_path import CoveragePathOptions
+    from bpo_ros.core.trajectory import plan_sweep
+    centres, normals = table_patch()
+    discs = np.arange(len(centres))
+    narrow = CoveragePathOptions(tool_width_m=0.05, waypoint_spacing_m=0.03)
+    arguments = (coarse_reach, centres, normals, RADIUS_M, POSE, LIFT_M, discs, narrow,
+                 OPTIONS)
+    told = plan_sweep(*arguments, start_q=STOWED)
+    expected = plan_coverage_path(centres, normals, RADIUS_M, discs, narrow)
+    # The path over the discs the map reaches: the narrow tool's waypoints.
+    assert told.path.options == narrow and 0 < len(told.path) <= len(expected)
+    assert all(np.any(np.all(expected.positions == row, axis=1)) for row in told.path.positions)
+    assert np.array_equal(told.trajectory.positions[0], STOWED)
+    # Without a start: from the first reachable waypoint's solution, with no approach.
+    over = plan_sweep(*arguments)
+    first = over.solution.q[np.flatnonzero(over.solution.reachable)[0]]
+    assert np.array_equal(over.trajectory.positions[0], first)
+    assert over.trajectory.duration_s < told.trajectory.duration_s
+
+
+def test_plan_sweep_keeps_the_sweep_of_most_discs_then_the_fastest_the_first_of_equals(
+        reference_robot, coarse_reach, monkeypatch):
+    from dataclasses import replace
+    from bpo_ros.core import trajectory
+    from bpo_ros.core.coverage_path import CoveragePathOptions
+    centres, normals = table_patch()
+    solve, build = trajectory.solve_path_ik, trajectory.build_arm_trajectory
+    calls, built = [], []
+
+    def solving(*args, **named):
+        # The IK as it is, but the loop's first solve (at the pose itself, not a seed pose)
+        # reaches nothing and its third misses the last discs (as other seeds might): a
+        # sweep of fewer discs, and a quicker one.
+        solution = solve(*args, **named)
+        if calls and args[1] is not calls[0]:
+            return solution
+        calls.append(args[1])
+        path = args[3]
+        if len(calls) == 1:
+            return PathSolution(np.full_like(solution.q, np.nan),
+                                np.zeros(len(path), dtype=bool))
+        if len(calls) == 3:
+            last = np.isin(path.discs, np.unique(path.discs)[-3:])
+            return PathSolution(np.where(last[:, None], np.nan, solution.q),
+                                solution.reachable & ~last)
+        return solution
+
+    def building(*args, **named):
+        # Sweeps of all the discs timed by hand: two equal ones, and a quicker-looking one
+        # that cleans longer (it starts sooner).
+        made = build(*args, **named)
+        if len(built) in times_by_hand:
+            start, end = times_by_hand[len(built)]
+            made = replace(made, cleaning_start_s=start, cleaning_end_s=end)
+        built.append((args[4], made))
+        return made
+    times_by_hand = {0: (10.0, 20.0), 2: (10.0, 20.0), 3: (0.0, 12.0)}
+    monkeypatch.setattr(trajectory, 'solve_path_ik', solving)
+    monkeypatch.setattr(trajectory, 'build_arm_trajectory', building)
+    # Seed poses at the pose itself: the same seeds again, so equal sweeps too.
+    sweep = trajectory.plan_sweep(coarse_reach, centres, normals, RADIUS_M, POSE, LIFT_M,
+                                  np.arange(len(centres)), CoveragePathOptions(), OPTIONS,
+                                  start_q=STOWED, seed_poses=(POSE.copy(), POSE.copy()))
+    discs = [len(np.unique(sweep.path.discs[solution.reachable])) for solution, _ in built]
+    times = [made.cleaning_end_s - made.cleaning_start_s for _, made in built]
+    assert len(built) == 4 and discs[1] < discs[0] == discs[2] == discs[3]
+    assert discs[0] == len(np.unique(sweep.path.discs))
+    best = min(range(len(built)), key=lambda k: (-discs[k], times[k], k))
+    assert best == 0 and sweep.trajectory is built[0][1] and sweep.solution is built[0][0]
