@@ -26,6 +26,7 @@ by its bare name, or another module of bpo_ros dotted (``nodes.conversions``).
 
 import argparse
 from collections import Counter
+import concurrent.futures
 import os
 from pathlib import Path
 import re
@@ -163,6 +164,20 @@ TARGETS = {
     'execution': ('execution', ['*'], ['test/core/test_execution.py']),
     'execution_stages': ('execution_stages', ['*'], ['test/core/test_execution.py',
                                                      'test/core/test_execution_stages.py']),
+    # The map file: writing, reading, the content hash and the integrity checks against
+    # test_reachability_format's tampered copies of a built map (each message written by
+    # hand), and the map options' files.
+    'reachability_format': ('reachability_format', ['*'], [
+        'test/core/test_reachability_format.py', 'test/core/test_reachability.py',
+        'test/core/test_config.py', 'test/core/test_cache_root.py']),
+    # The arm's sweep (seeds, the joint path's segments, the chosen sweep) and its path IK
+    # against test_trajectory's waypoint checks, test_replanned_sweep's reached poses and
+    # test_trajectory_ik's whole turns, hovers and cones worked out by hand.
+    'trajectory': ('trajectory', ['*'], ['test/core/test_trajectory.py',
+                                         'test/core/test_replanned_sweep.py']),
+    'trajectory_ik': ('trajectory_ik', ['*'], ['test/core/test_trajectory_ik.py',
+                                               'test/core/test_trajectory.py',
+                                               'test/core/test_replanned_sweep.py']),
     # The nodes' message conversions (clouds, poses, plans, trajectories, results) against
     # test_conversions' hand-packed clouds and plans, and its fuzzed clouds.
     'conversions': ('nodes.conversions', ['*'], ['test/nodes/test_conversions.py',
@@ -1070,6 +1085,67 @@ EQUIVALENT.update({
                                  _MEASURE_ZERO,
     _SWEPT + 'cleaned__mutmut_1': 'as update__mutmut_7',
 })
+_FORMAT = 'bpo_ros.core.reachability_format.x_'
+EQUIVALENT.update({
+    _FORMAT + '_metadata_problem__mutmut_42': 'a placeholder of shape (1,) fails the (n, 2) '
+                                              'shape test as the empty one does',
+    _FORMAT + 'direction_bin__mutmut_13': 'numpy reads any negative length as the one it '
+                                          'works out',
+    **{_FORMAT + f'direction_bin__mutmut_{n}': 'the compiled kernel compiles a version for '
+                                               'integer directions too: the same bins (the '
+                                               'integer test passes either way)'
+       for n in (3, 5)},
+    _FORMAT + 'direction_bin_geometry__mutmut_74': 'a corner is never the centre: its cosine '
+                                                   'is below 1, below either clip',
+    _FORMAT + 'integrity_problem__mutmut_122': "a dtype's kind is one letter, never X",
+    **{_FORMAT + f'integrity_problem__mutmut_{n}': 'any index below 0 is below 0 by any '
+                                                   'axis: the same refusal'
+       for n in (158, 159)},
+    _FORMAT + 'integrity_problem__mutmut_181': 'astype(None) is astype(float64)',
+    _FORMAT + 'integrity_problem__mutmut_19': "source None and '' both leave the prefix out",
+    _FORMAT + 'integrity_problem__mutmut_44': 'a table of 6 n^2 bins per cell is a multiple '
+                                              'of 3, never 2^28',
+    **{_FORMAT + f'integrity_problem__mutmut_{n}': 'the grid values were checked to be numbers '
+                                                   'already: the float array or the int one '
+                                                   'is as finite'
+       for n in (78, 80)},
+    **{_FORMAT + f'read_map_file__mutmut_{n}': "allow_pickle's default is False"
+       for n in (7, 9)},
+    **{_FORMAT + f'write_map_file__mutmut_{n}': 'the temporary file a failed write removes '
+                                                'exists (mkstemp made it; only os.replace '
+                                                'moves it, and nothing fails after)'
+       for n in (38, 40)},
+})
+
+_SWEEP = 'bpo_ros.core.trajectory.'
+_FLOAT_POSES = ('poses are floats or numbers PlacementIk and the map query make floats '
+                "of: asarray's dtype changes nothing they compute")
+EQUIVALENT.update({
+    **{_SWEEP + f'x_build_arm_trajectory__mutmut_{n}': 'start_q of numbers: the same joint '
+                                                       'values, as ints or floats'
+       for n in (5, 7)},
+    _SWEEP + 'x_build_arm_trajectory__mutmut_9': 'reshape(-2) is reshape(-1)',
+    **{_SWEEP + f'x_build_arm_trajectory__mutmut_{n}': 'reachable as given: subset and '
+                                                       'flatnonzero read 0 and 1 as False and '
+                                                       'True (subset makes it bool)'
+       for n in (18, 20)},
+    _SWEEP + 'xǁ_Segmentsǁtool_move__mutmut_16': "a move's first chord is zero only where "
+                                                 'all are: joint lines are evenly spaced, a '
+                                                 "strip's waypoints distinct",
+    _SWEEP + 'xǁ_Segmentsǁtool_move__mutmut_18': 'a move exactly 1e-12 long: ' + _MEASURE_ZERO,
+    **{_SWEEP + f'xǁ_Segmentsǁsweep_strips__mutmut_{n}': 'a mark of no segment (index below '
+                                                         '0) is timed 0.0 whatever its index '
+                                                         'and time (sample_segments)'
+       for n in (129, 130)},
+    **{_SWEEP + f'x__seed_sets__mutmut_{n}': _FLOAT_POSES for n in (31, 33)},
+    **{_SWEEP + f'x_plan_sweep__mutmut_{n}': _FLOAT_POSES for n in (10, 12, 23, 25)},
+    **{_SWEEP + f'x_plan_sweep__mutmut_{n}': 'disc indices are integers: asarray keeps '
+                                             'their integer dtype without being told'
+       for n in (4, 6)},
+    **{_SWEEP + f'x_plan_sweep__mutmut_{n}': 'a list of Python bools is a bool array '
+                                             'without being told'
+       for n in (63, 65)},
+})
 
 #: What the tests need: the package, the config and the core's unit tests.
 _TREE = ('bpo_ros', 'config', 'test/__init__.py', 'test/conftest.py', 'test/data', 'test/core',
@@ -1154,6 +1230,9 @@ def run_target(name: str, jobs: int, keep: Path | None, commit: str | None = Non
             if found and any(re.fullmatch(_regex(p), found[1]) for p in patterns):
                 statuses[found[1]] = found[2].strip()
         survivors = sorted(m for m, s in statuses.items() if s == 'survived')
+        for mutant in _killed_by_whole_selection(directory, tests, survivors, jobs):
+            statuses[mutant] = 'killed by the whole selection'
+        survivors = sorted(m for m, s in statuses.items() if s == 'survived')
         diffs = [mutmut(directory, 'show', m) for m in survivors]
         # Timed-out mutants count as caught; their changed lines are printed so that a
         # slow equivalent one (a loaded machine) can be told from a real endless loop.
@@ -1167,6 +1246,44 @@ def run_target(name: str, jobs: int, keep: Path | None, commit: str | None = Non
             shutil.rmtree(directory, ignore_errors=True)
         else:
             shutil.move(str(directory), str(keep / directory.name))
+
+
+def _killed_by_whole_selection(directory: Path, tests: list[str], survivors: list[str],
+                               jobs: int) -> list[str]:
+    """
+    Return the survivors a run of the target's whole test selection kills.
+
+    mutmut runs a mutant against the tests its stats saw call the mutated function, and it
+    gives a function's calls to the test during whose run (setup included) they happened:
+    a fixture a module shares is built in its first test's setup, so the module's other
+    tests never count as calling what the fixture called, and their checks never run on
+    its mutants (trajectory: 4 of 6 such survivors tried by hand failed the whole
+    test_trajectory). Each survivor is run here against all the target's tests, the mutant
+    chosen as mutmut chooses it (``MUTANT_UNDER_TEST``), ``jobs`` at a time.
+    """
+    if not survivors:
+        return []
+    inherited = [p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]
+
+    def run(mutant: str, timeout_s: float | None = None) -> tuple[bool, float]:
+        environment = dict(os.environ, MUTANT_UNDER_TEST=mutant,
+                           PYTHONPATH=os.pathsep.join([str(directory / 'mutants')] + inherited))
+        started = time.monotonic()
+        try:
+            code = subprocess.run([sys.executable, '-m', 'pytest', '-x', '-q', '-p',
+                                   'no:cacheprovider', *tests], cwd=directory / 'mutants',
+                                  env=environment, capture_output=True,
+                                  timeout=timeout_s).returncode
+        except subprocess.TimeoutExpired:
+            code = -1       # as mutmut counts one past its limit: caught
+        return code != 0, time.monotonic() - started
+    failed, unmutated_s = run('')
+    if failed:
+        raise RuntimeError(f'the tests {tests} fail on the unmutated code in {directory}')
+    limit = 4.0 * unmutated_s + 60.0
+    with concurrent.futures.ThreadPoolExecutor(max(1, jobs)) as pool:
+        outcomes = list(pool.map(lambda mutant: run(mutant, limit)[0], survivors))
+    return [mutant for mutant, killed in zip(survivors, outcomes) if killed]
 
 
 def _regex(glob: str) -> str:
@@ -1204,7 +1321,7 @@ def main(argv=None) -> int:
                                        arguments.commit, arguments.only)
         minutes = (time.monotonic() - start) / 60
         total = sum(counts.values())
-        caught = counts['killed'] + counts['timeout']
+        caught = counts['killed'] + counts['timeout'] + counts['killed by the whole selection']
         score = 100.0 * caught / total if total else float('nan')
         rows.append((name, counts, total, score,
                      sum(mutant in EQUIVALENT for mutant, _ in survivors), minutes))
@@ -1218,9 +1335,10 @@ def main(argv=None) -> int:
                   '\n'.join('    ' + line for line in diff.strip().splitlines()[2:]))
     print('\ntarget               mutants  killed  survived  timeout  score  (wall time)')
     for name, counts, total, score, equivalent, minutes in rows:
-        caught = counts['killed'] + counts['timeout']
+        caught = counts['killed'] + counts['timeout'] + counts['killed by the whole selection']
         judged = 100.0 * caught / (total - equivalent) if total > equivalent else float('nan')
-        print(f'{name:20s} {total:7d} {counts["killed"]:7d} {counts["survived"]:9d} '
+        killed = counts['killed'] + counts['killed by the whole selection']
+        print(f'{name:20s} {total:7d} {killed:7d} {counts["survived"]:9d} '
               f'{counts["timeout"]:8d}  {score:5.1f} %  ({minutes:.1f} min)'
               + (f'  ({equivalent} judged equivalent: {judged:.1f} % of the rest)'
                  if equivalent else ''))
