@@ -1147,6 +1147,35 @@ EQUIVALENT.update({
        for n in (63, 65)},
 })
 
+_PATH_IK = 'bpo_ros.core.trajectory_ik.'
+_BOUNDARY_1E9 = 'a joint exactly 1e-9 rad past a limit: ' + _MEASURE_ZERO
+_TIERS = ("DiscIk.solve_tiers takes its tolerances as arguments: the options' position "
+          'tolerance is never read on this path')
+EQUIVALENT.update({
+    _PATH_IK + 'x_hover__mutmut_47': 'a hover step exactly max_step_rad: ' + _MEASURE_ZERO,
+    **{_PATH_IK + f'x_solve_path_ik__mutmut_{n}': 'seeds are numbers: float or not, the same '
+                                                  'values (and NaN needs float already)'
+       for n in (4, 6)},
+    _PATH_IK + 'x_solve_path_ik__mutmut_51': 'joints jumping exactly 1 rad between runs: ' +
+                                             _MEASURE_ZERO,
+    **{_PATH_IK + f'xǁPlacementIkǁ__init____mutmut_{n}': _FLOAT_POSES for n in (4, 6)},
+    _PATH_IK + 'xǁPlacementIkǁ__init____mutmut_8': 'reshape(-2) is reshape(-1)',
+    **{_PATH_IK + f'xǁPlacementIkǁ__init____mutmut_{n}': _TIERS for n in (28, 30, 32, 33)},
+    _PATH_IK + 'xǁPlacementIkǁ__init____mutmut_50': 'a range exactly 1e-9 short of a turn: ' +
+                                                    _MEASURE_ZERO,
+    **{_PATH_IK + f'xǁPlacementIkǁnearest_turn__mutmut_{n}': _BOUNDARY_1E9 for n in (14, 17)},
+    **{_PATH_IK + f'xǁPlacementIkǁstrip_turns__mutmut_{n}': _BOUNDARY_1E9 for n in (19, 22)},
+    _PATH_IK + 'xǁ_PathSolverǁbranches__mutmut_17': 'seeds exactly 1 rad apart: ' +
+                                                    _MEASURE_ZERO,
+    _PATH_IK + 'xǁ_PathSolverǁ_solve_run__mutmut_25': 'a look every CANCEL_BLOCK_WAYPOINTS '
+                                                      'waypoints either way, in another phase',
+    _PATH_IK + 'xǁ_PathSolverǁ_solve_run__mutmut_57': 'a step exactly max_step_rad: ' +
+                                                      _MEASURE_ZERO,
+    **{_PATH_IK + f'xǁ_PathSolverǁrun_from__mutmut_{n}': 'seeds are float arrays: the same '
+                                                         'bytes, the same cache key'
+       for n in (3, 5)},
+})
+
 #: What the tests need: the package, the config and the core's unit tests.
 _TREE = ('bpo_ros', 'config', 'test/__init__.py', 'test/conftest.py', 'test/data', 'test/core',
          'test/nodes', 'pytest.ini')

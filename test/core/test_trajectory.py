@@ -259,9 +259,11 @@ def test_a_cancel_is_answered_within_a_block_of_waypoints(reference_robot, coars
     never = CancelAt()
     looked = solve_path_ik(reference_robot, POSE, LIFT_M, path, seeds, OPTIONS,
                            cancelled=never)
-    # The looks change nothing, and come every block of waypoints, not once per strip.
+    # The looks change nothing, and come every block of waypoints, not once per strip
+    # (nor at every waypoint: 7 for these 41, in two runs).
     assert np.array_equal(looked.q, plain.q, equal_nan=True)
-    assert never.looks >= len(path) // CANCEL_BLOCK_WAYPOINTS
+    assert len(path) // CANCEL_BLOCK_WAYPOINTS <= never.looks <= \
+        2 * (len(path) // CANCEL_BLOCK_WAYPOINTS + 1)
     for n in (2, never.looks):
         flag = CancelAt(n)
         with pytest.raises(PlanningCancelled, match="sweep's IK"):

@@ -79,6 +79,9 @@ def test_a_strip_turns_as_one_from_its_first_waypoint(ik):
     # Landing 0.2 below the lower limit: no turn.
     low = np.array([[-0.2] * 6, [-0.1] * 6, [0.0] * 6])
     assert np.array_equal(ik.strip_turns(low, np.full(6, -6.5))[:, 0], low[:, 0])
+    # Two turns at once, from the lower limit onto the upper.
+    assert np.array_equal(ik.strip_turns(np.full((2, 6), -TURN), np.full(6, TURN))[:, 0],
+                          [TURN, TURN])
     ik.wraps = np.array([True, True, True, False, True, True])
     assert np.array_equal(ik.strip_turns(strip, reference)[:, 3], strip[:, 3])
 
@@ -138,3 +141,47 @@ def test_seeds_of_the_wrong_shape_and_a_cancel_are_named(reference_robot):
     with pytest.raises(PlanningCancelled) as raised:
         solve_path_ik(reference_robot, POSE, LIFT_M, path, SEED[None], cancelled=lambda: True)
     assert str(raised.value) == "cancelled during the sweep's IK"
+
+
+def test_the_path_keeps_the_branch_reaching_most_then_jumping_least_the_first_of_equals(
+        reference_robot, monkeypatch):
+    from bpo_ros.core import trajectory_ik
+    from bpo_ros.core.coverage_path import CoveragePath
+    positions = TARGET_WORLD + np.outer(np.arange(4) * 0.02, [1.0, 0.0, 0.0])
+    path = CoveragePath(positions, np.tile(NORMAL, (4, 1)), np.zeros(4, np.int64),
+                        np.arange(4))
+
+    def solved(value, missing):
+        q = np.full((4, 6), float(value))
+        q[len(q) - missing:] = np.nan
+        return q
+    # Whole-path solutions from four branches, as _PathSolver would give them: three of
+    # four waypoints jumping 0.9 rad, the same jumping 0.5 twice (equal), two of four.
+    scripted = [(solved(1, 1), np.array([0.9])), (solved(2, 1), np.array([0.2, 0.3])),
+                (solved(3, 1), np.array([0.5])), (solved(4, 2), np.array([]))]
+    monkeypatch.setattr(trajectory_ik._PathSolver, 'branches', lambda self: [None, 1, 2, 3])
+    asked = []
+    monkeypatch.setattr(trajectory_ik._PathSolver, 'solve_all', lambda self, branch: (
+        asked.append(branch) or scripted[0 if branch is None else branch]))
+    solution = solve_path_ik(reference_robot, POSE, LIFT_M, path, np.tile(SEED, (4, 1)))
+    assert np.array_equal(solution.q, scripted[1][0], equal_nan=True)
+    assert solution.reachable.tolist() == [True, True, True, False]
+    # A branch reaching every waypoint without a change of branch ends the search.
+    scripted[1] = (solved(5, 0), np.array([1.0]))
+    asked.clear()
+    solution = solve_path_ik(reference_robot, POSE, LIFT_M, path, np.tile(SEED, (4, 1)))
+    assert np.array_equal(solution.q, scripted[1][0]) and asked == [None, 1]
+
+
+def test_a_waypoint_the_previous_solution_cannot_continue_is_solved_from_its_own_seed(
+        reference_robot, monkeypatch):
+    from bpo_ros.core.coverage_path import CoveragePath
+    positions = TARGET_WORLD + np.outer(np.arange(4) * 0.01, [1.0, 0.0, 0.0])
+    path = CoveragePath(positions, np.tile(NORMAL, (4, 1)), np.zeros(4, np.int64),
+                        np.arange(4))
+    solve = PlacementIk.solve
+    # The IK converges from the waypoints' own seed only, never from a solution.
+    monkeypatch.setattr(PlacementIk, 'solve', lambda self, target, direction, seed: (
+        solve(self, target, direction, seed) if np.array_equal(seed, SEED) else None))
+    solution = solve_path_ik(reference_robot, POSE, LIFT_M, path, np.tile(SEED, (4, 1)))
+    assert solution.reachable.tolist() == [True] * 4
