@@ -1156,8 +1156,6 @@ EQUIVALENT.update({
     **{_PATH_IK + f'x_solve_path_ik__mutmut_{n}': 'seeds are numbers: float or not, the same '
                                                   'values (and NaN needs float already)'
        for n in (4, 6)},
-    _PATH_IK + 'x_solve_path_ik__mutmut_51': 'joints jumping exactly 1 rad between runs: ' +
-                                             _MEASURE_ZERO,
     **{_PATH_IK + f'xǁPlacementIkǁ__init____mutmut_{n}': _FLOAT_POSES for n in (4, 6)},
     _PATH_IK + 'xǁPlacementIkǁ__init____mutmut_8': 'reshape(-2) is reshape(-1)',
     **{_PATH_IK + f'xǁPlacementIkǁ__init____mutmut_{n}': _TIERS for n in (28, 30, 32, 33)},
