@@ -1227,11 +1227,16 @@ def write_config(destination: Path, module: str, tests: list[str]):
     (destination / 'setup.cfg').write_text('\n'.join(lines))
 
 
+def _environment_first_on_path(directory: Path) -> dict:
+    """Return this environment with ``directory`` first on PYTHONPATH."""
+    inherited = [p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]
+    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(directory)] + inherited))
+
+
 def mutmut(directory: Path, *arguments) -> str:
     # The tree first; then what the environment had (the interface package's install,
     # which the node modules' tests import).
-    inherited = [p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]
-    environment = dict(os.environ, PYTHONPATH=os.pathsep.join([str(directory)] + inherited))
+    environment = _environment_first_on_path(directory)
     result = subprocess.run([sys.executable, '-m', 'mutmut', *arguments], cwd=directory,
                             env=environment, capture_output=True, text=True)
     if result.returncode:
@@ -1290,11 +1295,10 @@ def _killed_by_whole_selection(directory: Path, tests: list[str], survivors: lis
     """
     if not survivors:
         return []
-    inherited = [p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]
 
     def run(mutant: str, timeout_s: float | None = None) -> tuple[bool, float]:
-        environment = dict(os.environ, MUTANT_UNDER_TEST=mutant,
-                           PYTHONPATH=os.pathsep.join([str(directory / 'mutants')] + inherited))
+        environment = dict(_environment_first_on_path(directory / 'mutants'),
+                           MUTANT_UNDER_TEST=mutant)
         started = time.monotonic()
         try:
             code = subprocess.run([sys.executable, '-m', 'pytest', '-x', '-q', '-p',

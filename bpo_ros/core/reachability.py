@@ -15,7 +15,8 @@ import types
 from bpo_ros.core.arm_reach import ArmReach, QueryResult, world_T_base  # noqa: F401
 from bpo_ros.core.errors import ReachabilityMapError
 from bpo_ros.core.reachability_build import _Sampling, build_map
-from bpo_ros.core.reachability_format import key_table_size, MapOptions, read_map_file
+from bpo_ros.core.reachability_format import direction_bin_count, key_table_size, MapOptions
+from bpo_ros.core.reachability_format import read_map_file
 from bpo_ros.core.reachability_format import write_map_file
 from bpo_ros.core.robot import Robot
 import numpy as np
@@ -67,7 +68,7 @@ class ReachabilityMap:
         self.resolution_m = float(metadata['options']['resolution_m'])
         self.per_face = int(metadata['options']['direction_bins_per_face'])
         self.cone_deg = float(metadata['options']['approach_cone_deg'])
-        self.bins = 6 * self.per_face ** 2
+        self.bins = direction_bin_count(self.per_face)
         self.radial_cells = int(metadata['radial_cells'])
         self.lowest_height_cell = int(metadata['lowest_height_cell'])
         self.keys = arrays['keys']

@@ -30,7 +30,7 @@ import time
 from bpo_ros.core.collision_split import geometry_data, lowest_point, split_collisions
 from bpo_ros.core.errors import ConfigurationError, RobotDescriptionError
 from bpo_ros.core.kinematics import arm_chain, ArmChain, forward_kinematics, manipulability
-from bpo_ros.core.reachability_format import content_hash, direction_bin
+from bpo_ros.core.reachability_format import content_hash, direction_bin, direction_bin_count
 from bpo_ros.core.reachability_format import direction_bin_geometry, FORMAT_VERSION
 from bpo_ros.core.reachability_format import key_table_size, MapOptions, MAX_KEY_TABLE
 from bpo_ros.core.robot import load_robot, Robot
@@ -256,7 +256,7 @@ def _bin_samples(options: MapOptions, sampling: _Sampling,
     """
     resolution = options.resolution_m
     per_face = options.direction_bins_per_face
-    bins = 6 * per_face ** 2
+    bins = direction_bin_count(per_face)
     radial_cell = np.floor(samples.radius / resolution).astype(np.int64)
     height_cell = np.floor(samples.height / resolution).astype(np.int64)
     radial_cells = int(radial_cell.max()) + 1 if len(radial_cell) else 1

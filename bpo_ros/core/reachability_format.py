@@ -140,9 +140,14 @@ def content_hash(arrays: dict[str, np.ndarray], metadata: dict) -> str:
     return digest.hexdigest()
 
 
+def direction_bin_count(per_face: int) -> int:
+    """Return how many approach bins a cube map of ``per_face`` bins per face edge has."""
+    return 6 * int(per_face) ** 2
+
+
 def key_table_size(radial_cells: int, height_cells: int, per_face: int) -> int:
-    """Entries of a map's dense key table: its cells times its ``6 * per_face^2`` bins."""
-    return int(radial_cells) * int(height_cells) * 6 * int(per_face) ** 2
+    """Return the entries of a map's dense key table: its cells times its approach bins."""
+    return int(radial_cells) * int(height_cells) * direction_bin_count(per_face)
 
 
 def write_map_file(path: str | Path, arrays: dict, metadata: dict) -> Path:
@@ -291,8 +296,8 @@ def integrity_problem(arrays: dict, metadata: dict) -> str | None:
     table = key_table_size(radial_cells, height_cells, per_face)
     if table > MAX_KEY_TABLE:
         return (f'its key table would hold {table} entries ({radial_cells} radial x '
-                f'{height_cells} height cells x {6 * per_face ** 2} approach bins); at most '
-                f'{MAX_KEY_TABLE}')
+                f'{height_cells} height cells x {direction_bin_count(per_face)} approach '
+                f'bins); at most {MAX_KEY_TABLE}')
     joints = metadata['arm_joints']
     sampled, held, grid = metadata['sampled_joints'], metadata['held_joints'], \
         metadata['joint_grid']
