@@ -18,6 +18,9 @@ chose:
   pair's skeleton placed and its segments looked at until the first blocked sample,
   halving runs of samples the distance field proves clear.
 
+Beside the queries: :meth:`~bpo_ros.core.arm_reach.ArmReach.reaches` with the check (the
+robust check's form: the reachable answer alone, in one compiled pass) against the query.
+
 Medians of ``--repeats`` runs of CPU time (the queries, and the check: skeletons + voxel
 test), the speed-up of now over each reference (median of per-run ratios), and how many
 pairs each answers differently from now.
@@ -45,6 +48,11 @@ import numpy as np
 
 class DilatedOccupancy(Occupancy):
     """The check as it was: every segment sampled, looked up in a dilated voxel grid."""
+
+    def __init__(self, points: np.ndarray, resolution_m: float = 0.02):
+        """Voxelise ``points`` as Occupancy does, and keep them (Occupancy keeps none)."""
+        super().__init__(points, resolution_m)
+        self.points = np.asarray(points, dtype=float)
 
     def collides(self, skeletons: np.ndarray, radii: np.ndarray) -> np.ndarray:
         """(P,) bool: which skeletons (P, n + 1, 3) have a checked segment in the grid."""
@@ -294,8 +302,10 @@ def main(argv=None):
           f'{len(poses) * len(discs)} pairs, lift {arguments.lift} m')
     arm_reach = ArmReach(robot, reachability_map)
     # The whole query, without the check and with it (the compiled query checks each
-    # pair's candidates in turn, best first, until one is free).
-    query_s = {'without the check': [], 'with the check': []}
+    # pair's candidates in turn, best first, until one is free); and reaches, the robust
+    # check's form of it (whether a pair is reached, no ranking nor configuration kept).
+    query_s = {'without the check': [], 'with the check': [], 'reaches, with it': []}
+    reached = {}
     started = time.thread_time()
     arm_reach.query(poses[:1], discs.centres, discs.normals, arguments.lift,
                     occupancy=Occupancy(obstacles))
@@ -304,16 +314,25 @@ def main(argv=None):
     for _ in range(arguments.repeats):
         for name in query_s:
             occupancy = None
-            if name == 'with the check':
+            if name != 'without the check':
                 occupancy = Occupancy(obstacles)
                 occupancy.grid(arm_reach.chain.segment_radii)   # its field: not the query's
             started = time.thread_time()
-            arm_reach.query(poses, discs.centres, discs.normals, arguments.lift,
-                            occupancy=occupancy)
+            if name.startswith('reaches'):
+                reached[name] = arm_reach.reaches(poses, discs.centres, discs.normals,
+                                                  arguments.lift, occupancy=occupancy)
+            else:
+                reached[name] = arm_reach.query(poses, discs.centres, discs.normals,
+                                                arguments.lift, occupancy=occupancy).reachable
             query_s[name].append(time.thread_time() - started)
     for name, values in query_s.items():
         print(f'  query {name:18s} median {statistics.median(values):6.2f} s (CPU)  runs '
               f'{[round(v, 2) for v in values]}')
+    ratios = np.divide(query_s['with the check'], query_s['reaches, with it'])
+    print(f'  reaches: {statistics.median(ratios):.2f}x faster than the query with the check '
+          f'(median of per-run ratios), '
+          f'{int((reached["reaches, with it"] != reached["with the check"]).sum())} pairs '
+          'answered otherwise')
     # The check alone, on the configurations the query without it chose: each version
     # places the same skeletons and tests them against the same field.
     plain = arm_reach.query(poses, discs.centres, discs.normals, arguments.lift)

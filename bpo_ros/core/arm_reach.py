@@ -33,6 +33,7 @@ from bpo_ros.core.errors import finite_array, InputError, ReachabilityMapError
 from bpo_ros.core.kinematics import arm_chain, forward_kinematics
 from bpo_ros.core.query_kernels import BASE_COLLIDES, BASE_FREE, BASE_UNCHECKED
 from bpo_ros.core.query_kernels import first_free_candidates, map_rows, place_skeletons
+from bpo_ros.core.query_kernels import PAIR_REACHED, PAIR_UNDECIDED, reached_pairs
 from bpo_ros.core.query_kernels import placed_skeletons_collide, ranked_candidates
 from bpo_ros.core.robot import Robot
 import numpy as np
@@ -97,6 +98,13 @@ class ArmReach:
         self._skeleton_count = 0
 
     @property
+    def _joint1_turning(self) -> tuple:
+        """Joint 1's unit axis and origin in the mount frame: what turns the skeletons."""
+        joint1 = self.chain.placements[0]
+        axis = joint1[:3, :3] @ self.chain.axes[0]
+        return axis / np.linalg.norm(axis), np.array(joint1[:3, 3], dtype=float)
+
+    @property
     def threads(self) -> int:
         """
         Threads a query's compiled loops share: the pairs split between them.
@@ -156,28 +164,9 @@ class ArmReach:
         :param threads: threads this query's loops share; None: :attr:`threads` (a caller
             running queries on several threads itself asks each on one).
         """
-        robot = self.robot
-        bases = finite_array('base_poses', base_poses, (None, 3))
-        centres = finite_array('disc_centres', disc_centres, (None, 3))
-        normals = finite_array('disc_normals', disc_normals, (len(centres), 3))
-        length = np.linalg.norm(normals, axis=1)
-        if np.any(length < 1e-9):
-            raise InputError(f'disc_normals row {int(np.argmax(length < 1e-9))} has zero length')
-        normals = normals / length[:, None]
-        lifts = self._lift_heights(lift_heights_m, len(bases))
-        cone = self.cone_deg if approach_cone_deg is None else float(approach_cone_deg)
-        if not 0.0 < cone <= self.cone_deg + 1e-9:
-            raise InputError(
-                f'approach_cone_deg = {approach_cone_deg}; expected in (0, {self.cone_deg}] '
-                '(the cone the map was built for)')
-        mounts = np.ascontiguousarray(
-            (world_T_base(bases) @ robot.base_T_mount(lifts))[:, :3, :4])
+        bases, centres, normals, lifts, cone, mounts, asked = self._prepared(
+            base_poses, disc_centres, disc_normals, lift_heights_m, approach_cone_deg, asked)
         shape = (len(bases), len(centres))
-        if asked is not None:
-            asked = np.asarray(asked)
-            if asked.shape != shape or asked.dtype != bool:
-                raise InputError(f'asked has shape {asked.shape} and dtype {asked.dtype}; '
-                                 f'expected bool {shape} (base poses x discs)')
         store = self.reachability_map
         rows = np.empty(shape, dtype=np.int32)
         asked_pairs = np.zeros((1, 1), dtype=bool) if asked is None \
@@ -221,6 +210,104 @@ class ArmReach:
         manip[reachable] = self._manipulability[chosen[reachable]]
         return QueryResult(self.reachability_map, reachable, manip, chosen, first_joint, angle)
 
+    def reaches(self, base_poses: np.ndarray, disc_centres: np.ndarray,
+                disc_normals: np.ndarray, lift_heights_m: np.ndarray | float | None = None,
+                occupancy: Occupancy | None = None, approach_cone_deg: float | None = None,
+                asked: np.ndarray | None = None, threads: int | None = None) -> np.ndarray:
+        """
+        Return :meth:`query`'s ``reachable`` (N, M), without the rest of its answer.
+
+        Where only whether a pair is reached matters (the robust check asks this of every
+        perturbed pose), one compiled pass tries each pair's candidates in the map's order
+        and stops at the first free one: no ranking by manipulability, no configuration
+        kept, no key computed twice. The pairs it leaves undecided (a candidate only
+        coal's check against the robot's base decides, or whose skeleton is not cached
+        yet) go to :meth:`query`, which caches those skeletons for the next call. The
+        arguments are :meth:`query`'s.
+        """
+        bases, centres, normals, lifts, cone, mounts, asked = self._prepared(
+            base_poses, disc_centres, disc_normals, lift_heights_m, approach_cone_deg, asked)
+        shape = (len(bases), len(centres))
+        asked_pairs = np.ones(shape, dtype=bool) if asked is None else \
+            np.ascontiguousarray(asked)
+        grid = None if occupancy is None else occupancy.grid(self.chain.segment_radii)
+        with self._skeleton_lock:
+            # A slot past this table's end is a skeleton cached after it (the kernel leaves
+            # it); a table started over comes with a slot array of its own.
+            slot, reference = self._skeleton_slot, self._skeletons[:self._skeleton_count]
+        base_top = self._base_tops(lifts)
+        answer = np.empty(shape, dtype=np.int8)
+        store = self.reachability_map
+        cos_cone = math.cos(math.radians(cone))
+
+        def reached(low, high):
+            reached_pairs(mounts[low:high], centres, normals, asked_pairs[low:high],
+                          self._layout, store.row_of_key, store.candidates, self._approach,
+                          self._azimuth, self._first_joint, cos_cone, self._lowest_m,
+                          base_top[low:high], grid is not None, slot, reference,
+                          *self._joint1_turning, *(_NO_GRID if grid is None else grid),
+                          answer[low:high])
+        self._split(self._threads if threads is None else threads, len(bases), reached,
+                    per_item=len(centres))
+        reachable = answer == PAIR_REACHED
+        undecided = answer == PAIR_UNDECIDED
+        if undecided.any():
+            rows = np.flatnonzero(undecided.any(axis=1))
+            columns = np.flatnonzero(undecided.any(axis=0))
+            # The caller's normals, not the normalised ones: the same bits as a query.
+            reachable[np.ix_(rows, columns)] |= self.query(
+                bases[rows], centres[columns], np.asarray(disc_normals, dtype=float)[columns],
+                lifts[rows], occupancy, cone, undecided[np.ix_(rows, columns)],
+                threads).reachable
+        return reachable
+
+    def _prepared(self, base_poses, disc_centres, disc_normals, lift_heights_m,
+                  approach_cone_deg, asked) -> tuple:
+        """
+        Check a query's arguments; return them as its loops read them.
+
+        ``(bases, centres, normals, lifts, cone, mounts, asked)``: normals normalised, a
+        lift per base pose, the cone [deg] and each base pose's arm mount (N, 3, 4).
+        """
+        bases = finite_array('base_poses', base_poses, (None, 3))
+        centres = finite_array('disc_centres', disc_centres, (None, 3))
+        normals = finite_array('disc_normals', disc_normals, (len(centres), 3))
+        length = np.linalg.norm(normals, axis=1)
+        if np.any(length < 1e-9):
+            raise InputError(f'disc_normals row {int(np.argmax(length < 1e-9))} has zero length')
+        normals = normals / length[:, None]
+        lifts = self._lift_heights(lift_heights_m, len(bases))
+        cone = self.cone_deg if approach_cone_deg is None else float(approach_cone_deg)
+        if not 0.0 < cone <= self.cone_deg + 1e-9:
+            raise InputError(
+                f'approach_cone_deg = {approach_cone_deg}; expected in (0, {self.cone_deg}] '
+                '(the cone the map was built for)')
+        mounts = np.ascontiguousarray(
+            (world_T_base(bases) @ self.robot.base_T_mount(lifts))[:, :3, :4])
+        shape = (len(bases), len(centres))
+        if asked is not None:
+            asked = np.asarray(asked)
+            if asked.shape != shape or asked.dtype != bool:
+                raise InputError(f'asked has shape {asked.shape} and dtype {asked.dtype}; '
+                                 f'expected bool {shape} (base poses x discs)')
+        return bases, centres, normals, lifts, cone, mounts, asked
+
+    def _base_tops(self, lifts: np.ndarray) -> np.ndarray:
+        """
+        Return the height in the mount frame per base pose below which coal checks the base.
+
+        Only configurations reaching below the robot base's top can touch it. Raising the
+        lift lowers the base in the mount frame; lift-carried parts stay put.
+        """
+        robot = self.robot
+        lift_rise = (lifts - robot.lift_limits_m[0]) * \
+            float(robot.lift_axis_in_base @ robot.base_T_mount_at_zero_lift[:3, 2])
+        stationary, carried = self.reachability_map.base_tops_m
+        base_top = np.maximum(-np.inf if stationary is None else stationary - lift_rise,
+                              -np.inf if carried is None else carried) + \
+            self.reachability_map.collision_margin_m + 0.002
+        return np.broadcast_to(base_top, lifts.shape).astype(float)
+
     def _first_free(self, config: np.ndarray, q1: np.ndarray, count: np.ndarray,
                     base_of: np.ndarray, mounts: np.ndarray, lifts: np.ndarray,
                     occupancy: Occupancy | None, threads: int) -> np.ndarray:
@@ -232,15 +319,7 @@ class ArmReach:
         pairs at once), then goes on from there.
         """
         robot = self.robot
-        # The base: only configurations reaching below its top can touch it. Raising the
-        # lift lowers the base in the mount frame; lift-carried parts stay put.
-        lift_rise = (lifts - robot.lift_limits_m[0]) * \
-            float(robot.lift_axis_in_base @ robot.base_T_mount_at_zero_lift[:3, 2])
-        stationary, carried = self.reachability_map.base_tops_m
-        base_top = np.maximum(-np.inf if stationary is None else stationary - lift_rise,
-                              -np.inf if carried is None else carried) + \
-            self.reachability_map.collision_margin_m + 0.002
-        base_top = np.broadcast_to(base_top, lifts.shape).astype(float)
+        base_top = self._base_tops(lifts)
         grid = None if occupancy is None else occupancy.grid(self.chain.segment_radii)
         check_environment = grid is not None
         if not check_environment:
@@ -295,7 +374,7 @@ class ArmReach:
 
     def warm_up(self) -> None:
         """
-        Load the compiled kernels of a plan: the query's, the disc IK's and the tours'.
+        Load the compiled kernels of a plan: query, footprints, disc IK and tours.
 
         Compiling them, on a first run, costs 10-25 s of CPU; loading them 0.2-0.3 s. Done
         where a node starts, so that its first request (or a goal's first replanning,
@@ -304,12 +383,16 @@ class ArmReach:
         nearest-neighbour path and a 2-opt reversal along a line the tours'.
         """
         from bpo_ros.core.inverse_kinematics import DiscIk    # it needs no ArmReach
+        from bpo_ros.core.placements import FloorFootprint    # it imports this module
         from bpo_ros.core.tour import distance_matrix, nearest_neighbour, two_opt
+        FloorFootprint(np.array([[0.0, 0.0, 0.8]]), 0.02, 0.0).footprints_hit(
+            np.zeros((1, 2)), np.zeros((1, 3)))
         line = distance_matrix(np.arange(4.0)[:, None])
         two_opt(line, nearest_neighbour(line)[:1] + [2, 1, 3])
-        self.query(np.zeros((1, 3)), np.array([[0.5, 0.0, 0.8]]), np.array([[0.0, 0.0, 1.0]]),
-                   occupancy=Occupancy(np.array([[0.6, 0.0, 0.8]])),
-                   asked=np.ones((1, 1), dtype=bool))
+        for ask in (self.query, self.reaches):
+            ask(np.zeros((1, 3)), np.array([[0.5, 0.0, 0.8]]), np.array([[0.0, 0.0, 1.0]]),
+                occupancy=Occupancy(np.array([[0.6, 0.0, 0.8]])),
+                asked=np.ones((1, 1), dtype=bool))
         DiscIk(self.robot).solve(np.array([0.5, 0.0, 0.8]), np.array([0.0, 0.0, -1.0]),
                                  np.zeros((1, len(self.robot.arm_joints))))
 
@@ -384,9 +467,9 @@ class ArmReach:
                 new = np.unique(config[missing])
                 if self._skeleton_count + len(new) > len(self._skeletons):
                     if self._skeleton_count + len(new) > MAX_CACHED_SKELETONS:
-                        # Start over, in a new table: a query running on another thread
-                        # still reads the old one.
-                        self._skeleton_slot[:] = -1
+                        # Start over, in new tables: a query running on another thread
+                        # still reads the old ones.
+                        self._skeleton_slot = np.full_like(self._skeleton_slot, -1)
                         self._skeleton_count = 0
                         new = np.unique(config)
                         grown = np.empty((max(len(new), 1024), self.chain.dof + 1, 3))
@@ -404,10 +487,7 @@ class ArmReach:
                 self._skeleton_count = start + len(new)
                 slot = self._skeleton_slot[config]
             reference = self._skeletons[:self._skeleton_count]
-        joint1 = self.chain.placements[0]
-        axis = joint1[:3, :3] @ self.chain.axes[0]
-        return (reference, slot.astype(np.int64), axis / np.linalg.norm(axis),
-                np.array(joint1[:3, 3], dtype=float))
+        return (reference, slot.astype(np.int64), *self._joint1_turning)
 
 
 @dataclass(frozen=True)

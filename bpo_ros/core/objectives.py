@@ -86,17 +86,18 @@ def _driving(problem: PlacementProblem, genes: np.ndarray) -> tuple[np.ndarray, 
     positions = problem.poses[np.where(active, genes, 0), :2]                 # (P, m, 2)
     gap = np.linalg.norm(positions[:, :, None] - positions[:, None, :], axis=-1)
     orders = np.array(list(permutations(range(m)))) if m > 1 else np.zeros((1, 1), int)
-    best = np.full(count, np.inf)
-    best_order = np.tile(np.arange(m), (count, 1))
-    for order in orders:
-        on = active[:, order]
-        # Inactive genes must trail the active ones, so each set is counted once.
-        valid = np.all(on[:, :-1] | ~on[:, 1:], axis=1)
-        legs = gap[:, order[:-1], order[1:]] * (on[:, :-1] & on[:, 1:])
-        length = np.where(valid, legs.sum(axis=1), np.inf)
-        better = length < best - 1e-12
-        best[better] = length[better]
-        best_order[better] = order
+    # Every order of every set at once (P, O): a loop over the orders cost the optimiser
+    # more than the rest of its evaluation.
+    on = active[:, orders]                                                   # (P, O, m)
+    # Inactive genes must trail the active ones, so each set is counted once.
+    valid = np.all(on[:, :, :-1] | ~on[:, :, 1:], axis=2)
+    legs = gap[:, orders[:, :-1], orders[:, 1:]] * (on[:, :, :-1] & on[:, :, 1:])
+    length = np.where(valid, legs.sum(axis=2), np.inf)
+    # The first order within a picometre of the shortest: an order and its reverse drive
+    # the same, summed in another order (the last bits may differ).
+    best = length.min(axis=1)
+    first = np.argmax(length <= best[:, None] + 1e-12, axis=1)
+    best_order = orders[first]
     return best / problem.base_speed_mps, np.take_along_axis(genes, best_order, axis=1)
 
 

@@ -113,13 +113,13 @@ def robust_reachable(arm_reach, discs, poses: np.ndarray, lifts_m,
             if not len(columns):
                 break
             standing = robust[np.ix_(block, columns)]
-            answer = arm_reach.query(
+            reached = arm_reach.reaches(
                 perturbed_poses(poses[block], offsets[group]).reshape(-1, 3),
                 discs.centres[columns], discs.normals[columns],
                 lift_heights_m=np.repeat(lifts[block], len(group)), occupancy=occupancy,
                 asked=np.repeat(standing, len(group), axis=0),
                 threads=1 if threads > 1 else None)
-            kept = answer.reachable.reshape(len(block), len(group), -1).all(axis=1)
+            kept = reached.reshape(len(block), len(group), -1).all(axis=1)
             robust[np.ix_(block, columns)] = standing & kept
     for_each_on_threads(blocks, check, threads)
     return robust

@@ -25,6 +25,7 @@ from bpo_ros.core.floor_polygons import transform_polygon, validate_keep_out
 from bpo_ros.core.objectives import PlacementProblem
 from bpo_ros.core.placement_query import ANSWER_ARRAYS, robust_reachable, RobustOptions
 from bpo_ros.core.placement_query import search_lift, select_rows
+import numba
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
@@ -174,6 +175,22 @@ class FloorFootprint:
             radius_m / self.resolution_m + math.sqrt(2.0) + 1.0
         return clear
 
+    def footprints_hit(self, samples: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """
+        (N,) bool: some point of ``samples`` (K, 2), placed at each pose (N, 3), is occupied.
+
+        :meth:`occupied` of :func:`~bpo_ros.core.floor_polygons.transform_polygon`'s
+        points, the same arithmetic in the same order (the cosines and sines from numpy),
+        in a compiled loop that stops at a pose's first occupied point: the (N, K) arrays
+        of the numpy form cost the L-counter's screening 0.6 s.
+        """
+        hit = np.zeros(len(poses), dtype=bool)
+        _footprints_hit(np.ascontiguousarray(samples, dtype=float), np.cos(poses[:, 2]),
+                        np.sin(poses[:, 2]), np.ascontiguousarray(poses[:, 0]),
+                        np.ascontiguousarray(poses[:, 1]), float(self.resolution_m),
+                        int(self.origin[0]), int(self.origin[1]), self.grid, hit)
+        return hit
+
     def occupied(self, points: np.ndarray) -> np.ndarray:
         """(..., 2) floor points -> (...) bool: inside the grown footprint."""
         index = np.floor(points / self.resolution_m).astype(np.int64) - self.origin
@@ -181,6 +198,20 @@ class FloorFootprint:
         result = np.zeros(points.shape[:-1], dtype=bool)
         result[inside] = self.grid[index[inside][:, 0], index[inside][:, 1]]
         return result
+
+
+@numba.njit(nogil=True, cache=True)
+def _footprints_hit(samples, cos_y, sin_y, xs, ys, resolution, origin_x, origin_y, grid, hit):
+    """Set ``hit[n]``: a sample placed at pose n lies in an occupied cell of ``grid``."""
+    for n in range(len(cos_y)):
+        for k in range(samples.shape[0]):
+            x = cos_y[n] * samples[k, 0] - sin_y[n] * samples[k, 1] + xs[n]
+            y = sin_y[n] * samples[k, 0] + cos_y[n] * samples[k, 1] + ys[n]
+            i = int(math.floor(x / resolution)) - origin_x
+            j = int(math.floor(y / resolution)) - origin_y
+            if 0 <= i < grid.shape[0] and 0 <= j < grid.shape[1] and grid[i, j]:
+                hit[n] = True
+                break
 
 
 def _footprint_samples(polygon: np.ndarray, spacing: float) -> np.ndarray:
@@ -210,10 +241,7 @@ def collision_free(poses: np.ndarray, footprint: np.ndarray, fixture: FloorFootp
     near = np.flatnonzero(gap <= radius)
     # Nor those whose bounding circle the floor raster's distance field proves clear.
     near = near[~fixture.clear_around(poses[near, :2], radius)]
-    block = 4096
-    for start in range(0, len(near), block):
-        rows = near[start:start + block]
-        free[rows] = ~fixture.occupied(transform_polygon(samples, poses[rows])).any(axis=1)
+    free[near] = ~fixture.footprints_hit(samples, poses[near])
     if keep_out:
         free &= ~footprints_overlap(transform_polygon(footprint, poses), keep_out)
     return free

@@ -333,6 +333,74 @@ def ranked_candidates(pairs, discs, rows, mounts, centres, normals, layout, cand
         count[p] = kept
 
 
+#: :func:`reached_pairs`' answer of a pair: no candidate is free; one is; only candidates
+#: it could not check are left (the robot's base, or a skeleton not cached).
+PAIR_UNREACHED, PAIR_REACHED, PAIR_UNDECIDED = 0, 1, 2
+
+
+@numba.njit(**_JIT)
+def reached_pairs(mounts, centres, normals, asked, layout, row_of_key, candidates, approach,
+                  azimuth, first_joint, cos_cone, lowest_m, base_top, check_environment,
+                  skeleton_slot, reference, axis, origin, checked, voxel_m, origin_m, shape,
+                  certified, blocked, clearance, answer):
+    """
+    Set ``answer[n, m]`` of each asked pair: whether some candidate is free, in the map's order.
+
+    A pair is reached iff one of its candidates passes the cone, joint 1's limits, the
+    robot's base and the fixture (:func:`map_rows`, :func:`ranked_candidates` and
+    :func:`first_free_candidates` in one pass): the order the candidates are tried in
+    changes which one is found, not whether one is, so no ranking is needed where only the
+    answer is (the robust check's perturbed poses). It stops at the first free candidate.
+    A candidate reaching below ``base_top[n]`` (coal's check, in Python) or whose skeleton
+    is not in ``reference`` (``skeleton_slot[c]`` below 0 or past it) is left: a pair with
+    no free candidate but such ones is :data:`PAIR_UNDECIDED`, for the full query.
+    """
+    held, low, high = first_joint
+    rotation, offset = np.empty((3, 3)), np.empty(3)
+    points = np.empty((reference.shape[1], 3))
+    runs = np.empty((64, 2), dtype=np.int64)
+    grid = (shape[0], shape[1], shape[2])
+    cached = reference.shape[0]
+    for base in range(mounts.shape[0]):
+        top = base_top[base]
+        for disc in range(centres.shape[0]):
+            answer[base, disc] = PAIR_UNREACHED
+            if not asked[base, disc]:
+                continue
+            px, py, pz, ix, iy, iz = _disc_in_mount(mounts, base, centres, normals, disc)
+            key, dx, dy, dz = _pair_key(px, py, pz, ix, iy, iz, layout)
+            if key < 0 or key >= len(row_of_key) or row_of_key[key] < 0:
+                continue
+            row = row_of_key[key]
+            turn = math.atan2(py, px)
+            left = False
+            for slot in range(candidates.shape[1]):
+                c = candidates[row, slot]
+                if c < 0:
+                    continue
+                along = approach[c, 0] * dx + approach[c, 1] * dy + approach[c, 2] * dz
+                joint = held + turn - azimuth[c]
+                joint = low + (joint - low) % (2.0 * math.pi)
+                if along < cos_cone or joint > high + 1e-9:
+                    continue
+                if lowest_m[c] <= top:
+                    left = True
+                    continue
+                if check_environment:
+                    u = skeleton_slot[c]
+                    if u < 0 or u >= cached:
+                        left = True
+                        continue
+                    if _placed_blocked(reference, u, joint - held, mounts, base, axis, origin,
+                                       checked, voxel_m, origin_m, grid, certified, blocked,
+                                       clearance, rotation, offset, points, runs):
+                        continue
+                answer[base, disc] = PAIR_REACHED
+                break
+            if left and answer[base, disc] != PAIR_REACHED:
+                answer[base, disc] = PAIR_UNDECIDED
+
+
 #: :func:`first_free_candidates`' record of a candidate's check against the robot's base.
 BASE_UNCHECKED, BASE_FREE, BASE_COLLIDES = 0, 1, 2
 

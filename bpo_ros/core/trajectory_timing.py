@@ -22,10 +22,18 @@ import pinocchio as pin
 import toppra
 import toppra.algorithm
 import toppra.constraint
+import toppra.solverwrapper
 
 # toppra logs each parameterisation at INFO and a failure as a warning; the failure is
 # raised here with more context.
 logging.getLogger('toppra').setLevel(logging.ERROR)
+# Each algorithm toppra makes asks importlib whether qpoases and cvxpy are installed (its
+# available_solvers, whose answer a named solver does not use): a scan of sys.path per
+# segment, 0.65 ms, 0.15 s of a washbasin plan's 228 segments. Installed packages do not
+# change within a process: asked once.
+if not hasattr(toppra.solverwrapper.available_solvers, 'cache_info'):
+    toppra.solverwrapper.available_solvers = functools.lru_cache(maxsize=None)(
+        toppra.solverwrapper.available_solvers)
 
 
 @dataclass

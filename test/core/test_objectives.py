@@ -186,6 +186,34 @@ def test_driving_order_is_the_shortest_by_enumeration(seed):
         for row in genes] / np.float64(0.25))
 
 
+@pytest.mark.parametrize('xs, genes', [
+    ((0.0, 0.7), (1, 0)),
+    ((0.1, 0.3, 0.7), (1, 0, 2)),
+    ((0.1, 0.3, 0.7, 1.3), (2, 0, 3, 1)),
+    ((0.1, 0.3, 0.7, 1.3), (3, -1, 0, 1)),
+    ((0.1, 0.3, 0.7, 1.3, 1.9), (4, 2, 0, 3, 1))])
+def test_of_equally_short_orders_the_first_enumerated_is_driven(xs, genes):
+    # Placements on a line: an order and its reverse drive the same (summed in another
+    # order, the last bits may differ); the order kept is the first in itertools' order
+    # of the slots within a billionth of the shortest: the same set always drives alike.
+    count = len(xs)
+    problem = PlacementProblem(
+        poses=np.column_stack([xs, np.zeros(count), np.zeros(count)]),
+        reachable=np.ones((count, 1), bool), manipulability=np.ones((count, 1)),
+        centres=np.zeros((1, 3)), areas=np.ones(1), pitch_m=0.1, arm_speed_mps=0.1,
+        base_speed_mps=0.25)
+    slots = [k for k, g in enumerate(genes) if g >= 0]
+
+    def length(order):
+        return sum(abs(xs[genes[a]] - xs[genes[b]]) for a, b in zip(order, order[1:]))
+    shortest = min(length(order) for order in permutations(slots))
+    first = next(order for order in permutations(slots) if length(order) <= shortest + 1e-9)
+    result = evaluate(problem, np.array([genes]))
+    expected = [genes[k] for k in first] + [-1] * (len(genes) - len(slots))
+    assert result.visiting_order[0].tolist() == expected
+    assert result.driving_s[0] == pytest.approx(shortest / 0.25, abs=1e-12)
+
+
 def brute_force_non_dominated(values):
     """Plain loops: a row is kept unless another is no worse in all three, better in one."""
     keep = []

@@ -319,6 +319,31 @@ def test_without_clearance_the_footprint_is_the_occupied_cells():
         [True, False, True, False, False]
 
 
+def test_placed_footprints_hit_exactly_the_occupied_cells_their_points_fall_in():
+    # The compiled loop against occupied() of the placed points (numpy): poses around
+    # and over an L of cells, on the cells' corners (x, y multiples of the resolution,
+    # yaws of whole quarter turns put sample points on cell faces) and off the grid.
+    rng = np.random.default_rng(7)
+    cloud = np.vstack([np.column_stack([rng.uniform(0.0, 1.2, 400), rng.uniform(0.0, 0.3, 400),
+                                        np.full(400, 0.8)]),
+                       np.column_stack([rng.uniform(0.0, 0.3, 200), rng.uniform(0.3, 1.0, 200),
+                                        np.full(200, 0.8)])])
+    fixture = FloorFootprint(cloud, 0.02, 0.05)
+    samples = placements._footprint_samples(SQUARE, 0.02)
+    poses = np.vstack([
+        np.column_stack([rng.uniform(-1.0, 2.2, 600), rng.uniform(-1.0, 2.0, 600),
+                         rng.uniform(-math.pi, math.pi, 600)]),
+        np.column_stack([np.round(rng.uniform(-1.0, 2.2, 300), 2),
+                         np.round(rng.uniform(-1.0, 2.0, 300), 2),
+                         rng.integers(-2, 3, 300) * math.pi / 2]),
+        [[50.0, 50.0, 0.0], [-50.0, -50.0, 1.0]]])
+    expected = fixture.occupied(transform_polygon(samples, poses)).any(axis=1)
+    assert 200 < expected.sum() < len(poses) - 200
+    got = fixture.footprints_hit(samples, poses)
+    assert got.dtype == bool and np.array_equal(got, expected)
+    assert fixture.footprints_hit(samples, poses[:0]).shape == (0,)
+
+
 def test_favoured_placements_name_what_they_refuse(reference_robot, coarse_reach, monkeypatch):
     cloud = counter_cloud()
     discs = fit_slds(cloud)

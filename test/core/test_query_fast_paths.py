@@ -11,7 +11,7 @@ from bpo_ros.core.errors import PlanningCancelled
 from bpo_ros.core.kinematics import forward_kinematics
 from bpo_ros.core.placement_query import robust_reachable, RobustOptions
 from bpo_ros.core.placements import candidate_placements, PlacementOptions
-from bpo_ros.core.reachability import ArmReach, world_T_base
+from bpo_ros.core.reachability import ArmReach, ReachabilityMap, world_T_base
 from bpo_ros.core.surface import fit_slds
 import numpy as np
 import pytest
@@ -154,6 +154,104 @@ def test_asked_pairs_are_answered_as_in_the_whole_query(reference_robot, coarse_
                            asked=asked[1:])
 
 
+@pytest.mark.parametrize('base_top', ['real', 'everywhere', 'nowhere'])
+@pytest.mark.parametrize('environment', [False, True])
+def test_reaches_is_the_querys_reachable(reference_robot, coarse_map, case, monkeypatch,
+                                         base_top, environment):
+    # Against the query (itself checked pair by pair above): a fresh ArmReach (no
+    # skeleton cached: the fixture's pairs go to the query), then cached, asked subsets,
+    # on three threads in slices of a few pairs; every candidate or none for coal's check
+    # against the base (the query's own bound moved alike).
+    discs, poses, lifts, slab = case
+    occupancy = slab if environment else None
+    if base_top != 'real':
+        top = np.inf if base_top == 'everywhere' else -np.inf
+        monkeypatch.setattr(ArmReach, '_base_tops', lambda self, lifts: np.full(len(lifts), top))
+    expected = ArmReach(reference_robot, coarse_map).query(
+        poses, discs.centres, discs.normals, lifts, occupancy=occupancy).reachable
+    assert 100 < expected.sum() < expected.size - 100
+    reach = ArmReach(reference_robot, coarse_map)
+    for _ in range(2):
+        got = reach.reaches(poses, discs.centres, discs.normals, lifts, occupancy=occupancy)
+        assert got.dtype == bool and np.array_equal(got, expected)
+    asked = np.random.default_rng(5).random(expected.shape) < 0.4
+    assert np.array_equal(reach.reaches(poses, discs.centres, discs.normals, lifts,
+                                        occupancy=occupancy, asked=asked), expected & asked)
+    monkeypatch.setattr(arm_reach, 'PAIRS_PER_THREAD', 7)
+    on_three = ArmReach(reference_robot, coarse_map, threads=3)
+    assert np.array_equal(on_three.reaches(poses, discs.centres, discs.normals, lifts,
+                                           occupancy=occupancy), expected)
+
+
+def test_reaches_keeps_joint_1_and_the_robots_base_as_the_query_does(
+        reference_robot, coarse_map):
+    # Discs low around the mount (the arm reaches down past the base: coal refuses some
+    # candidates), joint 1 narrowed to 1 rad (some azimuths leave no candidate) or held
+    # off zero, with a wall the arm must keep out of: reaches must agree with the query.
+    rng = np.random.default_rng(21)
+    centres = rng.uniform([-0.3, -0.9, 0.2], [1.1, 0.9, 1.2], (300, 3))
+    normals = [0.0, 0.0, 1.0] + rng.normal(scale=0.6, size=(300, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    wall = Occupancy(rng.uniform([0.3, -0.3, 0.5], [0.5, 0.3, 1.5], (400, 3)))
+    bases = np.array([[0.0, 0.0, 0.0], [0.1, 0.2, 2.0], [-0.2, 0.1, -1.0]])
+    lifts = np.array([0.0, 0.2, 0.4])
+    metadata = dict(coarse_map.metadata)
+    limits = [list(limit) for limit in metadata['joint_limits']]
+    limits[0][:2] = [-0.5, 0.5]
+    narrowed = ReachabilityMap(dict(coarse_map.arrays),
+                               dict(metadata, joint_limits=limits))
+    # Joint 1 held at 0.4 rad: skeletons are turned by joint 1 minus it.
+    held = dict(metadata, held_joints=dict(metadata['held_joints'],
+                                           **{metadata['arm_joints'][0]: 0.4}))
+    held = ReachabilityMap(dict(coarse_map.arrays), held)
+    for store in (coarse_map, narrowed, held):
+        expected = ArmReach(reference_robot, store).query(bases, centres, normals, lifts,
+                                                          occupancy=wall).reachable
+        reach = ArmReach(reference_robot, store)
+        for _ in range(2):      # nothing cached, then cached
+            assert np.array_equal(reach.reaches(bases, centres, normals, lifts,
+                                                occupancy=wall), expected)
+        no_base = ArmReach(reference_robot, store)
+        no_base._base_tops = lambda lifts: np.full(len(lifts), -np.inf)
+        assert (no_base.query(bases, centres, normals, lifts, occupancy=wall).reachable &
+                ~expected).sum() >= 3
+    full = ArmReach(reference_robot, coarse_map).reaches(bases, centres, normals, lifts)
+    part = ArmReach(reference_robot, narrowed).reaches(bases, centres, normals, lifts)
+    assert part.sum() > 10 and part.sum() < 0.7 * full.sum() and not (part & ~full).any()
+
+
+def test_reaches_leaves_to_the_query_only_what_it_cannot_decide(
+        reference_robot, coarse_map, case, monkeypatch):
+    # The query answers the pairs a candidate of which needs coal's base check or an
+    # uncached skeleton, and only those: once cached and with no base check, none.
+    discs, poses, lifts, slab = case
+    reach = ArmReach(reference_robot, coarse_map)
+    asked_of_query = []
+    monkeypatch.setattr(reach, 'query', lambda *a, query=reach.query, **k: (
+        asked_of_query.append(a[6]), query(*a, **k))[1])
+    first = reach.reaches(poses, discs.centres, discs.normals, lifts, occupancy=slab)
+    assert len(asked_of_query) == 1
+    # Nothing cached yet: every pair with a candidate inside the cone goes to the query.
+    assert asked_of_query[0].sum() >= first.sum()
+    asked_of_query.clear()
+    monkeypatch.setattr(ArmReach, '_base_tops', lambda self, lifts: np.full(len(lifts), -np.inf))
+    expected = ArmReach(reference_robot, coarse_map).query(
+        poses, discs.centres, discs.normals, lifts, occupancy=slab).reachable
+    assert np.array_equal(reach.reaches(poses, discs.centres, discs.normals, lifts,
+                                        occupancy=slab), expected)
+    assert asked_of_query == []
+    # Without the fixture no skeleton is needed: with every candidate for coal's check,
+    # the pairs within reach of one go to the query, and they are the query's asked.
+    monkeypatch.setattr(ArmReach, '_base_tops', lambda self, lifts: np.full(len(lifts), np.inf))
+    fresh = ArmReach(reference_robot, coarse_map)
+    monkeypatch.setattr(fresh, 'query', lambda *a, query=fresh.query, **k: (
+        asked_of_query.append(a[6]), query(*a, **k))[1])
+    answer = fresh.reaches(poses, discs.centres, discs.normals, lifts)
+    bare = ArmReach(reference_robot, coarse_map).query(poses, discs.centres, discs.normals,
+                                                       lifts)
+    assert np.array_equal(answer, bare.reachable) and len(asked_of_query) == 1
+
+
 def robust_by_hand(reach, poses, lifts, discs, nominal, options, occupancy):
     """AND the nominal answer with each perturbed pose's whole query (poses moved by hand)."""
     answer = nominal.copy()
@@ -190,8 +288,8 @@ def test_the_robust_check_is_the_whole_queries_of_the_perturbed_poses(
     # Blocks shared out to three threads, each asking its queries on one.
     on_threads = ArmReach(reference_robot, coarse_reach.reachability_map, threads=3)
     asked_on = []
-    monkeypatch.setattr(on_threads, 'query', lambda *a, query=on_threads.query, **k: (
-        asked_on.append(k['threads']), query(*a, **k))[1])
+    monkeypatch.setattr(on_threads, 'reaches', lambda *a, reaches=on_threads.reaches, **k: (
+        asked_on.append(k['threads']), reaches(*a, **k))[1])
     assert np.array_equal(robust_reachable(on_threads, discs, poses, lifts, nominal, options,
                                            slab), expected)
     assert set(asked_on) == {1} and len(asked_on) >= 2
@@ -214,11 +312,11 @@ def test_the_robust_check_asks_only_the_pairs_still_standing(reference_robot, co
         monkeypatch.setattr(placement_query, '_ONE_BY_ONE_ABOVE', one_by_one_above)
         calls = asked_in[one_by_one_above] = []
 
-        def query(*arguments, **keywords):
+        def reaches(*arguments, **keywords):
             calls.append((len(arguments[0]), keywords['asked']))
-            return ArmReach.query(coarse_reach, *arguments, **keywords)
+            return ArmReach.reaches(coarse_reach, *arguments, **keywords)
         with monkeypatch.context() as spying:      # the shared coarse_reach, for this call
-            spying.setattr(coarse_reach, 'query', query)
+            spying.setattr(coarse_reach, 'reaches', reaches)
             assert np.array_equal(robust_reachable(coarse_reach, discs, poses, lifts,
                                                    nominal, options, slab), expected)
         assert all(asked is not None for _, asked in calls)
@@ -334,6 +432,9 @@ class LevelMap:
         if asked is not None:
             reachable &= asked
         return type('Answer', (), {'reachable': reachable})()
+
+    def reaches(self, *arguments, **keywords):
+        return self.query(*arguments, **keywords).reachable
 
 
 def twenty_discs():
@@ -497,7 +598,7 @@ WARM_UP = r"""
 import json
 import numba
 import numpy as np
-from bpo_ros.core import inverse_kinematics, query_kernels, tour
+from bpo_ros.core import inverse_kinematics, placements, query_kernels, tour
 from bpo_ros.core.arm_reach import ArmReach
 from bpo_ros.core.pipeline import plan
 from bpo_ros.core.planner_options import PlannerOptions
@@ -510,7 +611,7 @@ reach = ArmReach(robot, ReachabilityMap.load(default_map_path(robot), robot))
 
 def compiled():
     return {f'{module.__name__}.{name}': [str(s) for s in kernel.signatures]
-            for module in (inverse_kinematics, query_kernels, tour)
+            for module in (inverse_kinematics, placements, query_kernels, tour)
             for name, kernel in vars(module).items()
             if isinstance(kernel, numba.core.registry.CPUDispatcher)}
 fresh = compiled()
@@ -535,9 +636,9 @@ def test_warm_up_compiles_every_kernel_a_plan_runs():
     assert kernels['planned'] == kernels['warm']
     used = {name.rsplit('.', 1)[1] for name, signatures in kernels['planned'].items()
             if signatures}
-    assert used >= {'map_rows', 'ranked_candidates', 'first_free_candidates',
-                    '_damped_least_squares', '_nearest_neighbour', '_improving_moves',
-                    '_reverse_apart'}
+    assert used >= {'map_rows', 'ranked_candidates', 'first_free_candidates', 'reached_pairs',
+                    '_footprints_hit', '_damped_least_squares', '_nearest_neighbour',
+                    '_improving_moves', '_reverse_apart'}
 
 
 #: A fresh process: a split query, then the same query in a child forked after it.
