@@ -178,6 +178,13 @@ TARGETS = {
     'trajectory_ik': ('trajectory_ik', ['*'], ['test/core/test_trajectory_ik.py',
                                                'test/core/test_trajectory.py',
                                                'test/core/test_replanned_sweep.py']),
+    # The robot's collision pairs split between the build and the queries, the primitives'
+    # lowest points and the queries' base check, against test_collision_split's sampled
+    # surfaces and coal's own distances, and the map tests that build with the split.
+    'collision_split': ('collision_split', ['*'], ['test/core/test_collision_split.py',
+                                                   'test/core/test_reachability.py',
+                                                   '-k', 'split or self_colliding or '
+                                                   'whole_robot or base']),
     # The nodes' message conversions (clouds, poses, plans, trajectories, results) against
     # test_conversions' hand-packed clouds and plans, and its fuzzed clouds.
     'conversions': ('nodes.conversions', ['*'], ['test/nodes/test_conversions.py',
