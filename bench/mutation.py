@@ -1181,6 +1181,28 @@ EQUIVALENT.update({
        for n in (3, 5)},
 })
 
+_SPLIT = 'bpo_ros.core.collision_split.'
+_ROUND_KIND = ("a kind other than 'arm' and 'other' is compared with neither: any name is "
+               "'round'")
+_AXIS_EDGE = "an axis's z exactly 1e-9 from 1: " + _MEASURE_ZERO
+_CENTRE_XY = "only the centre's x and y are read: [:4] reads the same"
+_FIRST_COLLISION = ('computeCollisions stopping at the first colliding pair or not: the '
+                    'same answer, whether any pair collides')
+EQUIVALENT.update({
+    _SPLIT + 'x__highest_point__mutmut_3': 'z * -1.0 and z / -1.0 are the same double',
+    _SPLIT + 'x__round_about_axis__mutmut_4': _CENTRE_XY,
+    _SPLIT + 'x__round_about_axis__mutmut_36': _AXIS_EDGE,
+    **{_SPLIT + f'x_lowest_point__mutmut_{n}': "a sphere's AABB radius is its radius: the "
+                                               'fallback gives the same lowest point'
+       for n in (10, 11, 12)},
+    _SPLIT + 'x_split_collisions__mutmut_13': 'the arm joints are not read (the mount and '
+                                              'the parts below it are placed by the lift '
+                                              'alone): NaN for them changes nothing',
+    **{_SPLIT + f'x_split_collisions__mutmut_{n}': _ROUND_KIND for n in (48, 49, 50)},
+    **{_SPLIT + f'xǁQueryCollisionsǁfree__mutmut_{n}': _FIRST_COLLISION
+       for n in (22, 28, 29)},
+})
+
 #: What the tests need: the package, the config and the core's unit tests.
 _TREE = ('bpo_ros', 'config', 'test/__init__.py', 'test/conftest.py', 'test/data', 'test/core',
          'test/nodes', 'pytest.ini')

@@ -102,6 +102,15 @@ def test_a_cone_and_another_shape_get_bounds_below_their_surface():
     assert ellipsoid.aabb_radius >= 0.3 - 1e-9
 
 
+def test_an_axis_rounded_past_one_keeps_the_lowest_point_finite():
+    # A rotation's z-z entry rounded to just above 1 (an upright solid composed of
+    # rotations): no square root of a negative.
+    pose = np.eye(4)[None].copy()
+    pose[0, 2, 2] = np.nextafter(1.0, 2.0)
+    for geometry in (coal.Cylinder(0.05, 0.2), coal.Cone(0.05, 0.2)):
+        assert lowest_point(geometry, pose) == pytest.approx([-0.1], abs=1e-12)
+
+
 def geometry_object(shape: str, size: dict, placement: np.ndarray) -> pin.GeometryObject:
     return pin.GeometryObject('g', 0, pin.SE3(placement[:3, :3], placement[:3, 3]),
                               primitive(shape, size))
@@ -111,22 +120,23 @@ def test_only_a_sphere_or_an_upright_solid_of_revolution_on_the_axis_is_round():
     upright, flipped, tilted = np.eye(4), np.eye(4), np.eye(4)
     flipped[:3, :3] = pin.rpy.rpyToMatrix(math.pi, 0.0, 0.0)
     tilted[:3, :3] = pin.rpy.rpyToMatrix(0.01, 0.0, 0.0)
-    off = np.eye(4)
+    off, edge = np.eye(4), np.eye(4)
     off[:3, 3] = [1e-6, 0.0, 0.3]
+    edge[:3, 3] = [1e-9, 0.0, 0.3]      # the axis's tolerance, not within it
     high = np.eye(4)
     high[:3, 3] = [0.0, 0.0, 0.7]
     turned = high.copy()
     turned[:3, :3] = pin.rpy.rpyToMatrix(0.0, 0.0, 1.1)
     size = {'radius': 0.05, 'half_length': 0.1, 'half_sides': (0.05, 0.05, 0.05)}
     cases = {('Sphere', 'upright'): True, ('Sphere', 'tilted'): True,
-             ('Sphere', 'off'): False}
+             ('Sphere', 'off'): False, ('Sphere', 'edge'): False}
     for shape in ('Cylinder', 'Capsule', 'Cone'):
         cases.update({(shape, 'upright'): True, (shape, 'flipped'): True,
                       (shape, 'high'): True, (shape, 'turned'): True,
                       (shape, 'tilted'): False, (shape, 'off'): False})
     cases[('Box', 'upright')] = False
     placements = {'upright': upright, 'flipped': flipped, 'tilted': tilted, 'off': off,
-                  'high': high, 'turned': turned}
+                  'edge': edge, 'high': high, 'turned': turned}
     for (shape, where), round_ in cases.items():
         geometry = geometry_object(shape, size, placements[where])
         assert bool(collision_split._round_about_axis(geometry, placements[where])) is \
@@ -222,6 +232,50 @@ def test_a_part_the_lift_carries_off_the_axis_goes_to_the_queries(tmp_path):
     assert split.carried_top_m == pytest.approx(-0.05 - 0.08 + 0.03, abs=1e-9)
     reference = split_collisions(load_robot())
     assert split.stationary_top_m == pytest.approx(reference.stationary_top_m, abs=1e-12)
+
+
+#: A camera on a pan joint of its own, on the lift: not neighbouring the base's joint, so
+#: the robot has a collision pair without an arm link (base box - camera), in neither.
+CAMERA = ('  <link name="arm_mount"/>\n',
+          '  <link name="camera">\n    <collision>\n      <origin xyz="0.12 0 0" '
+          'rpy="0 0 0"/>\n      <geometry><box size="0.04 0.06 0.04"/></geometry>\n    '
+          '</collision>\n  </link>\n  <joint name="camera_joint" type="revolute">\n    '
+          '<parent link="lift_link"/>\n    <child link="camera"/>\n    <origin '
+          'xyz="0 0 -0.3" rpy="0 0 0"/>\n    <axis xyz="0 0 1"/>\n    <limit lower="-1" '
+          'upper="1" velocity="1" effort="10"/>\n  </joint>\n\n  <link name="arm_mount"/>\n')
+
+
+def test_pairs_without_an_arm_link_are_in_neither_and_the_rest_split(tmp_path):
+    robot = load_robot(edited_robot_files(tmp_path, urdf_edits=[CAMERA]))
+    split = split_collisions(robot)
+    camera = robot.collision_model.getGeometryId('camera_0')
+    everything = pairs(robot.collision_model)
+    build, query = by_hand(robot)
+    arm_free = everything - build - query
+    # A pair of two non-arm links comes before arm pairs in the robot's list.
+    assert arm_free == {(robot.collision_model.getGeometryId('base_link_0'), camera)} or \
+        arm_free == {(camera, robot.collision_model.getGeometryId('base_link_0'))}
+    assert min(arm_free) < max(build | query)
+    assert pairs(split.build_model) == build and pairs(split.query_model) == query
+    assert {p for p in query if camera in p}
+    # The camera pans off the axis on its own joint: a stationary part (its top counts).
+    assert split.stationary_top_m == pytest.approx(max(
+        mount_frame_points(robot, 'base_link_0')[:, 2].max(),
+        mount_frame_points(robot, 'camera_0')[:, 2].max()), abs=1e-9)
+
+
+def test_the_tops_are_taken_with_the_lift_at_its_lower_limit(tmp_path):
+    # The lift's travel from 0.1 m: the mount rides 0.1 m higher at the build's lift, so
+    # the base's top sits 0.1 m lower in its frame; the carried box's top does not move.
+    robot = load_robot(edited_robot_files(tmp_path, urdf_edits=[
+        CARRIED_BOX, ('lower="0.0" upper="0.5"', 'lower="0.1" upper="0.5"')]))
+    assert robot.lift_limits_m[0] == 0.1
+    split = split_collisions(robot)
+    reference = split_collisions(load_robot())
+    assert split.stationary_top_m == pytest.approx(reference.stationary_top_m - 0.1, abs=1e-9)
+    assert split.stationary_top_m == pytest.approx(
+        mount_frame_points(robot, 'base_link_0')[:, 2].max(), abs=1e-9)
+    assert split.carried_top_m == pytest.approx(-0.05 - 0.08 + 0.03, abs=1e-9)
 
 
 @pytest.mark.parametrize('margin_m', [0.0, 0.015])
