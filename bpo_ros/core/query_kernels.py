@@ -291,6 +291,21 @@ def map_rows(mounts, centres, normals, asked, all_asked, layout, row_of_key, row
                 rows[base, disc] = row_of_key[key]
 
 
+@numba.njit(inline='always', **_JIT)
+def _candidate_turned(c, dx, dy, dz, turn, approach, azimuth, first_joint, cos_cone):
+    """
+    Return (kept, joint 1 [rad], approach cosine) of stored configuration ``c`` for a pair.
+
+    ``(dx, dy, dz)``: the pair's approach in the map's frame, ``turn``: the disc's azimuth.
+    Kept: within the cone and, turned to the azimuth (the map's symmetry), joint 1's limits.
+    """
+    held, low, high = first_joint
+    along = approach[c, 0] * dx + approach[c, 1] * dy + approach[c, 2] * dz
+    joint = held + turn - azimuth[c]
+    joint = low + (joint - low) % (2.0 * math.pi)
+    return not (along < cos_cone or joint > high + 1e-9), joint, along
+
+
 @numba.njit(**_JIT)
 def ranked_candidates(pairs, discs, rows, mounts, centres, normals, layout, candidates,
                       approach, azimuth, manipulability, first_joint, cos_cone, config,
@@ -304,7 +319,6 @@ def ranked_candidates(pairs, discs, rows, mounts, centres, normals, layout, cand
     map's order). Joint 1 turns the stored configuration to the disc's azimuth (the map's
     symmetry): ``first_joint`` holds its held value and its limits.
     """
-    held, low, high = first_joint
     width = candidates.shape[1]
     for p in range(len(pairs)):
         base, disc = pairs[p] // discs, pairs[p] % discs
@@ -317,10 +331,9 @@ def ranked_candidates(pairs, discs, rows, mounts, centres, normals, layout, cand
             c = candidates[row, slot]
             if c < 0:
                 continue
-            along = approach[c, 0] * dx + approach[c, 1] * dy + approach[c, 2] * dz
-            joint = held + turn - azimuth[c]
-            joint = low + (joint - low) % (2.0 * math.pi)
-            if along < cos_cone or joint > high + 1e-9:
+            kept_here, joint, along = _candidate_turned(c, dx, dy, dz, turn, approach, azimuth,
+                                                        first_joint, cos_cone)
+            if not kept_here:
                 continue
             # Insertion after every candidate at least as manipulable: a stable ranking.
             at = kept
@@ -355,7 +368,7 @@ def reached_pairs(mounts, centres, normals, asked, layout, row_of_key, candidate
     is not in ``reference`` (``skeleton_slot[c]`` below 0 or past it) is left: a pair with
     no free candidate but such ones is :data:`PAIR_UNDECIDED`, for the full query.
     """
-    held, low, high = first_joint
+    held = first_joint[0]
     rotation, offset = np.empty((3, 3)), np.empty(3)
     points = np.empty((reference.shape[1], 3))
     runs = np.empty((64, 2), dtype=np.int64)
@@ -378,10 +391,9 @@ def reached_pairs(mounts, centres, normals, asked, layout, row_of_key, candidate
                 c = candidates[row, slot]
                 if c < 0:
                     continue
-                along = approach[c, 0] * dx + approach[c, 1] * dy + approach[c, 2] * dz
-                joint = held + turn - azimuth[c]
-                joint = low + (joint - low) % (2.0 * math.pi)
-                if along < cos_cone or joint > high + 1e-9:
+                kept, joint, _ = _candidate_turned(c, dx, dy, dz, turn, approach, azimuth,
+                                                   first_joint, cos_cone)
+                if not kept:
                     continue
                 if lowest_m[c] <= top:
                     left = True
