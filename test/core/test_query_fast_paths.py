@@ -220,6 +220,69 @@ def test_reaches_keeps_joint_1_and_the_robots_base_as_the_query_does(
     assert part.sum() > 10 and part.sum() < 0.7 * full.sum() and not (part & ~full).any()
 
 
+def base_top_in_mount_frame(robot, lift_m: float) -> float:
+    """Return the base box's highest corner in the arm mount's frame, by pinocchio's FK."""
+    import pinocchio as pin
+    model, data = robot.model, robot.model.createData()
+    pin.framesForwardKinematics(model, data, robot.configuration(np.zeros(6), lift_m))
+    box = robot.collision_model.geometryObjects[robot.collision_model.getGeometryId(
+        'base_link_0')]
+    local = data.oMf[model.getFrameId(robot.arm_mount_link)].inverse() * \
+        data.oMi[box.parentJoint] * box.placement
+    corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T * \
+        box.geometry.halfSide
+    return float((corners @ local.rotation.T + local.translation)[:, 2].max())
+
+
+@pytest.mark.parametrize('carried_m', [None, -0.2, 0.05])
+def test_the_base_check_starts_at_the_bases_top_in_the_mount_frame(reference_robot,
+                                                                   coarse_map, carried_m):
+    # Below the base's top (its box, the lift at each height: the mount rises, the base
+    # sinks in its frame) or a part the lift carries, whichever is higher, plus the
+    # margin and 2 mm: the configurations coal checks against the base.
+    store = coarse_map
+    if carried_m is not None:
+        store = ReachabilityMap(dict(coarse_map.arrays),
+                                dict(coarse_map.metadata, carried_top_m=carried_m))
+    reach = ArmReach(reference_robot, store)
+    lifts = np.array([0.0, 0.25, 0.5])
+    expected = [max(base_top_in_mount_frame(reference_robot, lift),
+                    -np.inf if carried_m is None else carried_m) +
+                store.collision_margin_m + 0.002 for lift in lifts]
+    got = reach._base_tops(lifts)
+    assert got.dtype == float and got.shape == (3,)
+    assert got == pytest.approx(expected, abs=1e-9)
+    if carried_m is None:       # the base sinks by the lift's rise in the mount frame
+        assert got[0] - got[2] == pytest.approx(0.5, abs=1e-9)
+
+
+def test_reaches_keeps_the_callers_cone_and_normals_as_the_query_does(reference_robot,
+                                                                      coarse_map, case):
+    # A cone narrower than the map's, its undecided pairs (nothing cached) asked of the
+    # query at that cone too; normals of any length; a zero normal named by its row.
+    discs, poses, lifts, slab = case
+    expected = ArmReach(reference_robot, coarse_map).query(
+        poses, discs.centres, discs.normals, lifts, occupancy=slab,
+        approach_cone_deg=8.0).reachable
+    wide = ArmReach(reference_robot, coarse_map).query(
+        poses, discs.centres, discs.normals, lifts, occupancy=slab).reachable
+    assert 50 < expected.sum() < wide.sum() - 50 and not (expected & ~wide).any()
+    reach = ArmReach(reference_robot, coarse_map)
+    assert np.array_equal(reach.reaches(poses, discs.centres, 3.0 * discs.normals, lifts,
+                                        occupancy=slab, approach_cone_deg=8.0), expected)
+    assert np.array_equal(reach.reaches(poses, discs.centres, 0.5 * discs.normals, lifts,
+                                        occupancy=slab, approach_cone_deg=8.0), expected)
+    assert np.array_equal(ArmReach(reference_robot, coarse_map).reaches(
+        poses, discs.centres, discs.normals, lifts, approach_cone_deg=0.5),
+        ArmReach(reference_robot, coarse_map).query(
+            poses, discs.centres, discs.normals, lifts, approach_cone_deg=0.5).reachable)
+    normals = discs.normals.copy()
+    normals[2] = 0.0
+    for ask in (reach.reaches, reach.query):
+        with pytest.raises(arm_reach.InputError, match='disc_normals row 2 has zero length'):
+            ask(poses, discs.centres, normals, lifts)
+
+
 def test_reaches_leaves_to_the_query_only_what_it_cannot_decide(
         reference_robot, coarse_map, case, monkeypatch):
     # The query answers the pairs a candidate of which needs coal's base check or an
