@@ -881,6 +881,29 @@ EQUIVALENT.update({
                                                      'boundary of measure zero',
     _REACH + 'ǁArmReachǁ_placing__mutmut_17': 'a 4-column transform sliced to 5 columns is '
                                               'the same 4 columns',
+    _REACH + 'ǁArmReachǁ_base_tops__mutmut_19': 'no stationary part: +inf sends every '
+                                                'candidate to coal, which answers the same '
+                                                '(more checks, not other answers)',
+    _REACH + 'ǁArmReachǁ_base_tops__mutmut_27': 'numpy makes float64 of astype(None)',
+    **{_REACH + f'ǁArmReachǁ_prepared__mutmut_{n}': 'a normal exactly 1e-9 long or a cone '
+       "exactly 1e-9 past the map's: a boundary of measure zero" for n in (38, 43, 60)},
+    **{_REACH + f'ǁArmReachǁ_prepared__mutmut_{n}': "the mounts' fourth row or a fifth "
+       'column sliced in: the kernels read rows 0 to 2, columns 0 to 3' for n in (70, 71)},
+    **{_REACH + f'ǁArmReachǁreaches__mutmut_{n}': 'the threads a query splits over: the '
+       'same answers (each pair its own)' for n in (88, 90, 117, 125)},
+    **{_REACH + f'ǁArmReachǁreaches__mutmut_{n}': 'dtype None: float64 normals (as given), '
+       'a float asked or answer array read as the bool and int8 ones'
+       for n in (19, 21, 34, 36, 127, 129)},
+})
+NOT_KILLED.update({
+    _REACH + 'ǁArmReachǁ_base_tops__mutmut_3': "the lift's rise divided by the lift axis's "
+                                               "share of the mount's z: 1 for the reference "
+                                               'robot (its lift is the mount z); a tilted '
+                                               'lift would tell, no test robot has one',
+    _REACH + 'ǁArmReachǁ_base_tops__mutmut_4': "the lift's lower limit added, not taken: "
+                                               '0 for the reference robot, whose map every '
+                                               'query test uses (a map of another robot '
+                                               'costs a build)',
 })
 
 _LAG = 'bpo_ros.core.command_lag.xǁCommandLagǁ'
