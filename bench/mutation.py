@@ -475,9 +475,6 @@ EQUIVALENT.update({
                                                          'measure zero',
     _PLACE + 'xǁFloorFootprintǁclear_around__mutmut_40': _SHORTCUT,
     _PLACE + 'xǁFloorFootprintǁclear_around__mutmut_41': _SHORTCUT,
-    _PLACE + 'xǁFloorFootprintǁoccupied__mutmut_19': 'a float result of 0 and 1 reads as '
-                                                     'the bool one',
-    _PLACE + 'xǁFloorFootprintǁoccupied__mutmut_21': 'as _19',
 })
 
 _POLY = 'bpo_ros.core.floor_polygons.x_'

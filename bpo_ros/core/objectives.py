@@ -81,7 +81,7 @@ class Evaluation:
 
 def _driving(problem: PlacementProblem, genes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Shortest open drive through each set's active placements, by enumeration (m <= 6)."""
-    count, m = genes.shape
+    m = genes.shape[1]
     active = genes >= 0
     positions = problem.poses[np.where(active, genes, 0), :2]                 # (P, m, 2)
     gap = np.linalg.norm(positions[:, :, None] - positions[:, None, :], axis=-1)

@@ -179,10 +179,12 @@ class FloorFootprint:
         """
         (N,) bool: some point of ``samples`` (K, 2), placed at each pose (N, 3), is occupied.
 
-        :meth:`occupied` of :func:`~bpo_ros.core.floor_polygons.transform_polygon`'s
-        points, the same arithmetic in the same order (the cosines and sines from numpy),
-        in a compiled loop that stops at a pose's first occupied point: the (N, K) arrays
-        of the numpy form cost the L-counter's screening 0.6 s.
+        A point is occupied when the grown raster's cell it falls in is set (a point outside
+        the raster is not). The points are placed by
+        :func:`~bpo_ros.core.floor_polygons.transform_polygon`'s arithmetic, in its order
+        (the cosines and sines from numpy), in a compiled loop that stops at a pose's first
+        occupied point: the (N, K) arrays of the numpy form cost the L-counter's screening
+        0.6 s.
         """
         hit = np.zeros(len(poses), dtype=bool)
         _footprints_hit(np.ascontiguousarray(samples, dtype=float), np.cos(poses[:, 2]),
@@ -190,14 +192,6 @@ class FloorFootprint:
                         np.ascontiguousarray(poses[:, 1]), float(self.resolution_m),
                         int(self.origin[0]), int(self.origin[1]), self.grid, hit)
         return hit
-
-    def occupied(self, points: np.ndarray) -> np.ndarray:
-        """(..., 2) floor points -> (...) bool: inside the grown footprint."""
-        index = np.floor(points / self.resolution_m).astype(np.int64) - self.origin
-        inside = np.all((index >= 0) & (index < self.grid.shape), axis=-1)
-        result = np.zeros(points.shape[:-1], dtype=bool)
-        result[inside] = self.grid[index[inside][:, 0], index[inside][:, 1]]
-        return result
 
 
 @numba.njit(nogil=True, cache=True)

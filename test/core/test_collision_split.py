@@ -205,16 +205,12 @@ def test_the_reference_robots_pairs_split_by_what_joint_1_and_the_lift_change(
     assert len(reference_robot.collision_model.collisionPairs) > len(build) + len(query) - 1
 
 
-#: A box riding on the lift beside the column (not round about joint 1's axis), and the
-#: column itself moved off the axis.
-CARRIED_BOX = ('<link name="lift_link">\n    <collision>\n      <origin xyz="0 0 -0.21" '
-               'rpy="0 0 0"/>\n      <geometry><cylinder radius="0.08" length="0.58"/>'
-               '</geometry>\n    </collision>\n',
-               '<link name="lift_link">\n    <collision>\n      <origin xyz="0 0 -0.21" '
-               'rpy="0 0 0"/>\n      <geometry><cylinder radius="0.08" length="0.58"/>'
-               '</geometry>\n    </collision>\n    <collision>\n      <origin '
-               'xyz="0.1 0.15 -0.05" rpy="0 0 0"/>\n      <geometry><box size="0.1 0.1 0.06"/>'
-               '</geometry>\n    </collision>\n')
+#: The lift's column, and after it a box riding on the lift beside the column (not round
+#: about joint 1's axis).
+_COLUMN = '<cylinder radius="0.08" length="0.58"/></geometry>\n    </collision>\n'
+CARRIED_BOX = (_COLUMN, _COLUMN + '    <collision>\n      <origin xyz="0.1 0.15 -0.05" '
+               'rpy="0 0 0"/>\n      <geometry><box size="0.1 0.1 0.06"/></geometry>\n    '
+               '</collision>\n')
 
 
 def test_a_part_the_lift_carries_off_the_axis_goes_to_the_queries(tmp_path):

@@ -314,13 +314,24 @@ def test_without_clearance_the_footprint_is_the_occupied_cells():
     want = np.zeros((4, 4), dtype=bool)
     want[0, 0] = want[3, 1] = want[1, 3] = True
     assert np.array_equal(fixture.grid, want)
-    assert list(fixture.occupied(np.array([[0.005, 0.005], [0.015, 0.005], [0.035, 0.019],
-                                           [-0.005, 0.0], [0.5, 0.5]]))) == \
-        [True, False, True, False, False]
+    points = np.array([[0.005, 0.005], [0.015, 0.005], [0.035, 0.019], [-0.005, 0.0],
+                       [0.5, 0.5]])
+    # Each point alone, at the origin's pose.
+    assert [bool(fixture.footprints_hit(point[None], np.zeros((1, 3)))[0])
+            for point in points] == [True, False, True, False, False]
+
+
+def occupied_by_numpy(fixture, points: np.ndarray) -> np.ndarray:
+    """(..., 2) floor points -> (...) bool: in a set cell of the fixture's grown raster."""
+    index = np.floor(points / fixture.resolution_m).astype(np.int64) - fixture.origin
+    inside = np.all((index >= 0) & (index < fixture.grid.shape), axis=-1)
+    result = np.zeros(points.shape[:-1], dtype=bool)
+    result[inside] = fixture.grid[index[inside][:, 0], index[inside][:, 1]]
+    return result
 
 
 def test_placed_footprints_hit_exactly_the_occupied_cells_their_points_fall_in():
-    # The compiled loop against occupied() of the placed points (numpy): poses around
+    # The compiled loop against a numpy lookup of the placed points: poses around
     # and over an L of cells, on the cells' corners (x, y multiples of the resolution,
     # yaws of whole quarter turns put sample points on cell faces) and off the grid.
     rng = np.random.default_rng(7)
@@ -337,7 +348,7 @@ def test_placed_footprints_hit_exactly_the_occupied_cells_their_points_fall_in()
                          np.round(rng.uniform(-1.0, 2.0, 300), 2),
                          rng.integers(-2, 3, 300) * math.pi / 2]),
         [[50.0, 50.0, 0.0], [-50.0, -50.0, 1.0]]])
-    expected = fixture.occupied(transform_polygon(samples, poses)).any(axis=1)
+    expected = occupied_by_numpy(fixture, transform_polygon(samples, poses)).any(axis=1)
     assert 200 < expected.sum() < len(poses) - 200
     got = fixture.footprints_hit(samples, poses)
     assert got.dtype == bool and np.array_equal(got, expected)

@@ -283,6 +283,12 @@ def test_reaches_keeps_the_callers_cone_and_normals_as_the_query_does(reference_
             ask(poses, discs.centres, normals, lifts)
 
 
+def record_querys_asked(monkeypatch, reach, asked_of_query: list) -> None:
+    """Append the pairs each call of ``reach.query`` asks to ``asked_of_query``."""
+    monkeypatch.setattr(reach, 'query', lambda *a, query=reach.query, **k: (
+        asked_of_query.append(a[6]), query(*a, **k))[1])
+
+
 def test_reaches_leaves_to_the_query_only_what_it_cannot_decide(
         reference_robot, coarse_map, case, monkeypatch):
     # The query answers the pairs a candidate of which needs coal's base check or an
@@ -290,8 +296,7 @@ def test_reaches_leaves_to_the_query_only_what_it_cannot_decide(
     discs, poses, lifts, slab = case
     reach = ArmReach(reference_robot, coarse_map)
     asked_of_query = []
-    monkeypatch.setattr(reach, 'query', lambda *a, query=reach.query, **k: (
-        asked_of_query.append(a[6]), query(*a, **k))[1])
+    record_querys_asked(monkeypatch, reach, asked_of_query)
     first = reach.reaches(poses, discs.centres, discs.normals, lifts, occupancy=slab)
     assert len(asked_of_query) == 1
     # Nothing cached yet: every pair with a candidate inside the cone goes to the query.
@@ -307,8 +312,7 @@ def test_reaches_leaves_to_the_query_only_what_it_cannot_decide(
     # the pairs within reach of one go to the query, and they are the query's asked.
     monkeypatch.setattr(ArmReach, '_base_tops', lambda self, lifts: np.full(len(lifts), np.inf))
     fresh = ArmReach(reference_robot, coarse_map)
-    monkeypatch.setattr(fresh, 'query', lambda *a, query=fresh.query, **k: (
-        asked_of_query.append(a[6]), query(*a, **k))[1])
+    record_querys_asked(monkeypatch, fresh, asked_of_query)
     answer = fresh.reaches(poses, discs.centres, discs.normals, lifts)
     bare = ArmReach(reference_robot, coarse_map).query(poses, discs.centres, discs.normals,
                                                        lifts)
