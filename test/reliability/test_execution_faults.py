@@ -239,6 +239,15 @@ def test_a_killed_execution_node_stops_the_base_and_resumes(robot_nodes, robot,
     poses = [np.array(pose_yaw(p.pose)) for p in plan.placements]
     gap = float(np.hypot(*(poses[1] - poses[0])[:2]))
     assert gap > 0.15                     # the table plan's are 0.38 m apart
+    # A slow drive to placement 1 (0.38 m in 7.6 s of sim time, 0.76 s of wall time): at the
+    # default 0.3 m/s the drive's last two thirds took some 0.1 s of wall time, and a busy
+    # machine's poll below could miss them (the goal ended first; a clean-clone run at
+    # f0cd981). The resumed run drives at the default speed.
+    folder = robot_nodes['folder']
+    (folder / 'slow_drive.yaml').write_text(
+        'execution_node:\n  ros__parameters:\n    drive:\n      max_linear_speed_mps: 0.05\n')
+    restart_execution_node(robot_nodes, robot, [folder / 'slow_drive.yaml'])
+    commands_from = len(robot.watch.twists)
     feedback = []
     handle = robot.wait(robot.action.send_goal_async(
         Goal(plan=plan), feedback_callback=lambda f: feedback.append(f.feedback)), 20, 'goal')
@@ -257,6 +266,7 @@ def test_a_killed_execution_node_stops_the_base_and_resumes(robot_nodes, robot,
         time.sleep(0.002)
     robot.execution.process.kill()
     robot.execution.process.wait()
+    assert max(abs(t.twist.linear.x) for _, t in robot.watch.twists[commands_from:]) <= 0.0501
     record = robot_nodes['folder'] / 'progress' / 'execution_progress.json'
     assert record.is_file()
     # Nobody commands the base any more: sim_robot drops the last command once it is
