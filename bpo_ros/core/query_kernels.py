@@ -107,7 +107,16 @@ def skeletons_collide(skeletons, checked, voxel_m, origin_m, shape, certified, b
 @numba.njit(inline='always', **_JIT)
 def _points_blocked(points, checked, grid, certified, blocked, clearance, runs):
     """Whether a checked segment k (``points[k]`` -> ``points[k + 1]``, [voxels]) is blocked."""
+    high_x, high_y, high_z = grid[0] - 1.0, grid[1] - 1.0, grid[2] - 1.0
     for k in checked:
+        # Both ends past one face of the grid: nothing of the segment is inside (most of an
+        # arm's segments are, over the fixture's box); compares here cost less than the call.
+        x, y, z, end_x, end_y, end_z = points[k, 0], points[k, 1], points[k, 2], \
+            points[k + 1, 0], points[k + 1, 1], points[k + 1, 2]
+        if (x < 0.0 and end_x < 0.0) or (x > high_x and end_x > high_x) or \
+                (y < 0.0 and end_y < 0.0) or (y > high_y and end_y > high_y) or \
+                (z < 0.0 and end_z < 0.0) or (z > high_z and end_z > high_z):
+            continue
         if segment_blocked(points[k, 0], points[k, 1], points[k, 2], points[k + 1, 0],
                            points[k + 1, 1], points[k + 1, 2], grid, certified, blocked,
                            clearance, runs):

@@ -87,3 +87,27 @@ def test_integer_skeletons_are_checked_as_coordinates():
     skeletons = np.array([[[0, 0, 1], [2, 0, 1]], [[0, 2, 1], [2, 2, 1]]])
     assert occupancy.collides(skeletons, np.array([0.05])).tolist() == [True, False]
     assert occupancy.collides(skeletons.astype(float), [0.05]).tolist() == [True, False]
+
+
+def test_segments_crossing_or_skirting_each_face_of_the_grid():
+    # One occupied voxel: the grid is a box padded around it, and a segment of radius r
+    # collides iff it passes within about r of the voxel (exact distances, no field).
+    fixture = np.array([0.5, 0.2, 0.8])
+    occupancy, radius = Occupancy(fixture[None]), 0.05
+    far, clear = 2.0, radius + 0.06       # past every face; off the voxel by r + 3 voxels
+    skeletons, expected = [], []
+    for axis in range(3):
+        along = np.eye(3)[axis]
+        for side in (-1.0, 1.0):
+            # From the fixture out through a face, and lying across the grid through it
+            # (both ends past the box on that axis, inside it on the others): colliding.
+            skeletons += [[fixture, fixture + side * far * along],
+                          [fixture - far * along, fixture + far * along]]
+            expected += [True, True]
+            # Past a face on one axis only, and skirting the voxel: clear.
+            offset = np.eye(3)[(axis + 1) % 3] * side * clear
+            skeletons += [[fixture + offset - far * along, fixture + offset + far * along],
+                          [fixture + side * far * along, fixture + side * 2 * far * along]]
+            expected += [False, False]
+    got = occupancy.collides(np.array(skeletons), np.array([radius]))
+    assert got.tolist() == expected
