@@ -32,7 +32,7 @@ from bpo_ros.core.errors import PlanningCancelled
 from bpo_ros.core.objectives import evaluate, PlacementProblem
 from bpo_ros.core.optimization_encoding import Chromosomes
 from bpo_ros.core.optimization_selection import assign_ranks, select_nsga2, sort_nondominated
-from bpo_ros.core.optimization_selection import tournament
+from bpo_ros.core.optimization_selection import crowded_keys, tournament
 import numpy as np
 
 __all__ = ['GenerationStats', 'greedy_cover', 'nsga2', 'nsga2_runs', 'NsgaOptions',
@@ -231,10 +231,10 @@ def _initial_population(problem: PlacementProblem, m: int, options: NsgaOptions,
 def _offspring(population: list, chromosomes: Chromosomes, options: NsgaOptions,
                rng: random.Random) -> list:
     """Mate a generation: parents by tournament, crossover and mutation; unevaluated."""
-    offspring = []
+    offspring, keys = [], crowded_keys(population)
     while len(offspring) < options.population_size:
-        first = chromosomes.clone(tournament(population, options.tournament_size, rng))
-        second = chromosomes.clone(tournament(population, options.tournament_size, rng))
+        first = chromosomes.clone(tournament(population, options.tournament_size, rng, keys))
+        second = chromosomes.clone(tournament(population, options.tournament_size, rng, keys))
         if rng.random() < options.crossover_probability:
             first, second = chromosomes.crossover(first, second)
             del first.fitness.values, second.fitness.values

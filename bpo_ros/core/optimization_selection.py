@@ -9,6 +9,7 @@ distance: the paper's crowded comparison) to pick parents; :func:`select_nsga2` 
 DEAP weighted fitnesses: coverage (max), time (min), manipulability (max).
 """
 
+import math
 import random
 
 from deap import tools
@@ -80,7 +81,56 @@ def assign_ranks(population) -> list:
     return fronts
 
 
-def tournament(population, size: int, rng: random.Random):
-    """Return the best of ``size`` individuals drawn without replacement (crowded comparison)."""
-    contenders = rng.sample(population, min(size, len(population)))
-    return min(contenders, key=lambda ind: (ind.rank, -ind.fitness.crowding_dist))
+def crowded_keys(population) -> list:
+    """Each individual's crowded-comparison key (rank, minus crowding): lower is better."""
+    return [(ind.rank, -ind.fitness.crowding_dist) for ind in population]
+
+
+def tournament(population, size: int, rng: random.Random, keys: list | None = None):
+    """
+    Return the best of ``size`` individuals drawn without replacement (crowded comparison).
+
+    The contenders are ``rng.sample(population, size)``'s, drawn the same way from the same
+    stream (:func:`sample_indices`); the first best of them in draw order wins. ``keys``:
+    :func:`crowded_keys` of the population, made once per generation by the caller.
+    """
+    if keys is None:
+        keys = crowded_keys(population)
+    contenders = sample_indices(len(population), min(size, len(population)), rng)
+    return population[min(contenders, key=keys.__getitem__)]
+
+
+def sample_indices(n: int, k: int, rng: random.Random) -> list:
+    """
+    Return the indices of ``rng.sample(range(n), k)``, drawn as CPython 3.11 draws them.
+
+    random.sample is Python calling ``_randbelow`` per draw: its two ways (a pool for a
+    small population, a set of the drawn otherwise) written out here on ``getrandbits``
+    cost a third of it, and the tournaments of a plan were a tenth of NSGA-II's time. The
+    draws and the generator's state after them are sample's (a test compares the two).
+    """
+    getrandbits = rng.getrandbits
+    chosen = [0] * k
+    small_set = 21
+    if k > 5:
+        small_set += 4 ** math.ceil(math.log(k * 3, 4))
+    if n <= small_set:
+        pool = list(range(n))
+        for i in range(k):
+            left = n - i
+            bits = left.bit_length()
+            j = getrandbits(bits)
+            while j >= left:
+                j = getrandbits(bits)
+            chosen[i] = pool[j]
+            pool[j] = pool[left - 1]
+    else:
+        drawn = set()
+        bits = n.bit_length()
+        for i in range(k):
+            j = getrandbits(bits)
+            while j >= n or j in drawn:
+                j = getrandbits(bits)
+            drawn.add(j)
+            chosen[i] = j
+    return chosen

@@ -10,7 +10,8 @@ import random
 
 from bpo_ros.core.optimization_encoding import Chromosomes, neighbours
 from bpo_ros.core.optimization_selection import assign_ranks, select_nsga2
-from bpo_ros.core.optimization_selection import sort_nondominated, tournament
+from bpo_ros.core.optimization_selection import sample_indices, sort_nondominated, \
+    tournament
 from deap import creator
 import numpy as np
 import pytest
@@ -201,6 +202,19 @@ def test_tournament_is_the_crowded_best_of_its_draw(seed):
             assert winner.fitness.crowding_dist == most
             # The first of equal contenders in the draw wins (min keeps the first).
             assert winner is next(ind for ind in best if ind.fitness.crowding_dist == most)
+
+
+@pytest.mark.parametrize('n, k', [(1, 1), (12, 12), (21, 2), (22, 2), (40, 20), (85, 20),
+                                  (86, 20), (100, 20), (100, 5), (100, 6), (50, 6), (50, 5),
+                                  (1000, 50), (7, 0)])
+def test_sample_indices_are_random_samples_draws(n, k):
+    # Each side of both of sample's switches (a pool up to 21, or 21 + 4^ceil(log4(3 k))
+    # for k > 5, then a set of the drawn), and the generator left where sample leaves it.
+    for seed in range(30):
+        mine, theirs = random.Random(seed), random.Random(seed)
+        for _ in range(5):
+            assert sample_indices(n, k, mine) == theirs.sample(range(n), k)
+        assert mine.random() == theirs.random()
 
 
 def test_tournament_by_hand():
