@@ -285,6 +285,8 @@ EQUIVALENT.update({
     _SORT + '66': _GUARDS,
     'bpo_ros.core.optimization_selection.x_select_nsga2__mutmut_12':
         'k == 0: the extension is sorted(...)[:0], nothing',
+    'bpo_ros.core.optimization_selection.x_sample_indices__mutmut_4':
+        "the list's initial values: every slot is written before it is returned",
 })
 _OBJECTIVES = 'bpo_ros.core.objectives.'
 EQUIVALENT.update({

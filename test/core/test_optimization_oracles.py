@@ -206,7 +206,7 @@ def test_tournament_is_the_crowded_best_of_its_draw(seed):
 
 @pytest.mark.parametrize('n, k', [(1, 1), (12, 12), (21, 2), (22, 2), (40, 20), (85, 20),
                                   (86, 20), (100, 20), (100, 5), (100, 6), (50, 6), (50, 5),
-                                  (1000, 50), (7, 0)])
+                                  (30, 5), (1000, 50), (7, 0)])
 def test_sample_indices_are_random_samples_draws(n, k):
     # Each side of both of sample's switches (a pool up to 21, or 21 + 4^ceil(log4(3 k))
     # for k > 5, then a set of the drawn), and the generator left where sample leaves it.
