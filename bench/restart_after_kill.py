@@ -31,15 +31,21 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def echo_node() -> None:
-    """Answer each ping with this process's pid (the echo node's side)."""
+def _ros_node(name: str):
+    """Return a node of its own for a child process (dies with the script, our profile)."""
     from bpo_ros.cli.ros_domain import die_with_parent, use_fastdds_profile
     die_with_parent()
     use_fastdds_profile()
     import rclpy
-    from std_msgs.msg import String
     rclpy.init()
-    node = rclpy.create_node('restart_after_kill_echo')
+    return rclpy.create_node(name)
+
+
+def echo_node() -> None:
+    """Answer each ping with this process's pid (the echo node's side)."""
+    import rclpy
+    from std_msgs.msg import String
+    node = _ros_node('restart_after_kill_echo')
     pong = node.create_publisher(String, 'pong', 10)
     node.create_subscription(String, 'ping', lambda _: pong.publish(String(data=str(os.getpid()))),
                              10)
@@ -48,13 +54,9 @@ def echo_node() -> None:
 
 def prober(seconds: float) -> None:
     """Ping and pong for ``seconds`` from a fresh process; print whether the node answered."""
-    from bpo_ros.cli.ros_domain import die_with_parent, use_fastdds_profile
-    die_with_parent()
-    use_fastdds_profile()
     import rclpy
     from std_msgs.msg import String
-    rclpy.init()
-    node = rclpy.create_node('restart_after_kill_prober')
+    node = _ros_node('restart_after_kill_prober')
     answers = []
     node.create_subscription(String, 'pong', lambda m: answers.append(m.data), 10)
     ping = node.create_publisher(String, 'ping', 10)
@@ -93,8 +95,10 @@ def main(argv=None):
     payload = 'x' * args.size
 
     def start(role='echo', *extra):
+        # Only the prober's output is read; the echo node prints nothing.
         return subprocess.Popen([sys.executable, __file__, '--role', role, *extra],
-                                stdout=subprocess.PIPE, text=True)
+                                stdout=subprocess.PIPE if role == 'prober' else None,
+                                text=True)
 
     def send_for(seconds, until=None):
         deadline, started = time.monotonic() + seconds, time.monotonic()

@@ -117,9 +117,8 @@ def _points_blocked(points, checked, grid, certified, blocked, clearance, runs):
                 (y < 0.0 and end_y < 0.0) or (y > high_y and end_y > high_y) or \
                 (z < 0.0 and end_z < 0.0) or (z > high_z and end_z > high_z):
             continue
-        if segment_blocked(points[k, 0], points[k, 1], points[k, 2], points[k + 1, 0],
-                           points[k + 1, 1], points[k + 1, 2], grid, certified, blocked,
-                           clearance, runs):
+        if segment_blocked(x, y, z, end_x, end_y, end_z, grid, certified, blocked, clearance,
+                           runs):
             return True
     return False
 
