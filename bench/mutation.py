@@ -135,6 +135,9 @@ TARGETS = {
                                                 '*x_sample_segments__*', '*x__sample_times__*',
                                                 '*x_joint_move__*'],
                           ['test/core/test_trajectory_timing.py']),
+    # TOPP-RA's spline (its compiled kernels are numba's, which mutmut leaves alone; hand
+    # mutants are their test) against scipy's CubicSpline and toppra.
+    'topp_ra': ('topp_ra', ['xǁCubicPathǁ*'], ['test/core/test_topp_ra.py']),
     # Batch forward kinematics and manipulability against pinocchio and the UR closed form.
     'kinematics': ('kinematics', ['*'], ['test/core/test_kinematics.py']),
     # The simulated robot's physics (base, joint followers, localisation) against
@@ -287,6 +290,18 @@ EQUIVALENT.update({
         'k == 0: the extension is sorted(...)[:0], nothing',
     'bpo_ros.core.optimization_selection.x_sample_indices__mutmut_4':
         "the list's initial values: every slot is written before it is returned",
+})
+_TOPP = 'bpo_ros.core.topp_ra.xǁCubicPathǁ'
+_TOPP_DTYPE = ('the conversion to float: integer knots, values and parameters give the same '
+               'floats in the arithmetic that follows (tested with integers)')
+EQUIVALENT.update({
+    **{_TOPP + f'__init____mutmut_{n}': _TOPP_DTYPE for n in (3, 5, 8, 10)},
+    **{_TOPP + f'__call____mutmut_{n}': _TOPP_DTYPE for n in (5, 7)},
+    _TOPP + '__call____mutmut_9': 'reshape(-2): numpy infers any negative length, as -1',
+    _TOPP + '__call____mutmut_23': ('a parameter on a knot evaluated on the piece before it: '
+                                    'the spline is C2 there, the same to rounding'),
+    _TOPP + '__call____mutmut_27': ('the first piece evaluated by the second: not-a-knot makes '
+                                    'them one cubic (one piece with two knots: clip gives 0)'),
 })
 _OBJECTIVES = 'bpo_ros.core.objectives.'
 EQUIVALENT.update({

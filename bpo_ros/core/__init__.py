@@ -16,7 +16,8 @@ The ROS-free planning core of bpo_ros: one module per step of the method.
 - :mod:`refinement`: local fine-tuning of the chosen placements and lift heights.
 - :mod:`verification`: IK check of a plan's claims.
 - :mod:`coverage_path`: raster passes over a placement's discs, and their cleaning time.
-- :mod:`trajectory`: IK of the coverage waypoints and the arm's joint trajectory (toppra).
+- :mod:`trajectory`: IK of the coverage waypoints and the arm's joint trajectory (timed by
+  :mod:`topp_ra`).
 - :mod:`pipeline`: the whole plan (``plan``).
 - :mod:`base_control`: the base's pose controller (turn, straight drive, turn).
 - :mod:`simulation`: the simulated robot's physics: base, joint controllers, localisation.

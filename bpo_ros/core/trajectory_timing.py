@@ -1,39 +1,24 @@
 """
 Time parameterisation: rest-to-rest joint motions, timed within their limits, and sampled.
 
-:func:`toppra_segment` times a motion along a joint spline with TOPP-RA (toppra) within
-joint velocity and acceleration limits and the tool's speed and acceleration along its
-path; :func:`trapezoid` is the time-optimal straight joint line (the approach and
-:func:`joint_move`: lift, stowing). :func:`sample_segments` concatenates such
-:class:`Segment` pieces into one :class:`~bpo_ros.core.trajectory_types.ArmTrajectory`,
-sampled every period and exactly at each segment's ends and waypoint instants.
+:func:`toppra_segment` times a motion along a joint spline with TOPP-RA
+(:mod:`~bpo_ros.core.topp_ra`) within joint velocity and acceleration limits and the
+tool's speed and acceleration along its path; :func:`trapezoid` is the time-optimal
+straight joint line (the approach and :func:`joint_move`: lift, stowing).
+:func:`sample_segments` concatenates such :class:`Segment` pieces into one
+:class:`~bpo_ros.core.trajectory_types.ArmTrajectory`, sampled every period and exactly at
+each segment's ends and waypoint instants.
 """
 
 from dataclasses import dataclass
-import functools
-import logging
 import math
 
 from bpo_ros.core.coverage_path import motion_time_s
 from bpo_ros.core.errors import check_number, InputError
+from bpo_ros.core.topp_ra import CubicPath, OK, path_speeds, STATUS_TEXT
 from bpo_ros.core.trajectory_types import ArmTrajectory
 import numpy as np
 import pinocchio as pin
-import toppra
-import toppra.algorithm
-import toppra.constraint
-import toppra.solverwrapper
-
-# toppra logs each parameterisation at INFO and a failure as a warning; the failure is
-# raised here with more context.
-logging.getLogger('toppra').setLevel(logging.ERROR)
-# Each algorithm toppra makes asks importlib whether qpoases and cvxpy are installed (its
-# available_solvers, whose answer a named solver does not use): a scan of sys.path per
-# segment, 0.65 ms, 0.15 s of a washbasin plan's 228 segments. Installed packages do not
-# change within a process: asked once.
-if not hasattr(toppra.solverwrapper.available_solvers, 'cache_info'):
-    toppra.solverwrapper.available_solvers = functools.lru_cache(maxsize=None)(
-        toppra.solverwrapper.available_solvers)
 
 
 @dataclass
@@ -77,23 +62,6 @@ def trapezoid(start: np.ndarray, goal: np.ndarray, velocity_limits: np.ndarray,
     return Segment(evaluate, duration, np.zeros(0), 0.0, False)
 
 
-@functools.lru_cache(maxsize=16)
-def _constraints(velocity: tuple, acceleration: tuple) -> list:
-    """
-    Return toppra's joint velocity and acceleration constraints for these limits.
-
-    Made once per set of limits: building them formats every limit into a description
-    string, which cost as much as solving the segment (a sweep has 40 segments or more);
-    the constraints hold no state of a path.
-    """
-    velocity, acceleration = np.array(velocity), np.array(acceleration)
-    return [
-        toppra.constraint.JointVelocityConstraint(np.column_stack([-velocity, velocity])),
-        toppra.constraint.JointAccelerationConstraint(
-            np.column_stack([-acceleration, acceleration]),
-            discretization_scheme=toppra.constraint.DiscretizationType.Interpolation)]
-
-
 def toppra_segment(knots: np.ndarray, ss: np.ndarray, tool_m: np.ndarray,
                    velocity_limits: np.ndarray, acceleration_limits: np.ndarray,
                    tool_speed_mps: float, tool_acceleration_mps2: float) -> Segment:
@@ -105,19 +73,17 @@ def toppra_segment(knots: np.ndarray, ss: np.ndarray, tool_m: np.ndarray,
     tool's Cartesian speed as it keeps the joints' limits. Limits are enforced at the grid
     points; a final uniform slow-down covers what the grid misses in between.
     """
-    path = toppra.SplineInterpolator(ss, np.column_stack([knots, tool_m]))
+    path = CubicPath(ss, np.column_stack([knots, tool_m]))
     grid = np.sort(np.concatenate([ss, 0.5 * (ss[1:] + ss[:-1])]))
-    velocity = np.append(velocity_limits, tool_speed_mps)
-    acceleration = np.append(acceleration_limits, tool_acceleration_mps2)
-    constraints = _constraints(tuple(velocity.tolist()), tuple(acceleration.tolist()))
-    solver = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid,
-                                     solver_wrapper='seidel')
-    _, sd, _ = solver.compute_parameterization(0.0, 0.0)
-    if sd is None or not np.all(np.isfinite(sd)):
-        raise InputError(f'toppra found no parameterisation of a {len(knots)}-knot segment '
-                         f'({solver.problem_data.return_code}); the path may pass a '
+    velocity = np.append(velocity_limits, tool_speed_mps).astype(float)
+    acceleration = np.append(acceleration_limits, tool_acceleration_mps2).astype(float)
+    _, first, second = path.derivatives(grid)
+    sd, status = path_speeds(grid, first, second, velocity, acceleration)
+    if status != OK or not np.all(np.isfinite(sd)):
+        raise InputError(f'TOPP-RA found no parameterisation of a {len(knots)}-knot segment '
+                         f'({STATUS_TEXT.get(status, status)}); the path may pass a '
                          'singularity')
-    motion = _GridMotion(path, grid, np.maximum(np.asarray(sd, dtype=float), 0.0))
+    motion = _GridMotion(path, grid, np.maximum(sd, 0.0))
     motion = motion.slowed(_slow_down(motion, velocity_limits, acceleration_limits,
                                       tool_speed_mps, tool_acceleration_mps2))
 
@@ -129,7 +95,7 @@ def toppra_segment(knots: np.ndarray, ss: np.ndarray, tool_m: np.ndarray,
 
 
 class _GridMotion:
-    """Motion along a toppra path at path speeds ``sd`` on ``grid``, timed."""
+    """Motion along a path at path speeds ``sd`` on ``grid``, timed."""
 
     def __init__(self, path, grid: np.ndarray, sd: np.ndarray):
         self.path, self.grid, self.sd = path, grid, sd
@@ -152,8 +118,8 @@ class _GridMotion:
         dt = t - self.times[i]
         s = np.clip(grid[i] + sd[i] * dt + 0.5 * accel[i] * dt ** 2, grid[i], grid[i + 1])
         s_dot = np.maximum(sd[i] + accel[i] * dt, 0.0)
-        first, second = path(s, 1), path(s, 2)
-        return (path(s)[:, :-1], (first * s_dot[:, None])[:, :-1],
+        positions, first, second = path.derivatives(s)
+        return (positions[:, :-1], (first * s_dot[:, None])[:, :-1],
                 (second * s_dot[:, None] ** 2 + first * accel[i][:, None])[:, :-1],
                 s, first[:, -1] * s_dot, (second[:, -1] * s_dot ** 2 + first[:, -1] * accel[i]))
 
