@@ -151,8 +151,11 @@ class DiscIk:
             pin.framesForwardKinematics(self.robot.model, self._data, full)
             pose = self._data.oMf[self._tool]
             position, approach = pose.translation.copy(), pose.rotation @ self._approach_axis
-        error_m = float(np.linalg.norm(np.asarray(target_m, dtype=float) - position))
-        angle_deg = math.degrees(math.acos(float(np.clip(approach @ direction, -1, 1))))
+        # math on floats, not numpy on scalars (thousands of solves a sweep); the same values:
+        # numpy's norm of a vector is the root of its dot product.
+        offset = np.asarray(target_m, dtype=float) - position
+        error_m = math.sqrt(float(offset.dot(offset)))
+        angle_deg = math.degrees(math.acos(min(max(float(approach @ direction), -1.0), 1.0)))
         reached = error_m <= tolerance_m and angle_deg <= self.options.approach_cone_deg
         collision = bool(reached and pin.computeCollisions(
             self.robot.model, self._data, self.robot.collision_model,

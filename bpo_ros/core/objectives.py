@@ -26,6 +26,7 @@ from itertools import permutations
 
 from bpo_ros.core.floor_polygons import transform_polygon
 from bpo_ros.core.tour import open_tour
+import numba
 import numpy as np
 
 
@@ -101,19 +102,44 @@ def _driving(problem: PlacementProblem, genes: np.ndarray) -> tuple[np.ndarray, 
     return best / problem.base_speed_mps, np.take_along_axis(genes, best_order, axis=1)
 
 
+@numba.njit(nogil=True, cache=True)
+def _partition(genes: np.ndarray, reachable: np.ndarray, mount_gaps: np.ndarray,
+               manipulability: np.ndarray) -> tuple:
+    """
+    Return each set's owner of each disc (P, M; -1: none), its manipulability, the counts.
+
+    The owner is the gene of the nearest placement that reaches the disc, the first of
+    equals. Compiled: in numpy, gathering the (P, m, M) rows of the sets' placements was
+    most of an NSGA-II generation's evaluation.
+    """
+    sets, slots = genes.shape
+    discs = reachable.shape[1]
+    owner = np.full((sets, discs), -1, dtype=np.int64)
+    chosen = np.zeros((sets, discs), dtype=manipulability.dtype)
+    counts = np.zeros((sets, slots), dtype=np.int64)
+    for p in range(sets):
+        for d in range(discs):
+            best, best_gap = -1, np.inf
+            for k in range(slots):
+                gene = genes[p, k]
+                if gene < 0 or not reachable[gene, d]:
+                    continue
+                if best < 0 or mount_gaps[gene, d] < best_gap:
+                    best, best_gap = k, mount_gaps[gene, d]
+            if best >= 0:
+                owner[p, d] = best
+                chosen[p, d] = manipulability[genes[p, best], d]
+                counts[p, best] += 1
+    return owner, chosen, counts
+
+
 def evaluate(problem: PlacementProblem, genes: np.ndarray) -> Evaluation:
     """Objectives with the in-loop tour estimate, for a batch of gene vectors (P, m)."""
     genes = np.atleast_2d(np.asarray(genes, dtype=np.int64))
-    active = genes >= 0
-    safe = np.where(active, genes, 0)
-    reach = problem.reachable[safe] & active[:, :, None]                      # (P, m, M)
-    nearest = np.argmin(np.where(reach, problem.mount_gaps[safe], np.inf), axis=1)  # (P, M)
-    covered = reach.any(axis=1)
-    owner = np.where(covered, nearest, -1)
-    coverage = (covered * problem.areas).sum(axis=1) / problem.total_area
-    chosen = np.take_along_axis(problem.manipulability[safe], nearest[:, None], 1)[:, 0]
-    manipulability = np.where(covered, chosen, 0.0).sum(axis=1)
-    counts = np.stack([(owner == k).sum(axis=1) for k in range(genes.shape[1])], axis=1)
+    owner, chosen, counts = _partition(genes, problem.reachable, problem.mount_gaps,
+                                       problem.manipulability)
+    coverage = ((owner >= 0) * problem.areas).sum(axis=1) / problem.total_area
+    manipulability = chosen.sum(axis=1)
     tours = np.maximum(counts - 1, 0) * problem.pitch_m
     driving, order = _driving(problem, genes)
     time_s = tours.sum(axis=1) / problem.arm_speed_mps + driving

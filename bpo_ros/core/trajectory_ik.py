@@ -18,6 +18,7 @@ from bpo_ros.core.coverage_path import CoveragePath
 from bpo_ros.core.errors import check_cancelled, InputError
 from bpo_ros.core.inverse_kinematics import DiscIk, IkOptions
 from bpo_ros.core.trajectory_types import TrajectoryOptions
+import numba
 import numpy as np
 
 #: Other branches of the arm tried for a whole path (besides its first waypoint's seed),
@@ -57,7 +58,8 @@ class PlacementIk:
         self._solver = DiscIk(robot, lift_m, IkOptions(position_tolerance_m=0.2 * tolerance,
                                                        approach_cone_deg=cone))
         self._tolerances = (0.2 * tolerance, tolerance)
-        self.low, self.high = robot.arm_joint_limits[:, 0], robot.arm_joint_limits[:, 1]
+        self.low = np.ascontiguousarray(robot.arm_joint_limits[:, 0], dtype=float)
+        self.high = np.ascontiguousarray(robot.arm_joint_limits[:, 1], dtype=float)
         # Revolute joints with a turn or more of travel: the same pose a turn apart.
         revolute = np.array([robot.model.joints[robot.model.getJointId(j)].shortname()
                              .startswith('JointModelR') for j in robot.arm_joints])
@@ -82,10 +84,26 @@ class PlacementIk:
 
     def nearest_turn(self, q: np.ndarray, reference: np.ndarray) -> np.ndarray:
         """Shift joints that turn freely by whole turns towards ``reference``, within limits."""
-        turns = np.round((reference - q) / (2.0 * math.pi))
-        shifted = q + 2.0 * math.pi * turns
-        inside = (shifted >= self.low - 1e-9) & (shifted <= self.high + 1e-9)
-        return np.where(self.wraps & inside, shifted, q)
+        return _nearest_turn(np.asarray(q, dtype=float), np.asarray(reference, dtype=float),
+                             self.low, self.high, self.wraps)
+
+
+@numba.njit(nogil=True, cache=True)
+def _nearest_turn(q, reference, low, high, wraps):
+    """
+    Return ``q`` with each wrapping joint turned by the whole turns nearest ``reference``.
+
+    Compiled: a sweep asks it some 10 000 times, where numpy's passes over six joints cost
+    10 us a call. Rounding half to even, as numpy's.
+    """
+    out = q.copy()
+    turn = 2.0 * math.pi
+    for k in range(len(q)):
+        if wraps[k]:
+            shifted = q[k] + turn * np.rint((reference[k] - q[k]) / turn)
+            if shifted >= low[k] - 1e-9 and shifted <= high[k] + 1e-9:
+                out[k] = shifted
+    return out
 
 
 def hover(ik: PlacementIk, position, normal, q_contact, height_m: float, step_m: float,

@@ -297,3 +297,45 @@ def test_tours_are_polished_only_when_asked():
     assert TourCache(problem).tour(0, discs)[0] == pytest.approx(plain)
     assert TourCache(problem, polish=False).tour(0, discs)[0] == pytest.approx(plain)
     assert TourCache(problem, polish=True).tour(0, discs)[0] == pytest.approx(polished)
+
+
+def _numpy_partition(problem, genes):
+    """Return the partition by numpy passes (the formulation before the compiled one)."""
+    active = genes >= 0
+    safe = np.where(active, genes, 0)
+    reach = problem.reachable[safe] & active[:, :, None]
+    nearest = np.argmin(np.where(reach, problem.mount_gaps[safe], np.inf), axis=1)
+    covered = reach.any(axis=1)
+    owner = np.where(covered, nearest, -1)
+    chosen = np.take_along_axis(problem.manipulability[safe], nearest[:, None], 1)[:, 0]
+    return (owner, (covered * problem.areas).sum(axis=1) / problem.total_area,
+            np.where(covered, chosen, 0.0).sum(axis=1))
+
+
+@pytest.mark.parametrize('seed', range(8))
+def test_the_partition_is_the_numpy_passes_bit_for_bit(seed):
+    """Random sets, repeated and missing genes, placements on a grid: equal gaps tie."""
+    rng = np.random.default_rng(seed)
+    placements, discs, m = 12, 60, int(rng.integers(1, 6))
+    dtype = np.float32 if seed % 2 else np.float64
+    problem = PlacementProblem(
+        poses=np.column_stack([rng.integers(0, 3, (placements, 2)) * 0.5,
+                               rng.choice([0.0, np.pi / 2], placements)]),
+        reachable=rng.random((placements, discs)) < 0.4,
+        manipulability=rng.random((placements, discs)).astype(dtype),
+        centres=np.column_stack([rng.integers(0, 4, (discs, 2)) * 0.25, np.full(discs, 0.8)]),
+        areas=rng.uniform(0.5, 2.0, discs), pitch_m=0.1, arm_speed_mps=0.1,
+        base_speed_mps=0.2)
+    genes = rng.integers(-1, placements, (50, m))
+    genes[:5, :] = genes[:5, :1]                      # one placement in every slot
+    result = evaluate(problem, genes)
+    owner, coverage, manipulability = _numpy_partition(problem, genes)
+    assert np.array_equal(result.owner, owner)
+    assert np.array_equal(result.coverage, coverage)
+    assert result.manipulability.dtype == manipulability.dtype
+    assert np.array_equal(result.manipulability, manipulability)
+    assert (owner[:5] <= 0).all()                      # ties went to the first slot
+    counts = np.stack([(owner == k).sum(axis=1) for k in range(m)], axis=1)
+    tours = np.maximum(counts - 1, 0) * problem.pitch_m
+    assert np.array_equal(result.time_s,
+                          tours.sum(axis=1) / problem.arm_speed_mps + result.driving_s)

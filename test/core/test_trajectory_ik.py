@@ -63,6 +63,26 @@ def test_nearest_turn_moves_wrapping_joints_by_whole_turns_within_their_limits(i
     assert ik.nearest_turn(q, reference)[0] == -2.0
 
 
+def test_nearest_turn_is_numpys_passes_bit_for_bit_half_turns_to_even(ik):
+    rng = np.random.default_rng(5)
+    q = rng.uniform(-2.5 * TURN, 2.5 * TURN, (400, 6))
+    reference = rng.uniform(-2.5 * TURN, 2.5 * TURN, (400, 6))
+    # Exactly 0.5, 1.5 and 2.5 turns away: numpy rounds half to even (0, 2, 2 turns).
+    q[:3], reference[:3] = 0.0, np.array([0.5, 1.5, 2.5])[:, None] * TURN
+    # A turn down lands 1e-6 below the lower limits (outside) or 1e-10 below (inside), a
+    # turn up as far above the upper ones.
+    q[3:5], reference[3:5] = ik.low + TURN - np.array([1e-6, 1e-10])[:, None], ik.low
+    q[5:7], reference[5:7] = ik.high - TURN + np.array([1e-6, 1e-10])[:, None], ik.high
+    for row_q, row_reference in zip(q, reference):
+        turns = np.round((row_reference - row_q) / TURN)
+        shifted = row_q + TURN * turns
+        inside = (shifted >= ik.low - 1e-9) & (shifted <= ik.high + 1e-9)
+        expected = np.where(ik.wraps & inside, shifted, row_q)
+        assert np.array_equal(ik.nearest_turn(row_q, row_reference), expected)
+    # Half a turn away rounds to no turn (to even), not to one (half up).
+    assert np.all(ik.nearest_turn(q[0], reference[0]) == 0.0)
+
+
 def test_a_strip_turns_as_one_from_its_first_waypoint(ik):
     strip = np.array([[6.0, -0.2, 0.3, 0.0, -2.0, -5.0],
                       [6.1, -0.1, 0.3, 0.1, -1.0, -5.0],
