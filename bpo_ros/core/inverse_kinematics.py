@@ -183,44 +183,119 @@ def _tool_and_jacobian(placements, axes, revolute, last_T_tool, approach_axis, b
 
     The tool point's frame Jacobian with world-aligned axes (pinocchio's
     LOCAL_WORLD_ALIGNED): linear rows the tool point's velocity, angular rows the frame's.
+    Rigid transforms as their (3, 4) rows, multiplied out element by element: numba's
+    4 x 4 matrix products and per-joint arrays cost most of an iteration.
     """
     count = len(q)
-    pose = base_T_mount.copy()
+    pose, joint = np.empty((3, 4)), np.empty((3, 4))
     origins, turned = np.empty((count, 3)), np.empty((count, 3))
-    motion = np.empty((4, 4))
+    for i in range(3):
+        for j in range(4):
+            pose[i, j] = base_T_mount[i, j]
     for k in range(count):
-        pose = pose @ placements[k]
+        _compose(pose, placements[k], joint)         # the joint's frame at q = 0
         x, y, z = axes[k, 0], axes[k, 1], axes[k, 2]
         for i in range(3):
-            origins[k, i] = pose[i, 3]
-            turned[k, i] = pose[i, 0] * x + pose[i, 1] * y + pose[i, 2] * z
-        motion[:] = np.eye(4)
+            origins[k, i] = joint[i, 3]
+            turned[k, i] = joint[i, 0] * x + joint[i, 1] * y + joint[i, 2] * z
         if revolute[k]:
-            # Rodrigues: I + sin K + (1 - cos) K^2, K the axis' cross-product matrix.
-            sine, versine = math.sin(q[k]), 1.0 - math.cos(q[k])
-            cross = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-            motion[:3, :3] += sine * cross + versine * (cross @ cross)
+            # Rodrigues: I + sin K + (1 - cos) K^2 = cos I + sin K + (1 - cos) axis axis^T.
+            cosine, sine = math.cos(q[k]), math.sin(q[k])
+            versine = 1.0 - cosine
+            r00, r01, r02 = (cosine + versine * x * x, versine * x * y - sine * z,
+                             versine * x * z + sine * y)
+            r10, r11, r12 = (versine * y * x + sine * z, cosine + versine * y * y,
+                             versine * y * z - sine * x)
+            r20, r21, r22 = (versine * z * x - sine * y, versine * z * y + sine * x,
+                             cosine + versine * z * z)
+            for i in range(3):
+                a0, a1, a2 = joint[i, 0], joint[i, 1], joint[i, 2]
+                pose[i, 0] = a0 * r00 + a1 * r10 + a2 * r20
+                pose[i, 1] = a0 * r01 + a1 * r11 + a2 * r21
+                pose[i, 2] = a0 * r02 + a1 * r12 + a2 * r22
+                pose[i, 3] = joint[i, 3]
         else:
-            motion[0, 3], motion[1, 3], motion[2, 3] = q[k] * x, q[k] * y, q[k] * z
-        pose = pose @ motion
-    tool = pose @ last_T_tool
-    point = np.array([tool[0, 3], tool[1, 3], tool[2, 3]])
-    approach = np.empty(3)
+            for i in range(3):
+                for j in range(3):
+                    pose[i, j] = joint[i, j]
+                pose[i, 3] = joint[i, 3] + q[k] * turned[k, i]
+    point, approach = np.empty(3), np.empty(3)
     for i in range(3):
-        approach[i] = tool[i, 0] * approach_axis[0] + tool[i, 1] * approach_axis[1] + \
-            tool[i, 2] * approach_axis[2]
+        point[i] = pose[i, 0] * last_T_tool[0, 3] + pose[i, 1] * last_T_tool[1, 3] + \
+            pose[i, 2] * last_T_tool[2, 3] + pose[i, 3]
+    for i in range(3):
+        total = 0.0
+        for j in range(3):
+            tool_ij = pose[i, 0] * last_T_tool[0, j] + pose[i, 1] * last_T_tool[1, j] + \
+                pose[i, 2] * last_T_tool[2, j]
+            total += tool_ij * approach_axis[j]
+        approach[i] = total
     for k in range(count):
-        a = turned[k]
-        lever = point - origins[k]
+        ax, ay, az = turned[k, 0], turned[k, 1], turned[k, 2]
         if revolute[k]:
-            jacobian[0, k] = a[1] * lever[2] - a[2] * lever[1]
-            jacobian[1, k] = a[2] * lever[0] - a[0] * lever[2]
-            jacobian[2, k] = a[0] * lever[1] - a[1] * lever[0]
-            jacobian[3:, k] = a
+            lx, ly, lz = point[0] - origins[k, 0], point[1] - origins[k, 1], \
+                point[2] - origins[k, 2]
+            jacobian[0, k] = ay * lz - az * ly
+            jacobian[1, k] = az * lx - ax * lz
+            jacobian[2, k] = ax * ly - ay * lx
+            jacobian[3, k], jacobian[4, k], jacobian[5, k] = ax, ay, az
         else:
-            jacobian[:3, k] = a
-            jacobian[3:, k] = 0.0
+            jacobian[0, k], jacobian[1, k], jacobian[2, k] = ax, ay, az
+            jacobian[3, k] = jacobian[4, k] = jacobian[5, k] = 0.0
     return point, approach
+
+
+@numba.njit(nogil=True, cache=True, inline='always')
+def _compose(a, b, out):
+    """Set ``out`` (3, 4): the rigid transform ``a`` (3, 4 rows) times ``b`` (4 x 4)."""
+    for i in range(3):
+        for j in range(4):
+            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
+        out[i, 3] += a[i, 3]
+
+
+@numba.njit(nogil=True, cache=True, inline='always')
+def _damped_step(task, error, damping, normal, factor, solved):
+    """
+    Return ``task^T (task task^T + damping I)^-1 error``, by Cholesky of the 6 x 6 matrix.
+
+    The matrix is symmetric positive definite (damping > 0); ``normal``, ``factor`` (6, 6)
+    and ``solved`` (6,) are scratch space. Element by element: numba's small matrix
+    products and LAPACK's solve cost more than the arithmetic.
+    """
+    count = task.shape[1]
+    for i in range(6):
+        for j in range(i + 1):
+            total = 0.0
+            for k in range(count):
+                total += task[i, k] * task[j, k]
+            normal[i, j] = total + (damping if i == j else 0.0)
+    for i in range(6):
+        for j in range(i + 1):
+            total = normal[i, j]
+            for k in range(j):
+                total -= factor[i, k] * factor[j, k]
+            if i == j:
+                factor[i, i] = math.sqrt(total)
+            else:
+                factor[i, j] = total / factor[j, j]
+    for i in range(6):                               # forward: L z = error
+        total = error[i]
+        for k in range(i):
+            total -= factor[i, k] * solved[k]
+        solved[i] = total / factor[i, i]
+    for i in range(5, -1, -1):                       # back: L^T y = z
+        total = solved[i]
+        for k in range(i + 1, 6):
+            total -= factor[k, i] * solved[k]
+        solved[i] = total / factor[i, i]
+    step = np.empty(count)
+    for k in range(count):
+        total = 0.0
+        for i in range(6):
+            total += task[i, k] * solved[i]
+        step[k] = total
+    return step
 
 
 @numba.njit(nogil=True, cache=True)
@@ -241,15 +316,19 @@ def _damped_least_squares(placements, axes, revolute, last_T_tool, approach_axis
     q = seed.copy()
     _limited(q, low, high, wraps)
     jacobian, task = np.empty((6, count)), np.empty((6, count))
-    error = np.empty(6)
+    error, solved = np.empty(6), np.empty(6)
+    normal, factor = np.empty((6, 6)), np.empty((6, 6))
     for _ in range(max_iterations):
         position, approach = _tool_and_jacobian(placements, axes, revolute, last_T_tool,
                                                 approach_axis, base_T_mount, q, jacobian)
-        position_error = target - position
-        cosine = min(max(approach @ direction, -1.0), 1.0)
+        ex, ey, ez = target[0] - position[0], target[1] - position[1], \
+            target[2] - position[2]
+        ax, ay, az = approach[0], approach[1], approach[2]
+        dx, dy, dz = direction[0], direction[1], direction[2]
+        cosine = min(max(ax * dx + ay * dy + az * dz, -1.0), 1.0)
         angle = math.acos(cosine)
         if angle <= aim + 1e-9:
-            distance = math.sqrt(position_error @ position_error)
+            distance = math.sqrt(ex * ex + ey * ey + ez * ez)
             for k in range(len(levels)):
                 if not stopped[k] and distance <= levels[k]:
                     stopped[k] = True
@@ -258,26 +337,30 @@ def _damped_least_squares(placements, axes, revolute, last_T_tool, approach_axis
                     stopped_tool[k, 1] = approach
             if stopped[0]:
                 break
-        ax, ay, az = approach[0], approach[1], approach[2]
-        dx, dy, dz = direction[0], direction[1], direction[2]
-        axis = np.array([ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx])
-        norm = math.sqrt(axis @ axis)
+        rx, ry, rz = ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx
+        norm = math.sqrt(rx * rx + ry * ry + rz * rz)
         if angle > aim and norm > 1e-9:
-            rotation_error = axis / norm * (angle - aim)
+            scale = (angle - aim) / norm
         elif angle > aim:     # opposite: any axis across the approach
-            rotation_error = np.array([0.0, az, -ay])               # approach x (1, 0, 0)
-            if math.sqrt(rotation_error @ rotation_error) < 1e-6:
-                rotation_error = np.array([-az, 0.0, ax])           # approach x (0, 1, 0)
-            rotation_error *= angle / math.sqrt(rotation_error @ rotation_error)
+            rx, ry, rz = 0.0, az, -ay                                # approach x (1, 0, 0)
+            if math.sqrt(rx * rx + ry * ry + rz * rz) < 1e-6:
+                rx, ry, rz = -az, 0.0, ax                            # approach x (0, 1, 0)
+            scale = angle / math.sqrt(rx * rx + ry * ry + rz * rz)
         else:
-            rotation_error = np.zeros(3)
+            scale = 0.0
+        error[0], error[1], error[2] = ex, ey, ez
+        error[3], error[4], error[5] = rx * scale, ry * scale, rz * scale
         # The roll about the approach axis is free: drop it from the angular rows.
-        free_roll = np.eye(3) - np.outer(approach, approach)
-        task[:3] = jacobian[:3]
-        task[3:] = free_roll @ jacobian[3:]
-        error[:3], error[3:] = position_error, rotation_error
-        step = task.T @ np.linalg.solve(task @ task.T + damping * np.eye(6), error)
-        largest = np.abs(step).max()
+        for k in range(count):
+            task[0, k], task[1, k], task[2, k] = jacobian[0, k], jacobian[1, k], jacobian[2, k]
+            along = ax * jacobian[3, k] + ay * jacobian[4, k] + az * jacobian[5, k]
+            task[3, k] = jacobian[3, k] - ax * along
+            task[4, k] = jacobian[4, k] - ay * along
+            task[5, k] = jacobian[5, k] - az * along
+        step = _damped_step(task, error, damping, normal, factor, solved)
+        largest = 0.0
+        for k in range(count):
+            largest = max(largest, abs(step[k]))
         if largest > max_step:
             step *= max_step / largest
         q = q + step

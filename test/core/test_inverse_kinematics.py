@@ -399,3 +399,102 @@ def test_the_compiled_jacobian_is_pinocchios(reference_robot):
             assert np.allclose(point, data.oMf[tool].translation, atol=1e-12)
             assert np.allclose(approach, data.oMf[tool].rotation @ robot.approach_axis,
                                atol=1e-12)
+
+
+def _random_chain(rng, revolute):
+    """Return a random serial chain: joint placements, unit axes, tool and mount transforms."""
+    def transform():
+        rotation, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        out = np.eye(4)
+        out[:3, :3], out[:3, 3] = rotation * np.sign(np.linalg.det(rotation)), \
+            rng.uniform(-0.3, 0.3, 3)
+        return out
+    count = len(revolute)
+    axes = rng.normal(size=(count, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    return (np.stack([transform() for _ in range(count)]), axes,
+            np.asarray(revolute, dtype=bool), transform(), transform())
+
+
+def _chain_pose(placements, axes, revolute, last_T_tool, base_T_mount, q):
+    """Return the tool's transform by numpy: matrix exponentials of the joints' twists."""
+    from scipy.linalg import expm
+    pose = base_T_mount.copy()
+    for placement, axis, turns, value in zip(placements, axes, revolute, q):
+        motion = np.eye(4)
+        if turns:
+            x, y, z = axis
+            motion[:3, :3] = expm(value * np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]]))
+        else:
+            motion[:3, 3] = value * axis
+        pose = pose @ placement @ motion
+    return pose @ last_T_tool
+
+
+@pytest.mark.parametrize('revolute', [[1, 1, 1, 1, 1, 1], [1, 0, 1, 1, 0, 1], [0, 1, 0]])
+def test_the_compiled_kinematics_of_any_chain_are_numpys_and_finite_differences(revolute):
+    # Prismatic joints too (the reference arm has none): the tool against matrix
+    # exponentials, the Jacobian against central differences of them.
+    from bpo_ros.core.inverse_kinematics import _tool_and_jacobian
+    rng = np.random.default_rng(len(revolute) + sum(revolute))
+    placements, axes, revolute, last_T_tool, base_T_mount = _random_chain(rng, revolute)
+    approach_axis = np.array([0.0, 0.0, 1.0])
+    for q in rng.uniform(-math.pi, math.pi, (5, len(revolute))):
+        jacobian = np.empty((6, len(q)))
+        point, approach = _tool_and_jacobian(placements, axes, revolute, last_T_tool,
+                                             approach_axis, base_T_mount, q, jacobian)
+        pose = _chain_pose(placements, axes, revolute, last_T_tool, base_T_mount, q)
+        assert np.allclose(point, pose[:3, 3], atol=1e-12)
+        assert np.allclose(approach, pose[:3, :3] @ approach_axis, atol=1e-12)
+        for k in range(len(q)):
+            step = np.zeros(len(q))
+            step[k] = 1e-6
+            ahead = _chain_pose(placements, axes, revolute, last_T_tool, base_T_mount, q + step)
+            behind = _chain_pose(placements, axes, revolute, last_T_tool, base_T_mount,
+                                 q - step)
+            linear = (ahead[:3, 3] - behind[:3, 3]) / 2e-6
+            spin = (ahead[:3, :3] - behind[:3, :3]) / 2e-6 @ pose[:3, :3].T
+            angular = np.array([spin[2, 1], spin[0, 2], spin[1, 0]])
+            assert np.allclose(jacobian[:3, k], linear, atol=1e-7), k
+            assert np.allclose(jacobian[3:, k], angular, atol=1e-7), k
+
+
+def test_one_damped_least_squares_step_is_numpys(reference_robot):
+    # One iteration against its formula in numpy: the task rows (the tool point's, the
+    # approach's with the roll about it dropped), the damped step, its clip to the largest
+    # joint step, the limits.
+    from bpo_ros.core.inverse_kinematics import _damped_least_squares, _tool_and_jacobian
+    from bpo_ros.core.kinematics import arm_chain
+    robot, chain = reference_robot, arm_chain(reference_robot)
+    approach_axis = np.asarray(robot.approach_axis, dtype=float)
+    base_T_mount = robot.base_T_mount(0.2)
+    low, high = robot.arm_joint_limits[:, 0].copy(), robot.arm_joint_limits[:, 1].copy()
+    wraps = np.zeros(chain.dof, dtype=bool)
+    rng = np.random.default_rng(11)
+    for max_step in (10.0, 0.05):
+        for _ in range(10):
+            seed = rng.uniform(-2.0, 2.0, chain.dof)
+            target = rng.uniform(-0.5, 0.5, 3) + np.array([0.5, 0.0, 0.8])
+            direction = rng.normal(size=3)
+            direction /= np.linalg.norm(direction)
+            damping = 0.01
+            jacobian = np.empty((6, chain.dof))
+            point, approach = _tool_and_jacobian(
+                chain.placements, chain.axes, chain.revolute, chain.last_T_tool,
+                approach_axis, base_T_mount, seed, jacobian)
+            axis = np.cross(approach, direction)
+            angle = math.acos(np.clip(approach @ direction, -1.0, 1.0))
+            error = np.concatenate([target - point, axis / np.linalg.norm(axis) * angle])
+            task = np.vstack([jacobian[:3],
+                              (np.eye(3) - np.outer(approach, approach)) @ jacobian[3:]])
+            step = task.T @ np.linalg.solve(task @ task.T + damping * np.eye(6), error)
+            step *= min(1.0, max_step / np.abs(step).max())
+            expected = np.clip(seed + step, low, high)
+            last_q, stopped = np.empty(chain.dof), np.zeros(1, dtype=bool)
+            _damped_least_squares(
+                chain.placements, chain.axes, chain.revolute, chain.last_T_tool,
+                approach_axis, base_T_mount, target, direction, seed, low, high, wraps,
+                np.array([-1.0]), 0.0, 1, damping, max_step, np.empty((1, chain.dof)),
+                np.empty((1, 2, 3)), stopped, last_q)
+            assert not stopped[0]
+            assert np.allclose(last_q, expected, rtol=0, atol=1e-10)
