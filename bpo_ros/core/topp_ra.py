@@ -198,8 +198,18 @@ def _u_interval(x: float, p: np.ndarray, q: np.ndarray, r: np.ndarray, rows: int
 
 
 @numba.njit(**_JIT)
-def _feasible(low: float, high: float) -> bool:
-    return high - low >= -1e-12 * (1.0 + abs(low) + abs(high))
+def _feasible(x: float, low: float, high: float, low_row: int, high_row: int, p: np.ndarray,
+              q: np.ndarray, r: np.ndarray) -> bool:
+    """
+    Whether the interval [low, high] of ``u`` at ``x`` is not empty, to rounding.
+
+    Its ends are ``(r - q x) / p`` of their rows: their rounding scales with the terms.
+    """
+    if low_row < 0 or high_row < 0:
+        return low <= high
+    scale = 1.0 + (abs(r[low_row]) + abs(q[low_row] * x)) / abs(p[low_row]) + \
+        (abs(r[high_row]) + abs(q[high_row] * x)) / abs(p[high_row])
+    return high - low >= -1e-12 * scale
 
 
 @numba.njit(**_JIT)
@@ -227,7 +237,7 @@ def _largest_x(p: np.ndarray, q: np.ndarray, r: np.ndarray, rows: int,
     x = x_high
     for _ in range(4 * rows + 4):
         low, high, low_row, high_row = _u_interval(x, p, q, r, rows)
-        if _feasible(low, high):
+        if _feasible(x, low, high, low_row, high_row, p, q, r):
             return x
         if low_row < 0 or high_row < 0:
             return np.nan
@@ -235,7 +245,12 @@ def _largest_x(p: np.ndarray, q: np.ndarray, r: np.ndarray, rows: int,
         slope = -q[high_row] / p[high_row] + q[low_row] / p[low_row]
         if slope >= 0.0:
             return np.nan            # the gap only widens downwards
-        x = x - (high - low) / slope
+        # The crossing from the two rows themselves, not as a step down from x: x starts
+        # as high as 1e16 where a path nearly stops, and its rounding would swamp the step.
+        crossing = (r[high_row] / p[high_row] - r[low_row] / p[low_row]) / -slope
+        if crossing >= x:
+            return x                 # no progress: x is the crossing, to rounding
+        x = crossing
         if x < x_low:
             if x < x_low - 1e-12 * (1.0 + abs(x_low) + abs(x_high)):
                 return np.nan
@@ -284,8 +299,8 @@ def path_speeds(grid: np.ndarray, first: np.ndarray, second: np.ndarray,
     for i in range(n - 1):
         delta = grid[i + 1] - grid[i]
         rows = _stage_rows(i, first, second, delta, acceleration, high_x[i + 1], p, q, r)
-        low, high, _, _ = _u_interval(xs[i], p, q, r, rows)
-        if not _feasible(low, high):
+        low, high, low_row, high_row = _u_interval(xs[i], p, q, r, rows)
+        if not _feasible(xs[i], low, high, low_row, high_row, p, q, r):
             return speeds, FORWARD_FAILED
         following = xs[i] + 2.0 * delta * high
         following = max(following - _TINY, _SHRINK * following)

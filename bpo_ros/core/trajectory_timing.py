@@ -127,15 +127,57 @@ class _GridMotion:
 def _slow_down(motion: _GridMotion, velocity_limits: np.ndarray,
                acceleration_limits: np.ndarray, tool_speed_mps: float,
                tool_acceleration_mps2: float) -> float:
-    """Return the uniform slow-down (>= 1) that keeps every limit between grid points too."""
-    times = motion.times
-    # Eight checks per grid interval: worst velocity and acceleration against the limits.
-    probe = (times[:-1, None] + np.linspace(0.0, 1.0, 9)[None, :] * np.diff(times)[:, None])
-    _, v, a, _, tool_v, tool_a = motion.evaluate(probe.ravel())
-    over_v = max(float(np.max(np.abs(v) / velocity_limits)), float(np.max(np.abs(tool_v))) /
-                 tool_speed_mps)
-    over_a = max(float(np.max(np.abs(a) / acceleration_limits)),
-                 float(np.max(np.abs(tool_a))) / tool_acceleration_mps2)
+    """
+    Return the uniform slow-down (>= 1) that keeps every limit between grid points too.
+
+    Exact, where probing at instants missed peaks (by up to 2 % of a limit): between two
+    grid points the path acceleration u is constant, so ``x = sd^2`` is linear in s, and
+    on one spline piece a coordinate's acceleration ``q'' x + q' u`` is a quadratic in s,
+    largest at an end or at its vertex. Its velocity ``q' sd`` is largest at an end or
+    where that acceleration is zero: at a root of the quadratic. Slowing every path speed
+    by a factor k divides velocities by k and accelerations by k^2.
+    """
+    velocity = np.append(velocity_limits, tool_speed_mps)
+    acceleration = np.append(acceleration_limits, tool_acceleration_mps2)
+    grid, u = motion.grid, motion.accel
+    start, width = grid[:-1], np.diff(grid)
+    count, dof = len(width), len(velocity)
+
+    def at(t):
+        """Path parameters (N, k), x there, first and second derivatives (N, k, d)."""
+        s = start[:, None] + t * width[:, None]
+        x = np.maximum(motion.sd[:-1, None] ** 2 + 2.0 * u[:, None] * (s - start[:, None]),
+                       0.0)
+        _, first, second = motion.path.derivatives(s.ravel())
+        shape = s.shape + (dof,)
+        return x, first.reshape(shape), second.reshape(shape)
+
+    # The acceleration's quadratic in t = (s - start) / width from t = 0, 1/2, 1.
+    x, first, second = at(np.broadcast_to(np.array([0.0, 0.5, 1.0]), (count, 3)))
+    a = second * x[:, :, None] + first * u[:, None, None]                    # (N, 3, d)
+    a0, mid, a1 = a[:, 0], a[:, 1], a[:, 2]
+    c2 = 2.0 * (a0 - 2.0 * mid + a1)
+    c1 = a1 - a0 - c2
+    curved = np.abs(c2) > 1e-12 * (np.abs(c1) + np.abs(a0) + 1e-300)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        vertex = np.where(curved, np.clip(-c1 / (2.0 * c2), 0.0, 1.0), 0.0)
+        # Roots of a0 + c1 t + c2 t^2 in [0, 1] (NaN: none); a line's one root.
+        root = np.sqrt(c1 * c1 - 4.0 * a0 * c2)
+        roots = np.stack([np.where(curved, (-c1 - root) / (2.0 * c2), -a0 / c1),
+                          np.where(curved, (-c1 + root) / (2.0 * c2), np.nan)], axis=-1)
+    peak_a = np.maximum(np.maximum(np.abs(a0), np.abs(a1)),
+                        np.abs(a0 + vertex * (c1 + vertex * c2)))
+    over_a = float(np.max(peak_a / acceleration))
+    over_v = float(np.max(np.abs(first[:, [0, 2]]) * np.sqrt(x[:, [0, 2], None]) / velocity))
+    inside = np.isfinite(roots) & (roots > 0.0) & (roots < 1.0)
+    if inside.any():
+        rows, coordinate, _ = np.nonzero(inside)
+        t = roots[inside]
+        s = start[rows] + t * width[rows]
+        x_root = np.maximum(motion.sd[rows] ** 2 + 2.0 * u[rows] * (s - start[rows]), 0.0)
+        rate = motion.path.derivatives(s)[1][np.arange(len(s)), coordinate]
+        over_v = max(over_v, float(np.max(np.abs(rate) * np.sqrt(x_root) /
+                                          velocity[coordinate])))
     return max(1.0, over_v, math.sqrt(over_a)) * (1.0 + 1e-6)
 
 

@@ -142,3 +142,20 @@ def test_a_path_with_nan_derivatives_or_limits_fails_with_a_status():
         sd, status = path_speeds(*broken)
         assert status == NOT_FINITE, which
         assert np.all(np.isnan(sd))
+
+
+def test_a_path_nearly_at_rest_at_a_grid_point_is_timed_as_toppra_times_it():
+    # Every coordinate's rate ~1e-9 at the first midpoint: its velocity bound on x is
+    # ~1e16, where a step down from it by the crossing's offset lost all precision (the
+    # set collapsed to 0 and the segment took 1e11 s).
+    ss = np.array([0.0, 0.2, 0.4])
+    values = np.array([[0.0, 0.0], [1e-9, 1e-9], [0.3, 0.3]])
+    grid = np.sort(np.concatenate([ss, 0.5 * (ss[1:] + ss[:-1])]))
+    velocity, acceleration = np.array([1.0, 1.0]), np.array([2.0, 2.0])
+    path = CubicPath(ss, values)
+    _, first, second = path.derivatives(grid)
+    sd, status = path_speeds(grid, first, second, velocity, acceleration)
+    assert status == OK
+    expected = _toppra_speeds(ss, values, grid, velocity, acceleration)
+    assert np.max(np.abs(sd - expected)) <= 1e-6
+    assert _duration(grid, sd) == pytest.approx(1.2685, abs=1e-4)

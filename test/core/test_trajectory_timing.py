@@ -13,6 +13,7 @@ from bpo_ros.core.trajectory_timing import _sample_times, joint_move, line_knots
 from bpo_ros.core.trajectory_timing import sample_segments, Segment, trapezoid
 import numpy as np
 import pytest
+from scipy.interpolate import CubicSpline
 
 
 def optimal_line_time_s(delta, velocity, acceleration):
@@ -186,3 +187,31 @@ def test_sampled_segments_rest_at_their_ends_and_carry_their_contact_length():
     assert np.all(joined.contact_length_m[inside_first] == 0.0)
     local = joined.times_s[~inside_first] - 0.4
     assert np.allclose(joined.contact_length_m[~inside_first], 0.5 + local / 0.4)
+
+
+@pytest.mark.parametrize('shape', ['smooth', 'random walk'])
+def test_a_timed_spline_keeps_every_limit_between_its_grid_points(shape):
+    """Sampled 400 times per grid interval, joints and tool within their limits (1e-6)."""
+    from bpo_ros.core.trajectory_timing import toppra_segment
+    rng = np.random.default_rng(8 if shape == 'smooth' else 9)
+    for _ in range(40):
+        count = int(rng.choice([4, 6, 12, 30]))
+        ss = np.concatenate([[0.0], np.cumsum(rng.uniform(0.02, 0.1, count - 1))])
+        if shape == 'smooth':
+            knots = rng.uniform(0.2, 1.0, 6) * np.sin(rng.uniform(1, 6, 6) * ss[:, None] +
+                                                      rng.uniform(0, 6, 6))
+        else:
+            knots = np.cumsum(rng.normal(scale=0.15, size=(count, 6)), axis=0)
+        tool = np.concatenate([[0.0], np.cumsum(rng.uniform(0.005, 0.08, count - 1))])
+        velocity, acceleration = rng.uniform(0.5, 2.5, 6), rng.uniform(1.0, 8.0, 6)
+        tool_speed, tool_acceleration = rng.uniform(0.05, 0.3), rng.uniform(0.2, 1.0)
+        segment = toppra_segment(knots, ss, tool, velocity, acceleration, tool_speed,
+                                 tool_acceleration)
+        t = np.linspace(0.0, segment.duration_s, 400 * 2 * (count - 1) + 1)
+        _, qd, qdd, s = segment.evaluate(t)
+        assert np.all(np.abs(qd) <= velocity * (1 + 1e-6))
+        assert np.all(np.abs(qdd) <= acceleration * (1 + 1e-6))
+        # The tool's coordinate (its path length, splined as the joints are): its rate by
+        # differences of the samples, within the differences' error.
+        length = CubicSpline(ss, tool)(s)
+        assert np.max(np.abs(np.diff(length) / np.diff(t))) <= tool_speed * (1 + 1e-4)
