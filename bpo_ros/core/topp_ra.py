@@ -146,6 +146,15 @@ class CubicPath:
         return (c0 + t * (c1 + t * (c2 + t * c3)), c1 + t * (2.0 * c2 + 3.0 * t * c3),
                 2.0 * c2 + 6.0 * t * c3)
 
+    def rates(self, s, coordinates) -> np.ndarray:
+        """Return coordinate ``coordinates[i]``'s first derivative at ``s[i]`` (m,)."""
+        s = np.asarray(s, dtype=float).reshape(-1)
+        piece = np.clip(np.searchsorted(self.knots, s, side='right') - 1, 0,
+                        len(self.knots) - 2)
+        t = s - self.knots[piece]
+        _, c1, c2, c3 = self.coefficients[:, piece, coordinates]
+        return c1 + t * (2.0 * c2 + 3.0 * t * c3)
+
 
 @numba.njit(**_JIT)
 def _stage_rows(i: int, first: np.ndarray, second: np.ndarray, delta: float,

@@ -175,7 +175,7 @@ def _slow_down(motion: _GridMotion, velocity_limits: np.ndarray,
         t = roots[inside]
         s = start[rows] + t * width[rows]
         x_root = np.maximum(motion.sd[rows] ** 2 + 2.0 * u[rows] * (s - start[rows]), 0.0)
-        rate = motion.path.derivatives(s)[1][np.arange(len(s)), coordinate]
+        rate = motion.path.rates(s, coordinate)
         over_v = max(over_v, float(np.max(np.abs(rate) * np.sqrt(x_root) /
                                           velocity[coordinate])))
     return max(1.0, over_v, math.sqrt(over_a)) * (1.0 + 1e-6)

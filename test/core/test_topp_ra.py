@@ -38,6 +38,8 @@ def test_the_spline_is_scipys_not_a_knot_spline(count, spread):
             expected = reference(s, order)
             scale = 1.0 + np.max(np.abs(expected))
             assert np.max(np.abs(path(s, order) - expected)) <= 1e-9 * scale, (order, dof)
+        pick = rng.integers(0, dof, len(s))
+        assert np.array_equal(path.rates(s, pick), path(s, 1)[np.arange(len(s)), pick])
         slopes = spline_slopes(x, y)
         assert np.allclose(slopes, reference(x, 1), rtol=1e-10, atol=1e-10 * np.abs(y).max())
 
