@@ -39,10 +39,12 @@ _TINY = 1e-8
 _SHRINK = 0.9999
 
 #: :func:`path_speeds`' status codes.
-OK, UNCONTROLLABLE, FORWARD_FAILED, NOT_FINITE = 0, 1, 2, 3
+OK, UNCONTROLLABLE, FORWARD_FAILED, NOT_FINITE, BAD_INPUT = 0, 1, 2, 3, 4
 STATUS_TEXT = {OK: 'ok', UNCONTROLLABLE: 'no controllable set: the limits cannot stop it',
                FORWARD_FAILED: 'the forward pass found no feasible acceleration',
-               NOT_FINITE: "the path's derivatives or the limits are not finite"}
+               NOT_FINITE: "the path's derivatives or the limits are not finite",
+               BAD_INPUT: 'the arrays disagree in shape, the grid does not increase or a '
+                          'limit is not positive'}
 
 
 @numba.njit(**_JIT)
@@ -280,10 +282,20 @@ def path_speeds(grid: np.ndarray, first: np.ndarray, second: np.ndarray,
     n = len(grid)
     d = first.shape[1]
     speeds = np.full(n, np.nan)
+    # Checked here: numba reads past an array's end unchecked.
+    if n < 2 or first.shape[0] != n or second.shape[0] != n or second.shape[1] != d \
+            or len(velocity) != d or len(acceleration) != d:
+        return speeds, BAD_INPUT
     if not (np.all(np.isfinite(first)) and np.all(np.isfinite(second))
             and np.all(np.isfinite(grid)) and np.all(np.isfinite(velocity))
             and np.all(np.isfinite(acceleration))):
         return speeds, NOT_FINITE
+    for i in range(n - 1):
+        if not grid[i + 1] > grid[i]:
+            return speeds, BAD_INPUT
+    for j in range(d):
+        if not (velocity[j] > 0.0 and acceleration[j] > 0.0):
+            return speeds, BAD_INPUT
     x_high = np.empty(n)
     for i in range(n):
         x_high[i] = _MAX_X

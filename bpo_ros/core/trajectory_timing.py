@@ -73,7 +73,12 @@ def toppra_segment(knots: np.ndarray, ss: np.ndarray, tool_m: np.ndarray,
     tool's Cartesian speed as it keeps the joints' limits. Limits are enforced at the grid
     points; a final uniform slow-down covers what the grid misses in between.
     """
-    path = CubicPath(ss, np.column_stack([knots, tool_m]))
+    try:
+        path = CubicPath(ss, np.column_stack([knots, tool_m]))
+    except ValueError as error:
+        raise InputError(f'a {len(knots)}-knot segment cannot be timed: {error} (path '
+                         f'parameters {np.round(np.asarray(ss, dtype=float), 6).tolist()})') \
+            from error
     grid = np.sort(np.concatenate([ss, 0.5 * (ss[1:] + ss[:-1])]))
     velocity = np.append(velocity_limits, tool_speed_mps).astype(float)
     acceleration = np.append(acceleration_limits, tool_acceleration_mps2).astype(float)

@@ -7,7 +7,8 @@ the limits themselves: the speeds keep every coordinate's velocity and accelerat
 limits at the grid points and at both ends of each interval, and start and end at rest.
 """
 
-from bpo_ros.core.topp_ra import CubicPath, NOT_FINITE, OK, path_speeds, spline_slopes
+from bpo_ros.core.topp_ra import BAD_INPUT, CubicPath, NOT_FINITE, OK, path_speeds
+from bpo_ros.core.topp_ra import spline_slopes
 import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
@@ -161,3 +162,33 @@ def test_a_path_nearly_at_rest_at_a_grid_point_is_timed_as_toppra_times_it():
     expected = _toppra_speeds(ss, values, grid, velocity, acceleration)
     assert np.max(np.abs(sd - expected)) <= 1e-6
     assert _duration(grid, sd) == pytest.approx(1.2685, abs=1e-4)
+
+
+def test_arrays_that_disagree_and_limits_not_positive_fail_with_a_status():
+    rng = np.random.default_rng(4)
+    ss, values, grid, velocity, acceleration = _random_problem(rng, 5)
+    _, first, second = CubicPath(ss, values).derivatives(grid)
+    cases = [(grid[:-1], first, second, velocity, acceleration),
+             (grid, first[:, :-1], second, velocity, acceleration),
+             (grid, first, second, velocity[:-1], acceleration),
+             (grid, first, second, velocity, acceleration[:3]),
+             (grid[::-1].copy(), first, second, velocity, acceleration),
+             (grid, first, second, np.where(np.arange(7) == 2, 0.0, velocity), acceleration),
+             (grid, first, second, velocity, -acceleration)]
+    for number, arguments in enumerate(cases):
+        sd, status = path_speeds(*arguments)
+        assert status == BAD_INPUT, number
+        assert np.all(np.isnan(sd))
+
+
+def test_a_segment_that_cannot_be_timed_is_an_input_error():
+    from bpo_ros.core.errors import InputError
+    from bpo_ros.core.trajectory_timing import toppra_segment
+    knots = np.array([[0.0, 0.0], [0.1, 0.0], [0.1, 0.0], [0.2, 0.1]])
+    limits = np.ones(2)
+    with pytest.raises(InputError, match='cannot be timed.*0.1, 0.1'):
+        toppra_segment(knots, np.array([0.0, 0.1, 0.1, 0.2]), np.array([0.0, 0.1, 0.1, 0.2]),
+                       limits, limits, 0.2, 0.5)
+    with pytest.raises(InputError, match='limit is not positive'):
+        toppra_segment(knots[[0, 1, 3]], np.array([0.0, 0.1, 0.2]), np.array([0.0, 0.1, 0.2]),
+                       limits, limits, 0.0, 0.5)
