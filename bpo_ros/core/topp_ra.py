@@ -140,22 +140,24 @@ class CubicPath:
 
     def derivatives(self, s) -> tuple:
         """Return the coordinates and their first and second derivatives at ``s``, (m, d) each."""
-        s = np.asarray(s, dtype=float).reshape(-1)
-        piece = np.clip(np.searchsorted(self.knots, s, side='right') - 1, 0,
-                        len(self.knots) - 2)
-        t = (s - self.knots[piece])[:, None]
+        piece, t = self._locate(s)
+        t = t[:, None]
         c0, c1, c2, c3 = self.coefficients[:, piece]
         return (c0 + t * (c1 + t * (c2 + t * c3)), c1 + t * (2.0 * c2 + 3.0 * t * c3),
                 2.0 * c2 + 6.0 * t * c3)
 
     def rates(self, s, coordinates) -> np.ndarray:
         """Return coordinate ``coordinates[i]``'s first derivative at ``s[i]`` (m,)."""
+        piece, t = self._locate(s)
+        _, c1, c2, c3 = self.coefficients[:, piece, coordinates]
+        return c1 + t * (2.0 * c2 + 3.0 * t * c3)
+
+    def _locate(self, s) -> tuple:
+        """Return each parameter's piece and its offset from the piece's knot."""
         s = np.asarray(s, dtype=float).reshape(-1)
         piece = np.clip(np.searchsorted(self.knots, s, side='right') - 1, 0,
                         len(self.knots) - 2)
-        t = s - self.knots[piece]
-        _, c1, c2, c3 = self.coefficients[:, piece, coordinates]
-        return c1 + t * (2.0 * c2 + 3.0 * t * c3)
+        return piece, s - self.knots[piece]
 
 
 @numba.njit(**_JIT)

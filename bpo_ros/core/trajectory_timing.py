@@ -89,8 +89,7 @@ def toppra_segment(knots: np.ndarray, ss: np.ndarray, tool_m: np.ndarray,
                          f'({STATUS_TEXT.get(status, status)}); the path may pass a '
                          'singularity')
     motion = _GridMotion(path, grid, np.maximum(sd, 0.0))
-    motion = motion.slowed(_slow_down(motion, velocity_limits, acceleration_limits,
-                                      tool_speed_mps, tool_acceleration_mps2))
+    motion = motion.slowed(_slow_down(motion, velocity, acceleration))
 
     def evaluate(t):
         positions, velocities, accelerations, s, _, _ = motion.evaluate(t)
@@ -109,6 +108,12 @@ class _GridMotion:
         #: When each grid point is reached [s], and the path acceleration after it.
         self.times = np.concatenate([[0.0], np.cumsum(self.step / mean)])
         self.accel = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * self.step)
+
+    def squared_speed(self, intervals: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Return sd^2 at path parameters ``s`` in grid intervals ``intervals``."""
+        # Constant path acceleration within an interval: sd^2 is linear in s there.
+        return np.maximum(self.sd[intervals] ** 2 +
+                          2.0 * self.accel[intervals] * (s - self.grid[intervals]), 0.0)
 
     def slowed(self, factor: float) -> '_GridMotion':
         """Return the same motion with every path speed divided by ``factor``."""
@@ -129,12 +134,11 @@ class _GridMotion:
                 s, first[:, -1] * s_dot, (second[:, -1] * s_dot ** 2 + first[:, -1] * accel[i]))
 
 
-def _slow_down(motion: _GridMotion, velocity_limits: np.ndarray,
-               acceleration_limits: np.ndarray, tool_speed_mps: float,
-               tool_acceleration_mps2: float) -> float:
+def _slow_down(motion: _GridMotion, velocity: np.ndarray, acceleration: np.ndarray) -> float:
     """
     Return the uniform slow-down (>= 1) that keeps every limit between grid points too.
 
+    ``velocity``, ``acceleration``: each coordinate's limits, the tool's last.
     Exact, where probing at instants missed peaks (by up to 2 % of a limit): between two
     grid points the path acceleration u is constant, so ``x = sd^2`` is linear in s, and
     on one spline piece a coordinate's acceleration ``q'' x + q' u`` is a quadratic in s,
@@ -142,23 +146,14 @@ def _slow_down(motion: _GridMotion, velocity_limits: np.ndarray,
     where that acceleration is zero: at a root of the quadratic. Slowing every path speed
     by a factor k divides velocities by k and accelerations by k^2.
     """
-    velocity = np.append(velocity_limits, tool_speed_mps)
-    acceleration = np.append(acceleration_limits, tool_acceleration_mps2)
-    grid, u = motion.grid, motion.accel
-    start, width = grid[:-1], np.diff(grid)
+    start, width, u = motion.grid[:-1], motion.step, motion.accel
     count, dof = len(width), len(velocity)
-
-    def at(t):
-        """Path parameters (N, k), x there, first and second derivatives (N, k, d)."""
-        s = start[:, None] + t * width[:, None]
-        x = np.maximum(motion.sd[:-1, None] ** 2 + 2.0 * u[:, None] * (s - start[:, None]),
-                       0.0)
-        _, first, second = motion.path.derivatives(s.ravel())
-        shape = s.shape + (dof,)
-        return x, first.reshape(shape), second.reshape(shape)
-
     # The acceleration's quadratic in t = (s - start) / width from t = 0, 1/2, 1.
-    x, first, second = at(np.broadcast_to(np.array([0.0, 0.5, 1.0]), (count, 3)))
+    intervals = np.repeat(np.arange(count), 3)
+    s = start[intervals] + np.tile([0.0, 0.5, 1.0], count) * width[intervals]
+    x = motion.squared_speed(intervals, s).reshape(count, 3)
+    _, first, second = motion.path.derivatives(s)
+    first, second = first.reshape(count, 3, dof), second.reshape(count, 3, dof)
     a = second * x[:, :, None] + first * u[:, None, None]                    # (N, 3, d)
     a0, mid, a1 = a[:, 0], a[:, 1], a[:, 2]
     c2 = 2.0 * (a0 - 2.0 * mid + a1)
@@ -177,12 +172,10 @@ def _slow_down(motion: _GridMotion, velocity_limits: np.ndarray,
     inside = np.isfinite(roots) & (roots > 0.0) & (roots < 1.0)
     if inside.any():
         rows, coordinate, _ = np.nonzero(inside)
-        t = roots[inside]
-        s = start[rows] + t * width[rows]
-        x_root = np.maximum(motion.sd[rows] ** 2 + 2.0 * u[rows] * (s - start[rows]), 0.0)
+        s = start[rows] + roots[inside] * width[rows]
         rate = motion.path.rates(s, coordinate)
-        over_v = max(over_v, float(np.max(np.abs(rate) * np.sqrt(x_root) /
-                                          velocity[coordinate])))
+        over_v = max(over_v, float(np.max(np.abs(rate) * np.sqrt(
+            motion.squared_speed(rows, s)) / velocity[coordinate])))
     return max(1.0, over_v, math.sqrt(over_a)) * (1.0 + 1e-6)
 
 
