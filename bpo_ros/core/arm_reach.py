@@ -81,6 +81,11 @@ class ArmReach:
         # What the compiled query loops read (float16 arrays widened once: 14 MB).
         self._approach = arrays['config_approach'].astype(np.float32)
         self._azimuth = arrays['config_azimuth']
+        # The cosine and sine of each configuration's azimuth (the kernels turn joint 1 by
+        # products of these and the disc's, no trigonometry per pair: 14 MB).
+        azimuth = self._azimuth.astype(float)
+        self._azimuth_cos_sin = np.ascontiguousarray(np.column_stack([np.cos(azimuth),
+                                                                      np.sin(azimuth)]))
         self._manipulability = arrays['config_manipulability']
         self._lowest_m = arrays['config_lowest_m'].astype(np.float32)
         store = reachability_map
@@ -184,18 +189,19 @@ class ArmReach:
         width = store.candidates.shape[1]
         config = np.empty((len(pairs), width), dtype=np.int64)
         q1, cosine = np.empty((len(pairs), width)), np.empty((len(pairs), width))
+        turned = np.empty((len(pairs), width, 2))
         count = np.empty(len(pairs), dtype=np.int64)
         cos_cone = math.cos(math.radians(cone))
 
         def rank(low, high):
             ranked_candidates(pairs[low:high], len(centres), rows, mounts, centres, normals,
                               self._layout, store.candidates, self._approach, self._azimuth,
-                              self._manipulability, self._first_joint, cos_cone,
-                              config[low:high], q1[low:high], cosine[low:high],
-                              count[low:high])
+                              self._azimuth_cos_sin, self._manipulability, self._first_joint,
+                              cos_cone, config[low:high], q1[low:high], turned[low:high],
+                              cosine[low:high], count[low:high])
         self._split(threads, len(pairs), rank)
-        rank = self._first_free(config, q1, count, pairs // len(centres), mounts, lifts,
-                                occupancy, threads)
+        rank = self._first_free(config, q1, turned, count, pairs // len(centres), mounts,
+                                lifts, occupancy, threads)
         done = np.flatnonzero(rank >= 0)
         rank, flat = rank[done], pairs[done]
         reachable = np.zeros(shape, dtype=bool)
@@ -243,8 +249,8 @@ class ArmReach:
         def reached(low, high):
             reached_pairs(mounts[low:high], centres, normals, asked_pairs[low:high],
                           self._layout, store.row_of_key, store.candidates, self._approach,
-                          self._azimuth, self._first_joint, cos_cone, self._lowest_m,
-                          base_top[low:high], grid is not None, slot, reference,
+                          self._azimuth, self._azimuth_cos_sin, self._first_joint, cos_cone,
+                          self._lowest_m, base_top[low:high], grid is not None, slot, reference,
                           *self._joint1_turning, *(_NO_GRID if grid is None else grid),
                           answer[low:high])
         self._split(self._threads if threads is None else threads, len(bases), reached,
@@ -308,13 +314,15 @@ class ArmReach:
             self.reachability_map.collision_margin_m + 0.002
         return np.broadcast_to(base_top, lifts.shape).astype(float)
 
-    def _first_free(self, config: np.ndarray, q1: np.ndarray, count: np.ndarray,
-                    base_of: np.ndarray, mounts: np.ndarray, lifts: np.ndarray,
-                    occupancy: Occupancy | None, threads: int) -> np.ndarray:
+    def _first_free(self, config: np.ndarray, q1: np.ndarray, turned: np.ndarray,
+                    count: np.ndarray, base_of: np.ndarray, mounts: np.ndarray,
+                    lifts: np.ndarray, occupancy: Occupancy | None, threads: int) -> np.ndarray:
         """
         Return each pair's first collision-free ranked candidate (P,); -1: none.
 
-        The compiled loop checks the arm against the fixture and stops a pair at a
+        ``turned``: each candidate's joint 1 turn (cosine, sine), which places its skeleton;
+        ``q1`` its joint 1 [rad], which the check against the robot's base uses. The
+        compiled loop checks the arm against the fixture and stops a pair at a
         candidate that must be checked against the robot's base (coal, here, all such
         pairs at once), then goes on from there.
         """
@@ -336,12 +344,11 @@ class ArmReach:
         start = np.zeros(len(config), dtype=np.int64)
         base_state = np.full(config.shape, BASE_UNCHECKED, dtype=np.int8)
         todo = np.arange(len(config))
-        held = self.reachability_map.first_joint_held_rad
 
         def first_free(low, high):
-            first_free_candidates(todo[low:high], start, config, q1, count, base_of,
+            first_free_candidates(todo[low:high], start, config, turned, count, base_of,
                                   base_state, base_top, self._lowest_m, check_environment,
-                                  reference, inverse, mounts, *turning, held, *grid, accepted,
+                                  reference, inverse, mounts, *turning, *grid, accepted,
                                   pending)
         while True:     # called once at least, even for no pair (see warm_up)
             self._split(threads, len(todo), first_free)

@@ -124,14 +124,14 @@ def _points_blocked(points, checked, grid, certified, blocked, clearance, runs):
 
 
 @numba.njit(inline='always', **_JIT)
-def _turned_mount(turn, mount, base, axis, origin, rotation, offset):
+def _turned_mount(cosine, sine, mount, base, axis, origin, rotation, offset):
     """
     Set ``rotation`` (3, 3) and ``offset`` (3,): mount ``base`` of ``mount`` (N, 3, 4) turned.
 
-    The turn is ``turn`` [rad] about joint 1's unit axis ``axis`` (through ``origin``, in
-    the mount frame), by Rodrigues: R = cos I + sin K + (1 - cos) axis axis^T.
+    The turn, of cosine ``cosine`` and sine ``sine``, is about joint 1's unit axis ``axis``
+    (through ``origin``, in the mount frame), by Rodrigues: R = cos I + sin K + (1 - cos)
+    axis axis^T.
     """
-    cosine, sine = math.cos(turn), math.sin(turn)
     versine = 1.0 - cosine
     x, y, z = axis[0], axis[1], axis[2]
     r00, r01, r02 = (cosine + versine * x * x, versine * x * y - sine * z,
@@ -169,22 +169,23 @@ def place_skeletons(reference, inverse, turn, base_index, mount, axis, origin, s
     """
     rotation, offset, zero = np.empty((3, 3)), np.empty(3), np.zeros(3)
     for p in range(len(inverse)):
-        _turned_mount(turn[p], mount, base_index[p], axis, origin, rotation, offset)
+        _turned_mount(math.cos(turn[p]), math.sin(turn[p]), mount, base_index[p], axis, origin,
+                      rotation, offset)
         _place(reference, inverse[p], rotation, offset, skeletons[p], 0,
                reference.shape[1] - 1, zero, 1.0)
 
 
 @numba.njit(inline='always', **_JIT)
-def _placed_blocked(reference, u, turn, mounts, base, axis, origin, checked, voxel_m,
+def _placed_blocked(reference, u, cosine, sine, mounts, base, axis, origin, checked, voxel_m,
                     origin_m, grid, certified, blocked, clearance, rotation, offset, points,
                     runs):
     """
-    Whether reference skeleton ``u`` turned by ``turn`` on mount ``base`` is blocked.
+    Whether reference skeleton ``u``, turned (cosine, sine) on mount ``base``, is blocked.
 
     ``checked``: the segments checked, ascending, at least one. ``rotation``, ``offset``,
     ``points`` (n + 1, 3) and ``runs`` are scratch space.
     """
-    _turned_mount(turn, mounts, base, axis, origin, rotation, offset)
+    _turned_mount(cosine, sine, mounts, base, axis, origin, rotation, offset)
     # ``checked`` ascends (np.flatnonzero): its ends, not min() and max(), which cost a
     # quarter of a pair's check here.
     _place(reference, u, rotation, offset, points, checked[0], checked[-1] + 1, origin_m,
@@ -201,10 +202,10 @@ def placed_skeletons_collide(reference, inverse, turn, base_index, mount, axis, 
     runs = np.empty((64, 2), dtype=np.int64)
     grid = (shape[0], shape[1], shape[2])
     for p in range(len(inverse)):
-        collides[p] = _placed_blocked(reference, inverse[p], turn[p], mount, base_index[p],
-                                      axis, origin, checked, voxel_m, origin_m, grid,
-                                      certified, blocked, clearance, rotation, offset, points,
-                                      runs)
+        collides[p] = _placed_blocked(reference, inverse[p], math.cos(turn[p]),
+                                      math.sin(turn[p]), mount, base_index[p], axis, origin,
+                                      checked, voxel_m, origin_m, grid, certified, blocked,
+                                      clearance, rotation, offset, points, runs)
 
 
 # --- the map's key and candidates -------------------------------------------------------
@@ -257,11 +258,12 @@ def _disc_in_mount(mounts, base, centres, normals, disc):
 @numba.njit(inline='always', **_JIT)
 def _pair_key(px, py, pz, ix, iy, iz, layout):
     """
-    Return the map key of a disc in the mount frame (-1: outside the cells) and its approach.
+    Return a disc's map key (-1: outside the cells), approach and azimuth's cosine and sine.
 
-    The approach is the inward normal turned by minus the disc's azimuth (the frame the
-    map's approaches are stored in). ``layout``: resolution [m], lowest height cell,
-    radial cells, height cells, bins per cell, bins per cube face.
+    The disc is in the mount frame. The approach is the inward normal turned by minus the
+    disc's azimuth (the frame the map's approaches are stored in); on joint 1's axis (radius
+    below 1e-9 m) the azimuth is taken as 0. ``layout``: resolution [m], lowest height
+    cell, radial cells, height cells, bins per cell, bins per cube face.
     """
     resolution, lowest, radial_cells, height_cells, bins, per_face = layout
     radius = math.hypot(px, py)
@@ -270,14 +272,14 @@ def _pair_key(px, py, pz, ix, iy, iz, layout):
     radial = math.floor(radius / resolution + _ON_FACE)
     height = math.floor(pz / resolution + _ON_FACE) - lowest
     if radial >= radial_cells or height < 0 or height >= height_cells:
-        return -1, 0.0, 0.0, 0.0
+        return -1, 0.0, 0.0, 0.0, 1.0, 0.0
     if radius < 1e-9:
         cos_a, sin_a = 1.0, 0.0
     else:
         cos_a, sin_a = px / radius, py / radius
     dx, dy = cos_a * ix + sin_a * iy, -sin_a * ix + cos_a * iy
     cell = int(height) * radial_cells + int(radial)
-    return cell * bins + direction_bin(dx, dy, iz, per_face), dx, dy, iz
+    return cell * bins + direction_bin(dx, dy, iz, per_face), dx, dy, iz, cos_a, sin_a
 
 
 @numba.njit(**_JIT)
@@ -307,31 +309,51 @@ def _candidate_turned(c, dx, dy, dz, turn, approach, azimuth, first_joint, cos_c
     ``(dx, dy, dz)``: the pair's approach in the map's frame, ``turn``: the disc's azimuth.
     Kept: within the cone and, turned to the azimuth (the map's symmetry), joint 1's limits.
     """
-    held, low, high = first_joint
     along = approach[c, 0] * dx + approach[c, 1] * dy + approach[c, 2] * dz
-    joint = held + turn - azimuth[c]
-    joint = low + (joint - low) % (2.0 * math.pi)
-    return not (along < cos_cone or joint > high + 1e-9), joint, along
+    joint = _joint_one(c, turn, azimuth, first_joint)
+    return not (along < cos_cone or joint > first_joint[2] + 1e-9), joint, along
+
+
+@numba.njit(inline='always', **_JIT)
+def _joint_one(c, turn, azimuth, first_joint):
+    """Joint 1 [rad] turning stored configuration ``c`` to azimuth ``turn``, from its low limit."""
+    held, low, _ = first_joint
+    return low + (held + turn - azimuth[c] - low) % (2.0 * math.pi)
+
+
+@numba.njit(inline='always', **_JIT)
+def _turn_from_held(c, cos_turn, sin_turn, azimuth_cos_sin):
+    """
+    Cosine and sine of joint 1's turn from its held value for configuration ``c``.
+
+    The turn is the disc's azimuth (cosine, sine) less the configuration's
+    (``azimuth_cos_sin[c]``), up to whole turns: two products each, where ``math.cos`` and
+    ``math.sin`` of :func:`_joint_one` were a third of the robust check's time.
+    """
+    cos_c, sin_c = azimuth_cos_sin[c, 0], azimuth_cos_sin[c, 1]
+    return cos_turn * cos_c + sin_turn * sin_c, sin_turn * cos_c - cos_turn * sin_c
 
 
 @numba.njit(**_JIT)
 def ranked_candidates(pairs, discs, rows, mounts, centres, normals, layout, candidates,
-                      approach, azimuth, manipulability, first_joint, cos_cone, config,
-                      q1, cosine, count):
+                      approach, azimuth, azimuth_cos_sin, manipulability, first_joint, cos_cone,
+                      config, q1, turned, cosine, count):
     """
     Rank each pair's candidate configurations: those within the cone and joint 1's limits.
 
     Pair p is ``pairs[p]`` = base x ``discs`` + disc, with map row ``rows.flat[pairs[p]]``.
-    Its candidates' stored configuration, joint 1 [rad] and approach cosine are set in
-    ``config[p, :count[p]]``, ``q1`` and ``cosine``, best manipulability first (ties: the
-    map's order). Joint 1 turns the stored configuration to the disc's azimuth (the map's
-    symmetry): ``first_joint`` holds its held value and its limits.
+    Its candidates' stored configuration, joint 1 [rad], the cosine and sine of joint 1's
+    turn from its held value (:func:`_turn_from_held`) and the approach cosine are set in
+    ``config[p, :count[p]]``, ``q1``, ``turned[p, :count[p]]`` (P, width, 2) and
+    ``cosine``, best manipulability first (ties: the map's order). Joint 1 turns the stored
+    configuration to the disc's azimuth (the map's symmetry): ``first_joint`` holds its
+    held value and its limits.
     """
     width = candidates.shape[1]
     for p in range(len(pairs)):
         base, disc = pairs[p] // discs, pairs[p] % discs
         px, py, pz, ix, iy, iz = _disc_in_mount(mounts, base, centres, normals, disc)
-        _, dx, dy, dz = _pair_key(px, py, pz, ix, iy, iz, layout)
+        _, dx, dy, dz, cos_turn, sin_turn = _pair_key(px, py, pz, ix, iy, iz, layout)
         turn = math.atan2(py, px)
         row = rows[base, disc]
         kept = 0
@@ -348,8 +370,11 @@ def ranked_candidates(pairs, discs, rows, mounts, centres, normals, layout, cand
             while at > 0 and manipulability[config[p, at - 1]] < manipulability[c]:
                 config[p, at], q1[p, at], cosine[p, at] = \
                     config[p, at - 1], q1[p, at - 1], cosine[p, at - 1]
+                turned[p, at, 0], turned[p, at, 1] = turned[p, at - 1, 0], turned[p, at - 1, 1]
                 at -= 1
             config[p, at], q1[p, at], cosine[p, at] = c, joint, along
+            turned[p, at, 0], turned[p, at, 1] = _turn_from_held(c, cos_turn, sin_turn,
+                                                                 azimuth_cos_sin)
             kept += 1
         count[p] = kept
 
@@ -361,7 +386,8 @@ PAIR_UNREACHED, PAIR_REACHED, PAIR_UNDECIDED = 0, 1, 2
 
 @numba.njit(**_JIT)
 def reached_pairs(mounts, centres, normals, asked, layout, row_of_key, candidates, approach,
-                  azimuth, first_joint, cos_cone, lowest_m, base_top, check_environment,
+                  azimuth, azimuth_cos_sin, first_joint, cos_cone, lowest_m, base_top,
+                  check_environment,
                   skeleton_slot, reference, axis, origin, checked, voxel_m, origin_m, shape,
                   certified, blocked, clearance, answer):
     """
@@ -376,7 +402,8 @@ def reached_pairs(mounts, centres, normals, asked, layout, row_of_key, candidate
     is not in ``reference`` (``skeleton_slot[c]`` below 0 or past it) is left: a pair with
     no free candidate but such ones is :data:`PAIR_UNDECIDED`, for the full query.
     """
-    held = first_joint[0]
+    # Limits a whole turn apart keep every turn (joint 1 is then not needed).
+    whole_turn = first_joint[2] - first_joint[1] >= 2.0 * math.pi
     rotation, offset = np.empty((3, 3)), np.empty(3)
     points = np.empty((reference.shape[1], 3))
     runs = np.empty((64, 2), dtype=np.int64)
@@ -389,19 +416,20 @@ def reached_pairs(mounts, centres, normals, asked, layout, row_of_key, candidate
             if not asked[base, disc]:
                 continue
             px, py, pz, ix, iy, iz = _disc_in_mount(mounts, base, centres, normals, disc)
-            key, dx, dy, dz = _pair_key(px, py, pz, ix, iy, iz, layout)
+            key, dx, dy, dz, cos_turn, sin_turn = _pair_key(px, py, pz, ix, iy, iz, layout)
             if key < 0 or key >= len(row_of_key) or row_of_key[key] < 0:
                 continue
             row = row_of_key[key]
-            turn = math.atan2(py, px)
+            turn = 0.0 if whole_turn else math.atan2(py, px)
             left = False
             for slot in range(candidates.shape[1]):
                 c = candidates[row, slot]
                 if c < 0:
                     continue
-                kept, joint, _ = _candidate_turned(c, dx, dy, dz, turn, approach, azimuth,
-                                                   first_joint, cos_cone)
-                if not kept:
+                # _candidate_turned's test, its joint 1 only where the limits need it.
+                if approach[c, 0] * dx + approach[c, 1] * dy + approach[c, 2] * dz < \
+                        cos_cone or not whole_turn and \
+                        _joint_one(c, turn, azimuth, first_joint) > first_joint[2] + 1e-9:
                     continue
                 if lowest_m[c] <= top:
                     left = True
@@ -411,7 +439,8 @@ def reached_pairs(mounts, centres, normals, asked, layout, row_of_key, candidate
                     if u < 0 or u >= cached:
                         left = True
                         continue
-                    if _placed_blocked(reference, u, joint - held, mounts, base, axis, origin,
+                    cosine, sine = _turn_from_held(c, cos_turn, sin_turn, azimuth_cos_sin)
+                    if _placed_blocked(reference, u, cosine, sine, mounts, base, axis, origin,
                                        checked, voxel_m, origin_m, grid, certified, blocked,
                                        clearance, rotation, offset, points, runs):
                         continue
@@ -426,9 +455,9 @@ BASE_UNCHECKED, BASE_FREE, BASE_COLLIDES = 0, 1, 2
 
 
 @numba.njit(**_JIT)
-def first_free_candidates(todo, start, config, q1, count, base_of, base_state, base_top,
+def first_free_candidates(todo, start, config, turned, count, base_of, base_state, base_top,
                           lowest_m, check_environment, reference, inverse, mounts, axis,
-                          origin, held, checked, voxel_m, origin_m, shape, certified, blocked,
+                          origin, checked, voxel_m, origin_m, shape, certified, blocked,
                           clearance, accepted, pending):
     """
     Find the first collision-free ranked candidate of the pairs ``todo``, from ``start``.
@@ -436,8 +465,9 @@ def first_free_candidates(todo, start, config, q1, count, base_of, base_state, b
     A candidate reaching below its base's ``base_top`` [m] must be checked against the
     robot's base: where ``base_state`` does not know yet, the pair stops there and
     ``pending[p]`` names the rank (the caller checks it with coal, then calls again from
-    it). Otherwise its skeleton (``reference[inverse[p, rank]]``, turned by ``q1 - held``
-    on mount ``base_of[p]``) is checked against the fixture's field if
+    it). Otherwise its skeleton (``reference[inverse[p, rank]]``, turned by joint 1's turn
+    from its held value, ``turned[p, rank]`` (cosine, sine: :func:`ranked_candidates`), on
+    mount ``base_of[p]``) is checked against the fixture's field if
     ``check_environment``. ``accepted[p]``: the rank of the first free candidate, or -1.
     """
     rotation, offset = np.empty((3, 3)), np.empty(3)
@@ -458,9 +488,9 @@ def first_free_candidates(todo, start, config, q1, count, base_of, base_state, b
                 rank += 1
                 continue
             if check_environment and _placed_blocked(
-                    reference, inverse[p, rank], q1[p, rank] - held, mounts, base_of[p], axis,
-                    origin, checked, voxel_m, origin_m, grid, certified, blocked, clearance,
-                    rotation, offset, points, runs):
+                    reference, inverse[p, rank], turned[p, rank, 0], turned[p, rank, 1], mounts,
+                    base_of[p], axis, origin, checked, voxel_m, origin_m, grid, certified,
+                    blocked, clearance, rotation, offset, points, runs):
                 rank += 1
                 continue
             accepted[p] = rank
