@@ -355,6 +355,26 @@ def test_placed_footprints_hit_exactly_the_occupied_cells_their_points_fall_in()
     assert fixture.footprints_hit(samples, poses[:0]).shape == (0,)
 
 
+def test_mounts_within_reach_are_those_numpys_nearest_disc_distance_keeps():
+    # The compiled screening against numpy's norms, with reaches equal to some mount's
+    # nearest distance (the boundary, kept), a hair below it and with no disc at all.
+    rng = np.random.default_rng(11)
+    mounts = rng.uniform(-2.0, 2.0, (500, 2))
+    centres = np.vstack([rng.uniform(-0.4, 0.4, (60, 2)),
+                         np.round(rng.uniform(-1.0, 1.0, (20, 2)), 1)])
+    nearest = np.linalg.norm(mounts[:, None] - centres[None], axis=-1).min(axis=1)
+    for reach in (nearest[3], np.nextafter(nearest[3], 0.0), float(np.median(nearest)), 0.0):
+        near = np.zeros(len(mounts), dtype=bool)
+        placements._within_reach(mounts, centres, float(reach), near)
+        assert np.array_equal(near, nearest <= reach)
+    assert near.sum() == 0
+    placements._within_reach(mounts, centres, float(np.median(nearest)), near)
+    assert 200 < near.sum() < 300
+    near = np.zeros(len(mounts), dtype=bool)
+    placements._within_reach(mounts, centres[:0], 10.0, near)
+    assert not near.any()
+
+
 def test_favoured_placements_name_what_they_refuse(reference_robot, coarse_reach, monkeypatch):
     cloud = counter_cloud()
     discs = fit_slds(cloud)
