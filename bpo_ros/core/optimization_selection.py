@@ -12,7 +12,7 @@ DEAP weighted fitnesses: coverage (max), time (min), manipulability (max).
 import math
 import random
 
-from deap import tools
+import numba
 import numpy as np
 
 
@@ -22,30 +22,18 @@ def sort_nondominated(individuals, k: int, first_front_only: bool = False):
 
     The same fronts in the same order (fitnesses lexicographically descending, equal
     fitnesses in their order of appearance; fronts until k individuals are held), from a
-    dominance matrix of the distinct fitnesses: for the 80 individuals of a generation
-    that is a few numpy operations where DEAP's divide and conquer costs 2 ms of Python,
-    a third of a run.
+    dominance matrix of the distinct fitnesses (:func:`_pareto_ranks`, compiled: for the
+    160 individuals of a selection that is 30 us, where DEAP's divide and conquer costs
+    2 ms of Python and numpy passes over the matrix 0.3 ms).
     """
-    if k == 0:
+    if k == 0 or not individuals:
         return []
     unique: dict[tuple, list] = {}
     for individual in individuals:
         unique.setdefault(individual.fitness.wvalues, []).append(individual)
     fitnesses = sorted(unique, reverse=True)
-    values = np.array(fitnesses, dtype=float)
-    # dominates[a, b]: a is no worse than b in every weighted objective and better in one.
-    dominates = np.all(values[:, None, :] >= values[None, :, :], axis=2) & \
-        np.any(values[:, None, :] > values[None, :, :], axis=2)
-    rank = np.full(len(fitnesses), -1, dtype=np.int64)
-    dominators = dominates.sum(axis=0)
-    level = 0
-    while (rank < 0).any():
-        current = (rank < 0) & (dominators == 0)
-        rank[current] = level
-        dominators = dominators - dominates[current].sum(axis=0)
-        dominators[rank >= 0] = -1
-        level += 1
-    fronts = [[] for _ in range(level)]
+    rank = _pareto_ranks(np.array(fitnesses, dtype=float))
+    fronts = [[] for _ in range(int(rank.max()) + 1)]
     for fitness, index in zip(fitnesses, rank.tolist()):
         fronts[index].extend(unique[fitness])
     if first_front_only:
@@ -58,11 +46,98 @@ def sort_nondominated(individuals, k: int, first_front_only: bool = False):
     return fronts
 
 
+@numba.njit(cache=True, nogil=True)
+def _pareto_ranks(values):
+    """
+    Each row's front (0: non-dominated) of distinct weighted fitnesses (U, k), by peeling.
+
+    Row a dominates b when it is no worse in every weighted objective (``>=``, which a NaN
+    fails) and better in one; each level takes every row that only rows of earlier levels
+    dominate.
+    """
+    count = values.shape[0]
+    dominates = np.zeros((count, count), dtype=np.bool_)
+    dominators = np.zeros(count, dtype=np.int64)
+    for a in range(count):
+        for b in range(count):
+            no_worse, better = True, False
+            for i in range(values.shape[1]):
+                if not values[a, i] >= values[b, i]:
+                    no_worse = False
+                    break
+                if values[a, i] > values[b, i]:
+                    better = True
+            if no_worse and better:
+                dominates[a, b] = True
+                dominators[b] += 1
+    rank = np.full(count, -1, dtype=np.int64)
+    current = np.empty(count, dtype=np.int64)
+    level, ranked = 0, 0
+    while ranked < count:
+        size = 0
+        for b in range(count):
+            if rank[b] < 0 and dominators[b] == 0:
+                current[size] = b
+                size += 1
+        for t in range(size):
+            rank[current[t]] = level
+        for t in range(size):
+            for b in range(count):
+                if dominates[current[t], b]:
+                    dominators[b] -= 1
+        ranked += size
+        level += 1
+    return rank
+
+
+def assign_crowding(front) -> None:
+    """
+    Put DEAP's crowding distance (``assignCrowdingDist``) on each individual of a front.
+
+    The same numbers (:func:`_crowding_distances`), compiled: DEAP's Python sorts and loops
+    were 0.1 s of a washbasin plan.
+    """
+    if not front:
+        return
+    distances = _crowding_distances(np.array([ind.fitness.values for ind in front],
+                                             dtype=float))
+    for individual, distance in zip(front, distances.tolist()):
+        individual.fitness.crowding_dist = distance
+
+
+@numba.njit(cache=True, nogil=True)
+def _crowding_distances(values):
+    """
+    Crowding distances of a front's fitness values (n, k), as DEAP's assignCrowdingDist.
+
+    Per objective, in turn: a stable sort of the order the last objective's sort left (the
+    first starts from the front's), both ends infinite, each inner one adding its
+    neighbours' gap over k times the span; no span, no gaps.
+    """
+    count, objectives = values.shape
+    distances = np.zeros(count)
+    order = np.arange(count)
+    for i in range(objectives):
+        column = np.empty(count)
+        for j in range(count):
+            column[j] = values[order[j], i]
+        order = order[np.argsort(column, kind='mergesort')]
+        first, last = order[0], order[count - 1]
+        distances[first] = np.inf
+        distances[last] = np.inf
+        if values[last, i] == values[first, i]:
+            continue
+        norm = objectives * (values[last, i] - values[first, i])
+        for j in range(1, count - 1):
+            distances[order[j]] += (values[order[j + 1], i] - values[order[j - 1], i]) / norm
+    return distances
+
+
 def select_nsga2(individuals, k: int):
     """Return DEAP's ``selNSGA2(individuals, k, nd='log')``, on :func:`sort_nondominated`."""
     fronts = sort_nondominated(individuals, k)
     for front in fronts:
-        tools.emo.assignCrowdingDist(front)
+        assign_crowding(front)
     chosen = [individual for front in fronts[:-1] for individual in front]
     k -= len(chosen)
     if k > 0:
@@ -75,7 +150,7 @@ def assign_ranks(population) -> list:
     """Put the Pareto rank and crowding distance on every individual; return the fronts."""
     fronts = sort_nondominated(population, len(population))
     for rank, front in enumerate(fronts):
-        tools.emo.assignCrowdingDist(front)
+        assign_crowding(front)
         for ind in front:
             ind.rank = rank
     return fronts

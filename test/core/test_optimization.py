@@ -7,6 +7,7 @@ from bpo_ros.core.errors import PlanningCancelled
 from bpo_ros.core.objectives import evaluate, PlacementProblem
 from bpo_ros.core.optimization import greedy_cover, nsga2, nsga2_runs, NsgaOptions
 from bpo_ros.core.optimization import select_nsga2, sort_nondominated
+from bpo_ros.core.optimization_selection import assign_crowding
 from deap import creator, tools
 import numpy as np
 import pytest
@@ -531,11 +532,34 @@ def test_sort_nondominated_is_deaps_log_sort(seed):
     """Compare with sortLogNondominated of DEAP (another algorithm): ties and all."""
     rng = np.random.default_rng(seed)
     individuals = population(seed, int(rng.integers(1, 60)), int(rng.choice([2, 4, 50])))
-    for k in (0, 1, len(individuals) // 2, len(individuals)):
+    for k in (0, 1, len(individuals) // 2, len(individuals), len(individuals) + 3):
         assert fronts_as_ids(sort_nondominated(individuals, k)) == \
             fronts_as_ids(tools.sortLogNondominated(individuals, k))
     assert [id(i) for i in sort_nondominated(individuals, len(individuals), True)] == \
         [id(i) for i in tools.sortLogNondominated(individuals, len(individuals), True)]
+
+
+@pytest.mark.parametrize('seed', range(30))
+def test_crowding_distances_are_deaps_to_the_bit(seed):
+    """assign_crowding against DEAP's assignCrowdingDist: ties, equal columns, 1 and 2."""
+    rng = np.random.default_rng(300 + seed)
+    count = int(rng.choice([1, 2, 3, int(rng.integers(4, 90))]))
+    individuals = population(seed, count, int(rng.choice([1, 2, 3, 50, 10 ** 6])))
+    if seed % 3 == 0:       # real-valued fitnesses, as a run's
+        for individual in individuals:
+            individual.fitness.values = (float(rng.uniform()), float(rng.uniform(10, 900)),
+                                         float(rng.uniform()))
+    tools.emo.assignCrowdingDist(individuals)
+    theirs = [ind.fitness.crowding_dist for ind in individuals]
+    for individual in individuals:
+        del individual.fitness.crowding_dist
+    assign_crowding(individuals)
+    assert [ind.fitness.crowding_dist for ind in individuals] == theirs
+    assign_crowding([])
+
+
+def test_no_individuals_have_no_front():
+    assert sort_nondominated([], 3) == []       # (DEAP's log sort raises IndexError)
 
 
 @pytest.mark.parametrize('seed', range(20))
