@@ -381,27 +381,51 @@ class ArmReach:
 
     def warm_up(self) -> None:
         """
-        Load the compiled kernels of a plan: query, footprints, disc IK and tours.
+        Load the compiled kernels of a plan: query, screening, NSGA-II, tours, IK, timing.
 
         Compiling them, on a first run, costs 10-25 s of CPU; loading them 0.2-0.3 s. Done
         where a node starts, so that its first request (or a goal's first replanning,
-        where a cancel waits) does not pay it: a query of one pair beside one voxel of
-        fixture runs every kernel a query runs, one IK solve the iteration's, and a
-        nearest-neighbour path and a 2-opt reversal along a line the tours'.
+        where a cancel waits) does not pay it. Each call is the smallest that runs its
+        kernels with a plan's argument types: a query of one pair beside one voxel of
+        fixture runs every kernel a query runs, one IK solve the iteration's, a
+        nearest-neighbour path and a 2-opt reversal along a line the tours', a
+        three-knot segment the timing's.
         """
-        from bpo_ros.core.inverse_kinematics import DiscIk    # it needs no ArmReach
-        from bpo_ros.core.placements import FloorFootprint    # it imports this module
+        # Imported here: these modules import this one, or are not a query's.
+        from bpo_ros.core.inverse_kinematics import DiscIk
+        from bpo_ros.core.objectives import evaluate, PlacementProblem
+        from bpo_ros.core.optimization_encoding import creator
+        from bpo_ros.core.optimization_selection import assign_ranks
+        from bpo_ros.core.placements import FloorFootprint, mounts_within_reach
         from bpo_ros.core.tour import distance_matrix, nearest_neighbour, two_opt
+        from bpo_ros.core.trajectory_ik import PlacementIk
+        from bpo_ros.core.trajectory_timing import toppra_segment
+        from bpo_ros.core.trajectory_types import TrajectoryOptions
         FloorFootprint(np.array([[0.0, 0.0, 0.8]]), 0.02, 0.0).footprints_hit(
             np.zeros((1, 2)), np.zeros((1, 3)))
+        mounts_within_reach(np.zeros((1, 2)), np.ones((1, 2)), 1.0)
         line = distance_matrix(np.arange(4.0)[:, None])
         two_opt(line, nearest_neighbour(line)[:1] + [2, 1, 3])
         for ask in (self.query, self.reaches):
             ask(np.zeros((1, 3)), np.array([[0.5, 0.0, 0.8]]), np.array([[0.0, 0.0, 1.0]]),
                 occupancy=Occupancy(np.array([[0.6, 0.0, 0.8]])),
                 asked=np.ones((1, 1), dtype=bool))
+        arm = len(self.robot.arm_joints)
         DiscIk(self.robot).solve(np.array([0.5, 0.0, 0.8]), np.array([0.0, 0.0, -1.0]),
-                                 np.zeros((1, len(self.robot.arm_joints))))
+                                 np.zeros((1, arm)))
+        PlacementIk(self.robot, np.zeros(3), float(self.robot.lift_limits_m[0]),
+                    TrajectoryOptions()).nearest_turn(np.zeros(arm), np.zeros(arm))
+        toppra_segment(np.array([[0.0], [0.1], [0.3]]), np.arange(3.0),
+                       np.array([0.0, 0.05, 0.15]), np.ones(1), np.ones(1), 0.1, 0.5)
+        evaluate(PlacementProblem(
+            poses=np.zeros((2, 3)), reachable=np.ones((2, 1), dtype=bool),
+            manipulability=np.ones((2, 1)), centres=np.array([[0.5, 0.0, 0.8]]),
+            areas=np.ones(1), pitch_m=0.01, arm_speed_mps=0.1, base_speed_mps=0.1),
+            np.array([[0, 1]]))
+        individuals = [creator.BpoIndividual([gene]) for gene in (1, 2)]
+        for individual, coverage in zip(individuals, (0.5, 0.6)):
+            individual.fitness.values = (coverage, 1.0, 0.1)
+        assign_ranks(individuals)
 
     def _lift_heights(self, lift, count: int) -> np.ndarray:
         low, high = self.robot.lift_limits_m

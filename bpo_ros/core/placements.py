@@ -208,6 +208,14 @@ def _footprints_hit(samples, cos_y, sin_y, xs, ys, resolution, origin_x, origin_
                 break
 
 
+def mounts_within_reach(mounts: np.ndarray, centres: np.ndarray, reach_m: float) -> np.ndarray:
+    """(N,) bool: some disc centre (M, 2) is within ``reach_m`` of each mount (N, 2) [m]."""
+    near = np.zeros(len(mounts), dtype=bool)
+    _within_reach(np.ascontiguousarray(mounts, dtype=float),
+                  np.ascontiguousarray(centres, dtype=float), float(reach_m), near)
+    return near
+
+
 @numba.njit(nogil=True, cache=True)
 def _within_reach(mounts, centres, reach, near):
     """
@@ -304,9 +312,7 @@ def favoured_placements(arm_reach, discs, fixture_points: np.ndarray,
     free = collision_free(candidates, robot.footprint, fixture, keep_out)
     # Not too far: the arm mount within horizontal reach of some disc.
     mount = transform_polygon(robot.base_T_mount_at_zero_lift[None, :2, 3], candidates)[:, 0]
-    near = np.zeros(len(candidates), dtype=bool)
-    _within_reach(np.ascontiguousarray(mount, dtype=float),
-                  np.ascontiguousarray(discs.centres[:, :2], dtype=float), float(reach), near)
+    near = mounts_within_reach(mount, discs.centres[:, :2], reach)
     kept = candidates[free & near]
     stats = {'candidates': int(len(candidates)), 'collision_free': int(free.sum()),
              'near': int((free & near).sum()), 'region': [list(map(float, c)) for c in region]}

@@ -94,7 +94,8 @@ def load_arm_reach(robot_description: str, reachability_map: str, query_threads:
     ``query_threads``: the threads each map query shares (:attr:`ArmReach.threads
     <bpo_ros.core.arm_reach.ArmReach.threads>`).
 
-    The query's compiled kernels are loaded too, so that the first request does not wait.
+    A plan's compiled kernels are loaded too (:meth:`~bpo_ros.core.arm_reach.ArmReach.warm_up`),
+    so that the first request does not wait.
     """
     from bpo_ros.core.config import reachability_map_path
     from bpo_ros.core.reachability import ArmReach, ReachabilityMap

@@ -11,6 +11,7 @@ from bpo_ros.core.errors import PlanningCancelled
 from bpo_ros.core.placement_query import robust_reachable, RobustOptions
 from bpo_ros.core.placements import candidate_count, candidate_placements, collision_free
 from bpo_ros.core.placements import favoured_placements, FloorFootprint, MAX_CANDIDATES
+from bpo_ros.core.placements import mounts_within_reach
 from bpo_ros.core.placements import PlacementOptions, points_in_polygon
 from bpo_ros.core.placements import polygons_overlap, transform_polygon, validate_keep_out
 from bpo_ros.core.surface import fit_slds
@@ -364,15 +365,12 @@ def test_mounts_within_reach_are_those_numpys_nearest_disc_distance_keeps():
                          np.round(rng.uniform(-1.0, 1.0, (20, 2)), 1)])
     nearest = np.linalg.norm(mounts[:, None] - centres[None], axis=-1).min(axis=1)
     for reach in (nearest[3], np.nextafter(nearest[3], 0.0), float(np.median(nearest)), 0.0):
-        near = np.zeros(len(mounts), dtype=bool)
-        placements._within_reach(mounts, centres, float(reach), near)
-        assert np.array_equal(near, nearest <= reach)
+        near = mounts_within_reach(mounts, centres, reach)
+        assert near.dtype == bool and np.array_equal(near, nearest <= reach)
     assert near.sum() == 0
-    placements._within_reach(mounts, centres, float(np.median(nearest)), near)
-    assert 200 < near.sum() < 300
-    near = np.zeros(len(mounts), dtype=bool)
-    placements._within_reach(mounts, centres[:0], 10.0, near)
-    assert not near.any()
+    assert 200 < mounts_within_reach(mounts, centres, float(np.median(nearest))).sum() < 300
+    assert not mounts_within_reach(mounts, centres[:0], 10.0).any()
+    assert mounts_within_reach(mounts[:0], centres, 10.0).shape == (0,)
 
 
 def test_favoured_placements_name_what_they_refuse(reference_robot, coarse_reach, monkeypatch):

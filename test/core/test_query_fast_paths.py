@@ -665,7 +665,8 @@ WARM_UP = r"""
 import json
 import numba
 import numpy as np
-from bpo_ros.core import inverse_kinematics, placements, query_kernels, tour
+from bpo_ros.core import inverse_kinematics, objectives, optimization_selection, placements
+from bpo_ros.core import query_kernels, topp_ra, tour, trajectory_ik
 from bpo_ros.core.arm_reach import ArmReach
 from bpo_ros.core.pipeline import plan
 from bpo_ros.core.planner_options import PlannerOptions
@@ -678,7 +679,8 @@ reach = ArmReach(robot, ReachabilityMap.load(default_map_path(robot), robot))
 
 def compiled():
     return {f'{module.__name__}.{name}': [str(s) for s in kernel.signatures]
-            for module in (inverse_kinematics, placements, query_kernels, tour)
+            for module in (inverse_kinematics, objectives, optimization_selection, placements,
+                           query_kernels, topp_ra, tour, trajectory_ik)
             for name, kernel in vars(module).items()
             if isinstance(kernel, numba.core.registry.CPUDispatcher)}
 fresh = compiled()
