@@ -665,8 +665,8 @@ WARM_UP = r"""
 import json
 import numba
 import numpy as np
-from bpo_ros.core import inverse_kinematics, objectives, optimization_selection, placements
-from bpo_ros.core import query_kernels, topp_ra, tour, trajectory_ik
+import importlib, pkgutil
+import bpo_ros.core
 from bpo_ros.core.arm_reach import ArmReach
 from bpo_ros.core.pipeline import plan
 from bpo_ros.core.planner_options import PlannerOptions
@@ -676,11 +676,13 @@ from bpo_ros.core.reachability_format import default_map_path
 from bpo_ros.core.robot import load_robot
 robot = load_robot()
 reach = ArmReach(robot, ReachabilityMap.load(default_map_path(robot), robot))
+# Every core module: a kernel in a new one is read too.
+MODULES = [importlib.import_module(f'bpo_ros.core.{info.name}')
+           for info in pkgutil.iter_modules(bpo_ros.core.__path__)]
 
 def compiled():
     return {f'{module.__name__}.{name}': [str(s) for s in kernel.signatures]
-            for module in (inverse_kinematics, objectives, optimization_selection, placements,
-                           query_kernels, topp_ra, tour, trajectory_ik)
+            for module in MODULES
             for name, kernel in vars(module).items()
             if isinstance(kernel, numba.core.registry.CPUDispatcher)}
 fresh = compiled()
@@ -705,9 +707,12 @@ def test_warm_up_compiles_every_kernel_a_plan_runs():
     assert kernels['planned'] == kernels['warm']
     used = {name.rsplit('.', 1)[1] for name, signatures in kernels['planned'].items()
             if signatures}
+    assert len({name.rsplit('.', 1)[0] for name in kernels['planned']}) >= 8
     assert used >= {'map_rows', 'ranked_candidates', 'first_free_candidates', 'reached_pairs',
                     '_footprints_hit', '_damped_least_squares', '_nearest_neighbour',
-                    '_improving_moves', '_reverse_apart'}
+                    '_improving_moves', '_reverse_apart', '_within_reach', '_partition',
+                    '_pareto_ranks', '_crowding_distances', '_nearest_turn', 'spline_slopes',
+                    'path_speeds'}
 
 
 #: A fresh process: a split query, then the same query in a child forked after it.
