@@ -92,7 +92,7 @@ def _nearest_neighbour(distances, start, order):
 
 
 @numba.njit(cache=True, nogil=True)
-def _improving_moves(distances, order, moves, gains):
+def _improving_moves(distances, order, moves, gains, edges):
     """
     Set the improving moves (i, j) of ``order`` and their gains; return how many there are.
 
@@ -100,16 +100,20 @@ def _improving_moves(distances, order, moves, gains):
     (i-1, i) less the new (i-1, j), plus the removed (j, j+1) less the new (i, j+1), each
     0 at an open end: the same operations, so the same bits, as the whole-matrix numpy
     passes this replaced (their tie order, under the argsort that ranks the moves, is
-    what keeps the plans).
+    what keeps the plans). The path's edges are read once into ``edges`` (n - 1,): inside
+    the loop the removed (j, j+1) was a read from another row of ``distances`` per move,
+    half of the loop's time.
     """
     n = len(order)
+    for j in range(n - 1):
+        edges[j] = distances[order[j], order[j + 1]]
     count = 0
     for i in range(n - 1):
+        head = order[i]
+        tail = order[i - 1] if i > 0 else head
         for j in range(i + 1, n):
-            before = 0.0 if i == 0 else \
-                distances[order[i - 1], order[i]] - distances[order[i - 1], order[j]]
-            after = 0.0 if j == n - 1 else \
-                distances[order[j], order[j + 1]] - distances[order[i], order[j + 1]]
+            before = 0.0 if i == 0 else edges[i - 1] - distances[tail, order[j]]
+            after = 0.0 if j == n - 1 else edges[j] - distances[head, order[j + 1]]
             gain = before + after
             if gain > 1e-12:
                 moves[count, 0], moves[count, 1] = i, j
@@ -150,8 +154,9 @@ def two_opt(distances: np.ndarray, order: list[int], max_rounds: int = 1000) -> 
     moves = np.empty((n * (n - 1) // 2, 2), dtype=np.int64)
     gains = np.empty(len(moves))
     taken = np.zeros(n + 1, dtype=bool)         # positions touched by accepted moves
+    edges = np.empty(n - 1)
     for _ in range(max_rounds):
-        count = _improving_moves(distances, order, moves, gains)
+        count = _improving_moves(distances, order, moves, gains, edges)
         if not count:
             break
         # numpy's argsort (its tie order), as before the loops were compiled.
