@@ -9,9 +9,11 @@ and :func:`planner_options` turns the flat values into a validated
 """
 
 from pathlib import Path
+import re
 
 from bpo_ros.core.arm_reach import MAX_QUERY_THREADS
 from bpo_ros.core.coverage_path import CoveragePathOptions
+from bpo_ros.core.errors import ConfigurationError
 from bpo_ros.core.optimization import NsgaOptions
 from bpo_ros.core.parameters import Parameter, ParameterTable, resolve_path  # noqa: F401
 from bpo_ros.core.pipeline import OBJECTIVES, PlannerOptions, SELECTION_POLICIES
@@ -164,6 +166,23 @@ def load_parameter_file(path: str | Path) -> dict:
     return PLANNER_PARAMETERS.load_file(path)
 
 
+def _named_by_parameter(section: str, make):
+    """
+    Return ``make()``; its refusal of a field names the parameter (section.field).
+
+    The options say ``normal_hint = ...``; whoever set it knows it as
+    ``surface.normal_hint``, the name ``ros2 param set`` takes.
+    """
+    try:
+        return make()
+    except ConfigurationError as error:
+        text = str(error)
+        field = re.match(r'[a-z_]+', text)
+        if field is None or f'{section}.{field.group()}' not in PLANNER_PARAMETERS:
+            raise
+        raise ConfigurationError(f'parameter: {section}.{text}') from None
+
+
 def planner_options(values: dict) -> PlannerOptions:
     """Turn flat parameter values (missing ones: defaults) into validated planner options."""
     merged = PLANNER_PARAMETERS.defaults()
@@ -176,19 +195,19 @@ def planner_options(values: dict) -> PlannerOptions:
 
     roi = merged['surface.region_of_interest']
     region = merged['placements.region']
-    surface = SurfaceOptions(
+    surface = _named_by_parameter('surface', lambda: SurfaceOptions(
         disc_radius_m=merged['surface.disc_radius_m'],
         region_of_interest=boxes(roi, 6)[0] if roi else None,
         exclusion_boxes=boxes(merged['surface.exclusion_boxes'], 6),
         normal_hint=tuple(merged['surface.normal_hint']),
         outlier_neighbours=merged['surface.outlier_neighbours'],
-        outlier_std_ratio=merged['surface.outlier_std_ratio'])
-    placements = PlacementOptions(
+        outlier_std_ratio=merged['surface.outlier_std_ratio']))
+    placements = _named_by_parameter('placements', lambda: PlacementOptions(
         step_x_m=merged['placements.step_x_m'], step_y_m=merged['placements.step_y_m'],
         step_yaw_deg=merged['placements.step_yaw_deg'],
         region=boxes(region, 4)[0] if region else None,
         clearance_m=merged['placements.clearance_m'],
-        footprint_resolution_m=merged['placements.footprint_resolution_m'])
+        footprint_resolution_m=merged['placements.footprint_resolution_m']))
     optimization = NsgaOptions(**{name.split('.', 1)[1]: merged[name] for name in merged
                                   if name.startswith('optimization.')})
     refinement = RefinementOptions(**{name.split('.', 1)[1]: merged[name] for name in merged

@@ -179,6 +179,9 @@ def read_map_file(path: str | Path, robot_hash: str | None = None,
     """
     path = Path(path)
     rebuild = f'rebuild it with: build_reachability_map --output {path}'
+    if path.is_dir():
+        raise ReachabilityMapError(f'reachability map {path} is a directory, not a map file; '
+                                   f'{rebuild}')
     if not path.is_file():
         raise ReachabilityMapError(f'reachability map {path} does not exist; {rebuild}')
     try:

@@ -80,7 +80,6 @@ def parameter_file_text() -> str:
         'while the node runs (ros2 param set /sim_robot fault.arm_stalled true).'])
 
 
-ARRAY_LENGTHS = {'initial_pose': 3, 'localization.bias': 3}
 #: Parameters that hold a fixed number of values, and that number.
 ARRAY_LENGTHS = {'initial_pose': 3, 'localization.bias': 3}
 

@@ -59,7 +59,7 @@ from bpo_ros.nodes.conversions import execution_result, message_to_executable_pl
 from bpo_ros.nodes.conversions import polygons_to_arrays, yaw_pose
 from bpo_ros.nodes.execution_interfaces import LATCHED, Latest, other_end, RosBase, RosClock
 from bpo_ros.nodes.execution_interfaces import RosJointController, RosJointStates, RosLocaliser
-from bpo_ros.nodes.parameters import declare_table
+from bpo_ros.nodes.parameters import declare_table, refusing_on_error
 from bpo_ros.nodes.shutdown import exit_now, init_with_stop_signals, spin_until
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -142,7 +142,8 @@ class ExecutionNode(Node):
             goal_callback=lambda goal: GoalResponse.ACCEPT,
             cancel_callback=lambda goal_handle: CancelResponse.ACCEPT,
             callback_group=MutuallyExclusiveCallbackGroup())
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(
+            refusing_on_error(self._on_set_parameters, self.get_logger()))
         self.get_logger().info(
             f'robot {self._robot.name}, map {map_path}; arm {arm_joints} on '
             f'{values["arm.controller"]}, lift {lift_joints} on {values["lift.controller"]}; '

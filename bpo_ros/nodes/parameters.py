@@ -1,8 +1,11 @@
 """Declare a node's parameters from its table (bpo_ros.core.parameters), with descriptors."""
 
+import functools
+import traceback
+
 from bpo_ros.core.parameters import ParameterTable
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.msg import ParameterType, SetParametersResult
 import rclpy
 
 
@@ -66,3 +69,23 @@ def declare_table(node, table: ParameterTable, any_array_type: bool = False) -> 
             value = list(value)
         values[spec.name] = table.check(spec.name, value, 'parameter')
     return values
+
+
+def refusing_on_error(callback, logger):
+    """
+    Wrap an on-set-parameters callback: an exception it raises refuses the change.
+
+    rclpy lets an exception of the callback escape into the executor, and the caller of
+    ``set_parameters`` (``ros2 param set``) then waits for an answer that never comes.
+    """
+    @functools.wraps(callback)
+    def guarded(parameters):
+        try:
+            return callback(parameters)
+        except Exception as error:      # noqa: B902 (any failure must still answer)
+            names = ', '.join(p.name for p in parameters)
+            logger.error(f'checking {names} failed:\n{traceback.format_exc()}')
+            return SetParametersResult(
+                successful=False, reason=f'internal error checking {names} '
+                f'({type(error).__name__}); nothing was changed, the node log has the details')
+    return guarded

@@ -45,7 +45,7 @@ from bpo_ros.core.robot import load_robot, robot_description_path
 from bpo_ros.core.surface import check_cloud, load_cloud
 from bpo_ros.nodes.conversions import placements_to_pose_array, plan_to_message
 from bpo_ros.nodes.conversions import polygons_to_arrays, timings_to_messages
-from bpo_ros.nodes.parameters import declare_table
+from bpo_ros.nodes.parameters import declare_table, refusing_on_error
 from bpo_ros.nodes.planner_outputs import LastPlanStore, plan_markers, UnusableLastPlan
 from bpo_ros.nodes.planner_process import load_arm_reach, PlanningJob
 from bpo_ros.nodes.planner_requests import check_node_value, Codes, error_code, error_message
@@ -80,12 +80,28 @@ def default_data_directory() -> Path:
     return cache_root() / 'planner_node'
 
 
+def checked_data_directory(text: str) -> Path:
+    """
+    Resolve the ``data_directory`` parameter ('' for the default); it may not exist yet.
+
+    Checked before anything starts, so that a wrong path stops the node at once.
+
+    :raises ConfigurationError: it names something that is not a directory.
+    """
+    directory = (resolve_path(text) if text else default_data_directory()).resolve()
+    if directory.exists() and not directory.is_dir():
+        raise ConfigurationError(f'parameter data_directory = {text!r}: {directory} exists '
+                                 'and is not a directory')
+    return directory
+
+
 class PlannerNode(Node):
     """The ROS face of :func:`bpo_ros.core.pipeline.plan`."""
 
     def __init__(self, **kwargs):
         super().__init__('planner_node', **kwargs)
         self._values = self._declare_parameters()
+        data_directory = checked_data_directory(self._values['data_directory'])
         self._mode = self._values['planning_worker']
         sources = (self._values['robot_description'], self._values['reachability_map'],
                    self._values['query_threads'])
@@ -105,10 +121,8 @@ class PlannerNode(Node):
             f'robot {self._robot.name}, reachability map {facts["map_path"]} '
             f'({facts["configurations"]} configurations), planning in a {self._mode}, '
             f'{self._values["query_threads"]} thread(s) per map query')
-        self._last_plan = LastPlanStore(
-            (resolve_path(self._values['data_directory']) if self._values['data_directory']
-             else default_data_directory()).resolve(),
-            self._robot.description_hash, facts['content_hash'])
+        self._last_plan = LastPlanStore(data_directory, self._robot.description_hash,
+                                        facts['content_hash'])
         self._cloud_lock = threading.Lock()
         self._latest_cloud = None
         self._tf_buffer = self._make_tf_buffer()
@@ -137,7 +151,8 @@ class PlannerNode(Node):
             cancel_callback=lambda goal_handle: CancelResponse.ACCEPT,
             callback_group=requests_group, goal_service_qos_profile=requests,
             result_service_qos_profile=requests, cancel_service_qos_profile=requests)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(
+            refusing_on_error(self._on_set_parameters, self.get_logger()))
         self.get_logger().info('ready: service compute_base_placements, action '
                                'plan_base_placements')
 
@@ -361,8 +376,9 @@ def _run(args) -> int:
     try:
         node = PlannerNode()
     except (ReachabilityMapError, RobotDescriptionError, ConfigurationError) as error:
-        rclpy.logging.get_logger('planner_node').fatal(
-            f'cannot start: {error}. Build the default map with: build_reachability_map')
+        hint = '. Build the default map with: build_reachability_map' if isinstance(
+            error, ReachabilityMapError) and 'build_reachability_map' not in str(error) else ''
+        rclpy.logging.get_logger('planner_node').fatal(f'cannot start: {error}{hint}')
         rclpy.try_shutdown()
         sys.exit(1)
     executor = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)

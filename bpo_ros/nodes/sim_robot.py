@@ -43,7 +43,7 @@ from bpo_ros.core.simulation import LocalisationModel
 from bpo_ros.core.simulation_config import ARRAY_LENGTHS, parameter_file_text
 from bpo_ros.core.simulation_config import SIM_ROBOT_PARAMETERS, STOWED_ARM_RAD
 from bpo_ros.nodes.conversions import stamp_seconds
-from bpo_ros.nodes.parameters import declare_table
+from bpo_ros.nodes.parameters import declare_table, refusing_on_error
 from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, TwistStamped
 from nav_msgs.msg import Odometry
@@ -129,7 +129,8 @@ class SimRobotNode(Node):
                 JointTrajectory, f'{name}/joint_trajectory',
                 lambda message, name=name: self._on_trajectory(name, message), 10)
         self.create_service(Empty, 'request_nomotion_update', self._on_fix_request)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(
+            refusing_on_error(self._on_set_parameters, self.get_logger()))
 
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='sim_robot_physics',
@@ -154,11 +155,19 @@ class SimRobotNode(Node):
         return values
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
-        # Types, ranges and read-only flags are enforced by the descriptors already.
-        with self._lock:
+        # The descriptors enforce types, ranges and read-only flags; the table's check runs
+        # as well, as in the other nodes, so that a switch declared without a range is
+        # still checked (rclpy passes NaN and infinities of a double without one).
+        proposed = {}
+        try:
             for parameter in parameters:
                 if parameter.name in self._faults:
-                    self._faults[parameter.name] = parameter.value
+                    proposed[parameter.name] = SIM_ROBOT_PARAMETERS.check(parameter.name,
+                                                                          parameter.value)
+        except ConfigurationError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        with self._lock:
+            self._faults.update(proposed)
             self._apply_faults()
         changed = ', '.join(f'{p.name} = {p.value}' for p in parameters)
         self.get_logger().info(f'set {changed}')

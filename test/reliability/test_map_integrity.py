@@ -1,12 +1,22 @@
-"""A damaged or altered reachability map stops planner_node at start, with the reason."""
+"""
+A reachability map that is not an intact map of the robot stops planner_node at start.
+
+Tampered arrays with valid zip checksums, a truncated or corrupt file, another robot's map,
+another format version, a directory, a missing file: each ends the node with exit code 1
+and a reason that names the file and what is wrong with it.
+"""
 
 import hashlib
 import json
 
+from bpo_ros.core.reachability import ReachabilityMap
+from bpo_ros.core.reachability_format import MapOptions
+from bpo_ros.core.robot import load_robot
 import numpy as np
 import pytest
 
 from .conftest import Codes, PlannerClient, start_planner
+from ..conftest import DATA
 
 pytestmark = pytest.mark.ros
 
@@ -87,6 +97,56 @@ CASES = {
 }
 
 
+def truncated(folder, good):
+    path = folder / 'truncated.npz'
+    path.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    return path
+
+
+def not_a_map(folder, good):
+    path = folder / 'corrupt.npz'
+    path.write_bytes(b'not a reachability map\n' * 200)
+    return path
+
+
+def another_robots(folder, good):
+    # A real map of another robot (a planar arm), intact: only its robot is wrong.
+    planar = load_robot(DATA / 'planar_robot.yaml')
+    return ReachabilityMap.build(planar, MapOptions(samples_per_joint=18, resolution_m=0.05)) \
+        .save(folder / 'planar_robot.npz')
+
+
+def another_format_version(folder, good):
+    with np.load(good) as archive:
+        arrays = {name: archive[name] for name in archive.files if name != 'metadata'}
+        metadata = json.loads(archive['metadata'].tobytes().decode())
+    return write_map(folder / 'version_999.npz', arrays, dict(metadata, format_version=999))
+
+
+def a_directory(folder, good):
+    path = folder / 'a_directory.npz'
+    path.mkdir()
+    (path / 'map.npz').write_bytes(good.read_bytes())
+    return path
+
+
+def missing(folder, good):
+    return folder / 'no_such_map.npz'
+
+
+#: Files that are not an intact map of this robot, each with what the reason must say.
+FILE_CASES = {
+    'truncated to half': (truncated, ['truncated.npz is truncated or corrupt']),
+    'not a zip file': (not_a_map, ['corrupt.npz is truncated or corrupt']),
+    "another robot's map": (another_robots, [
+        "was built for robot 'planar_test_robot'", 'not for', 'build_reachability_map --robot']),
+    'another format version': (another_format_version, [
+        'has format version 999; this bpo_ros reads version']),
+    'a directory': (a_directory, ['a_directory.npz is a directory, not a map file']),
+    'missing': (missing, ['no_such_map.npz does not exist']),
+}
+
+
 @pytest.fixture(scope='module')
 def map_files(tmp_path_factory, coarse_map):
     folder = tmp_path_factory.mktemp('maps')
@@ -96,6 +156,8 @@ def map_files(tmp_path_factory, coarse_map):
     for name, (damage, _) in CASES.items():
         damaged, meta, rehash = damage(arrays, metadata)
         files[name] = write_map(folder / f'{len(files)}.npz', damaged, meta, rehash)
+    for name, (make, _) in FILE_CASES.items():
+        files[name] = make(folder, good)
     return good, files
 
 
@@ -113,7 +175,9 @@ def test_damaged_maps_stop_the_node_with_the_reason(tmp_path, map_files):
         finally:
             code = node.stop()
         output = node.output()
-        expected = ['is damaged or was altered', 'build_reachability_map'] + CASES[name][1]
+        expected = ['build_reachability_map'] + (
+            ['is damaged or was altered'] + CASES[name][1] if name in CASES
+            else FILE_CASES[name][1])
         missing = [f for f in expected if f not in output]
         if code != 1 or missing or 'Traceback' in output:
             failures.append(f'{name}: exit code {code}, missing {missing}:\n{output[-1500:]}')

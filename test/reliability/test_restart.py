@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from std_msgs.msg import String
 
-from .conftest import Codes, plan_key, PlannerClient, start_planner
+from .conftest import Codes, plan_key, PlannerClient, PlannerProcess, QUICK, ROOT
+from .conftest import start_planner
 
 pytestmark = pytest.mark.ros
 
@@ -85,3 +86,21 @@ def test_the_default_data_directory_is_under_bpo_ros_cache(tmp_path):
     written = sorted(str(p.relative_to(cache)) for p in cache.rglob('*'))
     assert written == ['planner_node', 'planner_node/last_plan.npz']
     assert not list((tmp_path / 'data').iterdir())
+
+
+def test_a_data_directory_that_is_a_file_stops_the_node_at_start(tmp_path):
+    plain = tmp_path / 'plain'
+    plain.write_text('a file, not a directory\n')
+    (tmp_path / 'quick.yaml').write_text(QUICK.format(data=plain, generations=12))
+    node = PlannerProcess([ROOT / 'config' / 'planner.yaml', tmp_path / 'quick.yaml'],
+                          tmp_path / 'node.log')
+    try:
+        node.process.wait(timeout=90)
+    finally:
+        code = node.stop()
+    output = node.output()
+    assert code == 1, output
+    assert f"parameter data_directory = '{plain}': {plain} exists and is not a directory" \
+        in output
+    assert 'build_reachability_map' not in output and 'Traceback' not in output
+    assert plain.read_text() == 'a file, not a directory\n'
