@@ -286,6 +286,49 @@ def test_a_copy_of_the_fixture_kilometres_away_is_left_out(client):
     assert all(abs(d.centre.x) < 1.0 for d in answer.plan.discs)
 
 
+def largest_keep_outs(standing):
+    """
+    Make the largest keep-outs a request may carry, where the baseline plan's bases stand.
+
+    64 polygons of 16 vertices (1024 in all) on an 8 x 8 grid, one centred on the first
+    placement; 4 polygons of 256 vertices, the first on that placement too.
+    """
+    offsets = np.arange(-3, 5) * 0.1
+    return {
+        '64 polygons, 1024 vertices': [circle(0.04, 16) + standing + [dx, dy]
+                                       for dx in offsets for dy in offsets],
+        '4 polygons of 256 vertices': [circle(0.1, 256) + standing + [dx, 0.0]
+                                       for dx in (0.0, 0.3, 0.6, 0.9)],
+    }
+
+
+@pytest.mark.parametrize('name', ['64 polygons, 1024 vertices', '4 polygons of 256 vertices'])
+def test_the_largest_allowed_keep_out_plans_in_about_the_time_of_none(client, name):
+    first = client.baseline.plan.placements[0].pose.position
+    polygons = largest_keep_outs(np.array([first.x, first.y]))[name]
+    assert sum(map(len, polygons)) <= 1024 and len(polygons) <= 64
+    # Before the keep-out was bounded and vectorised, 50 triangles took 38.5 s instead of
+    # 0.8 s: the bound is relative to a plan without one, measured just before.
+    started = time.monotonic()
+    client.good()
+    without = time.monotonic() - started
+    started = time.monotonic()
+    answer = client.call(timeout=120, seed=GOOD_SEED, **keep_out_case(polygons)())
+    took = time.monotonic() - started
+    assert answer.error_code == Codes.NONE, answer.error_msg
+    assert took < 3 * without + 5, (took, without)
+    assert answer.plan.coverage > 0.9
+    # No base centre in a keep-out polygon (a distance to each circle's centre: independent
+    # of the node's footprint test); the baseline's first one was in one.
+    centres = np.array([polygon.mean(axis=0) for polygon in polygons])
+    radius = np.linalg.norm(polygons[0][0] - centres[0])
+    for placement in answer.plan.placements:
+        here = np.array([placement.pose.position.x, placement.pose.position.y])
+        assert np.linalg.norm(centres - here, axis=1).min() > radius, (name, here)
+    assert plan_key(client.latched()) == plan_key(answer.plan)
+    assert plan_key(client.good().plan) == plan_key(client.baseline.plan)
+
+
 def test_empty_and_nan_clouds_on_target_cloud_keep_the_last_good_one(client):
     publisher = client.node.create_publisher(PointCloud2, 'target_cloud', LATCHED)
     publisher.publish(points_to_cloud(table_points(), 'map'))
