@@ -11,6 +11,10 @@ commands after it (the target is 0.2 s).
     python bench/execution_cancel.py               # 5 cancels while driving, 5 cleaning
     python bench/execution_cancel.py --cancels 10 --replanning   # and while replanning
     python bench/execution_cancel.py --real-time-factor 1   # a real robot's message rates
+    python bench/execution_cancel.py --load 2      # beside two CPU-bound processes
+
+``--load N`` starts N processes that spin a core each (niced like nothing: the same
+priority as the nodes) for the whole measurement, and prints the load average they made.
 
 At the node tests' sim time x 10, odometry, joint_states and /clock reach the node 1 500
 times a second, ten times a real robot's (50 Hz each): the harder case for its executor.
@@ -19,8 +23,10 @@ times a second, ten times a real robot's (50 Hz each): the harder case for its e
 import argparse
 import copy
 import json
+import os
 from pathlib import Path
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -89,6 +95,18 @@ def cancel_once(client, goal, stage: str, twists: list, done: float = 0.2) -> di
             'cancelled': result.error_code == ExecuteBasePlacements.Result.CANCELLED}
 
 
+#: Seconds the CPU-bound processes run before the first cancel (the 1-minute load
+#: average then shows most of them).
+LOAD_SETTLE_S = 30.0
+#: A CPU-bound process: a core's worth of load, nothing else.
+SPIN = 'while True:\n    pass\n'
+
+
+def spinners(count: int) -> list:
+    """Start ``count`` processes that each keep a core busy (stopped by the caller)."""
+    return [subprocess.Popen([sys.executable, '-c', SPIN]) for _ in range(count)]
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--cancels', type=int, default=5, help='per stage (>= 1)')
@@ -97,9 +115,13 @@ def main(argv=None):
     parser.add_argument('--real-time-factor', type=float, default=10.0,
                         help="sim_robot's (the node tests' 10; 1 = a real robot's message "
                              'rates)')
+    parser.add_argument('--load', type=int, default=0,
+                        help='CPU-bound processes running beside the nodes (0..16)')
     parser.add_argument('--json', type=Path,
                         default=ROOT / 'bench' / 'results' / 'execution_cancel.json')
     arguments = parser.parse_args(argv)
+    if not 0 <= arguments.load <= 16:
+        parser.error(f'--load {arguments.load}: expected 0 to 16 processes')
     from bpo_ros.cli.ros_domain import claim_domain
     claim_domain(50, 101)           # loopback only, a domain of this run's own
     from bpo_interfaces.action import ExecuteBasePlacements
@@ -122,9 +144,13 @@ def main(argv=None):
                                                         folder / 'sim_time.yaml',
                                                         folder / 'progress.yaml'],
                             folder / 'execution.log')
-    client = None
+    client, load = None, []
     try:
         plan = quick_plan()
+        load = spinners(arguments.load)
+        if load:
+            time.sleep(LOAD_SETTLE_S)
+        load_before = os.getloadavg()[0]
         client = SpinningClient('execution_cancel_bench')
         twists = []
         client.node.create_subscription(
@@ -147,11 +173,17 @@ def main(argv=None):
             for _ in range(max(1, arguments.cancels)):
                 goal = ExecuteBasePlacements.Goal(plan=one_placement(plan, 40))
                 runs.append(cancel_once(client, goal, 'replanning', twists, done=-1.0))
+        load_after = os.getloadavg()[0]
     finally:
+        for process in load:
+            process.kill()
+            process.wait()
         if client is not None:
             client.close()
         execution.stop()
         sim.stop()
+    print(f'{arguments.load} CPU-bound process(es) beside the nodes; load average (1 min) '
+          f'{load_before:.1f} at the first cancel, {load_after:.1f} at the last')
     figures = {}
     for stage in ('driving', 'cleaning', 'replanning'):
         mine = [r for r in runs if r['stage'] == stage]
@@ -170,7 +202,9 @@ def main(argv=None):
               f'median {f["zero_twist_median_s"] or float("nan"):.3f} s, max '
               f'{f["zero_twist_max_s"] or float("nan"):.3f} s')
     arguments.json.parent.mkdir(parents=True, exist_ok=True)
-    arguments.json.write_text(json.dumps({'figures': figures, 'runs': runs}, indent=1))
+    arguments.json.write_text(json.dumps({
+        'load_processes': arguments.load, 'load_average': [load_before, load_after],
+        'figures': figures, 'runs': runs}, indent=1))
     return 0
 
 
