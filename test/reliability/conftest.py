@@ -13,6 +13,7 @@ from bpo_interfaces.msg import PlacementPlan
 from bpo_interfaces.srv import ComputeBasePlacements
 from bpo_ros.nodes.conversions import points_to_cloud, pose_yaw
 import pytest
+from rcl_interfaces.msg import ParameterType, ParameterValue
 
 from ..nodes.conftest import Client, Codes, LATCHED, NodeProcess, QUICK, ROOT
 from ..nodes.conftest import table_points
@@ -111,3 +112,25 @@ def assert_refused_and_serving(client, answer, code, fragments):
     finally:
         # The node still plans; and the latched plan is the baseline again for the next case.
         assert plan_key(client.good().plan) == plan_key(client.baseline.plan)
+
+
+def value_of(python_value) -> ParameterValue:
+    """Make the ParameterValue ``ros2 param set`` sends for ``python_value`` (as its YAML)."""
+    if isinstance(python_value, bool):
+        return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=python_value)
+    if isinstance(python_value, str):
+        return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=python_value)
+    if isinstance(python_value, float):
+        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=python_value)
+    if isinstance(python_value, int):
+        return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=python_value)
+    if python_value == []:        # `ros2 param set ... "[]"`: an empty bool array
+        return ParameterValue(type=ParameterType.PARAMETER_BOOL_ARRAY, bool_array_value=[])
+    if all(isinstance(v, str) for v in python_value):
+        return ParameterValue(type=ParameterType.PARAMETER_STRING_ARRAY,
+                              string_array_value=list(python_value))
+    if all(isinstance(v, int) for v in python_value):
+        return ParameterValue(type=ParameterType.PARAMETER_INTEGER_ARRAY,
+                              integer_array_value=list(python_value))
+    return ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                          double_array_value=[float(v) for v in python_value])

@@ -26,7 +26,7 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter as RclpyParameter, parameter_value_to_python
 from rosgraph_msgs.msg import Clock
 
-from .conftest import plan_key
+from .conftest import plan_key, value_of
 from .test_execution_faults import good_goal_executes, table_plan  # noqa: F401 (a fixture)
 from ..nodes import test_execution_node as node_tests
 
@@ -34,23 +34,6 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 robot_nodes = node_tests.robot_nodes
 robot = node_tests.robot
 NAN, INF = math.nan, math.inf
-
-
-def value_of(python_value) -> ParameterValue:
-    """Make the ParameterValue ``ros2 param set`` would send for ``python_value``."""
-    if isinstance(python_value, bool):
-        return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=python_value)
-    if isinstance(python_value, str):
-        return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=python_value)
-    if isinstance(python_value, float):
-        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=python_value)
-    if isinstance(python_value, int):
-        return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=python_value)
-    if python_value and all(isinstance(v, str) for v in python_value):
-        return ParameterValue(type=ParameterType.PARAMETER_STRING_ARRAY,
-                              string_array_value=list(python_value))
-    return ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
-                          double_array_value=[float(v) for v in python_value])
 
 
 def wrong_values(spec):

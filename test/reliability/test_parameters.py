@@ -3,30 +3,13 @@
 import math
 
 import pytest
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.msg import Parameter, ParameterType
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 
-from .conftest import plan_key
+from .conftest import plan_key, value_of
 
 pytestmark = pytest.mark.ros
 INF = math.inf
-
-
-def value_of(python_value) -> ParameterValue:
-    """Make a ParameterValue as the ros2 CLI would from ``python_value``."""
-    if isinstance(python_value, str):
-        return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=python_value)
-    if isinstance(python_value, float):
-        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=python_value)
-    if isinstance(python_value, int):
-        return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=python_value)
-    if python_value == []:        # `ros2 param set ... "[]"`: an empty bool array
-        return ParameterValue(type=ParameterType.PARAMETER_BOOL_ARRAY, bool_array_value=[])
-    if all(isinstance(v, int) for v in python_value):
-        return ParameterValue(type=ParameterType.PARAMETER_INTEGER_ARRAY,
-                              integer_array_value=python_value)
-    return ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
-                          double_array_value=[float(v) for v in python_value])
 
 
 def service(client, kind, name):
