@@ -13,7 +13,8 @@ from bpo_interfaces.msg import PlacementPlan
 from bpo_interfaces.srv import ComputeBasePlacements
 from bpo_ros.nodes.conversions import points_to_cloud, pose_yaw
 import pytest
-from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 
 from ..nodes.conftest import Client, Codes, LATCHED, NodeProcess, QUICK, ROOT
 from ..nodes.conftest import table_points
@@ -134,3 +135,32 @@ def value_of(python_value) -> ParameterValue:
                               integer_array_value=list(python_value))
     return ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
                           double_array_value=[float(v) for v in python_value])
+
+
+class ParameterClient:
+    """list, get and set the parameters of one node over ROS, as ``ros2 param`` does."""
+
+    def __init__(self, client, node_name):
+        self.client = client
+        self.lister, self.getter, self.setter = (
+            client.node.create_client(kind, f'/{node_name}/{service}') for kind, service in
+            ((ListParameters, 'list_parameters'), (GetParameters, 'get_parameters'),
+             (SetParameters, 'set_parameters')))
+        for made in (self.lister, self.getter, self.setter):
+            assert made.wait_for_service(timeout_sec=30)
+
+    def names(self) -> list:
+        return self.client.wait(self.lister.call_async(ListParameters.Request()), 10,
+                                'list_parameters').result.names
+
+    def values(self, names) -> list:
+        return self.client.wait(self.getter.call_async(GetParameters.Request(names=names)),
+                                10, 'get_parameters').values
+
+    def get(self, name) -> ParameterValue:
+        return self.values([name])[0]
+
+    def set_value(self, name, value: ParameterValue):
+        request = SetParameters.Request(parameters=[Parameter(name=name, value=value)])
+        return self.client.wait(self.setter.call_async(request), 10,
+                                'set_parameters').results[0]

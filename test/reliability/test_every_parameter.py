@@ -21,12 +21,11 @@ from bpo_ros.core.config import PLANNER_PARAMETERS
 from bpo_ros.core.execution_config import EXECUTION_PARAMETERS
 from bpo_ros.core.simulation_config import SIM_ROBOT_PARAMETERS
 import pytest
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import GetParameters, SetParameters
+from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter as RclpyParameter, parameter_value_to_python
 from rosgraph_msgs.msg import Clock
 
-from .conftest import plan_key, value_of
+from .conftest import ParameterClient, plan_key, value_of
 from .test_execution_faults import good_goal_executes, table_plan  # noqa: F401 (a fixture)
 from ..nodes import test_execution_node as node_tests
 
@@ -75,26 +74,6 @@ def wrong_values(spec):
     yield 'an infinity in the list', [0.0] * (size - 1) + [INF], []
     if spec.group:
         yield 'a length off the group', [0.0] * (spec.group + 1), [f'multiple of {spec.group}']
-
-
-class ParameterClient:
-    """get_parameters and set_parameters of one node, over ROS."""
-
-    def __init__(self, client, node_name):
-        self.client = client
-        self.getter = client.node.create_client(GetParameters, f'/{node_name}/get_parameters')
-        self.setter = client.node.create_client(SetParameters, f'/{node_name}/set_parameters')
-        assert self.getter.wait_for_service(timeout_sec=30)
-        assert self.setter.wait_for_service(timeout_sec=30)
-
-    def get(self, name) -> ParameterValue:
-        return self.client.wait(self.getter.call_async(GetParameters.Request(names=[name])),
-                                10, 'get_parameters').values[0]
-
-    def set_value(self, name, value: ParameterValue):
-        request = SetParameters.Request(parameters=[Parameter(name=name, value=value)])
-        return self.client.wait(self.setter.call_async(request), 10,
-                                'set_parameters').results[0]
 
 
 def refusals_missed(client, node_name, table) -> list:

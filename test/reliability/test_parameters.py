@@ -3,32 +3,17 @@
 import math
 
 import pytest
-from rcl_interfaces.msg import Parameter, ParameterType
-from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
+from rcl_interfaces.msg import ParameterType
 
-from .conftest import plan_key, value_of
+from .conftest import ParameterClient, plan_key, value_of
 
 pytestmark = pytest.mark.ros
 INF = math.inf
 
 
-def service(client, kind, name):
-    made = client.node.create_client(kind, f'/planner_node/{name}')
-    assert made.wait_for_service(timeout_sec=10)
-    return made
-
-
-def set_parameter(client, name, python_value):
-    request = SetParameters.Request(parameters=[Parameter(name=name,
-                                                          value=value_of(python_value))])
-    return client.wait(service(client, SetParameters, 'set_parameters').call_async(request),
-                       10, 'set_parameters').results[0]
-
-
-def get_parameters(client, names):
-    request = GetParameters.Request(names=names)
-    return client.wait(service(client, GetParameters, 'get_parameters').call_async(request),
-                       10, 'get_parameters').values
+@pytest.fixture(scope='module')
+def parameters(client):
+    return ParameterClient(client, 'planner_node')
 
 
 REFUSED = {
@@ -61,23 +46,21 @@ REFUSED = {
 
 
 @pytest.mark.parametrize('case', list(REFUSED))
-def test_a_bad_parameter_is_refused_with_the_reason(client, case):
+def test_a_bad_parameter_is_refused_with_the_reason(client, parameters, case):
     name, value, fragments = REFUSED[case]
-    before = get_parameters(client, [name])[0]
-    result = set_parameter(client, name, value)
+    before = parameters.get(name)
+    result = parameters.set_value(name, value_of(value))
     assert not result.successful
     for fragment in fragments:
         assert fragment in result.reason, result.reason
-    assert get_parameters(client, [name])[0] == before
+    assert parameters.get(name) == before
     assert plan_key(client.latched()) == plan_key(client.baseline.plan)
     assert plan_key(client.good().plan) == plan_key(client.baseline.plan)
 
 
-def test_every_parameter_has_a_value_and_an_empty_list_can_be_set_back(client):
-    request = ListParameters.Request()
-    names = client.wait(service(client, ListParameters, 'list_parameters').call_async(request),
-                        10, 'list_parameters').result.names
-    values = get_parameters(client, names)
+def test_every_parameter_has_a_value_and_an_empty_list_can_be_set_back(client, parameters):
+    names = parameters.names()
+    values = parameters.values(names)
     unset = [n for n, v in zip(names, values) if v.type == ParameterType.PARAMETER_NOT_SET]
     assert not unset, f'declared without a value (ros2 param dump skips them): {unset}'
     by_name = dict(zip(names, values))
@@ -86,7 +69,8 @@ def test_every_parameter_has_a_value_and_an_empty_list_can_be_set_back(client):
     # Set a list, then back to empty as the CLI sends it (an empty bool array).
     for value in ([-2, -2, 2, 2], [-0.9, -0.5, 0.0, 0.9, 0.5, 1.0], []):
         name = 'placements.region' if len(value) == 4 else 'surface.region_of_interest'
-        assert set_parameter(client, name, value).successful, value
-    assert set_parameter(client, 'surface.region_of_interest', []).successful
-    assert set_parameter(client, 'placements.region', [-1.4, -1.2, 1.4, 1.2]).successful
+        assert parameters.set_value(name, value_of(value)).successful, value
+    assert parameters.set_value('surface.region_of_interest', value_of([])).successful
+    assert parameters.set_value('placements.region',
+                                value_of([-1.4, -1.2, 1.4, 1.2])).successful
     assert plan_key(client.good().plan) == plan_key(client.baseline.plan)
