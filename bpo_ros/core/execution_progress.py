@@ -27,9 +27,8 @@ import tempfile
 import threading
 import time
 
-from bpo_ros.core.errors import ConfigurationError
 from bpo_ros.core.execution_plan import ExecutablePlan, PlacementReport
-from bpo_ros.core.parameters import cache_root
+from bpo_ros.core.parameters import cache_root, data_directory
 import numpy as np
 
 RECORD_FILE = 'execution_progress.json'
@@ -196,10 +195,7 @@ class ProgressStore:
     """
 
     def __init__(self, directory):
-        self.directory = Path(directory).expanduser().resolve()
-        if self.directory.exists() and not self.directory.is_dir():
-            raise ConfigurationError(f'data_directory {self.directory} exists and is not a '
-                                     'directory')
+        self.directory = data_directory(directory, 'data_directory')
         self.path = self.directory / RECORD_FILE
         self._durability = _Durability(self.directory, self.path)
 

@@ -236,3 +236,16 @@ def resolve_path(text: str) -> Path:
     if package != 'bpo_ros':
         raise ConfigurationError(f'{text}: only package://bpo_ros/... is resolved here')
     return Path(__file__).resolve().parent.parent / relative
+
+
+def data_directory(path, what: str) -> Path:
+    """
+    Resolve a node's data directory (``~`` expanded, symlinks followed); it may not exist.
+
+    :param what: how the message names it, before the path.
+    :raises ConfigurationError: it exists and is not a directory.
+    """
+    directory = Path(path).expanduser().resolve()
+    if directory.exists() and not directory.is_dir():
+        raise ConfigurationError(f'{what} {directory} exists and is not a directory')
+    return directory

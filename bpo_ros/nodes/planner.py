@@ -39,7 +39,7 @@ from bpo_ros.core.config import planner_options, PLANNER_PARAMETERS
 from bpo_ros.core.config import resolve_path
 from bpo_ros.core.errors import BpoError, ConfigurationError, PlanningCancelled
 from bpo_ros.core.errors import ReachabilityMapError, RobotDescriptionError
-from bpo_ros.core.parameters import cache_root
+from bpo_ros.core.parameters import cache_root, data_directory
 from bpo_ros.core.placements import validate_keep_out
 from bpo_ros.core.robot import load_robot, robot_description_path
 from bpo_ros.core.surface import check_cloud, load_cloud
@@ -88,11 +88,8 @@ def checked_data_directory(text: str) -> Path:
 
     :raises ConfigurationError: it names something that is not a directory.
     """
-    directory = (resolve_path(text) if text else default_data_directory()).resolve()
-    if directory.exists() and not directory.is_dir():
-        raise ConfigurationError(f'parameter data_directory = {text!r}: {directory} exists '
-                                 'and is not a directory')
-    return directory
+    return data_directory(resolve_path(text) if text else default_data_directory(),
+                          f'parameter data_directory = {text!r}:')
 
 
 class PlannerNode(Node):
@@ -101,7 +98,7 @@ class PlannerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('planner_node', **kwargs)
         self._values = self._declare_parameters()
-        data_directory = checked_data_directory(self._values['data_directory'])
+        plan_directory = checked_data_directory(self._values['data_directory'])
         self._mode = self._values['planning_worker']
         sources = (self._values['robot_description'], self._values['reachability_map'],
                    self._values['query_threads'])
@@ -121,7 +118,7 @@ class PlannerNode(Node):
             f'robot {self._robot.name}, reachability map {facts["map_path"]} '
             f'({facts["configurations"]} configurations), planning in a {self._mode}, '
             f'{self._values["query_threads"]} thread(s) per map query')
-        self._last_plan = LastPlanStore(data_directory, self._robot.description_hash,
+        self._last_plan = LastPlanStore(plan_directory, self._robot.description_hash,
                                         facts['content_hash'])
         self._cloud_lock = threading.Lock()
         self._latest_cloud = None
