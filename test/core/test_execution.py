@@ -375,7 +375,9 @@ def test_a_cancel_while_replanning_stops_the_ik(table_plan, reference_robot, coa
     with pytest.raises(ExecutionCancelled):
         execution.run()
     replanning_s = stamps['next'] - stamps['replanning']
-    assert replanning_s > 0.2, replanning_s       # else the comparison below says nothing
+    # Else the comparison below says nothing: answering after the IK would take
+    # replanning_s, the bound is 0.02 + 0.3 x that (at 0.1 s: 0.05 s, half of it).
+    assert replanning_s > 0.1, replanning_s
     # Cancelled 20 ms into the replanning: answered from inside the IK, not after it.
     stamps.clear()
     execution = Execution(robot, coarse_map, table_plan,
