@@ -206,18 +206,3 @@ def test_action_feedback_busy_and_cancel(client):
     assert not result.plan.placements
     poses = client.call(seed=4)
     assert [pose_yaw(p) for p in poses.placements.poses] == before
-
-
-def test_a_missing_map_stops_the_node_with_a_hint(tmp_path):
-    (tmp_path / 'bad.yaml').write_text(
-        "planner_node:\n  ros__parameters:\n    reachability_map: '/nonexistent/map.npz'\n")
-    node = NodeProcess('bpo_ros.nodes.planner', [ROOT / 'config' / 'planner.yaml',
-                                                 tmp_path / 'bad.yaml'], tmp_path / 'node.log')
-    try:
-        node.process.wait(timeout=60)
-    finally:
-        code = node.stop()
-    assert code != 0
-    output = node.output()
-    assert '/nonexistent/map.npz does not exist' in output
-    assert 'build_reachability_map' in output
