@@ -23,7 +23,7 @@ import math
 import numba
 import numpy as np
 
-_JIT = {'nogil': True, 'cache': True}
+_JIT = {'nogil': True, 'cache': True, 'error_model': 'numpy'}
 
 
 @numba.njit(**_JIT)
