@@ -30,7 +30,7 @@ import time
 from bpo_ros.core.errors import check_number, InfeasibleRequestError, InputError
 from bpo_ros.core.errors import PlanningCancelled
 from bpo_ros.core.objectives import evaluate, PlacementProblem
-from bpo_ros.core.optimization_encoding import Chromosomes
+from bpo_ros.core.optimization_encoding import Chromosomes, MUTATION_NEIGHBOURS, neighbours
 from bpo_ros.core.optimization_selection import assign_ranks, select_nsga2, sort_nondominated
 from bpo_ros.core.optimization_selection import crowded_keys, tournament
 import numpy as np
@@ -169,13 +169,16 @@ def _stats(generation: int, population, front_size: int) -> GenerationStats:
 
 
 def nsga2(problem: PlacementProblem, m: int, options: NsgaOptions, seed: int,
-          progress=None, cancelled=None) -> NsgaResult:
+          progress=None, cancelled=None, pose_neighbours: np.ndarray | None = None
+          ) -> NsgaResult:
     """
     One NSGA-II run with m genes.
 
     :param progress: called after each generation with its :class:`GenerationStats`.
     :param cancelled: called between generations; if it returns True the run stops with
         :class:`PlanningCancelled`.
+    :param pose_neighbours: :func:`~bpo_ros.core.optimization_encoding.neighbours` of the
+        problem's poses, if the caller has them (the runs for each m share one search).
     """
     if m < 1:
         raise InputError(f'number of placements m = {m}; expected >= 1')
@@ -185,7 +188,7 @@ def nsga2(problem: PlacementProblem, m: int, options: NsgaOptions, seed: int,
             'placements')
     rng = random.Random(seed)
     chromosomes = Chromosomes(problem.poses, m, options.min_spacing_m, options.mutated_genes,
-                              rng)
+                              rng, pose_neighbours)
     population = _initial_population(problem, m, options, chromosomes)
     evaluations = _assign_fitness(problem, population)
     history = [_stats(0, population, len(assign_ranks(population)[0]))]
@@ -340,12 +343,16 @@ def nsga2_runs(problem: PlacementProblem, counts, options: NsgaOptions, seeds,
     if len(counts) != len(seeds):
         raise InputError(f'{len(counts)} placement counts but {len(seeds)} seeds')
     workers = min(options.workers, len(counts))
+    # The placements' neighbours depend on the poses alone: one search for all the runs.
+    shared = neighbours(problem.poses, MUTATION_NEIGHBOURS) if counts else None
     if workers <= 1:
         return [nsga2(problem, m, options, seed, cancelled=cancelled,
-                      progress=None if progress is None else functools.partial(progress, m))
+                      progress=None if progress is None else functools.partial(progress, m),
+                      pose_neighbours=shared)
                 for m, seed in zip(counts, seeds)]
     pool = _pool(workers)
-    futures = [pool.submit(nsga2, problem, m, options, seed) for m, seed in zip(counts, seeds)]
+    futures = [pool.submit(nsga2, problem, m, options, seed, pose_neighbours=shared)
+               for m, seed in zip(counts, seeds)]
     results = []
     try:
         for m, future in zip(counts, futures):

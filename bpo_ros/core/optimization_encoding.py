@@ -24,18 +24,24 @@ if not hasattr(creator, 'BpoIndividual'):
     creator.create('BpoIndividual', list, fitness=creator.BpoFitness)
 
 
+#: Nearest placements a neighbour step of a mutation chooses among (:func:`neighbours`).
+MUTATION_NEIGHBOURS = 12
+
+
 class Chromosomes:
     """The chromosomes of one run: m genes over ``poses``, and their operators."""
 
     def __init__(self, poses: np.ndarray, m: int, min_spacing_m: float, mutated_genes: int,
-                 rng: random.Random):
+                 rng: random.Random, pose_neighbours: np.ndarray | None = None):
         self.m, self.min_spacing_m, self.mutated_genes, self.rng = \
             m, min_spacing_m, mutated_genes, rng
         self.count = len(poses)
         self.positions = poses[:, :2]
         # Plain floats: spacing checks on a handful of genes are faster without numpy.
         self.xy = [tuple(p) for p in self.positions.tolist()]
-        self.neighbours = neighbours(poses, 12)
+        #: :func:`neighbours` of the poses (given: a caller's, for the same poses).
+        self.neighbours = neighbours(poses, MUTATION_NEIGHBOURS) if pose_neighbours is None \
+            else pose_neighbours
 
     def _far_from(self, index: int, others) -> bool:
         x, y = self.xy[index]
