@@ -25,7 +25,7 @@ from functools import cached_property
 from itertools import permutations
 
 from bpo_ros.core.floor_polygons import transform_polygon
-from bpo_ros.core.tour import open_tour
+from bpo_ros.core.tour import distances, open_tour
 import numba
 import numpy as np
 
@@ -53,7 +53,7 @@ class PlacementProblem:
     def mount_gaps(self) -> np.ndarray:
         """(F, M) floor distance from each placement's arm mount to each disc [m]."""
         mounts = self.mount_positions(np.arange(len(self.poses)))
-        return np.linalg.norm(mounts[:, None, :] - self.centres[None, :, :2], axis=-1)
+        return distances(mounts, self.centres[:, :2])
 
     def mount_positions(self, rows: np.ndarray) -> np.ndarray:
         """Floor positions (..., 2) of the arm mount at favoured placements ``rows``."""
@@ -85,7 +85,7 @@ def _driving(problem: PlacementProblem, genes: np.ndarray) -> tuple[np.ndarray, 
     m = genes.shape[1]
     active = genes >= 0
     positions = problem.poses[np.where(active, genes, 0), :2]                 # (P, m, 2)
-    gap = np.linalg.norm(positions[:, :, None] - positions[:, None, :], axis=-1)
+    gap = distances(positions, positions)
     orders = np.array(list(permutations(range(m)))) if m > 1 else np.zeros((1, 1), int)
     # Every order of every set at once (P, O): a loop over the orders cost the optimiser
     # more than the rest of its evaluation.

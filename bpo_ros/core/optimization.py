@@ -33,6 +33,7 @@ from bpo_ros.core.objectives import evaluate, PlacementProblem
 from bpo_ros.core.optimization_encoding import Chromosomes, MUTATION_NEIGHBOURS, neighbours
 from bpo_ros.core.optimization_selection import assign_ranks, select_nsga2, sort_nondominated
 from bpo_ros.core.optimization_selection import crowded_keys, tournament
+from bpo_ros.core.tour import distances
 import numpy as np
 
 __all__ = ['GenerationStats', 'greedy_cover', 'nsga2', 'nsga2_runs', 'NsgaOptions',
@@ -110,7 +111,7 @@ def greedy_cover(problem: PlacementProblem, m: int, allowed: np.ndarray,
     def spaced(candidates: np.ndarray, others: list[int]) -> np.ndarray:
         if not others:
             return candidates
-        gap = np.linalg.norm(positions[:, None] - positions[others][None], axis=-1).min(axis=1)
+        gap = distances(positions, positions[others]).min(axis=1)
         return candidates & (gap >= min_spacing_m)
 
     for step in range(m):

@@ -20,11 +20,22 @@ def distance_matrix(points: np.ndarray) -> np.ndarray:
     points = np.asarray(points, dtype=float)
     if points.ndim != 2:
         raise ValueError(f'points of shape {points.shape}; expected (n, d)')
-    # Coordinate by coordinate, summed in the order np.linalg.norm sums them (the same
-    # numbers) without the (n, n, d) temporaries.
-    squares = np.zeros((len(points), len(points)))
-    for column in points.T:
-        gap = column[:, None] - column[None, :]
+    return distances(points, points)
+
+
+def distances(first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """
+    Return how far each point (..., n, d) is from each point (..., k, d): (..., n, k).
+
+    The same numbers as ``np.linalg.norm(first[..., :, None, :] - second[..., None, :, :],
+    axis=-1)``: coordinate by coordinate, summed in the order it sums them, without its
+    (..., n, k, d) temporaries (20 times faster for the (3417 x 670) mount-disc gaps).
+    """
+    first, second = np.asarray(first, dtype=float), np.asarray(second, dtype=float)
+    squares = np.zeros(np.broadcast_shapes(first.shape[:-1] + (1,),
+                                           second.shape[:-2] + (1, second.shape[-2])))
+    for column in range(first.shape[-1]):
+        gap = first[..., :, None, column] - second[..., None, :, column]
         squares += gap * gap
     return np.sqrt(squares)
 

@@ -2,7 +2,8 @@
 
 from itertools import permutations
 
-from bpo_ros.core.tour import distance_matrix, held_karp, nearest_neighbour, open_tour
+from bpo_ros.core.tour import distance_matrix, distances, held_karp, nearest_neighbour
+from bpo_ros.core.tour import open_tour
 from bpo_ros.core.tour import or_opt, path_length, two_opt
 import numpy as np
 import pytest
@@ -265,3 +266,18 @@ def test_open_tour_above_the_limit_starts_at_an_end_and_is_locally_optimal(count
             length - 1e-9
     else:
         assert order == plain
+
+
+@pytest.mark.parametrize('first, second', [((300, 2), (70, 2)), ((40, 4, 2), (40, 4, 2)),
+                                           ((12, 3), (12, 3)), ((5, 1), (7, 1))])
+def test_distances_are_numpys_norms_bit_for_bit(first, second):
+    """The objectives' ties (nearest mount, first shortest drive) rest on the exact bits."""
+    rng = np.random.default_rng(len(first) + first[0])
+    a, b = 3.0 * rng.normal(size=first), rng.normal(size=second)
+    expected = np.linalg.norm(a[..., :, None, :] - b[..., None, :, :], axis=-1)
+    found = distances(a, b)
+    assert found.shape == expected.shape
+    assert np.array_equal(found, expected)
+    assert np.array_equal(distance_matrix(a.reshape(-1, a.shape[-1])),
+                          np.linalg.norm(a.reshape(-1, 1, a.shape[-1]) -
+                                         a.reshape(1, -1, a.shape[-1]), axis=-1))
