@@ -356,6 +356,22 @@ def test_placed_footprints_hit_exactly_the_occupied_cells_their_points_fall_in()
     assert fixture.footprints_hit(samples, poses[:0]).shape == (0,)
 
 
+def test_each_footprint_is_screened_with_its_own_samples():
+    # collision_free keeps each footprint's samples on the fixture's raster: a second,
+    # wider footprint must not be screened with the first one's samples.
+    cloud = np.column_stack([np.linspace(0.0, 1.0, 200), np.zeros(200), np.full(200, 0.8)])
+    fixture = FloorFootprint(cloud, 0.02, 0.05)
+    wide = SQUARE * np.array([2.0, 1.0])
+    for footprint in (SQUARE, wide, SQUARE):
+        assert np.array_equal(fixture.samples_of(footprint),
+                              placements._footprint_samples(footprint, 0.02))
+    # Between the two footprints' reaches: clear for the square, not for the wide one.
+    pose = np.array([[0.5, -0.25 - 0.05 - 0.04, 0.0], [1.0 + 0.3 + 0.05 + 0.1, 0.0, 0.0]])
+    assert collision_free(pose, SQUARE, fixture, []).tolist() == [True, True]
+    assert collision_free(pose, wide, fixture, []).tolist() == [True, False]
+    assert collision_free(pose, SQUARE, fixture, []).tolist() == [True, True]
+
+
 def test_mounts_within_reach_are_those_numpys_nearest_disc_distance_keeps():
     # The compiled screening against numpy's norms, with reaches equal to some mount's
     # nearest distance (the boundary, kept), a hair below it and with no disc at all.
