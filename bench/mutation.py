@@ -305,16 +305,14 @@ EQUIVALENT.update({
 })
 _OBJECTIVES = 'bpo_ros.core.objectives.'
 EQUIVALENT.update({
-    _OBJECTIVES + 'x__driving__mutmut_24': 'm == 1: permutations(range(1)) is [(0,)], the '
+    _OBJECTIVES + 'x__driving__mutmut_22': 'm == 1: permutations(range(1)) is [(0,)], the '
                                            'zeros((1, 1)) it replaces',
-    _OBJECTIVES + 'x__driving__mutmut_29': 'as _24',
-    _OBJECTIVES + 'x__driving__mutmut_35': 'the one order twice: the second is no strict gain',
-    _OBJECTIVES + 'x__driving__mutmut_67': 'in a valid order active genes lead, so gene j + 1 '
+    _OBJECTIVES + 'x__driving__mutmut_27': 'as _22',
+    _OBJECTIVES + 'x__driving__mutmut_33': 'the one order twice: the second is no strict gain',
+    _OBJECTIVES + 'x__driving__mutmut_53': 'in a valid order active genes lead, so gene j + 1 '
                                            'active implies gene 0 active: the same legs',
-    _OBJECTIVES + 'x__driving__mutmut_80': 'a length exactly best - 1e-12: measure zero',
-    _OBJECTIVES + 'x__driving__mutmut_81': 'ties: a drive and its reverse are as long; the '
-                                           'last of equal drives instead of the first',
-    _OBJECTIVES + 'x__driving__mutmut_91': 'numpy >= 2.3: take_along_axis defaults to axis -1, '
+    _OBJECTIVES + 'x__driving__mutmut_73': 'a length exactly best + 1e-12: measure zero',
+    _OBJECTIVES + 'x__driving__mutmut_84': 'numpy >= 2.3: take_along_axis defaults to axis -1, '
                                            'the axis given',
     _OBJECTIVES + 'xǁPlacementProblemǁmount_positions__mutmut_4': _FLOAT,
     _OBJECTIVES + 'xǁPlacementProblemǁmount_positions__mutmut_6': _FLOAT,
@@ -327,29 +325,32 @@ EQUIVALENT.update({
 _GREEDY = 'bpo_ros.core.optimization.x_greedy_cover__mutmut_'
 EQUIVALENT.update({
     _GREEDY + '4': 'astype(None) is float64',
-    _GREEDY + '33': 'a chosen placement gains 0 (its discs are covered): never the argmax '
+    _GREEDY + '30': 'a chosen placement gains 0 (its discs are covered): never the argmax '
                     'of a positive gain, and with nothing else left the gain test stops',
-    _GREEDY + '34': 'as _33',
-    _GREEDY + '53': 'any negative mark is below every gain (>= 0)',
-    _GREEDY + '107': 'as _53, in the swaps',
-    _GREEDY + '64': 'covered_area([]) by the array path is 0.0 as well',
-    _GREEDY + '72': 'None is falsy like False',
-    _GREEDY + '81': 'reach[[]].any(axis=0) is all False, as the zeros are',
-    _GREEDY + '85': 'float zeros are False in np.where(rest, ...)',
-    _GREEDY + '87': 'as _85',
-    _GREEDY + '102': 'the others gain 0 over the rest they cover: never a strict gain',
-    _GREEDY + '103': 'as _102',
-    _GREEDY + '111': 'a gain exactly 1e-12 above what the slot adds: measure zero',
+    _GREEDY + '31': 'as _30',
+    _GREEDY + '50': 'any negative mark is below every gain (>= 0)',
+    _GREEDY + '104': 'as _50, in the swaps',
+    _GREEDY + '61': 'covered_area([]) by the array path is 0.0 as well',
+    _GREEDY + '69': 'None is falsy like False',
+    _GREEDY + '78': 'reach[[]].any(axis=0) is all False, as the zeros are',
+    _GREEDY + '82': 'float zeros are False in np.where(rest, ...)',
+    _GREEDY + '84': 'as _82',
+    _GREEDY + '99': 'the others gain 0 over the rest they cover: never a strict gain',
+    _GREEDY + '100': 'as _99',
+    _GREEDY + '108': 'a gain exactly 1e-12 above what the slot adds: measure zero',
 })
 _RUNS = 'bpo_ros.core.optimization.x_'
 EQUIVALENT.update({
     _RUNS + '_offspring__mutmut_19': _DRAW,
     _RUNS + '_offspring__mutmut_25': _DRAW,
-    _RUNS + 'nsga2__mutmut_94': 'first_front_only returns the first front before k is read '
+    _RUNS + 'nsga2__mutmut_96': 'first_front_only returns the first front before k is read '
                                 '(k only cuts the later fronts)',
-    _RUNS + 'nsga2__mutmut_116': 'np.array of Python ints is int64 without the dtype '
+    _RUNS + 'nsga2__mutmut_118': 'np.array of Python ints is int64 without the dtype '
                                  "(numpy >= 2's default integer)",
-    _RUNS + 'nsga2__mutmut_118': 'as _116',
+    _RUNS + 'nsga2__mutmut_120': 'as _118',
+    **{_RUNS + f'nsga2_runs__mutmut_{k}': 'a run in a worker not given the shared neighbour '
+       'search makes its own: the same neighbours, the same fronts (test_parallel_runs), '
+       'only slower' for k in (53, 59)},
     _RUNS + '_pool__mutmut_8': 'the default (1, None) for (0, None): with no pool either '
                                'makes one',
     _RUNS + '_pool__mutmut_13': 'shutdown(wait=None): None is falsy like False',
@@ -455,10 +456,9 @@ EQUIVALENT.update({
     _PLACE + 'x_candidate_placements__mutmut_15': _INTS,
     _PLACE + 'x_candidate_placements__mutmut_22': _INTS,
     _PLACE + 'x_candidate_placements__mutmut_24': _INTS,
-    _PLACE + 'x_collision_free__mutmut_15': _SHORTCUT + ' (a larger bounding radius)',
-    _PLACE + 'x_collision_free__mutmut_17': 'as _15',
-    _PLACE + 'x_collision_free__mutmut_41': 'a gap exactly the radius: measure zero',
-    _PLACE + 'x_collision_free__mutmut_50': 'another block size, the same answers',
+    _PLACE + 'x_collision_free__mutmut_12': _SHORTCUT + ' (a larger bounding radius)',
+    _PLACE + 'x_collision_free__mutmut_14': 'as _12',
+    _PLACE + 'x_collision_free__mutmut_38': 'a gap exactly the radius: measure zero',
     _PLACE + 'x_favoured_placements__mutmut_44': 'transform_polygon reads x and y only',
     _PLACE + 'x_favoured_placements__mutmut_59': 'another block size, the same answers',
     _PLACE + 'x_favoured_placements__mutmut_65': _NEAR + ' (the discs mirrored: still near)',
@@ -470,6 +470,9 @@ EQUIVALENT.update({
     _PLACE + 'x_favoured_placements__mutmut_145': 'as _143',
     _PLACE + 'x_favoured_placements__mutmut_146': 'as _143 (one False is none favoured)',
     _PLACE + 'xǁFloorFootprintǁ__init____mutmut_27': 'exactly the bound of cells: one cell',
+    **{_PLACE + f'xǁFloorFootprintǁfootprints_hit__mutmut_{k}': 'the samples are float64 '
+       "already (collision_free's, from samples_of): the loop would compile for another type "
+       'alike' for k in (27, 29)},
     _PLACE + 'xǁFloorFootprintǁ__init____mutmut_53': 'no clearance: the distance transform '
                                                      'is 0 on the occupied cells, as the '
                                                      'shortcut gives',
@@ -540,6 +543,9 @@ EQUIVALENT.update({
         'path_length__mutmut_5', 'two_opt__mutmut_4', 'two_opt__mutmut_6',
         'two_opt__mutmut_12', 'two_opt__mutmut_14', 'two_opt__mutmut_17',
         'two_opt__mutmut_19', 'two_opt__mutmut_30', 'two_opt__mutmut_32')},
+    **{_TOUR + f'distances__mutmut_{k}': 'one side of the subtraction converted is enough: '
+                                         'numpy widens the other to float64 exactly first'
+       for k in (3, 5, 7, 9)},
     _TOUR + 'held_karp__mutmut_118': 'the shortest path walked from its other end: the same '
                                      'length (the distances are symmetric)',
     _TOUR + 'held_karp__mutmut_2': 'one point through the table: (0.0, [0]) as well',

@@ -165,8 +165,9 @@ class FloorFootprint:
         Kept per footprint: fine-tuning screens each of its moves with the same footprint
         (72 screenings of a washbasin plan, 0.6 ms of sampling each).
         """
+        # A footprint is (K, 2): its bytes tell its vertices apart, and their count.
         footprint = np.ascontiguousarray(footprint, dtype=float)
-        key = footprint.tobytes() + str(footprint.shape).encode()
+        key = footprint.tobytes()
         if key not in self._samples:
             self._samples[key] = _footprint_samples(footprint, self.resolution_m)
         return self._samples[key]

@@ -248,6 +248,8 @@ def test_one_gene_and_one_placement():
     assert np.allclose(result.coverage, [0.9, 0.0])
     assert result.owner.tolist() == [[-1, 0, 0, 0], [-1, -1, -1, -1]]
     assert np.allclose(result.time_s, [2.0, 0.0]) and np.allclose(result.driving_s, 0.0)
+    # One gene: the visiting order is that gene, once.
+    assert result.visiting_order.tolist() == [[0], [-1]]
     assert np.allclose(evaluate(single, np.array([[0, -1]])).coverage, [0.9])
 
 

@@ -588,3 +588,30 @@ def test_runs_in_one_process_are_the_plain_runs_with_progress_per_m():
         nsga2_runs(problem, [2, 3], options, [7])
     with pytest.raises(PlanningCancelled):
         nsga2_runs(problem, [2, 3], options, [7, 8], cancelled=lambda: True)
+
+
+def test_the_runs_share_one_neighbour_search(monkeypatch):
+    """nsga2_runs searches the placements' neighbours once; a run given them searches none."""
+    import bpo_ros.core.optimization as optimization
+    import bpo_ros.core.optimization_encoding as encoding
+    real, calls = encoding.neighbours, []
+
+    def counting(poses, count):
+        calls.append(len(poses))
+        return real(poses, count)
+    monkeypatch.setattr(optimization, 'neighbours', counting)
+    monkeypatch.setattr(encoding, 'neighbours', counting)
+    problem = random_problem(3, placements=30, discs=20)
+    options = NsgaOptions(population_size=10, generations=2)
+    nsga2_runs(problem, [2, 3, 4], options, [1, 2, 3])
+    assert calls == [30]
+    calls.clear()
+    assert nsga2_runs(problem, [], options, []) == []
+    assert calls == []
+    shared = real(problem.poses, encoding.MUTATION_NEIGHBOURS)
+    given = nsga2(problem, 2, options, 5, pose_neighbours=shared)
+    assert calls == []
+    own = nsga2(problem, 2, options, 5)
+    assert calls == [30]
+    assert given.front.tolist() == own.front.tolist()
+    assert given.evaluations == own.evaluations

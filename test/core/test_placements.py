@@ -365,6 +365,10 @@ def test_each_footprint_is_screened_with_its_own_samples():
     for footprint in (SQUARE, wide, SQUARE):
         assert np.array_equal(fixture.samples_of(footprint),
                               placements._footprint_samples(footprint, 0.02))
+    # Sampled in double precision whatever the footprint's type.
+    single = fixture.samples_of(wide.astype(np.float32))
+    assert single.dtype == float and np.array_equal(
+        single, placements._footprint_samples(wide.astype(np.float32).astype(float), 0.02))
     # Between the two footprints' reaches: clear for the square, not for the wide one.
     pose = np.array([[0.5, -0.25 - 0.05 - 0.04, 0.0], [1.0 + 0.3 + 0.05 + 0.1, 0.0, 0.0]])
     assert collision_free(pose, SQUARE, fixture, []).tolist() == [True, True]

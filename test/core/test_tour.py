@@ -269,7 +269,8 @@ def test_open_tour_above_the_limit_starts_at_an_end_and_is_locally_optimal(count
 
 
 @pytest.mark.parametrize('first, second', [((300, 2), (70, 2)), ((40, 4, 2), (40, 4, 2)),
-                                           ((12, 3), (12, 3)), ((5, 1), (7, 1))])
+                                           ((12, 3), (12, 3)), ((5, 1), (7, 1)),
+                                           ((5, 2), (3, 4, 2))])
 def test_distances_are_numpys_norms_bit_for_bit(first, second):
     """The objectives' ties (nearest mount, first shortest drive) rest on the exact bits."""
     rng = np.random.default_rng(len(first) + first[0])
@@ -281,3 +282,11 @@ def test_distances_are_numpys_norms_bit_for_bit(first, second):
     assert np.array_equal(distance_matrix(a.reshape(-1, a.shape[-1])),
                           np.linalg.norm(a.reshape(-1, 1, a.shape[-1]) -
                                          a.reshape(1, -1, a.shape[-1]), axis=-1))
+    # Single precision in, the double-precision distances of its values out.
+    single_a, single_b = a.astype(np.float32), b.astype(np.float32)
+    for pair in ((single_a, b), (a, single_b)):
+        wide = [p.astype(float) for p in pair]
+        found = distances(*pair)
+        assert found.dtype == float
+        assert np.array_equal(found, np.linalg.norm(
+            wide[0][..., :, None, :] - wide[1][..., None, :, :], axis=-1))
