@@ -434,7 +434,7 @@ _LOCAL = 'bpo_ros.core.local_base_search.x_correction_poses__mutmut_'
 _EQUALLY_NEAR = 'poses equally near listed in another order: nearest first says nothing of ' \
                 'their order'
 EQUIVALENT.update({
-    _LOCAL + '108': 'a pose exactly 1e-9 nearer than the reached one: measure zero',
+    _LOCAL + '102': 'a pose exactly 1e-9 nearer than the reached one: measure zero',
     _LOCAL + '17': _EQUALLY_NEAR,
     _LOCAL + '42': _EQUALLY_NEAR + ' (an unstable sort)',
     _LOCAL + '44': 'as _42',
@@ -1006,8 +1006,8 @@ EQUIVALENT.update({
        for n in (11, 12, 20)},
     _CP + '__claim__mutmut_33': 'one more bound is never read (lines go to line_count - 1)',
     _CP + '__claim__mutmut_39': _CP_CASE,
-    _CP + '__directions__mutmut_30': 'two centres exactly 1e-12 apart: ' + _MEASURE_ZERO,
-    **{_CP + f'__directions__mutmut_{n}': _CP_ANGLE for n in (45, 53, 57, 65, 67)},
+    _CP + '__directions__mutmut_28': 'two centres exactly 1e-12 apart: ' + _MEASURE_ZERO,
+    **{_CP + f'__directions__mutmut_{n}': _CP_ANGLE for n in (43, 51, 55, 63, 65)},
     _CP + '__fastest_runs__mutmut_21': 'a time exactly 1e-9 below the best: ' + _MEASURE_ZERO,
     _CP + '__onto_surface__mutmut_103': 'einsum subscripts in capitals name the same axes',
     _CP + '__onto_surface__mutmut_110': "a steep disc's plane height is computed and then "

@@ -21,6 +21,7 @@ import math
 from bpo_ros.core.cleaning_time import cleaning_time_s, motion_time_s
 from bpo_ros.core.coverage_path_types import CoveragePath, CoveragePathOptions, MAX_WAYPOINTS
 from bpo_ros.core.errors import InputError
+from bpo_ros.core.tour import distances
 import numpy as np
 
 __all__ = ['cleaning_time_s', 'CoveragePath', 'CoveragePathOptions', 'MAX_WAYPOINTS',
@@ -213,7 +214,7 @@ def _directions(plane: np.ndarray) -> list[float]:
     if len(plane) >= 3:
         # The nearest neighbours of a few hundred centres suffice for a direction.
         probes = plane[::max(1, len(plane) // 500)]
-        gaps = np.linalg.norm(probes[:, None, :] - plane[None, :, :], axis=2)
+        gaps = distances(probes, plane)
         gaps[gaps < 1e-12] = np.inf
         nearest = plane[np.argmin(gaps, axis=1)] - probes
         folded = np.mod(np.arctan2(nearest[:, 1], nearest[:, 0]) + 0.25 * math.pi,

@@ -11,6 +11,7 @@ the plan; :mod:`bpo_ros.core.execution` drives, relocalises and cleans.
 
 from bpo_ros.core.floor_pose import compose_floor_poses
 from bpo_ros.core.placements import polygons_overlap, transform_polygon
+from bpo_ros.core.tour import distances
 import numpy as np
 
 
@@ -71,7 +72,7 @@ def correction_poses(robot, plan, pose: np.ndarray, step_m: float, step_yaw_rad:
             clear &= ~polygons_overlap(outlines, polygon)
         poses = poses[clear]
     centres = plan.centres[:, :2]
-    nearest = np.min(np.linalg.norm(poses[:, None, :2] - centres[None], axis=-1), axis=1)
+    nearest = distances(poses[:, :2], centres).min(axis=1)
     planned = float(np.min(np.linalg.norm(centres - pose[:2], axis=1)))
     return poses[nearest >= planned - 1e-9]
 
